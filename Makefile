@@ -1,0 +1,33 @@
+# Set-up is part of every target: a fresh clone needs only `make run` or `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: run test test-slow test-all bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+## The main job: the default experiment (narrow space, max-height reward, 100 seeds).
+run: $(STAMP)
+	$(VENV)/bin/pogo simulate --spring-k 5760 --zeta 0.01
+
+## All fast tests (a few minutes on 2 cores).
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+## Slow tests (training end to end); CI runs these too.
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+test-all: test test-slow
+
+## Benchmarks: one command, ratios against baselines measured in the same run.
+bench: $(STAMP)
+	$(PY) -m benchmarks
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info

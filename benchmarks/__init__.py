@@ -1,0 +1,1 @@
+"""pogo benchmarks: `python -m benchmarks [NAME ...]` (or `make bench`)."""

@@ -1,0 +1,24 @@
+# pogo's root config. Override any key from the command line in Hydra's grammar,
+# e.g. `pogo run space=broad reward=target seeds.count=10 episodes=300`.
+defaults:
+  - model: reference
+  - command: stutter
+  - space: narrow
+  - reward: height
+  - agent: td3
+  - _self_
+
+# Experiment name; null derives "<space>-<reward>-<agent>".
+name: null
+
+seeds:
+  count: 100       # how many of the seed list to train (the first N)
+  base: 70504      # seeds = numpy.random.default_rng(base).integers(0, 10000, size=count)
+
+episodes: 1000     # episodes (= designs tried) per agent
+n_jobs: 2          # parallel worker processes
+
+env:
+  # sums: the paper's eq. 4 observation (4 numbers). series: the original code's
+  # whole 4 x 1001 time series (slow; same learning dynamics, see README).
+  observation: sums

@@ -1,0 +1,1 @@
+"""Alembic environment. pogo builds the Alembic config in code (pogo_cli.store.migrate)."""
