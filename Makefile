@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 
 ## The main job: the default experiment (narrow space, max-height reward, 100 seeds).
 run: $(STAMP)
-	$(VENV)/bin/pogo simulate --spring-k 5760 --zeta 0.01
+	$(VENV)/bin/pogo run
 
 ## All fast tests (a few minutes on 2 cores).
 test: $(STAMP)

@@ -107,6 +107,120 @@ def simulate(
         sys.stdout.write(f"{name.ljust(width)}  {value:.9g} {unit}".rstrip() + "\n")
 
 
+DbOption = Annotated[
+    Optional[str],
+    typer.Option("--db", help="Database path or SQLAlchemy URL [default: $POGO_DB, else results/pogo.db].",
+                 show_default=False),
+]
+
+
+@app.command()
+def run(
+    overrides: OverridesArg = None,
+    db: DbOption = None,
+    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Run the Cartesian product of comma lists (space=narrow,broad).")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Train agents (one per seed) and store every episode in the database.
+
+    An experiment is identified by the hash of its resolved config: rerunning
+    the same command trains only the seeds not yet stored. Prints, per
+    experiment, the mean and std over seeds of the learned (last-episode)
+    spring constant, damping ratio and height.
+
+    Examples:
+
+      pogo run space=broad reward=target
+
+      pogo run -m space=narrow,broad reward=height,target
+
+      pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
+    """
+    import signal
+
+    from pogo_cli import config, orchestrate
+    from pogo_cli.output import render_rows
+    from pogo_cli.store import Store
+
+    overrides = overrides or []
+    override_sets = config.expand_multirun(overrides) if multirun else [overrides]
+    specs = [config.build_run_spec(o) for o in override_sets]  # validate all before any work
+    store = Store.open(db)
+    where = store.url.removeprefix("sqlite:///")
+
+    def _terminate(signum, _frame):
+        exc = KeyboardInterrupt()
+        exc.signal_name = "SIGTERM"
+        raise exc
+
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    outcomes = []
+    try:
+        for spec in specs:
+            outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
+    except orchestrate.Interrupted as stop:
+        sys.stderr.write(
+            f"pogo: interrupted ({stop.signal_name}): {stop.stored} of {stop.total} seeds of "
+            f"{spec.name} are stored in {where}; rerun the same command to resume\n")
+        sys.exit(143 if stop.signal_name == "SIGTERM" else 130)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    frame = store.learned_designs([o.experiment_id for o in outcomes])
+    sys.stdout.write(render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text"))
+
+
+db_app = typer.Typer(help="Database schema: upgrade to this pogo's schema, or show the current revision.\n\nExample: pogo db upgrade --db results/pogo.db", no_args_is_help=True)
+app.add_typer(db_app, name="db")
+
+
+@db_app.command("upgrade")
+def db_upgrade(db: DbOption = None) -> None:
+    """Create the database or upgrade its schema to this pogo's revision.
+
+    Example: pogo db upgrade --db results/pogo.db
+    """
+    from pogo_cli.store import migrate
+    from pogo_cli.store.db import make_engine, resolve_url, sqlite_path
+
+    url = resolve_url(db)
+    engine = None if sqlite_path(url) is not None else make_engine(url)
+    state = migrate.inspect_schema(url, engine)
+    head = migrate.head_revision()
+    if state.status == "newer":
+        migrate.require_current(url, engine, create=True)  # raises with the message
+    if state.status == "current":
+        sys.stdout.write(f"already at {head} (head)\n")
+        return
+    engine = engine or make_engine(url)
+    migrate.upgrade(engine)
+    engine.dispose()
+    sys.stdout.write(f"upgraded {state.revision or 'empty database'} -> {head} (head)\n")
+
+
+@db_app.command("current")
+def db_current(db: DbOption = None) -> None:
+    """Print the database's schema revision (reads only; creates nothing).
+
+    Example: pogo db current --db results/pogo.db
+    """
+    from pogo_cli.store import migrate
+    from pogo_cli.store.db import make_engine, resolve_url, sqlite_path
+
+    url = resolve_url(db)
+    path = sqlite_path(url)
+    engine = None if path is not None else make_engine(url)
+    state = migrate.inspect_schema(url, engine)
+    head = migrate.head_revision()
+    if state.status == "new":
+        sys.stdout.write(f"none (no pogo schema in {path or url}; head is {head})\n")
+    elif state.status == "current":
+        sys.stdout.write(f"{state.revision} (head)\n")
+    elif state.status == "old":
+        sys.stdout.write(f"{state.revision} (head is {head}: run `pogo db upgrade`)\n")
+    else:
+        sys.stdout.write(f"{state.revision} (unknown to this pogo {head}: from a newer pogo)\n")
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """Console entry point: runs the app and maps errors to exit codes."""
     command = typer.main.get_command(app)

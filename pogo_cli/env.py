@@ -1,0 +1,63 @@
+"""The Gymnasium design environment: one episode = one design = one simulated jump."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from pogo_cli.design import DesignSpace
+from pogo_cli.physics.params import Design
+from pogo_cli.physics.simulator import Simulator
+from pogo_cli.rewards import Reward
+
+
+class DesignEnv(gym.Env):
+    """Action: normalised (spring_k, zeta) in [-1, 1]^2, mapped onto the design space.
+
+    ``reset`` returns the zero observation. ``step`` simulates the design for
+    1 s, ends the episode (terminated=True, truncated=False) and returns as
+    observation the four sums of eq. 4 (``observation="sums"``) or the whole
+    4 x n_samples series of x, xdot, x_a, xdot_a (``"series"``, as the
+    original code did). ``info`` carries the design (N/m, -), height (m) and sums.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, simulator: Simulator, space: DesignSpace, reward: Reward,
+                 observation: str = "sums"):
+        super().__init__()
+        if observation not in ("sums", "series"):
+            raise ValueError(f"observation must be 'sums' or 'series', got {observation!r}")
+        self.simulator = simulator
+        self.space = space
+        self.reward_fn = reward
+        self.observation = observation
+        shape = (4,) if observation == "sums" else (4, simulator.params.n_samples)
+        # Unbounded in principle; finite limits keep the env checkers quiet.
+        big = np.finfo(np.float32).max
+        self.observation_space = gym.spaces.Box(-big, big, shape=shape, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._zero = np.zeros(shape, dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self._zero.copy(), {}
+
+    def step(self, action):
+        spring_k, zeta = self.space.to_design(action)
+        jump = self.simulator.simulate(Design(spring_k, zeta))
+        height = jump.max_height
+        sums = jump.sums
+        if self.observation == "sums":
+            obs = sums.astype(np.float32)
+        else:
+            obs = np.stack([jump.x, jump.xdot, jump.x_a, jump.xdot_a]).astype(np.float32)
+        reward = float(self.reward_fn(height))
+        # The reward goes into info too: SB3's vector env keeps only a float32 copy.
+        info = {"spring_k": spring_k, "zeta": zeta, "height": height, "reward": reward, "sums": sums}
+        return obs, reward, True, False, info
+
+
+def make_env(spec) -> DesignEnv:
+    """The environment of a RunSpec."""
+    return DesignEnv(Simulator(spec.model, spec.command), spec.space, spec.reward, spec.observation)

@@ -1,0 +1,133 @@
+"""Seeds over joblib workers, resume, progress. The parent is the only database writer."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable, Iterator
+
+import pandas as pd
+
+from pogo_cli.errors import RuntimeFault
+
+
+def _train_in_worker(spec, seed):
+    # Imported in the worker so the parent never loads torch for scheduling.
+    from pogo_cli.agents import train_seed
+
+    return train_seed(spec, seed)
+
+
+def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
+    """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
+    from joblib import Parallel, delayed
+
+    seeds = list(seeds)
+    if not seeds:
+        return iter(())
+    n_jobs = min(spec.n_jobs, len(seeds))
+    parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
+    return parallel(delayed(_train_in_worker)(spec, seed) for seed in seeds)
+
+
+@dataclass(frozen=True)
+class ExperimentOutcome:
+    experiment_id: int
+    name: str
+    trained: int  # seeds trained now
+    stored: int  # seeds stored in total
+    total: int  # seeds asked for
+
+
+class Interrupted(Exception):
+    """Raised through run_experiment when the user stops it; carries how much is stored."""
+
+    def __init__(self, stored: int, total: int, signal_name: str):
+        super().__init__(signal_name)
+        self.stored = stored
+        self.total = total
+        self.signal_name = signal_name
+
+
+class _Progress:
+    """A rich progress bar on stderr: seeds done of total, episodes/s, ETA."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self._progress = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+
+            self._progress = Progress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                TextColumn("seeds"), TextColumn("{task.fields[rate]}"),
+                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                console=Console(stderr=True), transient=False,
+            )
+            self._progress.__enter__()
+        return self
+
+    def add(self, name: str, total: int, done: int):
+        if self._progress is None:
+            return None
+        return self._progress.add_task(name, total=total, completed=done, rate="")
+
+    def advance(self, task, episodes_per_s: float):
+        if self._progress is not None and task is not None:
+            self._progress.update(task, advance=1, rate=f"{episodes_per_s:,.0f} episodes/s")
+
+    def __exit__(self, *exc):
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+        return False
+
+
+def run_experiment(spec, store, *, progress: bool = True,
+                   runner: Callable = run_seeds) -> ExperimentOutcome:
+    """Train the seeds of ``spec`` not yet stored; commit each seed as it finishes."""
+    record = store.open_experiment(spec)
+    missing = [s for s in spec.seeds if s not in record.finished_seeds]
+    stored = len(set(spec.seeds) & record.finished_seeds)
+    total = len(spec.seeds)
+    trained = 0
+    with _Progress(progress) as bar:
+        task = bar.add(spec.name, total, stored)
+        start = time.perf_counter()
+        try:
+            for result in runner(spec, missing):
+                if store.write_seed(record.id, result):
+                    stored += 1
+                trained += 1
+                bar.advance(task, trained * spec.episodes / (time.perf_counter() - start))
+        except KeyboardInterrupt as exc:
+            raise Interrupted(stored, total, getattr(exc, "signal_name", "SIGINT")) from None
+        except Interrupted:
+            raise
+        except Exception as exc:  # a worker died or raised: what was committed stays
+            raise RuntimeFault(
+                f"{spec.name}: training failed after {stored} of {total} seeds were stored "
+                f"({type(exc).__name__}: {' '.join(str(exc).split())[:300]}); rerun the same "
+                "command to resume") from exc
+    return ExperimentOutcome(record.id, spec.name, trained, stored, total)
+
+
+SUMMARY_COLUMNS = ("experiment", "seeds", "spring_k_mean", "spring_k_std", "zeta_mean",
+                   "zeta_std", "height_mean", "height_std")
+
+
+def summarize(frame: pd.DataFrame) -> list[tuple]:
+    """Per experiment: mean and std (ddof=0) over seeds of the last episode's design and height.
+
+    ``frame`` has v_learned_designs' columns. Rows follow experiment id order.
+    """
+    rows = []
+    for (_, name), group in frame.groupby(["experiment_id", "experiment"], sort=True):
+        rows.append((name, len(group),
+                     float(group.spring_k.mean()), float(group.spring_k.std(ddof=0)),
+                     float(group.zeta.mean()), float(group.zeta.std(ddof=0)),
+                     float(group.height.mean()), float(group.height.std(ddof=0))))
+    return rows

@@ -1,0 +1,135 @@
+"""The results database: the parent process is its only writer.
+
+Callers get frozen dataclasses and pandas DataFrames, never ORM rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib import metadata
+
+import pandas as pd
+from sqlalchemy import func, insert, select
+from sqlalchemy.exc import IntegrityError
+
+from pogo_cli import __version__
+from pogo_cli.results import SeedResult
+from pogo_cli.store import migrate
+from pogo_cli.store.db import make_engine, resolve_url, session_scope, sqlite_path
+from pogo_cli.store.models import Episode, Experiment, Run
+
+TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy")
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries that determine results (read from metadata, no imports)."""
+    versions = {}
+    for name in TRACKED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+@dataclass(frozen=True)
+class ExperimentRecord:
+    id: int
+    name: str
+    config_hash: str
+    finished_seeds: frozenset[int]
+    created: bool
+
+
+class Store:
+    """A pogo database at ``url`` whose schema has been checked (and created if new)."""
+
+    def __init__(self, url: str, engine):
+        self.url = url
+        self.engine = engine
+
+    @classmethod
+    def open(cls, db=None, *, create: bool = True) -> "Store":
+        """Open for writing: refuses old/newer/foreign databases untouched; creates a new one at head."""
+        url = resolve_url(db)
+        if sqlite_path(url) is not None:
+            # Inspect the file before an engine (and WAL mode) can touch it.
+            state = migrate.require_current(url, create=create)
+            engine = make_engine(url)
+        else:
+            engine = make_engine(url)
+            state = migrate.require_current(url, engine, create=create)
+        if state.status == "new":
+            migrate.upgrade(engine)
+        return cls(url, engine)
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    def open_experiment(self, spec) -> ExperimentRecord:
+        """Get or create the experiment of ``spec`` (by config hash) and its finished seeds."""
+        created = False
+        with session_scope(self.engine) as session:
+            exp = session.scalar(select(Experiment).where(Experiment.config_hash == spec.config_hash))
+            if exp is None:
+                exp = Experiment(
+                    name=spec.name, space=spec.space.name, reward=spec.reward.name,
+                    agent=spec.agent_name, config_hash=spec.config_hash, config=spec.identity,
+                    created_at=datetime.now(timezone.utc), pogo_version=__version__,
+                    versions=library_versions(),
+                )
+                session.add(exp)
+                try:
+                    session.flush()
+                    created = True
+                except IntegrityError:  # created concurrently by another pogo
+                    session.rollback()
+                    exp = session.scalar(
+                        select(Experiment).where(Experiment.config_hash == spec.config_hash))
+            seeds = session.scalars(
+                select(Run.seed).where(Run.experiment_id == exp.id, Run.status == "finished")).all()
+            return ExperimentRecord(exp.id, exp.name, exp.config_hash, frozenset(seeds), created)
+
+    def write_seed(self, experiment_id: int, result: SeedResult) -> bool:
+        """Store one seed's run row and all its episodes in ONE transaction.
+
+        Returns False (and stores nothing) if that seed is already stored.
+        """
+        try:
+            with self.engine.begin() as conn:
+                run_id = conn.execute(
+                    insert(Run).values(
+                        experiment_id=experiment_id, seed=int(result.seed), status="finished",
+                        started_at=result.started_at, finished_at=result.finished_at,
+                        wall_s=float(result.wall_s),
+                    ).returning(Run.id)
+                ).scalar_one()
+                sums = result.sums
+                rows = [
+                    {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
+                     "zeta": float(result.zeta[i]), "height": float(result.height[i]),
+                     "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
+                     "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
+                     "sum_xadot": float(sums[i, 3])}
+                    for i in range(result.episodes)
+                ]
+                conn.execute(insert(Episode), rows)
+            return True
+        except IntegrityError:
+            return False
+
+    def count_runs(self, experiment_id: int) -> int:
+        with self.engine.connect() as conn:
+            return conn.execute(
+                select(func.count()).select_from(Run).where(Run.experiment_id == experiment_id)
+            ).scalar_one()
+
+    def learned_designs(self, experiment_ids=None) -> pd.DataFrame:
+        """v_learned_designs as a DataFrame (optionally only some experiments)."""
+        query = "SELECT * FROM v_learned_designs"
+        with self.engine.connect() as conn:
+            frame = pd.read_sql_query(query, conn)
+        if experiment_ids is not None:
+            frame = frame[frame["experiment_id"].isin(list(experiment_ids))]
+        return frame.reset_index(drop=True)

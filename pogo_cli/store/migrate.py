@@ -1,0 +1,124 @@
+"""Alembic, configured in code from the package's own migrations/ directory.
+
+Before anything writes to a database, :func:`inspect_schema` reads its schema
+revision without changing a byte: SQLite files are opened read-only with the
+standard library, so a file that is not SQLite, not pogo's, or from a newer
+pogo is refused untouched.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from dataclasses import dataclass
+
+from alembic import command
+from alembic.config import Config
+from alembic.script import ScriptDirectory
+from sqlalchemy import Engine, inspect, text
+
+from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.resources import migrations_dir
+from pogo_cli.store.db import sqlite_path
+
+VERSION_TABLE = "pogo_schema_version"
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def alembic_config() -> Config:
+    config = Config()
+    config.set_main_option("script_location", str(migrations_dir()))
+    return config
+
+
+def script_directory() -> ScriptDirectory:
+    return ScriptDirectory.from_config(alembic_config())
+
+
+def head_revision() -> str:
+    return script_directory().get_current_head()
+
+
+def known_revisions() -> list[str]:
+    """Revision ids from the first to head."""
+    return [rev.revision for rev in reversed(list(script_directory().walk_revisions()))]
+
+
+@dataclass(frozen=True)
+class SchemaState:
+    """``status``: new (no pogo tables yet), current, old (needs upgrade), newer (from a newer pogo)."""
+
+    status: str
+    revision: str | None
+
+
+def _classify(revision: str | None, has_tables: bool, where: str) -> SchemaState:
+    if revision is None:
+        if has_tables:
+            raise UsageError(f"{where}: not a pogo database (it has tables but no {VERSION_TABLE})")
+        return SchemaState("new", None)
+    if revision == head_revision():
+        return SchemaState("current", revision)
+    if revision in known_revisions():
+        return SchemaState("old", revision)
+    return SchemaState("newer", revision)
+
+
+def inspect_schema(url: str, engine: Engine | None = None) -> SchemaState:
+    """The database's schema state; reads only."""
+    path = sqlite_path(url)
+    if path is not None:
+        if not path.exists() or path.stat().st_size == 0:
+            return SchemaState("new", None)
+        if path.is_dir():
+            raise UsageError(f"{path}: is a directory, not a database file")
+        with open(path, "rb") as handle:
+            if handle.read(16) != SQLITE_HEADER:
+                raise UsageError(f"{path}: not an SQLite database")
+        try:
+            conn = sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True)
+            try:
+                tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+                revision = None
+                if VERSION_TABLE in tables:
+                    row = conn.execute(f"SELECT version_num FROM {VERSION_TABLE}").fetchone()
+                    revision = row[0] if row else None
+            finally:
+                conn.close()
+        except sqlite3.DatabaseError as exc:
+            raise UsageError(f"{path}: not a readable SQLite database ({exc})") from None
+        return _classify(revision, bool(tables - {VERSION_TABLE}), str(path))
+    assert engine is not None
+    with engine.connect() as conn:
+        tables = set(inspect(conn).get_table_names())
+        revision = None
+        if VERSION_TABLE in tables:
+            revision = conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar()
+    return _classify(revision, bool(tables - {VERSION_TABLE}), url)
+
+
+def upgrade(engine: Engine, revision: str = "head") -> None:
+    """Run migrations up to ``revision`` in one transaction."""
+    config = alembic_config()
+    with engine.begin() as conn:
+        config.attributes["connection"] = conn
+        command.upgrade(config, revision)
+
+
+def require_current(url: str, engine: Engine | None = None, *, create: bool) -> SchemaState:
+    """Refuse old, newer or foreign databases before anything is written.
+
+    ``create``: a new (absent or empty) database may be created at head.
+    """
+    state = inspect_schema(url, engine)
+    where = sqlite_path(url) or url
+    if state.status == "old":
+        raise RuntimeFault(
+            f"{where}: database schema is at revision {state.revision}, this pogo needs "
+            f"{head_revision()}; run `pogo db upgrade` first")
+    if state.status == "newer":
+        raise RuntimeFault(
+            f"{where}: database schema revision {state.revision} is from a newer pogo; "
+            "upgrade pogo to use it (the file was left unchanged)")
+    if state.status == "new" and not create:
+        raise UsageError(f"{where}: no pogo database here yet (run `pogo run` or `pogo db upgrade`)")
+    return state

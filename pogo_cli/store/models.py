@@ -1,0 +1,84 @@
+"""SQLAlchemy 2 models of pogo's tables (DESIGN.md section 3).
+
+The schema itself is created by Alembic migrations (migrations/versions);
+these models are how pogo reads and writes it. Keep them in step with the
+latest migration (a test compares the two).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class Experiment(Base):
+    __tablename__ = "experiments"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    space: Mapped[str] = mapped_column(String(100))
+    reward: Mapped[str] = mapped_column(String(100))
+    agent: Mapped[str] = mapped_column(String(100))
+    config_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    pogo_version: Mapped[str] = mapped_column(String(50))
+    versions: Mapped[dict[str, Any]] = mapped_column(JSON)  # torch, stable-baselines3, ...
+
+
+class Run(Base):
+    __tablename__ = "runs"
+    __table_args__ = (UniqueConstraint("experiment_id", "seed", name="uq_runs_experiment_seed"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"))
+    seed: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(20))
+    started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    wall_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+
+
+class Episode(Base):
+    __tablename__ = "episodes"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    episode: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spring_k: Mapped[float] = mapped_column(Float)
+    zeta: Mapped[float] = mapped_column(Float)
+    height: Mapped[float] = mapped_column(Float)
+    reward: Mapped[float] = mapped_column(Float)
+    sum_x: Mapped[float] = mapped_column(Float)
+    sum_xdot: Mapped[float] = mapped_column(Float)
+    sum_xa: Mapped[float] = mapped_column(Float)
+    sum_xadot: Mapped[float] = mapped_column(Float)
+
+
+class Sweep(Base):
+    __tablename__ = "sweeps"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    space: Mapped[str] = mapped_column(String(100))
+    resolution: Mapped[int] = mapped_column(Integer)
+    config_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    pogo_version: Mapped[str] = mapped_column(String(50))
+    wall_s: Mapped[float] = mapped_column(Float)
+
+
+class SweepPoint(Base):
+    __tablename__ = "sweep_points"
+
+    sweep_id: Mapped[int] = mapped_column(ForeignKey("sweeps.id", ondelete="CASCADE"), primary_key=True)
+    point: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spring_k: Mapped[float] = mapped_column(Float)
+    zeta: Mapped[float] = mapped_column(Float)
+    height: Mapped[float] = mapped_column(Float)

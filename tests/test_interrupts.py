@@ -1,0 +1,80 @@
+"""A kill at any moment loses nothing committed; Ctrl-C says what is stored and exits 130."""
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+
+ARGS = ["run", "seeds.count=3", "episodes=150", "n_jobs=1", "--quiet"]
+
+
+def _pogo(db, *args):
+    return subprocess.Popen([sys.executable, "-m", "pogo_cli.cli", *args, "--db", str(db)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _stored_runs(db):
+    if not db.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _wait_for_runs(db, proc, n, timeout=120):
+    deadline = time.monotonic() + timeout
+    while _stored_runs(db) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no seed stored in time"
+        time.sleep(0.2)
+
+
+def _check_complete_runs(db):
+    conn = sqlite3.connect(db)
+    try:
+        counts = conn.execute("SELECT r.seed, count(e.episode) FROM runs r LEFT JOIN episodes e "
+                              "ON e.run_id = r.id GROUP BY r.id").fetchall()
+    finally:
+        conn.close()
+    assert all(n == 150 for _, n in counts), counts
+    return [seed for seed, _ in counts]
+
+
+def test_sigkill_mid_run_loses_nothing_and_rerun_resumes(tmp_path):
+    db = tmp_path / "kill.db"
+    proc = _pogo(db, *ARGS)
+    _wait_for_runs(db, proc, 1)
+    time.sleep(0.5)  # kill while the next seed is mid-way
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    seeds = _check_complete_runs(db)
+    assert 1 <= len(seeds) < 3
+    rerun = _pogo(db, *ARGS)
+    out, err = rerun.communicate(timeout=300)
+    assert rerun.returncode == 0, err
+    assert sorted(_check_complete_runs(db)) == [163, 1042, 7671]
+    assert out.splitlines()[1].split()[:2] == ["narrow-height-td3", "3"]
+
+
+@pytest.mark.parametrize("sig,code,name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name):
+    db = tmp_path / "int.db"
+    proc = _pogo(db, *ARGS)
+    _wait_for_runs(db, proc, 1)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    stored = len(_check_complete_runs(db))
+    assert proc.returncode == code, err
+    assert out == ""
+    assert err == (f"pogo: interrupted ({name}): {stored} of 3 seeds of narrow-height-td3 are stored "
+                   f"in {db}; rerun the same command to resume\n")
