@@ -8,6 +8,7 @@ become one line on stderr and an exit code (2 bad input, 1 runtime failure).
 from __future__ import annotations
 
 import json
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -169,6 +170,148 @@ def run(
     sys.stdout.write(render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text"))
 
 
+class SweepFormat(str, Enum):
+    text = "text"
+    json = "json"
+
+
+@app.command()
+def sweep(
+    overrides: OverridesArg = None,
+    resolution: Annotated[int, typer.Option("--resolution", help="Grid points per axis (N x N designs).")] = 201,
+    db: DbOption = None,
+    fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
+) -> None:
+    """Evaluate every design of an N x N grid over a design space and store the heights.
+
+    An identical sweep already stored is reused. Prints the best design on the
+    grid and that design refined by a local optimiser (Nelder-Mead).
+
+    Examples:
+
+      pogo sweep space=narrow
+
+      pogo sweep space=broad --resolution 101 model=paper_table
+    """
+    from pogo_cli import sweep as sweeps
+    from pogo_cli.store import Store
+
+    spec = sweeps.sweep_spec(overrides or [], resolution)
+    store = Store.open(db)
+    result = sweeps.run_sweep(spec, store)
+    grid_best = result.best()
+    refined = sweeps.refine(spec, grid_best[0], grid_best[1])
+    if fmt is SweepFormat.json:
+        keys = ("spring_k", "zeta", "max_height")
+        sys.stdout.write(json.dumps({
+            "sweep_id": result.sweep_id, "space": spec.space.name, "resolution": resolution,
+            "reused": result.reused, "wall_s": result.wall_s,
+            "best_on_grid": dict(zip(keys, grid_best)), "refined": dict(zip(keys, refined)),
+        }) + "\n")
+        return
+    how = "reused stored sweep" if result.reused else "stored as sweep"
+    sys.stdout.write(
+        f"sweep {spec.space.name}: {resolution} x {resolution} = {resolution ** 2} designs in "
+        f"{result.wall_s:.2f} s ({how} {result.sweep_id})\n"
+        f"best on grid: spring_k {grid_best[0]:.6g} N/m, zeta {grid_best[1]:.6g}, "
+        f"max_height {grid_best[2]:.6f} m\n"
+        f"refined:      spring_k {refined[0]:.6g} N/m, zeta {refined[1]:.6g}, "
+        f"max_height {refined[2]:.6f} m\n")
+
+
+class ReportFormat(str, Enum):
+    text = "text"
+    markdown = "markdown"
+    csv = "csv"
+    latex = "latex"
+    json = "json"
+
+
+@app.command()
+def report(
+    overrides: OverridesArg = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters or model-params.")] = None,
+    figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
+    all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
+    fmt: Annotated[ReportFormat, typer.Option("--format", help="Table output format.")] = ReportFormat.text,
+    out: Annotated[Path, typer.Option("--out", help="Directory for figures and --all output.")] = Path("results/figures"),
+    db: DbOption = None,
+) -> None:
+    """Regenerate the paper's tables and figures from the database.
+
+    Tables: learned-params (Table II, with the paper's values alongside),
+    hyperparameters (Table I as each experiment used it), model-params.
+    Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
+    stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
+    reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
+    height-vs-time.
+
+    Examples:
+
+      pogo report --table learned-params --format markdown
+
+      pogo report --figure design-space-narrow --out figs
+
+      pogo report --all
+    """
+    from pogo_cli.reports import build
+    from pogo_cli.store import Store
+
+    chosen = [bool(table), bool(figure), all_]
+    if sum(chosen) != 1:
+        raise UsageError("give exactly one of --table NAME, --figure NAME or --all")
+    if table and table not in build.TABLES:
+        raise UsageError(f"--table {table}: unknown table (valid: {', '.join(build.TABLES)})")
+    if figure and figure not in build.FIGURES:
+        raise UsageError(f"--figure {figure}: unknown figure (valid: {', '.join(build.FIGURES)})")
+    data = build.ReportData(overrides or [], Store.open_existing(db))
+    data.physics  # validate overrides before any drawing
+    if table:
+        sys.stdout.write(build.render_table(build.table(table, data), fmt.value))
+    elif figure:
+        for path in build.save_figures(build.draw(figure, data), out):
+            sys.stdout.write(f"{path}\n")
+    else:
+        for path in build.report_all(data, out, lambda msg: sys.stderr.write(msg + "\n")):
+            sys.stdout.write(f"{path}\n")
+
+
+class SqlFormat(str, Enum):
+    text = "text"
+    csv = "csv"
+    json = "json"
+
+
+@app.command()
+def sql(
+    query: Annotated[str, typer.Argument(help="One SELECT (or WITH ... SELECT) query.")],
+    db: DbOption = None,
+    fmt: Annotated[SqlFormat, typer.Option("--format", help="Output format.")] = SqlFormat.text,
+    timeout: Annotated[float, typer.Option("--timeout", help="Stop the query after this many seconds.")] = 10.0,
+) -> None:
+    """Run one read-only SQL query over the results database.
+
+    Writes, ATTACH, VACUUM INTO, PRAGMA changes, extension loading and multiple
+    statements are refused. Tables: experiments, runs, episodes, sweeps,
+    sweep_points; views: v_episodes, v_learned_designs.
+
+    Examples:
+
+      pogo sql "SELECT experiment, seed, spring_k, height FROM v_learned_designs"
+
+      pogo sql "SELECT episode, avg(height) FROM v_episodes GROUP BY episode" --format csv
+    """
+    import math
+
+    from pogo_cli.output import render_rows
+    from pogo_cli.store.readonly import run_query
+
+    if not math.isfinite(timeout) or timeout <= 0:
+        raise UsageError(f"--timeout: must be a positive number of seconds, got {timeout}")
+    columns, rows = run_query(query, db, timeout)
+    sys.stdout.write(render_rows(columns, rows, fmt.value))
+
+
 db_app = typer.Typer(help="Database schema: upgrade to this pogo's schema, or show the current revision.\n\nExample: pogo db upgrade --db results/pogo.db", no_args_is_help=True)
 app.add_typer(db_app, name="db")
 
@@ -241,6 +384,12 @@ def main(argv: Optional[list[str]] = None) -> None:
         sys.exit(130)
     except BrokenPipeError:
         sys.exit(0)
+    except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
+        if os.environ.get("POGO_DEBUG"):
+            raise
+        sys.stderr.write(f"pogo: error: internal error: {type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())[:500]} (set POGO_DEBUG=1 for a traceback)\n")
+        sys.exit(1)
     sys.exit(code if isinstance(code, int) else 0)
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
 
+import numpy as np
 import pandas as pd
 from sqlalchemy import func, insert, select
 from sqlalchemy.exc import IntegrityError
@@ -17,7 +18,7 @@ from pogo_cli import __version__
 from pogo_cli.results import SeedResult
 from pogo_cli.store import migrate
 from pogo_cli.store.db import make_engine, resolve_url, session_scope, sqlite_path
-from pogo_cli.store.models import Episode, Experiment, Run
+from pogo_cli.store.models import Episode, Experiment, Run, Sweep, SweepPoint
 
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy")
 
@@ -63,6 +64,18 @@ class Store:
         if state.status == "new":
             migrate.upgrade(engine)
         return cls(url, engine)
+
+    @classmethod
+    def open_existing(cls, db=None) -> "Store | None":
+        """Open for reading; None if there is no pogo database yet. Old/newer/foreign are refused."""
+        url = resolve_url(db)
+        if sqlite_path(url) is not None:
+            state = migrate.inspect_schema(url)
+            if state.status == "new":
+                return None
+            migrate.require_current(url, create=False)
+            return cls(url, make_engine(url))
+        return cls.open(db, create=False)
 
     def close(self) -> None:
         self.engine.dispose()
@@ -133,3 +146,67 @@ class Store:
         if experiment_ids is not None:
             frame = frame[frame["experiment_id"].isin(list(experiment_ids))]
         return frame.reset_index(drop=True)
+
+    # -- sweeps -------------------------------------------------------------
+
+    def find_sweep(self, config_hash: str):
+        """(sweep id, spring_k, zeta, height arrays, wall_s) of a stored sweep, or None."""
+        with self.engine.connect() as conn:
+            row = conn.execute(select(Sweep.id, Sweep.wall_s).where(Sweep.config_hash == config_hash)).first()
+            if row is None:
+                return None
+            points = conn.execute(
+                select(SweepPoint.spring_k, SweepPoint.zeta, SweepPoint.height)
+                .where(SweepPoint.sweep_id == row.id).order_by(SweepPoint.point)).all()
+        arr = np.array(points, dtype=float).reshape(-1, 3)
+        return row.id, arr[:, 0], arr[:, 1], arr[:, 2], row.wall_s
+
+    def write_sweep(self, spec, spring_k, zeta, height, wall_s: float) -> int:
+        """Store a sweep and all its points in one transaction; returns its id."""
+        with self.engine.begin() as conn:
+            sweep_id = conn.execute(
+                insert(Sweep).values(
+                    space=spec.space.name, resolution=spec.resolution, config_hash=spec.config_hash,
+                    config=spec.identity, created_at=datetime.now(timezone.utc),
+                    pogo_version=__version__, wall_s=float(wall_s),
+                ).returning(Sweep.id)).scalar_one()
+            conn.execute(insert(SweepPoint), [
+                {"sweep_id": sweep_id, "point": i, "spring_k": float(k), "zeta": float(z), "height": float(h)}
+                for i, (k, z, h) in enumerate(zip(spring_k, zeta, height))])
+        return sweep_id
+
+    def latest_sweep(self, space: str) -> pd.DataFrame | None:
+        """Points (spring_k, zeta, height) of the newest, finest sweep of a space, or None."""
+        with self.engine.connect() as conn:
+            row = conn.execute(select(Sweep.id).where(Sweep.space == space)
+                               .order_by(Sweep.resolution.desc(), Sweep.id.desc())).first()
+            if row is None:
+                return None
+            return pd.read_sql_query(
+                select(SweepPoint.spring_k, SweepPoint.zeta, SweepPoint.height)
+                .where(SweepPoint.sweep_id == row.id).order_by(SweepPoint.point), conn)
+
+    # -- frames for reports and notebooks ----------------------------------
+
+    def experiments(self) -> pd.DataFrame:
+        """experiments rows with ``config`` parsed, plus ``seeds`` = finished runs."""
+        with session_scope(self.engine) as session:
+            counts = dict(session.execute(select(Run.experiment_id, func.count())
+                                          .where(Run.status == "finished")
+                                          .group_by(Run.experiment_id)).all())
+            rows = [{"id": e.id, "name": e.name, "space": e.space, "reward": e.reward,
+                     "agent": e.agent, "config_hash": e.config_hash, "config": e.config,
+                     "created_at": e.created_at, "pogo_version": e.pogo_version,
+                     "versions": e.versions, "seeds": counts.get(e.id, 0)}
+                    for e in session.scalars(select(Experiment).order_by(Experiment.id))]
+        return pd.DataFrame(rows, columns=["id", "name", "space", "reward", "agent", "config_hash",
+                                           "config", "created_at", "pogo_version", "versions", "seeds"])
+
+    def episodes(self, experiment_ids=None, columns: str = "*") -> pd.DataFrame:
+        """v_episodes (experiment, space, reward_name, agent, seed, episode, design, height, reward)."""
+        query = f"SELECT {columns} FROM v_episodes"
+        if experiment_ids is not None:
+            ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
+            query += f" WHERE experiment_id IN ({ids})"
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(query, conn)

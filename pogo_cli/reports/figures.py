@@ -1,0 +1,154 @@
+"""The paper's figures: aggregated data in, matplotlib Figure out (nothing here reads the DB)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from pogo_cli.physics.command import JumpCommand  # noqa: E402
+from pogo_cli.physics.simulator import Jump  # noqa: E402
+
+REWARD_LABELS = {"height": "Learn max height", "target": "Learn specified height"}
+_COMMAND_WINDOW_S = 0.16
+
+
+def _figure(width=6.4, height=4.0) -> tuple[Figure, plt.Axes]:
+    fig, ax = plt.subplots(figsize=(width, height), layout="constrained")
+    return fig, ax
+
+
+def _command_time(command: JumpCommand) -> np.ndarray:
+    end = max(command.end_time * 1.25, 0.05)
+    return np.linspace(0.0, min(end, _COMMAND_WINDOW_S * 2), 4001)
+
+
+def jump_command(command: JumpCommand) -> Figure:
+    """Paper Fig. 2, Jumping Command: the actuator's acceleration (m/s^2) against time."""
+    t = _command_time(command)
+    fig, ax = _figure()
+    ax.plot(t, command.acceleration(t), lw=1.5)
+    ax.set(title="Jumping Command", xlabel="Time (s)", ylabel="Actuator acceleration (m/s$^2$)")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def actuator_motion(command: JumpCommand) -> Figure:
+    """Paper Fig. 3, Resulting Actuator Motion: x_a (mm) and its velocity (m/s)."""
+    t = _command_time(command)
+    fig, (ax_x, ax_v) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.0), layout="constrained")
+    ax_x.plot(t, 1e3 * command.position(t), lw=1.5)
+    ax_x.set(ylabel="Actuator position $x_a$ (mm)", title="Resulting Actuator Motion")
+    ax_v.plot(t, command.velocity(t), lw=1.5, color="C1")
+    ax_v.set(xlabel="Time (s)", ylabel="Actuator velocity (m/s)")
+    for ax in (ax_x, ax_v):
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def impulse_decomposition(command: JumpCommand) -> Figure:
+    """Paper Fig. 4: the impulse sequence, each impulse's step, and their sum (the command)."""
+    t = _command_time(command)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.4, 6.4), layout="constrained")
+    axes[0].stem(command.impulse_times, command.impulse_amplitudes, basefmt="k-")
+    axes[0].set(ylabel="Impulse amplitude $A_i$",
+                title="Decomposition of the Jump Command into a Step Convolved with an Impulse Sequence")
+    for i, row in enumerate(command.step_response_components(t)):
+        axes[1].plot(t, row, lw=1.0, label=f"$A_{i + 1}$ step")
+    axes[1].set(ylabel="Step components (m/s$^2$)")
+    axes[1].legend(fontsize="x-small", ncol=3)
+    axes[2].plot(t, command.acceleration(t), lw=1.5, color="k")
+    axes[2].set(xlabel="Time (s)", ylabel="Command (m/s$^2$)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def stutter_jump(jump: Jump) -> Figure:
+    """Paper Fig. 5, Example Stutter Jump: rod height (m) and actuator position (m) against time."""
+    fig, ax = _figure()
+    ax.plot(jump.t, jump.x, lw=1.5, label="Rod height $x$")
+    ax.plot(jump.t, jump.x_a, lw=1.0, ls="--", label="Actuator position $x_a$")
+    ax.axhline(0.0, color="k", lw=0.5)
+    d = jump.design
+    ax.set(title=f"Example Stutter Jump (k = {d.spring_k:g} N/m, $\\zeta$ = {d.zeta:g})",
+           xlabel="Time (s)", ylabel="Position (m)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def design_space(sweep: pd.DataFrame, learned: pd.DataFrame | None, space: str) -> Figure:
+    """Paper Figs. 6-7: max height (m) over spring constant x damping ratio, learned designs overlaid."""
+    ks = np.unique(sweep.spring_k.to_numpy())
+    zs = np.unique(sweep.zeta.to_numpy())
+    heights = sweep.sort_values(["zeta", "spring_k"]).height.to_numpy().reshape(zs.size, ks.size)
+    fig, ax = _figure(6.4, 4.8)
+    # A uniform grid: an image (one raster) rather than 40,000 vector quads in the PDF.
+    dk = (ks[-1] - ks[0]) / max(ks.size - 1, 1) / 2
+    dz = (zs[-1] - zs[0]) / max(zs.size - 1, 1) / 2
+    mesh = ax.imshow(heights, origin="lower", aspect="auto", cmap="viridis", interpolation="nearest",
+                     extent=(ks[0] - dk, ks[-1] + dk, zs[0] - dz, zs[-1] + dz))
+    fig.colorbar(mesh, ax=ax, label="Max height (m)")
+    if learned is not None and not learned.empty:
+        for (reward,), group in learned.groupby(["reward_name"]):
+            ax.scatter(group.spring_k, group.zeta, s=14, edgecolor="w", linewidth=0.5,
+                       label=f"Learned: {REWARD_LABELS.get(reward, reward)} ({len(group)} seeds)")
+        ax.legend(fontsize="small", loc="upper right")
+    title = "Narrow" if space == "narrow" else "Broad" if space == "broad" else space
+    ax.set(title=f"Jumping Performance of {title} Design Space", xlabel="Spring constant (N/m)",
+           ylabel="Damping ratio $\\zeta$")
+    return fig
+
+
+CURVES = {
+    "height": ("height", "Height (m)", "Height Reached During Training"),
+    "reward": ("reward", "Reward", "Reward Received During Training"),
+    "spring": ("spring_k", "Spring constant (N/m)", "Spring Constant Selected During Training"),
+    "zeta": ("zeta", "Damping ratio $\\zeta$", "Damping Ratio Selected During Training"),
+}
+
+
+def learning_curve(curves: pd.DataFrame, quantity: str, space: str) -> Figure:
+    """Paper Figs. 8-15: mean +- std over seeds per episode, one line per reward.
+
+    ``curves`` has columns reward_name, episode, <column>_mean, <column>_std
+    for the experiments of one design space. Rewards have different units, so
+    the reward figure gets one panel per reward.
+    """
+    column, ylabel, title = CURVES[quantity]
+    rewards = sorted(curves.reward_name.unique())
+    panels = len(rewards) if quantity == "reward" else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6.4 if panels == 1 else 9.6, 4.0),
+                             layout="constrained", squeeze=False)
+    for i, reward in enumerate(rewards):
+        ax = axes[0][i if panels > 1 else 0]
+        c = curves[curves.reward_name == reward].sort_values("episode")
+        mean, std = c[f"{column}_mean"].to_numpy(), c[f"{column}_std"].to_numpy()
+        line, = ax.plot(c.episode, mean, lw=1.2, label=f"{REWARD_LABELS.get(reward, reward)} (mean)")
+        ax.fill_between(c.episode, mean - std, mean + std, color=line.get_color(), alpha=0.25,
+                        label="$\\pm$1 std over seeds")
+        ax.set(xlabel="Episode", ylabel=ylabel if panels == 1 else f"{ylabel}: {reward}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    fig.suptitle(f"{title} ({space} design space)")
+    return fig
+
+
+def height_vs_time(jumps: dict[str, Jump]) -> Figure:
+    """Paper Fig. 16, Height vs Time of Average Optimal Designs: one line per experiment."""
+    fig, ax = _figure()
+    for label, jump in jumps.items():
+        d = jump.design
+        ax.plot(jump.t, jump.x, lw=1.3,
+                label=f"{label}: k = {d.spring_k:.4g} N/m, $\\zeta$ = {d.zeta:.3g}")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set(title="Height vs Time of Average Optimal Designs", xlabel="Time (s)", ylabel="Height (m)")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    return fig

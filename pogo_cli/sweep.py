@@ -1,0 +1,120 @@
+"""Design-space sweeps: every design of a grid, evaluated in parallel, then the best refined locally."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from pogo_cli.config import compose, physics_from_config
+from pogo_cli.design import DesignSpace
+from pogo_cli.errors import UsageError
+
+DEFAULT_RESOLUTION = 201
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    space: DesignSpace
+    resolution: int
+    identity: dict
+
+    @property
+    def config_hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.identity, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Grid heights (m) with ``spring_k`` (N/m) and ``zeta`` as flat arrays, k varying fastest."""
+
+    sweep_id: int
+    reused: bool
+    space: DesignSpace
+    resolution: int
+    spring_k: np.ndarray
+    zeta: np.ndarray
+    height: np.ndarray
+    wall_s: float
+
+    def best(self) -> tuple[float, float, float]:
+        i = int(np.argmax(self.height))
+        return float(self.spring_k[i]), float(self.zeta[i]), float(self.height[i])
+
+
+def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
+    if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 2:
+        raise UsageError(f"--resolution: must be an integer >= 2, got {resolution!r}")
+    if resolution > 2001:
+        raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
+    cfg = compose(overrides)
+    physics_from_config(cfg)  # validates model and command
+    space = DesignSpace.from_mapping(cfg["space"])
+    identity = {"space": cfg["space"], "model": cfg["model"], "command": cfg["command"],
+                "resolution": resolution}
+    return SweepSpec(space, resolution, identity)
+
+
+def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat (spring_k, zeta) arrays of the resolution x resolution grid, spring_k fastest."""
+    ks, zs = space.grid(resolution)
+    kk, zz = np.meshgrid(ks, zs)
+    return kk.ravel(), zz.ravel()
+
+
+def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    from pogo_cli.physics.command import CommandParams
+    from pogo_cli.physics.params import ModelParams
+    from pogo_cli.physics.simulator import Simulator
+
+    sim = Simulator(ModelParams.from_mapping(spec.identity["model"]),
+                    CommandParams.from_mapping(spec.identity["command"]))
+    ks, zs = grid(spec.space, spec.resolution)
+    start = time.perf_counter()
+    heights, _ = sim.evaluate(ks, zs)
+    return ks, zs, heights, time.perf_counter() - start
+
+
+def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float, float]:
+    """Nelder-Mead on the max height from a grid design, inside the space's bounds."""
+    from scipy.optimize import minimize
+
+    from pogo_cli.physics.command import CommandParams
+    from pogo_cli.physics.params import Design, ModelParams
+    from pogo_cli.physics.simulator import Simulator
+
+    sim = Simulator(ModelParams.from_mapping(spec.identity["model"]),
+                    CommandParams.from_mapping(spec.identity["command"]))
+    space = spec.space
+
+    def negative_height(a):
+        k, z = space.to_design(a)
+        return -sim.simulate(Design(k, z)).max_height
+
+    start = space.to_action(spring_k, zeta)
+    # A simplex about one grid cell wide around the grid optimum.
+    cell = 2.0 / (spec.resolution - 1)
+    simplex = np.array([start, start + [cell, 0.0], start + [0.0, cell]])
+    simplex = np.clip(simplex, -1.0, 1.0)
+    simplex[1:][np.all(simplex[1:] == start, axis=1)] -= cell
+    result = minimize(negative_height, start, method="Nelder-Mead", bounds=[(-1, 1), (-1, 1)],
+                      options={"initial_simplex": simplex, "xatol": 1e-7, "fatol": 1e-12,
+                               "maxiter": 2000})
+    best = result.x if -result.fun >= -negative_height(start) else start
+    k, z = space.to_design(best)
+    return k, z, -negative_height(best)
+
+
+def run_sweep(spec: SweepSpec, store) -> SweepResult:
+    """Evaluate and store the grid, or reuse an identical stored sweep."""
+    stored = store.find_sweep(spec.config_hash)
+    if stored is not None:
+        sweep_id, ks, zs, hs, wall = stored
+        return SweepResult(sweep_id, True, spec.space, spec.resolution, ks, zs, hs, wall)
+    ks, zs, hs, wall = evaluate_grid(spec)
+    sweep_id = store.write_sweep(spec, ks, zs, hs, wall)
+    return SweepResult(sweep_id, False, spec.space, spec.resolution, ks, zs, hs, wall)
