@@ -56,8 +56,8 @@ def impulse_decomposition(command: JumpCommand) -> Figure:
     t = _command_time(command)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.4, 6.4), layout="constrained")
     axes[0].stem(command.impulse_times, command.impulse_amplitudes, basefmt="k-")
-    axes[0].set(ylabel="Impulse amplitude $A_i$",
-                title="Decomposition of the Jump Command into a Step Convolved with an Impulse Sequence")
+    axes[0].set(ylabel="Impulse amplitude $A_i$")
+    fig.suptitle("Decomposition of the Jump Command into a Step\nConvolved with an Impulse Sequence")
     for i, row in enumerate(command.step_response_components(t)):
         axes[1].plot(t, row, lw=1.0, label=f"$A_{i + 1}$ step")
     axes[1].set(ylabel="Step components (m/s$^2$)")
