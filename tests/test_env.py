@@ -51,6 +51,7 @@ def test_step_simulates_the_mapped_design_and_ends_the_episode(env):
     np.testing.assert_array_equal(info["sums"], jump.sums)
     np.testing.assert_array_equal(obs, jump.sums.astype(np.float32))
     assert reward == pytest.approx(1.0 / (abs(jump.max_height - 0.1) / 0.1 + 1.0), rel=1e-15)
+    assert info["reward"] == reward
 
 
 def test_action_maps_linearly_and_clips(env):

@@ -217,3 +217,36 @@ def test_series_observation_trains_with_the_originals_input_size():
     assert layer.weight.abs().max().item() <= 1 / math.sqrt(4004)
     result = train_seed(spec, 163)
     assert result.episodes == 120 and np.isfinite(result.height).all()
+
+
+def test_a_failing_worker_keeps_what_was_committed(tmp_path):
+    from datetime import datetime, timezone
+
+    from pogo_cli.errors import RuntimeFault
+    from pogo_cli.orchestrate import run_experiment
+    from pogo_cli.results import SeedResult
+    from pogo_cli.store import Store
+
+    spec = build_run_spec(["seeds.count=2", "episodes=3"])
+    now = datetime.now(timezone.utc)
+
+    def runner(spec, seeds):
+        arrays = np.zeros(3)
+        yield SeedResult(seeds[0], arrays, arrays, arrays, arrays, np.zeros((3, 4)), now, now, 0.1)
+        raise RuntimeError("A worker process managed by the executor was unexpectedly terminated.")
+
+    store = Store.open(str(tmp_path / "w.db"))
+    with pytest.raises(RuntimeFault) as info:
+        run_experiment(spec, store, progress=False, runner=runner)
+    assert str(info.value) == (
+        "narrow-height-td3: training failed after 1 of 2 seeds were stored (RuntimeError: A worker "
+        "process managed by the executor was unexpectedly terminated.); rerun the same command to resume")
+    assert store.open_experiment(spec).finished_seeds == {1042}
+    store.close()
+
+
+def test_progress_bar_goes_to_stderr(tmp_path, capsys):
+    code, out, err = run_cli(capsys, "run", "seeds.count=1", "episodes=101", "--db", str(tmp_path / "p.db"))
+    assert code == 0
+    assert "1/1 seeds" in err and "episodes/s" in err and "narrow-height-td3" in err
+    assert "━" not in out and out.splitlines()[0].startswith("experiment")
