@@ -11,7 +11,14 @@ import pandas as pd
 from pogo_cli.errors import RuntimeFault
 
 
-def _train_in_worker(spec, seed):
+def _train_in_worker(spec, seed, parent_pid):
+    import os
+    import signal
+
+    if os.getpid() != parent_pid:
+        # Ctrl-C reaches the whole process group; only the parent acts on it
+        # (it reports what is stored and joblib then stops the workers).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Imported in the worker so the parent never loads torch for scheduling.
     from pogo_cli.agents import train_seed
 
@@ -20,6 +27,8 @@ def _train_in_worker(spec, seed):
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
+    import os
+
     from joblib import Parallel, delayed
 
     seeds = list(seeds)
@@ -27,7 +36,7 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
         return iter(())
     n_jobs = min(spec.n_jobs, len(seeds))
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
-    return parallel(delayed(_train_in_worker)(spec, seed) for seed in seeds)
+    return parallel(delayed(_train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
 
 
 @dataclass(frozen=True)

@@ -66,13 +66,29 @@ def test_sigkill_mid_run_loses_nothing_and_rerun_resumes(tmp_path):
     assert out.splitlines()[1].split()[:2] == ["narrow-height-td3", "3"]
 
 
-@pytest.mark.parametrize("sig,code,name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
-def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name):
+def _group_alive(pgid):
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except ProcessLookupError:
+        return False
+
+
+@pytest.mark.parametrize("sig,code,name,n_jobs", [(signal.SIGINT, 130, "SIGINT", 2),
+                                                  (signal.SIGTERM, 143, "SIGTERM", 1)])
+def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name, n_jobs):
     db = tmp_path / "int.db"
-    proc = _pogo(db, *ARGS)
+    proc = _pogo(db, *ARGS[:3], f"n_jobs={n_jobs}", "--quiet")
     _wait_for_runs(db, proc, 1)
-    proc.send_signal(sig)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # as a terminal's Ctrl-C: the parent and its workers
+    else:
+        proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
+    deadline = time.monotonic() + 20
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _group_alive(proc.pid), "worker processes outlived pogo"
     stored = len(_check_complete_runs(db))
     assert proc.returncode == code, err
     assert out == ""
