@@ -72,6 +72,12 @@ def test_old_revision_is_refused_until_upgraded(capsys, tmp_path):
     engine = make_engine(resolve_url(str(path)))
     migrate.upgrade(engine, "0001_initial")
     engine.dispose()
+    conn = sqlite3.connect(path)
+    conn.execute("INSERT INTO experiments (name, space, reward, agent, config_hash, config, created_at, "
+                 "pogo_version, versions) VALUES ('old', 'narrow', 'height', 'td3', 'abc', '{}', "
+                 "'2026-01-01', '0.0.1', '{}')")
+    conn.commit()
+    conn.close()
     before = path.read_bytes()
     code, out, err = run_cli(capsys, *RUN, "--db", str(path))
     assert code == 1 and out == ""
@@ -83,6 +89,9 @@ def test_old_revision_is_refused_until_upgraded(capsys, tmp_path):
     assert run_cli(capsys, "db", "upgrade", "--db", str(path))[:2] == (0, f"upgraded 0001_initial -> {HEAD} (head)\n")
     assert run_cli(capsys, "db", "current", "--db", str(path))[1] == f"{HEAD} (head)\n"
     assert run_cli(capsys, "db", "upgrade", "--db", str(path))[1] == f"already at {HEAD} (head)\n"
+    conn = sqlite3.connect(path)
+    assert conn.execute("SELECT name, config_hash FROM experiments").fetchall() == [("old", "abc")]
+    assert conn.execute("SELECT count(*) FROM sweeps").fetchone() == (0,)
 
 
 def test_database_from_a_newer_pogo_is_refused_untouched(capsys, tmp_path):
