@@ -142,13 +142,14 @@ def learning_curve(curves: pd.DataFrame, quantity: str, space: str) -> Figure:
 
 def height_vs_time(jumps: dict[str, Jump]) -> Figure:
     """Paper Fig. 16, Height vs Time of Average Optimal Designs: one line per experiment."""
-    fig, ax = _figure()
+    fig, ax = _figure(6.4, 4.0 + 0.25 * len(jumps))
     for label, jump in jumps.items():
         d = jump.design
         ax.plot(jump.t, jump.x, lw=1.3,
                 label=f"{label}: k = {d.spring_k:.4g} N/m, $\\zeta$ = {d.zeta:.3g}")
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set(title="Height vs Time of Average Optimal Designs", xlabel="Time (s)", ylabel="Height (m)")
-    ax.legend(fontsize="small")
+    # Below the axes: the curves fill the whole plot area.
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=1)
     ax.grid(alpha=0.3)
     return fig
