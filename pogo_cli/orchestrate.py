@@ -114,8 +114,6 @@ def run_experiment(spec, store, *, progress: bool = True,
                 bar.advance(task, trained * spec.episodes / (time.perf_counter() - start))
         except KeyboardInterrupt as exc:
             raise Interrupted(stored, total, getattr(exc, "signal_name", "SIGINT")) from None
-        except Interrupted:
-            raise
         except Exception as exc:  # a worker died or raised: what was committed stays
             raise RuntimeFault(
                 f"{spec.name}: training failed after {stored} of {total} seeds were stored "

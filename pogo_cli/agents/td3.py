@@ -111,7 +111,6 @@ class Settings:
 
 def build_model(settings: Settings, env, seed: int, episodes: int):
     """An SB3 TD3 model on ``env`` with these settings, first layers re-initialised if asked."""
-    import torch
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -139,7 +138,6 @@ def build_model(settings: Settings, env, seed: int, episodes: int):
     )
     if settings.init_obs_dim is not None:
         reinit_first_layers(model, settings.init_obs_dim)
-    del torch
     return model
 
 
