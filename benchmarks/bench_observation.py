@@ -16,9 +16,10 @@ import tempfile
 import time
 
 SETUPS = {
-    "series, init default (original)": ["env.observation=series", "agent.init_obs_dim=null"],
-    "sums, init_obs_dim 4004 (pogo)": [],
-    "sums, init default": ["agent.init_obs_dim=null"],
+    "series, init default (original)": ["env.observation=series", "agent.init_obs_dim=null",
+                                        "name=obs-series-default"],
+    "sums, init_obs_dim 4004 (pogo)": ["name=obs-sums-4004"],
+    "sums, init default": ["agent.init_obs_dim=null", "name=obs-sums-default"],
 }
 
 
@@ -32,7 +33,7 @@ def run() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         store = Store.open(os.path.join(tmp, "obs.db"))
         for label, overrides in SETUPS.items():
-            spec = build_run_spec([f"seeds.count={seeds}", *overrides, f"name={label}"])
+            spec = build_run_spec([f"seeds.count={seeds}", *overrides])
             start = time.perf_counter()
             outcome = run_experiment(spec, store, progress=False)
             wall = time.perf_counter() - start
