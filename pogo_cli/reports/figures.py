@@ -97,7 +97,7 @@ def design_space(sweep: pd.DataFrame, learned: pd.DataFrame | None, space: str) 
     fig.colorbar(mesh, ax=ax, label="Max height (m)")
     if learned is not None and not learned.empty:
         for (reward,), group in learned.groupby(["reward_name"]):
-            ax.scatter(group.spring_k, group.zeta, s=14, edgecolor="w", linewidth=0.5,
+            ax.scatter(group.spring_k, group.zeta, s=14, edgecolor="w", linewidth=0.5, clip_on=False,
                        label=f"Learned: {REWARD_LABELS.get(reward, reward)} ({len(group)} seeds)")
         ax.legend(fontsize="small", loc="upper right")
     title = "Narrow" if space == "narrow" else "Broad" if space == "broad" else space
