@@ -135,3 +135,11 @@ def test_a_foreign_sqlite_database_is_refused_untouched(capsys, tmp_path):
     assert code == 2
     assert err == f"pogo: error: {path}: not a pogo database (it has tables but no pogo_schema_version)\n"
     assert path.read_bytes() == before
+
+
+def test_unwritable_database_directory_is_one_line(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, out, err = run_cli(capsys, *RUN, "--db", str(blocker / "sub" / "x.db"))
+    assert (code, out) == (1, "")
+    assert err == f"pogo: error: {blocker / 'sub'}: cannot create the database directory (Not a directory)\n"

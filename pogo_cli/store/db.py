@@ -11,7 +11,7 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-from pogo_cli.errors import UsageError
+from pogo_cli.errors import RuntimeFault, UsageError
 
 DEFAULT_DB = Path("results") / "pogo.db"
 BUSY_TIMEOUT_MS = 30_000
@@ -51,7 +51,10 @@ def make_engine(url: str) -> Engine:
     """A read-write engine; creates the SQLite file's directory if needed."""
     path = sqlite_path(url)
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RuntimeFault(f"{path.parent}: cannot create the database directory ({exc.strerror})") from None
         engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
