@@ -87,76 +87,29 @@ def _hydra_message(exc: Exception) -> str:
     return text
 
 
+def validate(cfg: dict[str, Any]):
+    """The composed config validated by the one schema (``schema.PogoConfig``)."""
+    from pogo_cli import schema
+
+    return schema.validate(cfg)
+
+
 def physics_from_config(cfg: dict[str, Any]) -> tuple[ModelParams, CommandParams]:
-    """The validated model parameters and jump command of a composed config."""
-    return ModelParams.from_mapping(cfg["model"]), CommandParams.from_mapping(cfg["command"])
+    """The model parameters and jump command of a composed config, after validating all of it."""
+    valid = validate(cfg)
+    return ModelParams(**valid.model.model_dump()), CommandParams(**valid.command.model_dump())
 
 
-_TOP_LEVEL_KEYS = ("name", "seeds", "episodes", "n_jobs", "env") + GROUPS
-
-
-def _integer(key: str, value: Any, minimum: int) -> int:
-    import math
-
-    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise UsageError(f"{key}: expected an integer, got {value!r}")
-    if value < minimum:
-        raise UsageError(f"{key}: must be >= {minimum}, got {value!r}")
-    return value
+def physics_preset(overrides: Sequence[str] = ()) -> tuple[ModelParams, CommandParams]:
+    """The model and command that ``overrides`` select (the YAML presets are the only defaults)."""
+    return physics_from_config(compose(overrides))
 
 
 def spec_from_config(cfg: dict[str, Any]) -> "RunSpec":
     """Validate a composed config into a frozen RunSpec; a UsageError names the bad key."""
-    import json
+    from pogo_cli.spec import RunSpec
 
-    from pogo_cli.agents import agent_settings
-    from pogo_cli.design import DesignSpace
-    from pogo_cli.rewards import Reward
-    from pogo_cli.spec import OBSERVATIONS, RunSpec
-
-    for key in cfg:
-        if key not in _TOP_LEVEL_KEYS:
-            raise UsageError(f"{key}: unknown config key")
-    seeds = cfg.get("seeds")
-    if not isinstance(seeds, dict):
-        raise UsageError(f"seeds: expected seeds.count and seeds.base, got {seeds!r}")
-    for key in seeds:
-        if key not in ("count", "base"):
-            raise UsageError(f"seeds.{key}: unknown config key (valid: base, count)")
-    seed_count = _integer("seeds.count", seeds.get("count"), 1)
-    if seed_count > 10000:
-        raise UsageError(f"seeds.count: at most 10000 distinct seeds, got {seed_count}")
-    seed_base = _integer("seeds.base", seeds.get("base"), 0)
-    episodes = _integer("episodes", cfg.get("episodes"), 1)
-    n_jobs = _integer("n_jobs", cfg.get("n_jobs"), 1)
-    env = cfg.get("env")
-    if not isinstance(env, dict) or set(env) - {"observation"}:
-        extra = sorted(set(env) - {"observation"}) if isinstance(env, dict) else []
-        raise UsageError(f"env.{extra[0]}: unknown config key" if extra else f"env: expected a mapping, got {env!r}")
-    observation = env.get("observation")
-    if observation not in OBSERVATIONS:
-        raise UsageError(f"env.observation: must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
-    for group in GROUPS:
-        if not isinstance(cfg.get(group), dict):
-            raise UsageError(f"{group}: expected a config group (valid: {', '.join(group_options(group))})")
-    model, command = physics_from_config(cfg)
-    space = DesignSpace.from_mapping(cfg["space"])
-    reward = Reward.from_mapping(cfg["reward"])
-    agent_name, agent = agent_settings(cfg["agent"], episodes=episodes)
-    name = cfg.get("name")
-    if name is None:
-        name = f"{space.name}-{reward.name}-{agent_name}"
-    if not isinstance(name, str) or not name.strip():
-        raise UsageError(f"name: expected a non-empty string, got {name!r}")
-    canonical = dict(cfg, name=name)
-    return RunSpec(
-        name=name, space=space, reward=reward, agent_name=agent_name, agent=agent,
-        model=model, command=command, observation=observation, episodes=episodes,
-        seed_base=seed_base, seed_count=seed_count, n_jobs=n_jobs,
-        config_json=json.dumps(canonical, sort_keys=True),
-    )
+    return RunSpec.from_config(validate(cfg))
 
 
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":

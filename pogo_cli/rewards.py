@@ -1,12 +1,11 @@
-"""Named rewards computed from a jump's max height (m)."""
+"""Named rewards computed from a jump's max height (m).
+
+Built from the validated ``reward`` config (pogo_cli.schema); no validation here.
+"""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any, Mapping
-
-from pogo_cli.errors import UsageError
 
 REWARDS = ("height", "target")
 
@@ -23,19 +22,3 @@ class Reward:
             return float(height)
         x_s = self.target_height
         return 1.0 / (abs(height - x_s) / x_s + 1.0)
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any]) -> "Reward":
-        name = values.get("name")
-        if name not in REWARDS:
-            raise UsageError(f"reward.name: unknown reward {name!r} (valid: {', '.join(REWARDS)})")
-        known = ("name",) if name == "height" else ("name", "target_height")
-        for key in values:
-            if key not in known:
-                raise UsageError(f"reward.{key}: unknown config key for reward {name}")
-        if name == "height":
-            return cls("height")
-        x_s = values.get("target_height")
-        if isinstance(x_s, bool) or not isinstance(x_s, (int, float)) or not math.isfinite(x_s) or x_s <= 0:
-            raise UsageError(f"reward.target_height: must be a finite number > 0 (m), got {x_s!r}")
-        return cls("target", float(x_s))

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pogo_cli.design import DesignSpace
+from pogo_cli.design import Bounds, DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.rewards import Reward
@@ -45,15 +45,36 @@ def trial_seeds(base: int, count: int) -> tuple[int, ...]:
         draws = rng.integers(0, 10000, size=size)
 
 
+def identity_of(config: dict[str, Any]) -> dict[str, Any]:
+    """The normalised config without the keys that do not change results (name filled in)."""
+    identity = json.loads(json.dumps(config))
+    for path in NON_IDENTITY_KEYS:
+        node = identity
+        for key in path[:-1]:
+            node = node.get(key, {})
+        node.pop(path[-1], None)
+    return identity
+
+
+def hash_identity(identity: dict[str, Any]) -> str:
+    """sha256 of an identity config as canonical JSON."""
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 @dataclass(frozen=True)
 class RunSpec:
-    """A validated experiment: what to train (identity) and how (n_jobs, seed count)."""
+    """A validated experiment: what to train (identity) and how (n_jobs, seed count).
+
+    Built by :func:`from_config` from the validated schema; the domain objects
+    (space, reward, model, command) are what workers use.
+    """
 
     name: str
     space: DesignSpace
     reward: Reward
     agent_name: str
-    agent: Any  # the agent's frozen settings dataclass, e.g. agents.td3.TD3Settings
+    agent: Any  # the agent's validated settings, e.g. schema.TD3Config
     model: ModelParams
     command: CommandParams
     observation: str
@@ -61,7 +82,26 @@ class RunSpec:
     seed_base: int
     seed_count: int
     n_jobs: int
-    config_json: str = field(repr=False)  # the resolved config, canonical JSON
+    config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
+
+    @classmethod
+    def from_config(cls, cfg) -> "RunSpec":
+        """From a validated ``schema.PogoConfig``."""
+        name = cfg.experiment_name
+        normalised = cfg.model_dump(mode="json")
+        normalised["name"] = name
+        return cls(
+            name=name,
+            space=DesignSpace(cfg.space.name, Bounds(cfg.space.spring_k.low, cfg.space.spring_k.high),
+                              Bounds(cfg.space.zeta.low, cfg.space.zeta.high)),
+            reward=Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)),
+            agent_name=cfg.agent.name, agent=cfg.agent,
+            model=ModelParams(**cfg.model.model_dump()),
+            command=CommandParams(**cfg.command.model_dump()),
+            observation=cfg.env.observation, episodes=cfg.episodes,
+            seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs,
+            config_json=json.dumps(normalised, sort_keys=True),
+        )
 
     @property
     def config(self) -> dict[str, Any]:
@@ -69,21 +109,37 @@ class RunSpec:
 
     @cached_property
     def identity(self) -> dict[str, Any]:
-        """The resolved config without the keys that do not change results."""
-        config = self.config
-        for path in NON_IDENTITY_KEYS:
-            node = config
-            for key in path[:-1]:
-                node = node.get(key, {})
-            node.pop(path[-1], None)
-        return config
+        """The normalised config without the keys that do not change results."""
+        return identity_of(self.config)
 
     @cached_property
     def config_hash(self) -> str:
         """sha256 of the identity config (canonical JSON)."""
-        text = json.dumps(self.identity, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+        return hash_identity(self.identity)
 
     @cached_property
     def seeds(self) -> tuple[int, ...]:
         return trial_seeds(self.seed_base, self.seed_count)
+
+
+def stored_identity_hash(stored: dict[str, Any]) -> str | None:
+    """The identity hash this pogo gives a stored experiment config, or None if it no longer validates.
+
+    Stored configs are identities (no n_jobs, no seeds.count); those keys are
+    filled with placeholders, which the identity drops again.
+    """
+    from pogo_cli import schema
+    from pogo_cli.errors import UsageError
+
+    config = json.loads(json.dumps(stored))
+    name = config.get("name")
+    config.setdefault("n_jobs", 1)
+    if isinstance(config.get("seeds"), dict):
+        config["seeds"].setdefault("count", 1)
+    try:
+        spec = RunSpec.from_config(schema.validate(config))
+    except UsageError:
+        return None
+    if spec.name != name:
+        return None
+    return spec.config_hash

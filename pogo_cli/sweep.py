@@ -10,8 +10,10 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, physics_from_config
-from pogo_cli.design import DesignSpace
+from pogo_cli.config import compose, validate
+from pogo_cli.design import Bounds, DesignSpace
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ModelParams
 from pogo_cli.errors import UsageError
 
 DEFAULT_RESOLUTION = 201
@@ -19,13 +21,27 @@ DEFAULT_RESOLUTION = 201
 
 @dataclass(frozen=True)
 class SweepSpec:
+    """A validated sweep: the space, the model and command it simulates, and the grid size."""
+
     space: DesignSpace
+    model: ModelParams
+    command: CommandParams
     resolution: int
-    identity: dict
+    identity: dict  # normalised space, model, command and resolution
 
     @property
     def config_hash(self) -> str:
-        return hashlib.sha256(json.dumps(self.identity, sort_keys=True).encode()).hexdigest()
+        return sweep_hash(self.identity)
+
+
+def sweep_hash(identity: dict) -> str:
+    """sha256 of a sweep's normalised identity (canonical JSON)."""
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+
+
+def sweep_identity(space: dict, model: dict, command: dict, resolution: int) -> dict:
+    """The identity of a sweep from validated (normalised) sections."""
+    return {"space": space, "model": model, "command": command, "resolution": resolution}
 
 
 @dataclass(frozen=True)
@@ -51,12 +67,13 @@ def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
         raise UsageError(f"--resolution: must be an integer >= 2, got {resolution!r}")
     if resolution > 2001:
         raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
-    cfg = compose(overrides)
-    physics_from_config(cfg)  # validates model and command
-    space = DesignSpace.from_mapping(cfg["space"])
-    identity = {"space": cfg["space"], "model": cfg["model"], "command": cfg["command"],
-                "resolution": resolution}
-    return SweepSpec(space, resolution, identity)
+    cfg = validate(compose(overrides))  # the whole config, as for every command
+    space = DesignSpace(cfg.space.name, Bounds(cfg.space.spring_k.low, cfg.space.spring_k.high),
+                        Bounds(cfg.space.zeta.low, cfg.space.zeta.high))
+    dump = cfg.model_dump(mode="json")
+    identity = sweep_identity(dump["space"], dump["model"], dump["command"], resolution)
+    return SweepSpec(space, ModelParams(**cfg.model.model_dump()),
+                     CommandParams(**cfg.command.model_dump()), resolution, identity)
 
 
 def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
@@ -67,12 +84,9 @@ def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.physics.params import ModelParams
     from pogo_cli.physics.simulator import Simulator
 
-    sim = Simulator(ModelParams.from_mapping(spec.identity["model"]),
-                    CommandParams.from_mapping(spec.identity["command"]))
+    sim = Simulator(spec.model, spec.command)
     ks, zs = grid(spec.space, spec.resolution)
     start = time.perf_counter()
     heights, _ = sim.evaluate(ks, zs)
@@ -83,12 +97,10 @@ def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float,
     """Nelder-Mead on the max height from a grid design, inside the space's bounds."""
     from scipy.optimize import minimize
 
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.physics.params import Design, ModelParams
+    from pogo_cli.physics.params import Design
     from pogo_cli.physics.simulator import Simulator
 
-    sim = Simulator(ModelParams.from_mapping(spec.identity["model"]),
-                    CommandParams.from_mapping(spec.identity["command"]))
+    sim = Simulator(spec.model, spec.command)
     space = spec.space
 
     def negative_height(a):

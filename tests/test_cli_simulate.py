@@ -4,6 +4,7 @@ import sys
 
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
@@ -16,7 +17,7 @@ def test_json_output_matches_the_library(capsys):
     assert code == 0 and err == ""
     data = json.loads(out)
     assert list(data) == ["spring_k", "zeta", "max_height", "sums"]
-    jump = Simulator().simulate(Design(3600.0, 0.0075))
+    jump = Simulator(MODEL, COMMAND).simulate(Design(3600.0, 0.0075))
     assert data["spring_k"] == 3600.0 and data["zeta"] == 0.0075
     assert data["max_height"] == jump.max_height
     assert data["sums"] == [float(s) for s in jump.sums]
@@ -66,7 +67,7 @@ def test_designs_file_round_trip(capsys, tmp_path):
     lines = out.splitlines()
     assert lines[0] == "spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot"
     assert len(lines) == 4
-    sim = Simulator()
+    sim = Simulator(MODEL, COMMAND)
     for line, (k, z) in zip(lines[1:], [(3600.0, 0.0075), (5760.0, 0.01), (0.0, 0.0)]):
         values = [float(v) for v in line.split(",")]
         jump = sim.simulate(Design(k, z))
@@ -102,10 +103,10 @@ def test_bad_input_exits_2_with_one_line(capsys, args, contains):
     ("k,zeta\n1,2\n", "missing column spring_k"),
     ("spring_k\n1\n", "missing column zeta"),
     ("spring_k,zeta\n1,abc\n", "line 2: zeta: not a number"),
-    ("spring_k,zeta\n1,0\nnan,0\n", "line 3: spring_k: must be finite and >= 0"),
-    ("spring_k,zeta\n-1,0\n", "line 2: spring_k: must be finite and >= 0"),
+    ("spring_k,zeta\n1,0\nnan,0\n", "line 3: spring_k: must be finite, got nan"),
+    ("spring_k,zeta\n-1,0\n", "line 2: spring_k: must be >= 0.0, got -1.0"),
     ("spring_k,zeta\n", "no designs"),
-    ("", "missing column spring_k, zeta"),
+    ("", "the designs file is empty"),
 ])
 def test_bad_designs_file_exits_2(capsys, tmp_path, content, contains):
     path = tmp_path / "d.csv"

@@ -3,6 +3,7 @@ import warnings
 import numpy as np
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
 from pogo_cli.config import build_run_spec
 from pogo_cli.env import make_env
 from pogo_cli.physics.params import Design
@@ -46,7 +47,7 @@ def test_step_simulates_the_mapped_design_and_ends_the_episode(env):
     obs, reward, terminated, truncated, info = env.step(np.array([-1.0, 1.0], dtype=np.float32))
     assert terminated is True and truncated is False
     assert info["spring_k"] == 576.0 and info["zeta"] == 0.1425
-    jump = Simulator().simulate(Design(576.0, 0.1425))
+    jump = Simulator(MODEL, COMMAND).simulate(Design(576.0, 0.1425))
     assert info["height"] == jump.max_height
     np.testing.assert_array_equal(info["sums"], jump.sums)
     np.testing.assert_array_equal(obs, jump.sums.astype(np.float32))

@@ -3,13 +3,16 @@
 import numpy as np
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
+from pogo_cli import schema
+from pogo_cli.config import compose, validate
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import Simulator
 
-SIM = Simulator()
+SIM = Simulator(MODEL, COMMAND)
 SPACES = {"narrow": ((0.0, 11520.0), (0.0, 0.02)), "broad": ((576.0, 10944.0), (0.0075, 0.1425))}
 
 
@@ -53,31 +56,31 @@ def test_matches_scipy_with_events_across_the_space(space):
     for k, z in _designs(space, 8, seed=len(space)):
         design = Design(k, z)
         jump = SIM.simulate(design)
-        x_ref, v_ref = simulate_converged(design)
+        x_ref, v_ref = simulate_converged(design, MODEL, COMMAND)
         assert jump.max_height == pytest.approx(x_ref.max(), abs=1e-8), design
         np.testing.assert_allclose(jump.x, x_ref, rtol=0, atol=1e-8, err_msg=str(design))
         np.testing.assert_allclose(jump.xdot, v_ref, rtol=0, atol=1e-6, err_msg=str(design))
 
 
 def test_matches_scipy_for_the_paper_table_preset():
-    params = ModelParams(gravity=9.81, actuator_max_accel=10.0, actuator_max_velocity=1.0)
-    sim = Simulator(params)
+    params = PAPER_TABLE
+    sim = Simulator(params, COMMAND)
     for design in (Design(5760.0, 0.01), Design(1000.0, 0.1)):
-        x_ref, _ = simulate_converged(design, params)
+        x_ref, _ = simulate_converged(design, params, COMMAND)
         np.testing.assert_allclose(sim.simulate(design).x, x_ref, rtol=0, atol=1e-8)
     assert sim.simulate(Design(5760.0, 0.01)).max_height == pytest.approx(0.018, abs=5e-4)
 
 
 def test_converges_with_step_refinement():
     design = Design(3600.0, 0.0075)
-    heights = [Simulator(substeps=n).simulate(design).max_height for n in (5, 10, 20, 40)]
+    heights = [Simulator(MODEL, COMMAND, min_substeps=n).simulate(design).max_height for n in (5, 10, 20, 40)]
     errors = np.abs(np.diff(heights))
     assert errors[0] > errors[1] > errors[2]  # RK4: ~16x per halving
     assert errors[1] < 1e-9
 
 
 def test_idle_actuator_without_damping_never_rises_above_the_start():
-    idle = Simulator(command=CommandParams(stroke_down=0.0, stroke_up=0.0))
+    idle = Simulator(MODEL, command(stroke_down=0.0, stroke_up=0.0))
     for k in (0.0, 576.0, 5760.0, 11520.0):
         jump = idle.simulate(Design(k, 0.0))
         assert jump.x.max() <= 1e-12
@@ -110,7 +113,9 @@ def test_batch_evaluation_is_bitwise_equal_to_single_designs():
 
 
 @pytest.mark.parametrize("k,z,key", [(float("nan"), 0.0, "spring_k"), (1.0, float("inf"), "zeta"),
-                                     (-1.0, 0.0, "spring_k"), (1.0, -0.1, "zeta")])
+                                     (-1.0, 0.0, "spring_k"), (1.0, -0.1, "zeta"),
+                                     (1.0e7, 0.0, "spring_k"), (1.0, 11.0, "zeta"), ("1", 0.0, "spring_k")])
 def test_bad_designs_are_refused(k, z, key):
-    with pytest.raises(UsageError, match=key):
-        Design(k, z)
+    cfg = validate(compose([]))
+    with pytest.raises(UsageError, match=f"^{key}: "):
+        schema.validate_design(k, z, cfg.model)

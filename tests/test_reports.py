@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.reports import build as reports
@@ -93,7 +94,7 @@ def test_model_params_table_of_each_preset(capsys):
     _, out, _ = run_cli(capsys, "report", "--table", "model-params", "--format", "csv", "model=paper_table")
     rows = {line.split(",")[1]: line.split(",") for line in out.splitlines()[1:]}
     assert rows["g"][2] == "9.81" and rows["(xdot_a)_max"][2] == "1.0"
-    frame = tables.model_params(ModelParams(), CommandParams())
+    frame = tables.model_params(MODEL, COMMAND)
     assert list(frame.columns) == ["parameter", "symbol", "value", "unit"]
 
 

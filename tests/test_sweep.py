@@ -4,6 +4,7 @@ import sqlite3
 import numpy as np
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
@@ -20,7 +21,7 @@ def test_best_design_matches_a_direct_search(capsys, tmp_path, space, k_range, z
     assert code == 0
     result = json.loads(out)
     assert result["resolution"] == 201 and result["reused"] is False
-    sim = Simulator()
+    sim = Simulator(MODEL, COMMAND)
     best = (-1.0, None)
     for z in np.linspace(*z_range, 201):
         for k in np.linspace(*k_range, 201):

@@ -7,6 +7,7 @@ import sqlite3
 import numpy as np
 import pytest
 
+from presets import COMMAND, MODEL, PAPER_TABLE, command, model
 from pogo_cli.agents import train_seed
 from pogo_cli.agents.td3 import build_model
 from pogo_cli.config import build_run_spec
@@ -137,7 +138,7 @@ def test_experiment_row_has_config_and_versions(small_run):
 def test_stored_rewards_and_heights_recompute(small_run, capsys):
     rows = _rows(small_run, "SELECT spring_k, zeta, height, reward, sum_x, sum_xdot, sum_xa, sum_xadot "
                             "FROM episodes")
-    sim = Simulator()
+    sim = Simulator(MODEL, COMMAND)
     for k, z, h, r, *sums in rows[::10]:
         jump = sim.simulate(Design(k, z))
         assert h == jump.max_height

@@ -1,117 +1,31 @@
 """TD3 (stable-baselines3) with the paper's Table I settings (SPEC.md).
 
-Settings validation imports nothing heavy; torch and SB3 are imported only
-when a seed is trained, inside the worker.
+The settings are the validated ``agent`` config (``pogo_cli.schema.TD3Config``);
+torch and SB3 are imported only when a seed is trained, inside the worker.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from datetime import datetime, timezone
-from typing import Any, Mapping
 
 import numpy as np
 
-from pogo_cli.errors import UsageError
 from pogo_cli.results import SeedResult
 
 _ACTION_DIM = 2
 
 
-def _number(key, value, *, low=None, high=None, low_open=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise UsageError(f"agent.{key}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise UsageError(f"agent.{key}: must be finite, got {value!r}")
-    if low is not None and (value <= low if low_open else value < low):
-        raise UsageError(f"agent.{key}: must be {'>' if low_open else '>='} {low}, got {value!r}")
-    if high is not None and value > high:
-        raise UsageError(f"agent.{key}: must be <= {high}, got {value!r}")
-    return float(value)
+def build_model(settings, env, seed: int, episodes: int):
+    """An SB3 TD3 model on ``env`` with these settings (a TD3Config), first layers re-initialised if asked.
 
-
-def _int(key, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise UsageError(f"agent.{key}: expected an integer, got {value!r}")
-    if value < minimum:
-        raise UsageError(f"agent.{key}: must be >= {minimum}, got {value!r}")
-    return value
-
-
-@dataclass(frozen=True)
-class Settings:
-    """TD3 hyperparameters; every one is explicit (SB3 2.3+ changed several defaults)."""
-
-    learning_rate: float
-    learning_starts: int
-    batch_size: int
-    tau: float
-    gamma: float
-    train_freq: tuple[int, str]
-    gradient_steps: int
-    action_noise: float | None  # None, or the sigma of Gaussian action noise
-    policy_delay: int
-    target_policy_noise: float
-    target_noise_clip: float
-    buffer_size: int | None  # None: one slot per episode
-    net_arch: tuple[int, ...]
-    init_obs_dim: int | None  # fan-in the first layers are initialised for; None: PyTorch default
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], episodes: int) -> "Settings":
-        names = [f for f in cls.__dataclass_fields__]
-        for key in values:
-            if key not in names:
-                raise UsageError(f"agent.{key}: unknown config key for agent td3")
-        for key in names:
-            if key not in values:
-                raise UsageError(f"agent.{key}: missing (conf/agent/td3.yaml sets every TD3 setting)")
-        v = dict(values)
-        freq = v["train_freq"]
-        if (not isinstance(freq, (list, tuple)) or len(freq) != 2 or isinstance(freq[0], bool)
-                or not isinstance(freq[0], int) or freq[0] < 1 or freq[1] not in ("episode", "step")):
-            raise UsageError(f"agent.train_freq: expected [N >= 1, episode|step], got {freq!r}")
-        gradient_steps = _int("gradient_steps", v["gradient_steps"], -1)
-        if gradient_steps == 0:
-            raise UsageError("agent.gradient_steps: must be -1 (as many as env steps) or >= 1, got 0")
-        noise = v["action_noise"]
-        if noise is not None:
-            noise = _number("action_noise", noise, low=0.0, low_open=True)
-        buffer = v["buffer_size"]
-        if buffer is not None:
-            buffer = _int("buffer_size", buffer, 1)
-            if buffer < episodes:
-                raise UsageError(f"agent.buffer_size: must hold every episode (>= {episodes}), got {buffer}")
-        arch = v["net_arch"]
-        if (not isinstance(arch, (list, tuple)) or not arch
-                or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in arch)):
-            raise UsageError(f"agent.net_arch: expected a list of positive layer sizes, got {arch!r}")
-        init = v["init_obs_dim"]
-        if init is not None:
-            init = _int("init_obs_dim", init, 1)
-        return cls(
-            learning_rate=_number("learning_rate", v["learning_rate"], low=0.0, low_open=True),
-            learning_starts=_int("learning_starts", v["learning_starts"], 0),
-            batch_size=_int("batch_size", v["batch_size"], 1),
-            tau=_number("tau", v["tau"], low=0.0, high=1.0, low_open=True),
-            gamma=_number("gamma", v["gamma"], low=0.0, high=1.0),
-            train_freq=(int(freq[0]), str(freq[1])),
-            gradient_steps=gradient_steps,
-            action_noise=noise,
-            policy_delay=_int("policy_delay", v["policy_delay"], 1),
-            target_policy_noise=_number("target_policy_noise", v["target_policy_noise"], low=0.0),
-            target_noise_clip=_number("target_noise_clip", v["target_noise_clip"], low=0.0),
-            buffer_size=buffer,
-            net_arch=tuple(int(n) for n in arch),
-            init_obs_dim=init,
-        )
-
-
-def build_model(settings: Settings, env, seed: int, episodes: int):
-    """An SB3 TD3 model on ``env`` with these settings, first layers re-initialised if asked."""
+    The model gets a logger with no outputs: without one, every ``learn()``
+    configures SB3's default logger, which creates an empty SB3-<timestamp>
+    folder in the temp directory per seed.
+    """
     from stable_baselines3 import TD3
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
     noise = None
@@ -125,7 +39,7 @@ def build_model(settings: Settings, env, seed: int, episodes: int):
         batch_size=settings.batch_size,
         tau=settings.tau,
         gamma=settings.gamma,
-        train_freq=settings.train_freq,
+        train_freq=tuple(settings.train_freq),
         gradient_steps=settings.gradient_steps,
         action_noise=noise,
         policy_delay=settings.policy_delay,
@@ -136,6 +50,7 @@ def build_model(settings: Settings, env, seed: int, episodes: int):
         device="cpu",
         verbose=0,
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))
     if settings.init_obs_dim is not None:
         reinit_first_layers(model, settings.init_obs_dim)
     return model

@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
 
 import numpy as np
 
-from pogo_cli.errors import UsageError
 from pogo_cli.physics.params import ModelParams
 
 # Impulses closer than this (s) are one impulse: keeps a zero pause or a zero
@@ -28,30 +26,9 @@ _MERGE_TOLERANCE_S = 1e-12
 class CommandParams:
     """Command shape: strokes in m (both >= 0), pause between the moves in s."""
 
-    stroke_down: float = 0.008
-    stroke_up: float = 0.008
-    pause: float = 0.75 / 11.13
-
-    def __post_init__(self) -> None:
-        for name in ("stroke_down", "stroke_up", "pause"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise UsageError(f"command.{name}: expected a number, got {value!r}")
-            if not math.isfinite(value) or value < 0:
-                raise UsageError(f"command.{name}: must be finite and >= 0, got {value!r}")
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any]) -> "CommandParams":
-        known = ("stroke_down", "stroke_up", "pause")
-        for key in values:
-            if key not in known:
-                raise UsageError(f"command.{key}: unknown key (valid: {', '.join(known)})")
-        clean = {}
-        for key, value in values.items():
-            if isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            clean[key] = value
-        return cls(**clean)
+    stroke_down: float
+    stroke_up: float
+    pause: float
 
 
 def _move_impulses(stroke: float, direction: float, accel_max: float, vel_max: float):

@@ -1,17 +1,14 @@
 """Model parameters of the pogo stick (paper eq. 1-2, Table I) and the simulation grid.
 
-The physics core imports numpy only; presets come in as plain mappings (from
-Hydra YAML or a test) and are validated here, so a bad value is reported by
-its key before any simulation runs.
+Plain frozen containers: the values come from conf/model/*.yaml (the one source
+of defaults) through the config schema (pogo_cli.schema), which validates them
+before any simulation runs. The physics core imports numpy only.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
-from typing import Any, Mapping
-
-from pogo_cli.errors import UsageError
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
@@ -23,34 +20,15 @@ class ModelParams:
     actuator limits in m/s^2 and m/s, times in s.
     """
 
-    rod_mass: float = 0.175
-    actuator_mass: float = 1.003
-    gravity: float = 2.70756  # 0.276 * 9.81, the inclined rig
-    spring_cubic: float = 1.0e8
-    compression_limit: float = 0.008
-    actuator_max_accel: float = 63.2
-    actuator_max_velocity: float = 2.0
-    duration: float = 1.0
-    sample_interval: float = 0.001
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise UsageError(f"model.{f.name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise UsageError(f"model.{f.name}: must be finite, got {value!r}")
-            if f.name == "spring_cubic":
-                if value < 0:
-                    raise UsageError(f"model.{f.name}: must be >= 0, got {value!r}")
-            elif value <= 0:
-                raise UsageError(f"model.{f.name}: must be > 0, got {value!r}")
-        steps = self.duration / self.sample_interval
-        if abs(steps - round(steps)) > 1e-9 * steps:
-            raise UsageError(
-                "model.sample_interval: must divide model.duration into whole samples, "
-                f"got {self.duration!r} / {self.sample_interval!r}"
-            )
+    rod_mass: float
+    actuator_mass: float
+    gravity: float
+    spring_cubic: float
+    compression_limit: float
+    actuator_max_accel: float
+    actuator_max_velocity: float
+    duration: float
+    sample_interval: float
 
     @property
     def total_mass(self) -> float:
@@ -62,29 +40,6 @@ class ModelParams:
         """Number of stored samples, both ends included (1001 for 1 s at 1 ms)."""
         return int(round(self.duration / self.sample_interval)) + 1
 
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any]) -> "ModelParams":
-        """Build from a preset mapping; unknown keys are an error naming the key."""
-        known = {f.name for f in fields(cls)}
-        for key in values:
-            if key not in known:
-                raise UsageError(
-                    f"model.{key}: unknown key (valid: {', '.join(sorted(known))})"
-                )
-        return cls(**{k: _as_number(f"model.{k}", v) for k, v in values.items()})
-
-
-def _as_number(key: str, value: Any) -> Any:
-    # YAML gives ints for values like "2"; keep bool and str out so they fail loudly.
-    if isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            raise UsageError(f"{key}: expected a number, got {value!r}") from None
-    return value
-
 
 @dataclass(frozen=True)
 class Design:
@@ -92,16 +47,6 @@ class Design:
 
     spring_k: float
     zeta: float
-
-    def __post_init__(self) -> None:
-        for name in ("spring_k", "zeta"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise UsageError(f"{name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise UsageError(f"{name}: must be finite, got {value!r}")
-            if value < 0:
-                raise UsageError(f"{name}: must be >= 0, got {value!r}")
 
     def damping_coefficient(self, params: ModelParams) -> float:
         """c = 2 zeta omega_n m_t = 2 zeta sqrt(alpha m_t), in N s/m."""

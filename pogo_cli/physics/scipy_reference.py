@@ -26,12 +26,11 @@ def _rod_accel(x, v, a_act, alpha, c, p: ModelParams):
     return -spring / m_t - p.actuator_mass / m_t * a_act - p.gravity
 
 
-def simulate_naive(design: Design, params: ModelParams | None = None,
-                   command: CommandParams | None = None, rtol: float = 1e-6,
+def simulate_naive(design: Design, params: ModelParams, command: CommandParams, rtol: float = 1e-6,
                    max_step: float = 1e-3):
     """Rod height samples x (m) and velocity (m/s), one solve_ivp call, original style."""
-    p = params or ModelParams()
-    cmd = JumpCommand.build(p, command or CommandParams())
+    p = params
+    cmd = JumpCommand.build(p, command)
     alpha, c = design.spring_k, design.damping_coefficient(p)
     limit = -p.compression_limit
 
@@ -48,12 +47,11 @@ def simulate_naive(design: Design, params: ModelParams | None = None,
     return sol.y[0], sol.y[1]
 
 
-def simulate_converged(design: Design, params: ModelParams | None = None,
-                       command: CommandParams | None = None, rtol: float = 1e-12,
+def simulate_converged(design: Design, params: ModelParams, command: CommandParams, rtol: float = 1e-12,
                        atol: float = 1e-14):
     """Rod samples x (m) and xdot (m/s) with every discontinuity handled as an event."""
-    p = params or ModelParams()
-    cmd = JumpCommand.build(p, command or CommandParams())
+    p = params
+    cmd = JumpCommand.build(p, command)
     alpha, c = design.spring_k, design.damping_coefficient(p)
     m_t, L = p.total_mass, p.compression_limit
     t_eval = np.arange(p.n_samples) * p.sample_interval

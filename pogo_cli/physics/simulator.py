@@ -29,16 +29,21 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from pogo_cli.physics import stepping
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 
 FLIGHT = 0
 CONTACT = 1
 STOP = 2
 
-#: Contact sub-steps per 1 ms sample (RK4 step = sample_interval / this).
-#: 10 keeps the max height within 1e-8 m of a converged solution (see tests).
-DEFAULT_SUBSTEPS = 10
+#: The contact step rule (physics.stepping), compiled for the batch kernel.
+_substeps = njit(cache=True)(stepping.substeps)
+
+
+class SimulationError(RuntimeError):
+    """A design whose simulation did not complete (an event loop that made no progress)."""
 
 
 @njit(cache=True, inline="always")
@@ -124,9 +129,13 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
     alpha in N/m, c in N s/m, masses in kg, gravity in m/s^2, beta in N/m^3,
     limit (compression limit) in m, segment starts in s, accelerations in m/s^2,
     dt in s. The simulation ends at the last sample, (len(out_x) - 1) dt.
-    Returns the number of samples written (len(out_x) on success).
+    Returns the number of samples written (len(out_x) on success; fewer if
+    the event loop stopped making progress, which callers treat as failure).
     """
     n_samples = out_x.shape[0]
+    # Every loop pass advances to a grid point, a command switch or an event;
+    # a bounded number of passes keeps a pathological design from running on.
+    passes_left = 4 * (n_samples - 1) * n_sub + 100_000
     inv_m = 1.0 / total_mass
     h = dt / n_sub
     t_final = (n_samples - 1) * dt
@@ -147,6 +156,9 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
         force = -mass_ratio * seg_accels[j] - gravity
         regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
         while t < te:
+            passes_left -= 1
+            if passes_left < 0:
+                return written
             if regime == FLIGHT:
                 a = force
                 tau = np.inf
@@ -260,14 +272,24 @@ def sequential_sum(values):
 
 @njit(cache=True, parallel=True)
 def evaluate_batch(alphas, zetas, total_mass, mass_ratio, gravity, beta, limit,
-                   seg_starts, seg_accels, dt, n_sub, n_samples, heights, sums_x, sums_v):
-    """Max height (m) and the rod's sums of x (m) and xdot (m/s) for many designs, in parallel."""
+                   seg_starts, seg_accels, dt, min_sub, n_samples, heights, sums_x, sums_v):
+    """Max height (m) and the rod's sums of x (m) and xdot (m/s) for many designs, in parallel.
+
+    Each design gets its own contact step (physics.stepping); a design whose
+    simulation does not complete gets NaN.
+    """
     for i in prange(alphas.shape[0]):
         xs = np.empty(n_samples)
         vs = np.empty(n_samples)
         c = 2.0 * zetas[i] * np.sqrt(alphas[i] * total_mass)
-        simulate_rod(alphas[i], c, total_mass, mass_ratio, gravity, beta, limit,
-                     seg_starts, seg_accels, dt, n_sub, xs, vs)
+        n_sub = _substeps(alphas[i], c, total_mass, beta, limit, dt, min_sub)
+        written = simulate_rod(alphas[i], c, total_mass, mass_ratio, gravity, beta, limit,
+                               seg_starts, seg_accels, dt, n_sub, xs, vs)
+        if written != n_samples:
+            heights[i] = np.nan
+            sums_x[i] = np.nan
+            sums_v[i] = np.nan
+            continue
         heights[i] = xs.max()
         sums_x[i] = sequential_sum(xs)
         sums_v[i] = sequential_sum(vs)
@@ -305,12 +327,12 @@ class Simulator:
     so they are built once here and reused for every design.
     """
 
-    def __init__(self, params: ModelParams | None = None, command: CommandParams | None = None,
-                 substeps: int = DEFAULT_SUBSTEPS):
-        self.params = params or ModelParams()
-        self.command_params = command or CommandParams()
+    def __init__(self, params: ModelParams, command: CommandParams,
+                 min_substeps: int = DEFAULT_SUBSTEPS):
+        self.params = params
+        self.command_params = command
         self.command = JumpCommand.build(self.params, self.command_params)
-        self.substeps = int(substeps)
+        self.min_substeps = int(min_substeps)
         p = self.params
         self.t = np.arange(p.n_samples) * p.sample_interval
         self.x_a = self.command.position(self.t)
@@ -324,15 +346,25 @@ class Simulator:
         return (p.total_mass, p.actuator_mass / p.total_mass, p.gravity, p.spring_cubic,
                 p.compression_limit)
 
+    def substeps(self, design: Design) -> int:
+        """RK4 contact steps per sample interval for ``design`` (physics.stepping)."""
+        p = self.params
+        return stepping.substeps(float(design.spring_k), design.damping_coefficient(p), p.total_mass,
+                                 p.spring_cubic, p.compression_limit, p.sample_interval,
+                                 self.min_substeps)
+
     def simulate(self, design: Design) -> Jump:
-        """Simulate one design for ``params.duration`` seconds."""
+        """Simulate one design for ``params.duration`` seconds; SimulationError if it cannot finish."""
         p = self.params
         xs = np.full(p.n_samples, np.nan)
         vs = np.full(p.n_samples, np.nan)
         m_t, ratio, g, beta, limit = self._physics_args()
-        simulate_rod(float(design.spring_k), design.damping_coefficient(p), m_t, ratio, g, beta,
-                     limit, self._seg_starts, self._seg_accels, p.sample_interval,
-                     self.substeps, xs, vs)
+        written = simulate_rod(float(design.spring_k), design.damping_coefficient(p), m_t, ratio, g,
+                               beta, limit, self._seg_starts, self._seg_accels, p.sample_interval,
+                               self.substeps(design), xs, vs)
+        if written != p.n_samples:
+            raise SimulationError(f"spring_k {design.spring_k!r} N/m, zeta {design.zeta!r}: the "
+                                  f"simulation stopped at sample {written} of {p.n_samples}")
         return Jump(design, self.t, xs, vs, self.x_a, self.xdot_a)
 
     def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
@@ -352,7 +384,7 @@ class Simulator:
         m_t, ratio, g, beta, limit = self._physics_args()
         p = self.params
         evaluate_batch(alphas, zetas, m_t, ratio, g, beta, limit, self._seg_starts,
-                       self._seg_accels, p.sample_interval, self.substeps, p.n_samples,
+                       self._seg_accels, p.sample_interval, self.min_substeps, p.n_samples,
                        heights, sums_x, sums_v)
         sums = np.empty((n, 4))
         sums[:, 0] = sums_x

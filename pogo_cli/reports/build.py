@@ -37,9 +37,9 @@ class ReportData:
 
     @cached_property
     def physics(self):
-        from pogo_cli.config import compose, physics_from_config
+        from pogo_cli.config import physics_preset
 
-        return physics_from_config(compose(self.overrides))
+        return physics_preset(self.overrides)
 
     @cached_property
     def command(self):
@@ -103,11 +103,14 @@ class ReportData:
 
 
 def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
+    from pogo_cli import schema
     from pogo_cli.physics.command import CommandParams
     from pogo_cli.physics.params import Design, ModelParams
     from pogo_cli.physics.simulator import Simulator
 
-    sim = Simulator(ModelParams.from_mapping(config["model"]), CommandParams.from_mapping(config["command"]))
+    model = schema.validate_section(schema.ModelConfig, config["model"], "model")
+    command = schema.validate_section(schema.CommandConfig, config["command"], "command")
+    sim = Simulator(ModelParams(**model.model_dump()), CommandParams(**command.model_dump()))
     return sim.simulate(Design(spring_k, zeta))
 
 

@@ -1,0 +1,371 @@
+"""The one config schema (pydantic v2): types, ranges and cross-field rules.
+
+Defaults live in ``conf/`` YAML only: every field here is required, so a key
+missing from a preset is reported, never silently filled in. Types are
+strict (a string is not a number, a bool is not an integer), NaN and infinity
+are refused, unknown keys are refused, and every number has a range: the
+range in which the simulator is accurate to 1e-8 m at a bounded cost, or in
+which the learner is meaningful. The numeric ranges are written once, in
+:data:`RANGES`-style constants below, and the README's table is checked
+against them by a test.
+
+:func:`validate` turns a composed config (a plain mapping) into a frozen
+:class:`PogoConfig`; a failure is a :class:`~pogo_cli.errors.UsageError`
+with one line naming the dotted key. ``PogoConfig.model_dump()`` is the
+normalised config: ``episodes=3.0`` and ``episodes=3``, or ``11520`` and
+``11520.0`` for a float key, dump identically, so they hash identically.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Mapping, Optional, Union
+
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
+                      model_validator)
+from pydantic_core import PydanticCustomError
+
+from pogo_cli.errors import UsageError
+from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
+
+
+def _integral(value: Any) -> Any:
+    # Hydra reads `episodes=1e3` or `3.0` as a float; an integral float means
+    # that integer. Anything else is left for the strict int check to refuse.
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    return value
+
+
+#: A strict integer that also accepts integral floats (3.0 -> 3).
+Int = Annotated[int, BeforeValidator(_integral)]
+#: A strict, finite float (ints are accepted and become floats).
+Real = float
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+def _keyed(key: str, message: str) -> PydanticCustomError:
+    """A cross-field error reported at ``<section>.<key>``."""
+    return PydanticCustomError("pogo_keyed", "{message}", {"key": key, "message": message})
+
+
+# -- the simulator's valid range ------------------------------------------------
+# Each bound is where the model is still a pogo stick the simulator resolves to
+# 1e-8 m against scipy; the contact step is chosen from the stiffness and
+# damping (physics.stepping), and the total work per design is capped by
+# MAX_CONTACT_STEPS (a cross-field rule below).
+
+SPRING_K_MAX = 1.0e6  # N/m: 87x the paper's stiffest design
+ZETA_MAX = 10.0  # damping ratio: 70x the paper's broad space, far past critical
+
+
+class ModelConfig(_Section):
+    """Physical constants of the monopode and the simulation grid (kg, m/s^2, N/m^3, m, s)."""
+
+    rod_mass: Real = Field(ge=0.001, le=1000.0)
+    actuator_mass: Real = Field(ge=0.001, le=1000.0)
+    gravity: Real = Field(gt=0.0, le=100.0)
+    spring_cubic: Real = Field(ge=0.0, le=1.0e10)
+    compression_limit: Real = Field(ge=1.0e-4, le=0.1)
+    actuator_max_accel: Real = Field(ge=0.001, le=1.0e4)
+    actuator_max_velocity: Real = Field(ge=0.001, le=100.0)
+    duration: Real = Field(ge=0.001, le=10.0)
+    sample_interval: Real = Field(ge=1.0e-5, le=0.1)
+
+    @model_validator(mode="after")
+    def _whole_samples(self) -> "ModelConfig":
+        steps = self.duration / self.sample_interval
+        if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
+            raise _keyed("sample_interval",
+                         f"must divide model.duration into whole samples, got "
+                         f"{self.duration!r} / {self.sample_interval!r}")
+        return self
+
+
+class CommandConfig(_Section):
+    """The stutter-jump command: strokes in m, pause between the moves in s."""
+
+    stroke_down: Real = Field(ge=0.0, le=1.0)
+    stroke_up: Real = Field(ge=0.0, le=1.0)
+    pause: Real = Field(ge=0.0, le=10.0)
+
+
+class BoundsConfig(_Section):
+    low: Real
+    high: Real
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "BoundsConfig":
+        if self.low > self.high:
+            raise PydanticCustomError(
+                "pogo_message", "{message}",
+                {"message": f"low ({self.low!r}) is greater than high ({self.high!r})"})
+        return self
+
+
+def _bounds(maximum: float):
+    class Bounds(BoundsConfig):
+        low: Real = Field(ge=0.0, le=maximum)
+        high: Real = Field(ge=0.0, le=maximum)
+
+    return Bounds
+
+
+SpringBounds = _bounds(SPRING_K_MAX)
+ZetaBounds = _bounds(ZETA_MAX)
+
+
+class SpaceConfig(_Section):
+    """A box of designs: spring constant bounds in N/m, damping ratio bounds."""
+
+    name: str = Field(min_length=1, max_length=100)
+    spring_k: SpringBounds  # type: ignore[valid-type]
+    zeta: ZetaBounds  # type: ignore[valid-type]
+
+
+class HeightReward(_Section):
+    """R1: the max height in m."""
+
+    name: Literal["height"]
+
+
+class TargetReward(_Section):
+    """R2 = 1 / (|R1 - x_s| / x_s + 1), x_s in m."""
+
+    name: Literal["target"]
+    target_height: Real = Field(gt=0.0, le=100.0)
+
+
+RewardConfig = Annotated[Union[HeightReward, TargetReward], Field(discriminator="name")]
+
+
+def _as_tuple(value: Any) -> Any:
+    # YAML and Hydra give lists; a frozen config holds tuples.
+    if isinstance(value, list):
+        return tuple(value)
+    return value
+
+
+class TD3Config(_Section):
+    """stable-baselines3 TD3 with every setting explicit (SB3 2.3+ changed several defaults)."""
+
+    name: Literal["td3"]
+    learning_rate: Real = Field(gt=0.0, le=1.0)
+    learning_starts: Int = Field(ge=0, le=10_000_000)
+    batch_size: Int = Field(ge=1, le=65_536)
+    tau: Real = Field(gt=0.0, le=1.0)
+    gamma: Real = Field(ge=0.0, le=1.0)
+    train_freq: Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
+                          BeforeValidator(_as_tuple)]
+    gradient_steps: Int = Field(ge=-1, le=1000)
+    action_noise: Optional[Real] = Field(gt=0.0, le=10.0)  # sigma of Gaussian action noise
+    policy_delay: Int = Field(ge=1, le=1000)
+    target_policy_noise: Real = Field(ge=0.0, le=10.0)
+    target_noise_clip: Real = Field(ge=0.0, le=10.0)
+    buffer_size: Optional[Int] = Field(ge=1, le=10_000_000)  # None: one slot per episode
+    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(_as_tuple),
+                        Field(min_length=1, max_length=8)]
+    init_obs_dim: Optional[Int] = Field(ge=1, le=1_000_000)
+
+    @model_validator(mode="after")
+    def _some_gradient_steps(self) -> "TD3Config":
+        if self.gradient_steps == 0:
+            raise _keyed("gradient_steps", "must be -1 (as many as env steps) or >= 1, got 0")
+        return self
+
+
+AgentConfig = TD3Config
+
+
+class SeedsConfig(_Section):
+    count: Int = Field(ge=1, le=10_000)
+    base: Int = Field(ge=0, le=2**63 - 1)
+
+
+class EnvConfig(_Section):
+    observation: Literal["sums", "series"]
+
+
+#: Replay memory pogo lets one seed use (bytes): the `series` observation
+#: stores 2 x 4 x n_samples float32 per episode.
+MAX_REPLAY_BYTES = 4 * 2**30
+
+
+class PogoConfig(_Section):
+    """The whole resolved config of one experiment."""
+
+    name: Optional[str] = Field(min_length=1, max_length=200)
+    seeds: SeedsConfig
+    episodes: Int = Field(ge=1, le=1_000_000)
+    n_jobs: Int = Field(ge=1, le=1024)
+    env: EnvConfig
+    model: ModelConfig
+    command: CommandConfig
+    space: SpaceConfig
+    reward: RewardConfig
+    agent: AgentConfig
+
+    @model_validator(mode="after")
+    def _cross_field(self) -> "PogoConfig":
+        check_cost(self.model, self.space.spring_k.high, self.space.zeta.high,
+                   keys=("space.spring_k.high", "space.zeta.high"))
+        if self.name is not None and not self.name.strip():
+            raise UsageError(f"name: expected a non-empty string, got {self.name!r}")
+        if self.agent.buffer_size is not None and self.agent.buffer_size < self.episodes:
+            raise UsageError(f"agent.buffer_size: must hold every episode (>= {self.episodes}), "
+                             f"got {self.agent.buffer_size}")
+        obs = 4 if self.env.observation == "sums" else 4 * n_samples(self.model)
+        replay = (self.agent.buffer_size or self.episodes) * (2 * obs + 2 + 2) * 4
+        if replay > MAX_REPLAY_BYTES:
+            raise UsageError(
+                f"episodes: a replay buffer of {replay / 2**30:.1f} GiB for the {self.env.observation} "
+                f"observation exceeds {MAX_REPLAY_BYTES // 2**30} GiB; use fewer episodes or "
+                "env.observation=sums")
+        return self
+
+    @property
+    def experiment_name(self) -> str:
+        """``name``, or ``<space>-<reward>-<agent>`` when it is null."""
+        return self.name or f"{self.space.name}-{self.reward.name}-{self.agent.name}"
+
+
+def n_samples(model: ModelConfig) -> int:
+    """Stored samples per simulation, both ends included (1001 for 1 s at 1 ms)."""
+    return int(round(model.duration / model.sample_interval)) + 1
+
+
+def check_cost(model: ModelConfig, spring_k: float, zeta: float, keys: tuple[str, str]) -> None:
+    """Refuse a design (N/m, -) whose simulation would exceed the simulator's step budget.
+
+    The contact step shrinks with stiffness and damping, so the stiffest,
+    most damped design of a space bounds the work of all its designs.
+    """
+    steps = contact_steps(spring_k, zeta, model.rod_mass + model.actuator_mass, model.spring_cubic,
+                          model.compression_limit, model.duration, model.sample_interval)
+    if steps > MAX_CONTACT_STEPS:
+        raise UsageError(
+            f"{keys[0]}: {spring_k:g} N/m with zeta {zeta:g} (and this model) needs {steps:.3g} "
+            f"integration steps per design, over the simulator's budget of {MAX_CONTACT_STEPS:.0e}; "
+            f"lower {keys[0]}, {keys[1]}, model.duration or model.spring_cubic")
+
+
+class DesignInput(_Section):
+    """One design given on the command line or in a CSV file (N/m, -)."""
+
+    spring_k: Real = Field(ge=0.0, le=SPRING_K_MAX)
+    zeta: Real = Field(ge=0.0, le=ZETA_MAX)
+
+
+# -- errors ---------------------------------------------------------------------
+
+_TAGGED = {"reward", "agent"}  # discriminated unions: pydantic puts the tag in the path
+
+
+def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:
+    parts = [str(p) for p in loc]
+    if len(parts) > 1 and parts[0] in _TAGGED and isinstance(config, Mapping):
+        section = config.get(parts[0])
+        if isinstance(section, Mapping) and parts[1] == str(section.get("name")):
+            del parts[1]
+    if parts and parts[-1] in ("function-after", "function-before"):
+        parts.pop()
+    parts = [p for p in parts if not p.startswith("function-")]
+    return ".".join(parts)
+
+
+def _describe(error: dict) -> str:
+    kind = error["type"]
+    ctx = error.get("ctx") or {}
+    got = error.get("input")
+    if kind == "extra_forbidden":
+        return "unknown config key"
+    if kind == "missing":
+        return "missing (the presets in conf/ set every key)"
+    if kind in ("int_type", "int_from_float", "int_parsing"):
+        return f"expected an integer, got {got!r}"
+    if kind in ("float_type", "float_parsing"):
+        return f"expected a number, got {got!r}"
+    if kind == "finite_number":
+        return f"must be finite, got {got!r}"
+    if kind in ("string_type",):
+        return f"expected a string, got {got!r}"
+    if kind in ("list_type", "tuple_type"):
+        return f"expected a list, got {got!r}"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return f"expected a mapping of keys, got {got!r}"
+    if isinstance(got, int) and not isinstance(got, bool) and abs(got) >= 10**15:
+        got = float(got)  # 1e30, not thirty digits
+    if kind == "greater_than_equal":
+        return f"must be >= {ctx['ge']}, got {got!r}"
+    if kind == "greater_than":
+        return f"must be > {ctx['gt']}, got {got!r}"
+    if kind == "less_than_equal":
+        return f"must be <= {ctx['le']}, got {got!r}"
+    if kind == "less_than":
+        return f"must be < {ctx['lt']}, got {got!r}"
+    if kind == "too_short":
+        return f"must have at least {ctx.get('min_length')} item(s), got {got!r}"
+    if kind == "too_long":
+        return f"must have at most {ctx.get('max_length')} item(s), got {got!r}"
+    if kind == "string_too_short":
+        return f"expected a non-empty string, got {got!r}"
+    if kind == "string_too_long":
+        return f"at most {ctx.get('max_length')} characters, got {len(got)}"
+    if kind == "literal_error":
+        return f"must be one of {ctx.get('expected')}, got {got!r}"
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        return f"unknown option {ctx.get('tag', got)!r} (valid: {ctx.get('expected_tags')})"
+    return str(error.get("msg", kind))
+
+
+def format_error(exc: ValidationError, config: Mapping[str, Any] | None = None,
+                 prefix: str = "") -> str:
+    """One line for the first error: ``<dotted key>: <what is wrong>``."""
+    error = exc.errors(include_url=False)[0]
+    loc = tuple(error["loc"])
+    if error["type"] == "pogo_keyed":
+        loc = loc + (error["ctx"]["key"],)
+        message = error["ctx"]["message"]
+    elif error["type"] == "pogo_message":
+        message = error["ctx"]["message"]
+    else:
+        message = _describe(error)
+    key = _dotted(loc, config)
+    if error["type"] in ("union_tag_invalid", "union_tag_not_found"):
+        key = f"{key}.name" if key else "name"
+    key = f"{prefix}{key}" if key else prefix.rstrip(".")
+    return f"{key}: {message}" if key else message
+
+
+def validate(config: Mapping[str, Any]) -> PogoConfig:
+    """The validated, frozen config; a UsageError names the first bad key."""
+    if not isinstance(config, Mapping):
+        raise UsageError(f"expected a mapping of config keys, got {config!r}")
+    try:
+        return PogoConfig.model_validate(dict(config))
+    except ValidationError as exc:
+        raise UsageError(format_error(exc, config)) from None
+
+
+def validate_section(model: type[BaseModel], values: Any, prefix: str):
+    """Validate one section (e.g. a stored ``model`` mapping); errors name ``prefix.key``."""
+    try:
+        return model.model_validate(values)
+    except ValidationError as exc:
+        raise UsageError(format_error(exc, None, prefix=f"{prefix}.")) from None
+
+
+def validate_design(spring_k: Any, zeta: Any, model: ModelConfig, where: str = "") -> DesignInput:
+    """A design inside the simulator's range and step budget; ``where`` prefixes the message."""
+    try:
+        design = DesignInput.model_validate({"spring_k": spring_k, "zeta": zeta})
+    except ValidationError as exc:
+        raise UsageError(f"{where}{format_error(exc)}") from None
+    try:
+        check_cost(model, design.spring_k, design.zeta, keys=("spring_k", "zeta"))
+    except UsageError as exc:
+        raise UsageError(f"{where}{exc}") from None
+    return design

@@ -1,0 +1,18 @@
+"""The physics presets of conf/ (the YAML is the one source of defaults)."""
+
+from dataclasses import replace
+
+from pogo_cli.config import physics_preset
+
+MODEL, COMMAND = physics_preset()
+PAPER_TABLE, _ = physics_preset(["model=paper_table"])
+
+
+def model(**changes):
+    """The reference model with some parameters changed."""
+    return replace(MODEL, **changes)
+
+
+def command(**changes):
+    """The stutter command with some parameters changed."""
+    return replace(COMMAND, **changes)
