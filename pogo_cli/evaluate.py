@@ -46,7 +46,7 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
     from pogo_cli.schema import validate_design
 
     cfg = _validated(overrides)
-    design_input = validate_design(spring_k, zeta, cfg.model, where="--")
+    design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
     design = Design(design_input.spring_k, design_input.zeta)
     jump = _simulator(cfg).simulate(design)
     sums = [float(s) for s in jump.sums]

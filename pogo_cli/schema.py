@@ -247,8 +247,8 @@ def check_cost(model: ModelConfig, spring_k: float, zeta: float, keys: tuple[str
                           model.compression_limit, model.duration, model.sample_interval)
     if steps > MAX_CONTACT_STEPS:
         raise UsageError(
-            f"{keys[0]}: {spring_k:g} N/m with zeta {zeta:g} (and this model) needs {steps:.3g} "
-            f"integration steps per design, over the simulator's budget of {MAX_CONTACT_STEPS:.0e}; "
+            f"{keys[0]}: {spring_k:g} N/m with zeta {zeta:g} (and this model) needs {steps:,} "
+            f"integration steps per design, over the simulator's budget of {MAX_CONTACT_STEPS:,}; "
             f"lower {keys[0]}, {keys[1]}, model.duration or model.spring_cubic")
 
 
@@ -358,14 +358,23 @@ def validate_section(model: type[BaseModel], values: Any, prefix: str):
         raise UsageError(format_error(exc, None, prefix=f"{prefix}.")) from None
 
 
-def validate_design(spring_k: Any, zeta: Any, model: ModelConfig, where: str = "") -> DesignInput:
-    """A design inside the simulator's range and step budget; ``where`` prefixes the message."""
+def validate_design(spring_k: Any, zeta: Any, model: ModelConfig, where: str = "",
+                    names: tuple[str, str] = ("spring_k", "zeta")) -> DesignInput:
+    """A design inside the simulator's range and step budget.
+
+    ``where`` prefixes the message (e.g. a file and line); ``names`` are what
+    the user calls the two values (CSV columns, or the CLI's --spring-k/--zeta).
+    """
     try:
         design = DesignInput.model_validate({"spring_k": spring_k, "zeta": zeta})
     except ValidationError as exc:
-        raise UsageError(f"{where}{format_error(exc)}") from None
+        message = format_error(exc)
+        for field, name in zip(("spring_k", "zeta"), names):
+            if message.startswith(f"{field}:"):
+                message = name + message[len(field):]
+        raise UsageError(f"{where}{message}") from None
     try:
-        check_cost(model, design.spring_k, design.zeta, keys=("spring_k", "zeta"))
+        check_cost(model, design.spring_k, design.zeta, keys=names)
     except UsageError as exc:
         raise UsageError(f"{where}{exc}") from None
     return design

@@ -25,7 +25,7 @@ DEFAULT_SUBSTEPS = 10
 STEP_RATE = 0.02
 
 #: Most RK4 steps one simulated design may need if it stayed in contact for the
-#: whole duration (about 0.1 s of one core); config validation refuses more.
+#: whole duration (about 0.3 s of one core); config validation refuses more.
 MAX_CONTACT_STEPS = 10_000_000
 
 
