@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -96,7 +97,7 @@ def simulate(
         raise UsageError("give --spring-k and --zeta, or --designs FILE.csv")
     result = evaluate.evaluate_design(spring_k, zeta, overrides)
     if fmt is SimulateFormat.json:
-        sys.stdout.write(json.dumps(result) + "\n")
+        sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
         return
     row = (result["spring_k"], result["zeta"], result["max_height"], *result["sums"])
     if fmt is SimulateFormat.csv:
@@ -137,8 +138,6 @@ def run(
 
       pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
     """
-    import signal
-
     from pogo_cli import config, orchestrate
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
@@ -148,26 +147,68 @@ def run(
     specs = [config.build_run_spec(o) for o in override_sets]  # validate all before any work
     store = Store.open(db)
     where = store.url.removeprefix("sqlite:///")
-
-    def _terminate(signum, _frame):
-        exc = KeyboardInterrupt()
-        exc.signal_name = "SIGTERM"
-        raise exc
-
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    outcomes = []
+    # SIGINT and SIGTERM raise KeyboardInterrupt (named) from here to the process's
+    # end; main() takes over for the last moments of interpreter exit.
+    for sig in _SIGNAL_EXIT:
+        signal.signal(getattr(signal, sig), _raise_interrupt)
+    spec = specs[0]
     try:
+        outcomes = []
         for spec in specs:
             outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
-    except orchestrate.Interrupted as stop:
+        frame = store.learned_designs([o.experiment_id for o in outcomes])
+        summary = render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text")
+        orchestrate.shutdown_workers()
+        store.close()
+        sys.stdout.write(summary)
+        sys.stdout.flush()
+    except (orchestrate.Interrupted, KeyboardInterrupt) as stop:
+        _ignore_signals()  # a second Ctrl-C must not cut the report short
+        name = getattr(stop, "signal_name", "SIGINT")
+        orchestrate.shutdown_workers()
+        stored, total = store.seed_counts(spec)
         sys.stderr.write(
-            f"pogo: interrupted ({stop.signal_name}): {stop.stored} of {stop.total} seeds of "
-            f"{spec.name} are stored in {where}; rerun the same command to resume\n")
-        sys.exit(143 if stop.signal_name == "SIGTERM" else 130)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    frame = store.learned_designs([o.experiment_id for o in outcomes])
-    sys.stdout.write(render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text"))
+            f"pogo: interrupted ({name}): {stored} of {total} seeds of {spec.name} are stored "
+            f"in {where}; rerun the same command to resume\n")
+        raise SystemExit(_SIGNAL_EXIT[name]) from None
+    stored = sum(o.stored for o in outcomes)
+    total = sum(o.total for o in outcomes)
+    global _FINISHED
+    _FINISHED = f"{stored} of {total} seeds are stored in {where}"
+
+
+#: What a signal during interpreter exit reports, set by a command that finished its work.
+_FINISHED: str | None = None
+_SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _raise_interrupt(signum, _frame):
+    exc = KeyboardInterrupt()
+    exc.signal_name = signal.Signals(signum).name
+    raise exc
+
+
+def _ignore_signals() -> None:
+    for sig in _SIGNAL_EXIT:
+        signal.signal(getattr(signal, sig), signal.SIG_IGN)
+
+
+def _late_signals() -> None:
+    """A signal while the interpreter exits: one line and the signal's exit code, no traceback.
+
+    By then every result is stored and reported; Python's own handling would
+    print "Exception ignored in threading ..." and exit 0.
+    """
+    def handler(signum, _frame):
+        _ignore_signals()
+        name = signal.Signals(signum).name
+        done = f" as pogo finished: {_FINISHED}" if _FINISHED else ""
+        sys.stderr.write(f"pogo: interrupted ({name}){done}\n")
+        sys.stderr.flush()
+        os._exit(_SIGNAL_EXIT[name])
+
+    for sig in _SIGNAL_EXIT:
+        signal.signal(getattr(signal, sig), handler)
 
 
 class SweepFormat(str, Enum):
@@ -198,7 +239,10 @@ def sweep(
 
     spec = sweeps.sweep_spec(overrides or [], resolution)
     store = Store.open(db)
-    result = sweeps.run_sweep(spec, store)
+    try:
+        result = sweeps.run_sweep(spec, store)
+    finally:
+        store.close()
     grid_best = result.best()
     refined = sweeps.refine(spec, grid_best[0], grid_best[1])
     if fmt is SweepFormat.json:
@@ -264,6 +308,8 @@ def report(
         raise UsageError(f"--table {table}: unknown table (valid: {', '.join(build.TABLES)})")
     if figure and figure not in build.FIGURES:
         raise UsageError(f"--figure {figure}: unknown figure (valid: {', '.join(build.FIGURES)})")
+    if figure or all_:
+        build.check_out_dir(out)
     data = build.ReportData(overrides or [], Store.open_existing(db))
     data.physics  # validate overrides before any drawing
     if table:
@@ -323,9 +369,11 @@ def db_upgrade(db: DbOption = None) -> None:
     Example: pogo db upgrade --db results/pogo.db
     """
     from pogo_cli.store import migrate
-    from pogo_cli.store.db import make_engine, resolve_url, sqlite_path
+    from pogo_cli.store.db import is_sqlite_memory, make_engine, release_sqlite, resolve_url, sqlite_path
 
     url = resolve_url(db)
+    if is_sqlite_memory(url):
+        raise UsageError(f"--db {url}: an in-memory database vanishes when pogo exits; give a file path")
     engine = None if sqlite_path(url) is not None else make_engine(url)
     state = migrate.inspect_schema(url, engine)
     head = migrate.head_revision()
@@ -337,6 +385,7 @@ def db_upgrade(db: DbOption = None) -> None:
     engine = engine or make_engine(url)
     migrate.upgrade(engine)
     engine.dispose()
+    release_sqlite(sqlite_path(url))
     sys.stdout.write(f"upgraded {state.revision or 'empty database'} -> {head} (head)\n")
 
 
@@ -367,30 +416,49 @@ def db_current(db: DbOption = None) -> None:
 def main(argv: Optional[list[str]] = None) -> None:
     """Console entry point: runs the app and maps errors to exit codes."""
     command = typer.main.get_command(app)
+    code = _dispatch(command, argv)
+    if argv is None:  # the console script: cover the exit itself (tests call with argv)
+        _late_signals()
+        if _FINISHED is not None:
+            # After a run, interpreter finalisation (joining loky's threads,
+            # resetting signal handlers) is a window in which a Ctrl-C would
+            # kill pogo without a word; everything is stored and flushed, so
+            # leave now.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+    sys.exit(code)
+
+
+def _dispatch(command, argv) -> int:
     try:
         code = command.main(args=argv, prog_name="pogo", standalone_mode=False)
     except typer.TyperException as exc:  # typer's (vendored click's) parse errors
         if type(exc).__name__ == "NoArgsIsHelpError":
             # A bare `pogo` or `pogo db`: the help is what a user expects to see.
             sys.stdout.write(exc.format_message() + "\n")
-            sys.exit(0)
+            return 0
         sys.stderr.write(f"pogo: error: {' '.join(exc.format_message().split())}\n")
-        sys.exit(exc.exit_code)
+        return exc.exit_code
     except PogoError as exc:
         sys.stderr.write(f"pogo: error: {' '.join(str(exc).split())}\n")
-        sys.exit(exc.exit_code)
-    except (typer.Abort, KeyboardInterrupt):
-        sys.stderr.write("pogo: interrupted\n")
-        sys.exit(130)
+        return exc.exit_code
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except (typer.Abort, KeyboardInterrupt) as exc:
+        _ignore_signals()
+        name = getattr(exc, "signal_name", "SIGINT")
+        sys.stderr.write(f"pogo: interrupted ({name})\n")
+        return _SIGNAL_EXIT[name]
     except BrokenPipeError:
-        sys.exit(0)
+        return 0
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
         if os.environ.get("POGO_DEBUG"):
             raise
         sys.stderr.write(f"pogo: error: internal error: {type(exc).__name__}: "
                          f"{' '.join(str(exc).split())[:500]} (set POGO_DEBUG=1 for a traceback)\n")
-        sys.exit(1)
-    sys.exit(code if isinstance(code, int) else 0)
+        return 1
+    return code if isinstance(code, int) else 0
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -34,9 +34,30 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     seeds = list(seeds)
     if not seeds:
         return iter(())
+    # loky's resource tracker (a child process sharing our stderr) frees the
+    # semaphores of workers stopped by Ctrl-C, and warns that it did. That
+    # clean-up is the expected path after an interrupt, and pogo has already
+    # said what is stored in one line; the tracker inherits this filter.
+    quiet = "ignore:resource_tracker:UserWarning"
+    existing = os.environ.get("PYTHONWARNINGS", "")
+    if quiet not in existing:
+        os.environ["PYTHONWARNINGS"] = f"{existing},{quiet}" if existing else quiet
     n_jobs = min(spec.n_jobs, len(seeds))
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
     return parallel(delayed(_train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
+
+
+def shutdown_workers() -> None:
+    """Stop loky's idle worker pool now, so no executor thread is left for interpreter exit.
+
+    Left running, its management thread is joined at exit, where a Ctrl-C
+    surfaces as "Exception ignored in threading" instead of pogo's message.
+    """
+    from joblib.externals.loky import reusable_executor
+
+    executor = reusable_executor._executor
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
 
 
 @dataclass(frozen=True)
@@ -108,12 +129,19 @@ def run_experiment(spec, store, *, progress: bool = True,
         start = time.perf_counter()
         try:
             for result in runner(spec, missing):
-                if store.write_seed(record.id, result):
+                try:
+                    written = store.write_seed(record.id, result)
+                except RuntimeFault as exc:
+                    raise RuntimeFault(f"{spec.name}: {exc} ({stored} of {total} seeds are "
+                                       "stored)") from None
+                if written:
                     stored += 1
                 trained += 1
                 bar.advance(task, trained * spec.episodes / (time.perf_counter() - start))
         except KeyboardInterrupt as exc:
             raise Interrupted(stored, total, getattr(exc, "signal_name", "SIGINT")) from None
+        except RuntimeFault:
+            raise
         except Exception as exc:  # a worker died or raised: what was committed stays
             raise RuntimeFault(
                 f"{spec.name}: training failed after {stored} of {total} seeds were stored "

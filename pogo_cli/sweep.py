@@ -130,3 +130,19 @@ def run_sweep(spec: SweepSpec, store) -> SweepResult:
     ks, zs, hs, wall = evaluate_grid(spec)
     sweep_id = store.write_sweep(spec, ks, zs, hs, wall)
     return SweepResult(sweep_id, False, spec.space, spec.resolution, ks, zs, hs, wall)
+
+
+def stored_sweep_hash(stored: dict) -> str | None:
+    """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
+    from pogo_cli import schema
+
+    try:
+        dump = {section: schema.validate_section(model, stored[section], section).model_dump(mode="json")
+                for section, model in (("space", schema.SpaceConfig), ("model", schema.ModelConfig),
+                                       ("command", schema.CommandConfig))}
+    except (UsageError, KeyError, TypeError):
+        return None
+    resolution = stored.get("resolution")
+    if isinstance(resolution, bool) or not isinstance(resolution, int):
+        return None
+    return sweep_hash(sweep_identity(dump["space"], dump["model"], dump["command"], resolution))

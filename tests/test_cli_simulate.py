@@ -80,11 +80,11 @@ def test_designs_file_round_trip(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("args,contains", [
-    (("--spring-k", "nan", "--zeta", "0.01"), "spring_k: must be finite"),
-    (("--spring-k", "inf", "--zeta", "0.01"), "spring_k: must be finite"),
-    (("--spring-k", "-5", "--zeta", "0.01"), "spring_k: must be >= 0"),
-    (("--spring-k", "5", "--zeta", "-0.01"), "zeta: must be >= 0"),
-    (("--spring-k", "5", "--zeta", "nan"), "zeta: must be finite"),
+    (("--spring-k", "nan", "--zeta", "0.01"), "--spring-k: must be finite"),
+    (("--spring-k", "inf", "--zeta", "0.01"), "--spring-k: must be finite"),
+    (("--spring-k", "-5", "--zeta", "0.01"), "--spring-k: must be >= 0"),
+    (("--spring-k", "5", "--zeta", "-0.01"), "--zeta: must be >= 0"),
+    (("--spring-k", "5", "--zeta", "nan"), "--zeta: must be finite"),
     (("--spring-k", "abc", "--zeta", "0.01"), "--spring-k"),
     (("--spring-k", "5"), "give --spring-k and --zeta"),
     (("--spring-k", "5", "--zeta", "0", "--bogus"), "No such option: --bogus"),

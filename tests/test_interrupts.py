@@ -94,3 +94,30 @@ def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name, n_jobs):
     assert out == ""
     assert err == (f"pogo: interrupted ({name}): {stored} of 3 seeds of narrow-height-td3 are stored "
                    f"in {db}; rerun the same command to resume\n")
+
+
+def test_ctrl_c_as_the_run_finishes_prints_one_line_and_one_exit_code(tmp_path):
+    # Ctrl-C around the moment the last seed is stored (committing, summarising,
+    # shutting workers down, interpreter exit): either the run completed before the
+    # signal (exit 0, no message) or it says so in one line and exits 130; never a
+    # stray "Exception ignored in threading" traceback.
+    args = ["run", "seeds.count=2", "episodes=5", "n_jobs=2", "--quiet"]
+    start = time.monotonic()
+    first = _pogo(tmp_path / "timing.db", *args)
+    first.communicate(timeout=120)
+    total = time.monotonic() - start
+    outcomes = set()
+    for i, fraction in enumerate((0.7, 0.8, 0.85, 0.9, 0.95, 1.0)):
+        db = tmp_path / f"late{i}.db"
+        proc = _pogo(db, *args)
+        time.sleep(total * fraction)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert "Traceback" not in err and "Exception ignored" not in err, err
+        if proc.returncode == 0:
+            assert err == "" and out.splitlines()[1].startswith("narrow-height-td3"), (out, err)
+        else:
+            assert proc.returncode == 130, (proc.returncode, err)
+            assert err.count("\n") == 1 and err.startswith("pogo: interrupted (SIGINT)"), err
+        outcomes.add(proc.returncode)
+    assert 130 in outcomes  # the signal did land while pogo was running

@@ -24,7 +24,9 @@ def test_new_database_is_created_at_head_with_views_and_wal(tmp_path):
     conn = sqlite3.connect(path)
     names = {r[0]: r[1] for r in conn.execute("SELECT name, type FROM sqlite_master")}
     assert conn.execute("SELECT version_num FROM pogo_schema_version").fetchone() == (HEAD,)
-    assert conn.execute("PRAGMA journal_mode").fetchone() == ("wal",)
+    # WAL while pogo writes; a closed store hands the file back in rollback-journal
+    # mode, so that it can be read from a read-only folder.
+    assert conn.execute("PRAGMA journal_mode").fetchone() == ("delete",)
     for table in ("experiments", "runs", "episodes", "sweeps", "sweep_points"):
         assert names[table] == "table"
     assert names["v_episodes"] == "view" and names["v_learned_designs"] == "view"

@@ -168,6 +168,37 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 
+def check_out_dir(out: Path) -> None:
+    """Refuse an output directory that is a file or cannot be written, before anything is drawn.
+
+    Writability is probed with a temporary file in the directory (or in its
+    nearest existing parent, where it would be created), which also holds
+    for root and read-only mounts; the probe leaves nothing behind.
+    """
+    import errno
+    import os
+    import tempfile
+
+    out = out.expanduser().absolute()
+    for part in out.parts:
+        if len(os.fsencode(part)) > 255:
+            raise UsageError("--out: a path component is longer than the file system allows")
+    existing = out
+    try:
+        existing = next(p for p in [out, *out.parents] if p.exists())
+        if not existing.is_dir():
+            raise UsageError(f"--out {out}: {existing} is a file, not a directory")
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except UsageError:
+        raise
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise UsageError("--out: the path is longer than the file system allows") from None
+        what = "the directory is not writable" if existing == out else f"cannot create it in {existing}"
+        raise UsageError(f"--out {out}: {what} ({exc.strerror})") from None
+
+
 def save_figures(pairs, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 

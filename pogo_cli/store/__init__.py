@@ -17,8 +17,31 @@ from sqlalchemy.exc import IntegrityError
 from pogo_cli import __version__
 from pogo_cli.results import SeedResult
 from pogo_cli.store import migrate
-from pogo_cli.store.db import make_engine, resolve_url, session_scope, sqlite_path
+from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
+                               resolve_url, session_scope, sqlite_path)
 from pogo_cli.store.models import Episode, Experiment, Run, Sweep, SweepPoint
+
+def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
+    """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
+    name = conn.dialect.name
+    if name == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as dialect_insert
+    elif name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as dialect_insert
+    else:
+        raise RuntimeFault(f"database dialect {name!r} is not supported (SQLite or PostgreSQL)")
+    return dialect_insert(model).on_conflict_do_nothing(index_elements=list(keys))
+
+
+def _require_finite(result: SeedResult) -> None:
+    for name in ("spring_k", "zeta", "height", "reward", "sums"):
+        values = np.asarray(getattr(result, name), dtype=float)
+        if not np.isfinite(values).all():
+            episode = int(np.argwhere(~np.isfinite(values))[0][0])
+            raise RuntimeFault(f"seed {result.seed}: episode {episode} has a non-finite {name}; "
+                               "nothing of this seed was stored")
+
 
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy")
 
@@ -46,14 +69,18 @@ class ExperimentRecord:
 class Store:
     """A pogo database at ``url`` whose schema has been checked (and created if new)."""
 
-    def __init__(self, url: str, engine):
+    def __init__(self, url: str, engine, *, writer: bool = True):
         self.url = url
         self.engine = engine
+        self.writer = writer
 
     @classmethod
     def open(cls, db=None, *, create: bool = True) -> "Store":
         """Open for writing: refuses old/newer/foreign databases untouched; creates a new one at head."""
         url = resolve_url(db)
+        if is_sqlite_memory(url):
+            raise UsageError(f"--db {url}: an in-memory database would lose every result when pogo "
+                             "exits; give a file path")
         if sqlite_path(url) is not None:
             # Inspect the file before an engine (and WAL mode) can touch it.
             state = migrate.require_current(url, create=create)
@@ -74,11 +101,16 @@ class Store:
             if state.status == "new":
                 return None
             migrate.require_current(url, create=False)
-            return cls(url, make_engine(url))
+            return cls(url, make_readonly_engine(sqlite_path(url)), writer=False)
+        if is_sqlite_memory(url):
+            return None
         return cls.open(db, create=False)
 
     def close(self) -> None:
+        """Release the engine; a writer hands an SQLite file back in rollback-journal mode."""
         self.engine.dispose()
+        if self.writer:
+            release_sqlite(sqlite_path(self.url))
 
     def open_experiment(self, spec) -> ExperimentRecord:
         """Get or create the experiment of ``spec`` (by config hash) and its finished seeds."""
@@ -107,36 +139,47 @@ class Store:
     def write_seed(self, experiment_id: int, result: SeedResult) -> bool:
         """Store one seed's run row and all its episodes in ONE transaction.
 
-        Returns False (and stores nothing) if that seed is already stored.
+        Returns False (and stores nothing) if that seed is already stored. Any
+        other failure (a non-finite value, a constraint, a full disk) raises
+        RuntimeFault: it is never mistaken for a duplicate.
         """
-        try:
-            with self.engine.begin() as conn:
-                run_id = conn.execute(
-                    insert(Run).values(
-                        experiment_id=experiment_id, seed=int(result.seed), status="finished",
-                        started_at=result.started_at, finished_at=result.finished_at,
-                        wall_s=float(result.wall_s),
-                    ).returning(Run.id)
-                ).scalar_one()
-                sums = result.sums
-                rows = [
-                    {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
-                     "zeta": float(result.zeta[i]), "height": float(result.height[i]),
-                     "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
-                     "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
-                     "sum_xadot": float(sums[i, 3])}
-                    for i in range(result.episodes)
-                ]
-                conn.execute(insert(Episode), rows)
-            return True
-        except IntegrityError:
-            return False
+        _require_finite(result)
+        with self.engine.begin() as conn:
+            run_id = conn.execute(
+                _insert_or_ignore(conn, Run, ("experiment_id", "seed")).values(
+                    experiment_id=experiment_id, seed=int(result.seed), status="finished",
+                    started_at=result.started_at, finished_at=result.finished_at,
+                    wall_s=float(result.wall_s), pogo_version=__version__,
+                ).returning(Run.id)
+            ).scalar_one_or_none()
+            if run_id is None:  # the seed is stored already (another pogo, or a rerun worker)
+                return False
+            sums = result.sums
+            rows = [
+                {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
+                 "zeta": float(result.zeta[i]), "height": float(result.height[i]),
+                 "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
+                 "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
+                 "sum_xadot": float(sums[i, 3])}
+                for i in range(result.episodes)
+            ]
+            conn.execute(insert(Episode), rows)
+        return True
 
     def count_runs(self, experiment_id: int) -> int:
         with self.engine.connect() as conn:
             return conn.execute(
                 select(func.count()).select_from(Run).where(Run.experiment_id == experiment_id)
             ).scalar_one()
+
+    def seed_counts(self, spec) -> tuple[int, int]:
+        """(seeds of ``spec`` stored as finished, seeds it asks for); reads only."""
+        with self.engine.connect() as conn:
+            seeds = conn.execute(
+                select(Run.seed).join(Experiment, Experiment.id == Run.experiment_id)
+                .where(Experiment.config_hash == spec.config_hash, Run.status == "finished")).scalars()
+            stored = len(set(seeds) & set(spec.seeds))
+        return stored, len(spec.seeds)
 
     def learned_designs(self, experiment_ids=None) -> pd.DataFrame:
         """v_learned_designs as a DataFrame (optionally only some experiments)."""

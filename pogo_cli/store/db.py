@@ -1,8 +1,17 @@
-"""Engines and sessions. SQLite gets WAL, a busy timeout and foreign keys on every connection."""
+"""Engines and sessions.
+
+Writers get WAL, a busy timeout, foreign keys and synchronous=FULL on every
+SQLite connection, and hand the file back in rollback-journal mode when they
+close, so that a finished database can be read from a read-only folder.
+Readers open SQLite files read-only through :func:`readonly_connect` and
+create nothing beside the database (no -wal, no -shm).
+"""
 
 from __future__ import annotations
 
+import errno
 import os
+import sqlite3
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -10,23 +19,70 @@ from typing import Iterator
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import NullPool
 
 from pogo_cli.errors import RuntimeFault, UsageError
 
 DEFAULT_DB = Path("results") / "pogo.db"
 BUSY_TIMEOUT_MS = 30_000
+SQLITE_HEADER = b"SQLite format 3\x00"
 
 
 def resolve_url(db: str | os.PathLike | None = None) -> str:
     """``--db`` beats ``POGO_DB`` beats ``results/pogo.db``; a path or an SQLAlchemy URL."""
     value = str(db) if db is not None else os.environ.get("POGO_DB") or str(DEFAULT_DB)
+    if not value.strip():
+        raise UsageError("--db: empty database path")
+    if "\x00" in value:
+        raise UsageError("--db: the path contains a NUL byte")
     if "://" in value:
         try:
-            make_url(value)
+            url = make_url(value)
         except Exception:
             raise UsageError(f"--db: not a database path or URL: {value!r}") from None
+        _check_driver(url)
         return value
-    return f"sqlite:///{Path(value).expanduser().absolute()}"
+    path = Path(value).expanduser().absolute()
+    _check_path_length(path)
+    return f"sqlite:///{path}"
+
+
+def _check_path_length(path: Path) -> None:
+    try:
+        name_max = os.pathconf(_existing_parent(path), "PC_NAME_MAX")
+        path_max = os.pathconf(_existing_parent(path), "PC_PATH_MAX")
+    except OSError:
+        name_max, path_max = 255, 4096
+    for part in path.parts:
+        if len(os.fsencode(part)) > name_max:
+            raise UsageError(f"--db: a path component is {len(os.fsencode(part))} bytes, "
+                             f"longer than the file system allows ({name_max})")
+    # -wal and -shm sit beside the file, so leave room for their suffix.
+    if len(os.fsencode(str(path))) + 4 >= path_max:
+        raise UsageError(f"--db: the path is longer than the file system allows ({path_max} bytes)")
+
+
+def _existing_parent(path: Path) -> Path:
+    for parent in [path, *path.parents]:
+        if parent.exists():
+            return parent if parent.is_dir() else parent.parent
+    return Path("/")
+
+
+def _check_driver(url) -> None:
+    """An unknown URL scheme or a driver that is not installed is a usage error."""
+    from sqlalchemy.exc import NoSuchModuleError
+
+    try:
+        dialect = url.get_dialect()
+    except NoSuchModuleError:
+        raise UsageError(f"--db: unknown database URL scheme {url.drivername!r} "
+                         "(use a file path, sqlite:///PATH or an SQLAlchemy URL)") from None
+    try:
+        dialect.import_dbapi()
+    except ImportError as exc:
+        raise UsageError(f"--db: the database driver for {url.drivername!r} is not installed "
+                         f"({exc.name or exc})") from None
 
 
 def sqlite_path(url: str) -> Path | None:
@@ -35,6 +91,11 @@ def sqlite_path(url: str) -> Path | None:
     if parsed.get_backend_name() != "sqlite" or not parsed.database or parsed.database == ":memory:":
         return None
     return Path(parsed.database)
+
+
+def is_sqlite_memory(url: str) -> bool:
+    parsed = make_url(url)
+    return parsed.get_backend_name() == "sqlite" and parsed.database in (None, "", ":memory:")
 
 
 def _sqlite_pragmas(dbapi_connection, _record) -> None:
@@ -54,11 +115,71 @@ def make_engine(url: str) -> Engine:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
+            if exc.errno == errno.ENAMETOOLONG:
+                raise UsageError(f"--db: {path.parent}: name too long for the file system") from None
             raise RuntimeFault(f"{path.parent}: cannot create the database directory ({exc.strerror})") from None
         engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
     return create_engine(url)
+
+
+def release_sqlite(path: Path | None) -> None:
+    """Leave WAL mode if no other connection uses the file (best effort).
+
+    A WAL database needs its -shm file to be read, which a read-only folder
+    cannot hold; in rollback-journal mode it can be read anywhere. When
+    another pogo still has the file open, the switch fails at once and that
+    writer does it when it closes.
+    """
+    if path is None or not path.exists():
+        return
+    try:
+        conn = sqlite3.connect(path, timeout=0)
+        try:
+            conn.execute("PRAGMA journal_mode=DELETE")
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        pass
+
+
+def sqlite_header(path: Path) -> bytes:
+    """The first 100 bytes of a database file (UsageError if it is not an SQLite file)."""
+    if path.is_dir():
+        raise UsageError(f"{path}: is a directory, not a database file")
+    try:
+        with open(path, "rb") as handle:
+            header = handle.read(100)
+    except OSError as exc:
+        raise RuntimeFault(f"{path}: cannot read the database ({exc.strerror})") from None
+    if header[:16] != SQLITE_HEADER:
+        raise UsageError(f"{path}: not an SQLite database")
+    return header
+
+
+def readonly_connect(path: Path) -> sqlite3.Connection:
+    """A read-only sqlite3 connection that creates no file beside the database.
+
+    Rollback-journal files are read in place. A WAL file whose -wal exists has
+    a writer (or committed data a crashed writer left): it is read through
+    that WAL. A WAL file without -wal holds everything in the main file; it is
+    opened immutable, since a read-only open would create -wal and -shm.
+    """
+    header = sqlite_header(path)
+    uri = f"{path.as_uri()}?mode=ro"
+    wal_mode = header[18:20] == b"\x02\x02"
+    if wal_mode and not Path(f"{path}-wal").exists():
+        uri += "&immutable=1"
+    try:
+        return sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+    except sqlite3.Error as exc:
+        raise RuntimeFault(f"{path}: cannot open the database read-only ({exc})") from None
+
+
+def make_readonly_engine(path: Path) -> Engine:
+    """A SQLAlchemy engine over :func:`readonly_connect` (SQLite files only)."""
+    return create_engine("sqlite://", creator=lambda: readonly_connect(path), poolclass=NullPool)
 
 
 @contextmanager

@@ -18,10 +18,9 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import sqlite_path
+from pogo_cli.store.db import SQLITE_HEADER, readonly_connect, sqlite_path  # noqa: F401
 
 VERSION_TABLE = "pogo_schema_version"
-SQLITE_HEADER = b"SQLite format 3\x00"
 
 
 def alembic_config() -> Config:
@@ -69,13 +68,8 @@ def inspect_schema(url: str, engine: Engine | None = None) -> SchemaState:
     if path is not None:
         if not path.exists() or path.stat().st_size == 0:
             return SchemaState("new", None)
-        if path.is_dir():
-            raise UsageError(f"{path}: is a directory, not a database file")
-        with open(path, "rb") as handle:
-            if handle.read(16) != SQLITE_HEADER:
-                raise UsageError(f"{path}: not an SQLite database")
         try:
-            conn = sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True)
+            conn = readonly_connect(path)
             try:
                 tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
                 revision = None

@@ -44,6 +44,7 @@ class Run(Base):
     started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     wall_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    pogo_version: Mapped[str | None] = mapped_column(String(50), nullable=True)  # the pogo that trained it
 
 
 class Episode(Base):
