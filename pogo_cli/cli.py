@@ -21,16 +21,27 @@ from pogo_cli.errors import PogoError, UsageError
 
 app = typer.Typer(
     name="pogo",
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
+def _complete_overrides(incomplete: str) -> list[str]:
+    """Shell completion of overrides: group options after ``group=``, else config keys."""
+    from pogo_cli.config import completions
+
+    try:
+        return completions(incomplete)
+    except Exception:  # completion must never print a traceback into the shell
+        return []
+
+
 OverridesArg = Annotated[
     Optional[list[str]],
-    typer.Argument(help="Hydra overrides, e.g. model=paper_table space=broad.", show_default=False),
+    typer.Argument(help="Hydra overrides, e.g. model=paper_table space=broad.", show_default=False,
+                   autocompletion=_complete_overrides),
 ]
 
 
@@ -356,6 +367,24 @@ def sql(
         raise UsageError(f"--timeout: must be a positive number of seconds, got {timeout}")
     columns, rows = run_query(query, db, timeout)
     sys.stdout.write(render_rows(columns, rows, fmt.value))
+
+
+config_app = typer.Typer(help="The resolved config.\n\nExample: pogo config show space=broad reward=target", no_args_is_help=True)
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("show")
+def config_show(overrides: OverridesArg = None) -> None:
+    """Print the resolved and validated config as YAML (like Hydra's --cfg job).
+
+    Every value is the one `pogo run` with the same overrides would use;
+    an invalid override exits 2 naming the key, as for every command.
+
+    Example: pogo config show space=broad reward=target agent.learning_rate=3e-4
+    """
+    from pogo_cli import config
+
+    sys.stdout.write(config.show(overrides or []))
 
 
 db_app = typer.Typer(help="Database schema: upgrade to this pogo's schema, or show the current revision.\n\nExample: pogo db upgrade --db results/pogo.db", no_args_is_help=True)

@@ -47,18 +47,35 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
         raise UsageError(_one_line(str(exc))) from None
     except (HydraException, OmegaConfBaseException) as exc:
         raise UsageError(_hydra_message(exc)) from None
+    except OSError as exc:  # Hydra looks overrides up as files
+        raise UsageError(f"cannot compose the config from these overrides ({exc.strerror})") from None
+
+
+#: Longest override key pogo looks up: Hydra turns keys into file names, and
+#: an over-long one would reach the file system as ENAMETOOLONG.
+MAX_KEY_LENGTH = 200
+
+
+def _short(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 def _check_groups(overrides: list[str]) -> None:
     # Hydra's own message for an unknown group option spans several lines; give ours first.
     for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if len(key) > MAX_KEY_LENGTH or any(len(part) > 100 for part in re.split(r"[./@]", key)):
+            raise UsageError(f"{_short(key)}: unknown config key (too long to be one)")
+        match = re.fullmatch(r"([a-z_]+)=(glob|range|interval|choice)\(.*\)", item)
+        if match:
+            raise UsageError(f"{item}: a sweep; use -m/--multirun")
         match = re.fullmatch(r"([a-z_]+)=([^,]*)", item)
         if match and match.group(1) in GROUPS:
             group, option = match.groups()
             options = group_options(group)
             if option not in options:
                 raise UsageError(
-                    f"{group}={option}: unknown {group} (valid: {', '.join(options)})"
+                    f"{group}={_short(option)}: unknown {group} (valid: {', '.join(options)})"
                 )
 
 
@@ -112,6 +129,48 @@ def spec_from_config(cfg: dict[str, Any]) -> "RunSpec":
     return RunSpec.from_config(validate(cfg))
 
 
+def show(overrides: Sequence[str] = ()) -> str:
+    """The resolved, validated config as YAML (every float exact, so it reads back as the same config)."""
+    import yaml
+
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    def exact_float(dumper, value: float):
+        # PyYAML rounds to 15 digits, and YAML 1.1 reads 1e-05 (no dot) as a string.
+        text = repr(value)
+        if "e" in text and "." not in text:
+            mantissa, exponent = text.split("e")
+            text = f"{mantissa}.0e{exponent}"
+        return dumper.represent_scalar("tag:yaml.org,2002:float", text)
+
+    Dumper.add_representer(float, exact_float)
+    valid = validate(compose(overrides))
+    dumped = valid.model_dump(mode="json")
+    dumped["name"] = valid.experiment_name
+    return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
+
+
+def completions(incomplete: str) -> list[str]:
+    """Shell completions for an override being typed: ``space=`` -> space=broad, space=narrow."""
+    if "=" in incomplete:
+        key, value = incomplete.split("=", 1)
+        if key in GROUPS:
+            return [f"{key}={o}" for o in group_options(key) if o.startswith(value)]
+        return []
+    keys = [f"{g}=" for g in GROUPS] + [f"{k}=" for k in _leaf_keys(compose([]))]
+    return sorted(k for k in set(keys) if k.startswith(incomplete))
+
+
+def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
+    if isinstance(node, dict):
+        keys = []
+        for key, value in node.items():
+            keys += _leaf_keys(value, f"{prefix}{key}.")
+        return keys
+    return [prefix.rstrip(".")]
+
+
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
     """compose + validate: the one call `pogo run` makes before any work starts."""
     return spec_from_config(compose(overrides))
@@ -128,14 +187,38 @@ def expand_multirun(overrides: Sequence[str]) -> list[list[str]]:
         parsed = OverridesParser.create().parse_overrides(list(overrides))
     except HydraException as exc:
         raise UsageError(f"cannot parse override: {_parse_message(exc)}") from None
+    from hydra.core.override_parser.types import Glob
+
     choices = []
     for override, text in zip(parsed, overrides):
-        if override.is_sweep_override():
-            if override.is_discrete_sweep():
-                key = override.get_key_element()
-                choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
-            else:
-                raise UsageError(f"{text}: only comma lists can be swept (e.g. space=narrow,broad)")
-        else:
+        if not override.is_sweep_override():
             choices.append([text])
-    return [list(combo) for combo in itertools.product(*choices)]
+            continue
+        key = override.get_key_element()
+        if isinstance(override.value(), Glob):
+            # Hydra resolves glob() through its config loader; pogo's groups are
+            # plain directories, so filter their option names the same way.
+            group = override.key_or_group
+            if group not in GROUPS or override.package:
+                raise UsageError(f"{text}: glob() chooses options of a config group "
+                                 f"({', '.join(GROUPS)}), and {key} is not one")
+            values = override.value().filter(group_options(group))
+            if not values:
+                raise UsageError(f"{text}: matches no {group} (valid: {', '.join(group_options(group))})")
+            choices.append([f"{key}={value}" for value in values])
+        elif override.is_discrete_sweep():
+            values = list(override.sweep_string_iterator())
+            if not values:
+                raise UsageError(f"{text}: the sweep is empty")
+            choices.append([f"{key}={value}" for value in values])
+        else:
+            raise UsageError(f"{text}: only comma lists, range() and glob() can be swept "
+                             "(e.g. space=narrow,broad)")
+    combos = [list(combo) for combo in itertools.product(*choices)]
+    if len(combos) > MAX_MULTIRUN:
+        raise UsageError(f"-m: {len(combos)} experiments, at most {MAX_MULTIRUN} in one command")
+    return combos
+
+
+#: Most experiments one `pogo run -m` may expand to.
+MAX_MULTIRUN = 1000

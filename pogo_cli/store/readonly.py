@@ -1,10 +1,13 @@
 """Read-only SQL over a pogo database (``pogo sql``).
 
 A read-only open alone still lets ATTACH and VACUUM INTO write other files,
-so every statement also passes an SQLite authorizer that allows reading and
-nothing else: SELECT (with WITH/recursion), reads of tables and views, plain
-functions, and a few introspection PRAGMAs. A progress handler stops a
-runaway query at the time limit.
+so a statement that writes is refused by its leading keywords (named as the
+user wrote it: DROP TABLE, VACUUM INTO, ...), and every statement also passes
+an SQLite authorizer that allows reading and nothing else: SELECT (with
+WITH/recursion), reads of tables and views, plain functions, table-valued
+pragma functions, and a few introspection PRAGMAs. A progress handler stops a
+runaway query at the time limit. The file is opened so that nothing is
+created beside it (no -wal, no -shm).
 """
 
 from __future__ import annotations
@@ -14,8 +17,7 @@ import time
 from pathlib import Path
 
 from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.store.db import resolve_url, sqlite_path
-from pogo_cli.store.migrate import SQLITE_HEADER
+from pogo_cli.store.db import readonly_connect, resolve_url, sqlite_path
 
 _ALLOWED = {sqlite3.SQLITE_SELECT, sqlite3.SQLITE_READ, sqlite3.SQLITE_RECURSIVE}
 _READ_PRAGMAS = {"table_info", "table_xinfo", "table_list", "index_list", "index_info",
@@ -43,12 +45,66 @@ def _action_name(action: int) -> str:
 
 
 def _connect(path: Path) -> sqlite3.Connection:
-    if not path.is_file():
+    if not path.exists():
         raise UsageError(f"{path}: no such database file")
-    with open(path, "rb") as handle:
-        if handle.read(16) != SQLITE_HEADER:
-            raise UsageError(f"{path}: not an SQLite database")
-    return sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True)
+    return readonly_connect(path)
+
+
+_READING = {"SELECT", "WITH", "VALUES", "PRAGMA", "EXPLAIN"}
+_OBJECTS = {"TABLE", "VIEW", "INDEX", "TRIGGER"}
+_QUALIFIERS = {"TEMP", "TEMPORARY", "UNIQUE", "VIRTUAL"}
+
+
+def _leading_words(sql: str, count: int = 5) -> list[str]:
+    """The statement's first words, upper-cased, past comments and whitespace."""
+    words: list[str] = []
+    i, n = 0, len(sql)
+    while i < n and len(words) < count:
+        if sql.startswith("--", i):
+            i = sql.find("\n", i)
+            i = n if i < 0 else i + 1
+        elif sql.startswith("/*", i):
+            i = sql.find("*/", i + 2)
+            i = n if i < 0 else i + 2
+        elif sql[i].isalpha():
+            j = i
+            while j < n and (sql[j].isalnum() or sql[j] == "_"):
+                j += 1
+            words.append(sql[i:j].upper())
+            i = j
+        elif sql[i].isspace():
+            i += 1
+        else:
+            break
+    return words
+
+
+def statement_kind(sql: str) -> str | None:
+    """The kind of a statement that writes or changes state (``DROP TABLE``, ``VACUUM INTO``, ...).
+
+    None for the reading forms (SELECT, WITH, VALUES, EXPLAIN, PRAGMA), which
+    the authorizer then checks clause by clause.
+    """
+    words = _leading_words(sql)
+    if not words or words[0] in _READING:
+        return None
+    first = words[0]
+    if first in ("CREATE", "DROP"):
+        rest = [w for w in words[1:] if w in _QUALIFIERS or w in _OBJECTS]
+        kind = [first]
+        for word in rest:
+            kind.append(word)
+            if word in _OBJECTS:
+                break
+        return " ".join(kind)
+    if first == "ALTER":
+        return "ALTER TABLE"
+    if first == "VACUUM":
+        return "VACUUM INTO" if "INTO" in words[1:3] else "VACUUM"
+    if first in ("INSERT", "REPLACE", "UPDATE", "DELETE", "ATTACH", "DETACH", "REINDEX", "ANALYZE",
+                 "BEGIN", "COMMIT", "END", "ROLLBACK", "SAVEPOINT", "RELEASE"):
+        return first
+    return None  # not a statement SQLite knows either: its own syntax error says so
 
 
 def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], list[tuple]]:
@@ -59,11 +115,19 @@ def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], li
         raise UsageError(f"pogo sql reads SQLite databases only, got {url}")
     if not sql.strip():
         raise UsageError("empty query")
+    kind = statement_kind(sql)
+    if kind is not None:
+        raise UsageError(f"refused: {kind} is not allowed (pogo sql is read-only)")
     conn = _connect(path)
     refused: list[str] = []
 
     def authorizer(action, arg1, arg2, _db, _trigger):
         if action in _ALLOWED:
+            return sqlite3.SQLITE_OK
+        if action == sqlite3.SQLITE_UPDATE and arg1 == "sqlite_master":
+            # Table-valued pragma functions (pragma_table_info('episodes')) ask
+            # this while they read the schema; SQLite offers them only for
+            # pragmas without side effects, and the connection is read-only.
             return sqlite3.SQLITE_OK
         if action == sqlite3.SQLITE_FUNCTION:
             if (arg2 or "").lower() in _DENIED_FUNCTIONS:
