@@ -12,7 +12,7 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 from sqlalchemy import func, insert, select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 
 from pogo_cli import __version__
 from pogo_cli.results import SeedResult
@@ -144,6 +144,14 @@ class Store:
         RuntimeFault: it is never mistaken for a duplicate.
         """
         _require_finite(result)
+        try:
+            return self._insert_seed(experiment_id, result)
+        except SQLAlchemyError as exc:
+            raise RuntimeFault(f"seed {result.seed}: could not be stored ({type(exc).__name__}: "
+                               f"{' '.join(str(getattr(exc, 'orig', None) or exc).split())[:200]}); nothing of this "
+                               "seed was stored") from None
+
+    def _insert_seed(self, experiment_id: int, result: SeedResult) -> bool:
         with self.engine.begin() as conn:
             run_id = conn.execute(
                 _insert_or_ignore(conn, Run, ("experiment_id", "seed")).values(
