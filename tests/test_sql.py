@@ -43,23 +43,56 @@ def test_allowed_read_forms(db, capsys):
         assert code == 0, (query, err)
 
 
+@pytest.mark.parametrize("query,refused", [
+    ("INSERT INTO runs (experiment_id, seed, status, started_at) VALUES (1, 5, 'x', '2026')", "INSERT"),
+    ("UPDATE episodes SET height = 1", "UPDATE"),
+    ("DELETE FROM episodes", "DELETE"),
+    ("  -- a comment\n /* and another */ delete from episodes", "DELETE"),
+    ("WITH x AS (SELECT 1) DELETE FROM episodes", "DELETE"),
+    ("WITH x AS (SELECT 1) UPDATE runs SET seed = 1", "UPDATE"),
+    ("REPLACE INTO sweeps (id) VALUES (9)", "REPLACE"),
+    ("CREATE TABLE t (x)", "CREATE TABLE"),
+    ("CREATE TEMP VIEW v AS SELECT 1", "CREATE TEMP VIEW"),
+    ("CREATE UNIQUE INDEX i ON runs (seed)", "CREATE UNIQUE INDEX"),
+    ("CREATE VIRTUAL TABLE t USING fts5(x)", "CREATE VIRTUAL TABLE"),
+    ("CREATE TRIGGER t AFTER INSERT ON runs BEGIN SELECT 1; END", "CREATE TRIGGER"),
+    ("DROP VIEW v_episodes", "DROP VIEW"),
+    ("DROP TABLE runs", "DROP TABLE"),
+    ("drop index if exists x", "DROP INDEX"),
+    ("ALTER TABLE runs ADD COLUMN y", "ALTER TABLE"),
+    ("ATTACH DATABASE '{tmp}/other.db' AS other", "ATTACH"),
+    ("DETACH other", "DETACH"),
+    ("VACUUM INTO '{tmp}/copy.db'", "VACUUM INTO"),
+    ("VACUUM", "VACUUM"),
+    ("REINDEX", "REINDEX"),
+    ("ANALYZE", "ANALYZE"),
+    ("PRAGMA journal_mode = DELETE", "PRAGMA journal_mode"),
+    ("PRAGMA user_version = 7", "PRAGMA user_version"),
+    ("PRAGMA writable_schema = ON", "PRAGMA writable_schema"),
+    ("SELECT load_extension('/tmp/evil.so')", "load_extension()"),
+    ("BEGIN IMMEDIATE", "BEGIN"),
+    ("SAVEPOINT s", "SAVEPOINT"),
+])
+def test_a_refusal_names_the_statement_refused(db, capsys, tmp_path, query, refused):
+    before = db.read_bytes()
+    err = assert_usage_error(capsys, "sql", query.format(tmp=tmp_path), "--db", str(db))
+    assert err == f"pogo: error: refused: {refused} is not allowed (pogo sql is read-only)\n"
+    assert db.read_bytes() == before
+    assert list(tmp_path.iterdir()) == []
+    assert sorted(p.name for p in db.parent.iterdir()) == [db.name]  # no -wal, no -shm
+
+
+def test_table_valued_pragma_functions_read(db, capsys):
+    code, out, err = run_cli(capsys, "sql", "SELECT name, type FROM pragma_table_info('episodes') "
+                             "WHERE name LIKE 'sum_x%' ORDER BY cid", "--db", str(db))
+    assert (code, err) == (0, "")
+    assert out == ("name       type\nsum_x      FLOAT\nsum_xdot   FLOAT\nsum_xa     FLOAT\n"
+                   "sum_xadot  FLOAT\n")
+    code, out, _ = run_cli(capsys, "sql", "SELECT count(*) AS n FROM pragma_index_list('runs')", "--db", str(db))
+    assert (code, out) == (0, "n\n1\n")
+
+
 @pytest.mark.parametrize("query,contains", [
-    ("INSERT INTO runs (experiment_id, seed, status, started_at) VALUES (1, 5, 'x', '2026')", "INSERT is not allowed"),
-    ("UPDATE episodes SET height = 1", "UPDATE is not allowed"),
-    ("DELETE FROM episodes", "DELETE is not allowed"),
-    ("REPLACE INTO sweeps (id) VALUES (9)", "is not allowed"),
-    ("CREATE TABLE t (x)", "is not allowed"),
-    ("CREATE TEMP VIEW v AS SELECT 1", "is not allowed"),
-    ("DROP VIEW v_episodes", "is not allowed"),
-    ("ALTER TABLE runs ADD COLUMN y", "is not allowed"),
-    ("ATTACH DATABASE '{tmp}/other.db' AS other", "ATTACH (or VACUUM INTO) is not allowed"),
-    ("VACUUM INTO '{tmp}/copy.db'", "is not allowed"),
-    ("VACUUM", "is not allowed"),
-    ("PRAGMA journal_mode = DELETE", "PRAGMA journal_mode is not allowed"),
-    ("PRAGMA user_version = 7", "PRAGMA user_version is not allowed"),
-    ("PRAGMA writable_schema = ON", "PRAGMA writable_schema is not allowed"),
-    ("SELECT load_extension('/tmp/evil.so')", "load_extension() is not allowed"),
-    ("BEGIN IMMEDIATE", "is not allowed"),
     ("SELECT 1; DELETE FROM episodes", "multiple statements"),
     ("SELECT 1; SELECT 2", "multiple statements"),
     ("SELEKT 1", "SQL error: near \"SELEKT\": syntax error"),
