@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from pogo_cli.physics.params import Design
+from pogo_cli.config import physics_preset
 from pogo_cli.physics.scipy_reference import simulate_converged, simulate_naive
 from pogo_cli.physics.simulator import Simulator
 
@@ -26,7 +27,8 @@ def _best_of(fn, repeats=3):
 
 
 def run() -> dict:
-    sim = Simulator()
+    model, command = physics_preset()
+    sim = Simulator(model, command)
     rng = np.random.default_rng(0)
     n = 4000
     ks = rng.uniform(0.0, 11520.0, n)
@@ -45,9 +47,16 @@ def run() -> dict:
     sweep = _best_of(lambda: sim.evaluate(grid_k.ravel(), grid_z.ravel()), repeats=2)
     numba.set_num_threads(max_threads)
 
+    # The edges of the accepted range: the contact step shrinks with stiffness and
+    # damping (physics.stepping), so these cost more per design, boundedly.
+    edges = {}
+    for label, k, z in (("k 1e5 N/m, zeta 0", 1e5, 0.0), ("k 1e6 N/m, zeta 0", 1e6, 0.0),
+                        ("k 1e6 N/m, zeta 10 (the stiffest)", 1e6, 10.0)):
+        sim.simulate(Design(k, z))
+        edges[label] = _best_of(lambda: sim.simulate(Design(k, z)), repeats=5)
     naive_designs = designs[:6]
-    naive = _best_of(lambda: [simulate_naive(d) for d in naive_designs], repeats=1) / len(naive_designs)
-    converged = _best_of(lambda: [simulate_converged(d) for d in naive_designs], repeats=1) / len(naive_designs)
+    naive = _best_of(lambda: [simulate_naive(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
+    converged = _best_of(lambda: [simulate_converged(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
 
     results = {
         "single_us": single * 1e6,
@@ -66,6 +75,10 @@ def run() -> dict:
     print(f"scipy with events (DOP853, rtol 1e-12):     {converged * 1e6:9.0f} us/design")
     print(f"ratio baseline / pogo single design:        {naive / single:9.0f}x")
     print(f"ratio baseline / pogo batch on 2 cores:     {naive / batch2:9.0f}x")
+    for label, seconds in edges.items():
+        print(f"edge of the range, {label + ':':26s}{seconds * 1e6:9.0f} us/design "
+              f"({seconds / single:.0f}x a paper design)")
+        results[f"edge {label}"] = seconds * 1e6
     return results
 
 

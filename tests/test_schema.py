@@ -104,3 +104,50 @@ def test_shell_completion_of_commands_options_and_config_groups():
 def test_completion_can_be_installed(capsys):
     code, out, _ = run_cli(capsys, "--help")
     assert code == 0 and "--install-completion" in out and "--show-completion" in out
+
+
+README = __import__("pathlib").Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _field(dotted):
+    import annotated_types as at
+
+    models = {"model": schema.ModelConfig, "command": schema.CommandConfig, "reward": schema.TargetReward,
+              "agent": schema.TD3Config, "seeds": schema.SeedsConfig,
+              "space.spring_k": schema.SpringBounds, "space.zeta": schema.ZetaBounds}
+    prefix, _, name = dotted.rpartition(".")
+    field = (models[prefix] if prefix else schema.PogoConfig).model_fields[name]
+    low = high = None
+    for item in field.metadata:
+        if isinstance(item, at.Ge):
+            low = ("[", item.ge)
+        if isinstance(item, at.Gt):
+            low = ("(", item.gt)
+        if isinstance(item, at.Le):
+            high = item.le
+    return low, high
+
+
+def test_the_readme_range_table_is_the_schema():
+    import re
+
+    section = README.read_text().split("### Accepted ranges")[1].split("**At the edges.**")[0]
+    checked = 0
+    for line in section.splitlines():
+        match = re.match(r"^\| (.+?) \| ([\[(])([^,]+), ([^\]]+)\]", line)
+        if not match:
+            continue
+        keys = re.findall(r"`([^`]+)`", match.group(1))
+        first = keys[0]
+        for key in keys:
+            if key.startswith("--") or " " in key:
+                continue
+            if "." not in key and key not in schema.PogoConfig.model_fields:
+                continue  # a CSV column: the same range as the key before it
+            dotted = first.rpartition(".")[0] + key if key.startswith(".") else key
+            low, high = _field(dotted)
+            assert high == float(match.group(4)), dotted
+            if match.group(3) != "episodes":
+                assert low == (match.group(2), float(match.group(3))), dotted
+            checked += 1
+    assert checked >= 24
