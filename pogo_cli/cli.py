@@ -262,7 +262,7 @@ def sweep(
             "sweep_id": result.sweep_id, "space": spec.space.name, "resolution": resolution,
             "reused": result.reused, "wall_s": result.wall_s,
             "best_on_grid": dict(zip(keys, grid_best)), "refined": dict(zip(keys, refined)),
-        }) + "\n")
+        }, allow_nan=False) + "\n")
         return
     how = "reused stored sweep" if result.reused else "stored as sweep"
     sys.stdout.write(

@@ -14,7 +14,7 @@ from pogo_cli.config import compose, validate
 from pogo_cli.design import Bounds, DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.errors import UsageError
+from pogo_cli.errors import RuntimeFault, UsageError
 
 DEFAULT_RESOLUTION = 201
 
@@ -90,6 +90,11 @@ def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     ks, zs = grid(spec.space, spec.resolution)
     start = time.perf_counter()
     heights, _ = sim.evaluate(ks, zs)
+    if not np.isfinite(heights).all():
+        # Inside the validated range this is a simulator bug: say so, store nothing.
+        i = int(np.argmax(~np.isfinite(heights)))
+        raise RuntimeFault(f"sweep: the design spring_k {ks[i]!r} N/m, zeta {zs[i]!r} gave a "
+                           "non-finite height; nothing was stored (please report it)")
     return ks, zs, heights, time.perf_counter() - start
 
 
