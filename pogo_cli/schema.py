@@ -276,49 +276,45 @@ def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:
     return ".".join(parts)
 
 
+#: pydantic error types -> pogo's wording; ``{got}`` is the offending value's repr.
+_MESSAGES = {
+    "extra_forbidden": "unknown config key",
+    "missing": "missing (the presets in conf/ set every key)",
+    "int_type": "expected an integer, got {got}",
+    "int_from_float": "expected an integer, got {got}",
+    "int_parsing": "expected an integer, got {got}",
+    "float_type": "expected a number, got {got}",
+    "float_parsing": "expected a number, got {got}",
+    "finite_number": "must be finite, got {got}",
+    "string_type": "expected a string, got {got}",
+    "list_type": "expected a list, got {got}",
+    "tuple_type": "expected a list, got {got}",
+    "model_type": "expected a mapping of keys, got {got}",
+    "model_attributes_type": "expected a mapping of keys, got {got}",
+    "dict_type": "expected a mapping of keys, got {got}",
+    "greater_than_equal": "must be >= {ge}, got {got}",
+    "greater_than": "must be > {gt}, got {got}",
+    "less_than_equal": "must be <= {le}, got {got}",
+    "less_than": "must be < {lt}, got {got}",
+    "too_short": "must have at least {min_length} item(s), got {got}",
+    "too_long": "must have at most {max_length} item(s), got {got}",
+    "string_too_short": "expected a non-empty string, got {got}",
+    "string_too_long": "at most {max_length} characters, got {length}",
+    "literal_error": "must be one of {expected}, got {got}",
+    "union_tag_invalid": "unknown option {tag!r} (valid: {expected_tags})",
+    "union_tag_not_found": "missing (valid: {expected_tags})",
+}
+
+
 def _describe(error: dict) -> str:
-    kind = error["type"]
-    ctx = error.get("ctx") or {}
     got = error.get("input")
-    if kind == "extra_forbidden":
-        return "unknown config key"
-    if kind == "missing":
-        return "missing (the presets in conf/ set every key)"
-    if kind in ("int_type", "int_from_float", "int_parsing"):
-        return f"expected an integer, got {got!r}"
-    if kind in ("float_type", "float_parsing"):
-        return f"expected a number, got {got!r}"
-    if kind == "finite_number":
-        return f"must be finite, got {got!r}"
-    if kind in ("string_type",):
-        return f"expected a string, got {got!r}"
-    if kind in ("list_type", "tuple_type"):
-        return f"expected a list, got {got!r}"
-    if kind in ("model_type", "model_attributes_type", "dict_type"):
-        return f"expected a mapping of keys, got {got!r}"
     if isinstance(got, int) and not isinstance(got, bool) and abs(got) >= 10**15:
         got = float(got)  # 1e30, not thirty digits
-    if kind == "greater_than_equal":
-        return f"must be >= {ctx['ge']}, got {got!r}"
-    if kind == "greater_than":
-        return f"must be > {ctx['gt']}, got {got!r}"
-    if kind == "less_than_equal":
-        return f"must be <= {ctx['le']}, got {got!r}"
-    if kind == "less_than":
-        return f"must be < {ctx['lt']}, got {got!r}"
-    if kind == "too_short":
-        return f"must have at least {ctx.get('min_length')} item(s), got {got!r}"
-    if kind == "too_long":
-        return f"must have at most {ctx.get('max_length')} item(s), got {got!r}"
-    if kind == "string_too_short":
-        return f"expected a non-empty string, got {got!r}"
-    if kind == "string_too_long":
-        return f"at most {ctx.get('max_length')} characters, got {len(got)}"
-    if kind == "literal_error":
-        return f"must be one of {ctx.get('expected')}, got {got!r}"
-    if kind in ("union_tag_invalid", "union_tag_not_found"):
-        return f"unknown option {ctx.get('tag', got)!r} (valid: {ctx.get('expected_tags')})"
-    return str(error.get("msg", kind))
+    template = _MESSAGES.get(error["type"])
+    if template is None:
+        return str(error.get("msg", error["type"]))
+    length = len(got) if isinstance(got, str) else None
+    return template.format(got=repr(got), length=length, **(error.get("ctx") or {}))
 
 
 def format_error(exc: ValidationError, config: Mapping[str, Any] | None = None,
