@@ -49,6 +49,8 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
         raise UsageError(_hydra_message(exc)) from None
     except OSError as exc:  # Hydra looks overrides up as files
         raise UsageError(f"cannot compose the config from these overrides ({exc.strerror})") from None
+    except (ValueError, TypeError) as exc:  # Hydra's own checks of override values
+        raise UsageError(f"cannot compose the config from these overrides: {_one_line(str(exc))}") from None
 
 
 #: Longest override key pogo looks up: Hydra turns keys into file names, and
@@ -69,6 +71,11 @@ def _check_groups(overrides: list[str]) -> None:
         match = re.fullmatch(r"([a-z_]+)=(glob|range|interval|choice)\(.*\)", item)
         if match:
             raise UsageError(f"{item}: a sweep; use -m/--multirun")
+        group_key, _, option = item.lstrip("+~").partition("=")
+        if group_key in GROUPS and "=" in item and not re.fullmatch(r"[A-Za-z0-9_.-]+(,[A-Za-z0-9_.-]+)*",
+                                                                     option):
+            raise UsageError(f"{_short(item)}: {group_key} takes an option name "
+                             f"(valid: {', '.join(group_options(group_key))})")
         match = re.fullmatch(r"([a-z_]+)=([^,]*)", item)
         if match and match.group(1) in GROUPS:
             group, option = match.groups()

@@ -302,7 +302,7 @@ _MESSAGES = {
     "string_too_long": "at most {max_length} characters, got {length}",
     "literal_error": "must be one of {expected}, got {got}",
     "union_tag_invalid": "unknown option {tag!r} (valid: {expected_tags})",
-    "union_tag_not_found": "missing (valid: {expected_tags})",
+    "union_tag_not_found": "missing (the group's option name; see conf/)",
 }
 
 

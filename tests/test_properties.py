@@ -25,7 +25,9 @@ values = st.one_of(
                      "paper_table", "target", "[1,episode]", "1e30", "nan", "-inf", "0x10"]),
     st.text(alphabet=st.characters(codec="utf-8", exclude_categories=["Cs"]), max_size=12),
 )
-overrides = st.lists(st.tuples(st.sampled_from(KEYS), values).map(lambda kv: f"{kv[0]}={kv[1]}"),
+overrides = st.lists(st.one_of(st.tuples(st.sampled_from(KEYS), values).map(lambda kv: f"{kv[0]}={kv[1]}"),
+                               st.sampled_from(KEYS).map(lambda key: f"~{key}"),
+                               st.tuples(st.sampled_from(KEYS), values).map(lambda kv: f"+{kv[0]}={kv[1]}")),
                      max_size=4)
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
