@@ -136,8 +136,8 @@ def run(
 ) -> None:
     """Train agents (one per seed) and store every episode in the database.
 
-    An experiment is identified by the hash of its resolved config: rerunning
-    the same command trains only the seeds not yet stored. Prints, per
+    An experiment is identified by the hash of its validated, normalised
+    config: rerunning the same command trains only the seeds not yet stored. Prints, per
     experiment, the mean and std over seeds of the learned (last-episode)
     spring constant, damping ratio and height.
 
@@ -178,6 +178,7 @@ def run(
         name = getattr(stop, "signal_name", "SIGINT")
         orchestrate.shutdown_workers()
         stored, total = store.seed_counts(spec)
+        store.close()
         sys.stderr.write(
             f"pogo: interrupted ({name}): {stored} of {total} seeds of {spec.name} are stored "
             f"in {where}; rerun the same command to resume\n")

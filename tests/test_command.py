@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command, model
+from presets import COMMAND, MODEL, command, model
 from pogo_cli import schema
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.command import JumpCommand

@@ -3,7 +3,7 @@ import warnings
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command, model
+from presets import COMMAND, MODEL
 from pogo_cli.config import build_run_spec
 from pogo_cli.env import make_env
 from pogo_cli.physics.params import Design

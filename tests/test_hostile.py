@@ -3,7 +3,6 @@ already stored is created, lost or changed."""
 
 import os
 import shutil
-import sqlite3
 import subprocess
 import sys
 import tempfile

@@ -7,9 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command, model
-from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import ModelParams
+from presets import COMMAND, MODEL
 from pogo_cli.reports import build as reports
 from pogo_cli.reports import tables
 

@@ -4,7 +4,7 @@ import sqlite3
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command, model
+from presets import COMMAND, MODEL
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 

@@ -7,7 +7,7 @@ import sqlite3
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command, model
+from presets import COMMAND, MODEL
 from pogo_cli.agents import train_seed
 from pogo_cli.agents.td3 import build_model
 from pogo_cli.config import build_run_spec

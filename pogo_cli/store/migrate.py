@@ -18,7 +18,7 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import SQLITE_HEADER, readonly_connect, sqlite_path  # noqa: F401
+from pogo_cli.store.db import readonly_connect, sqlite_path
 
 VERSION_TABLE = "pogo_schema_version"
 
