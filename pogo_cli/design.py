@@ -1,13 +1,41 @@
-"""Design spaces: bounds on the spring constant (N/m) and damping ratio, and the action mapping.
+"""Design spaces as data: named variables, each a numeric key of the model or the command.
 
-Built from the validated ``space`` config (pogo_cli.schema); no validation here.
+A normalised action in [-1, 1]^d maps onto an (d,) design (each variable in
+its own unit), and a design sets the model and command parameters it
+targets. Built from the validated ``space`` config (pogo_cli.schema); no
+validation here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ModelParams
+
+#: The variables every space's episodes are stored under as columns (the paper's two).
+ROD_TARGETS = ("model.spring_k", "model.zeta")
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """One variable: ``target`` is ``model.<key>`` or ``command.<key>``; bounds in ``unit``."""
+
+    name: str
+    target: str
+    low: float
+    high: float
+    unit: str
+
+    @property
+    def section(self) -> str:
+        return self.target.partition(".")[0]
+
+    @property
+    def key(self) -> str:
+        return self.target.partition(".")[2]
 
 
 @dataclass(frozen=True)
@@ -18,27 +46,77 @@ class Bounds:
 
 @dataclass(frozen=True)
 class DesignSpace:
-    """A box of designs: ``spring_k`` bounds in N/m, ``zeta`` bounds dimensionless."""
+    """A box of designs over ``variables`` (in order: the action's components)."""
 
     name: str
-    spring_k: Bounds
-    zeta: Bounds
+    variables: tuple[DesignVariable, ...]
 
-    def to_design(self, action) -> tuple[float, float]:
-        """Map a normalised action in [-1, 1]^2 to (spring_k in N/m, zeta); clipped to the box."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        k = self.spring_k.low + 0.5 * (a[0] + 1.0) * (self.spring_k.high - self.spring_k.low)
-        z = self.zeta.low + 0.5 * (a[1] + 1.0) * (self.zeta.high - self.zeta.low)
-        return float(k), float(z)
+    @classmethod
+    def from_config(cls, space) -> "DesignSpace":
+        """From a validated ``schema.SpaceConfig``."""
+        return cls(space.name, tuple(DesignVariable(name, v.target, v.low, v.high, v.unit)
+                                     for name, v in space.variables.items()))
 
-    def to_action(self, spring_k: float, zeta: float) -> np.ndarray:
-        """Inverse of :meth:`to_design` (a degenerate bound maps to 0)."""
-        def norm(value, b):
-            span = b.high - b.low
-            return 0.0 if span == 0 else 2.0 * (value - b.low) / span - 1.0
-        return np.array([norm(spring_k, self.spring_k), norm(zeta, self.zeta)])
+    @property
+    def dim(self) -> int:
+        return len(self.variables)
 
-    def grid(self, resolution: int) -> tuple[np.ndarray, np.ndarray]:
-        """A resolution x resolution grid over the box, as 1-d axes (N/m, dimensionless)."""
-        return (np.linspace(self.spring_k.low, self.spring_k.high, resolution),
-                np.linspace(self.zeta.low, self.zeta.high, resolution))
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.variables)
+
+    @property
+    def lows(self) -> np.ndarray:
+        return np.array([v.low for v in self.variables])
+
+    @property
+    def highs(self) -> np.ndarray:
+        return np.array([v.high for v in self.variables])
+
+    def variable(self, target: str) -> DesignVariable | None:
+        """The variable that sets ``target`` (e.g. ``model.spring_k``), if any."""
+        return next((v for v in self.variables if v.target == target), None)
+
+    @property
+    def rod_only(self) -> bool:
+        """Whether every variable is the spring constant or the damping ratio (the fast batch path)."""
+        return all(v.target in ROD_TARGETS for v in self.variables)
+
+    # Compatibility with the two-variable spaces: bounds by the paper's names.
+    @property
+    def spring_k(self) -> Bounds | None:
+        v = self.variable("model.spring_k")
+        return Bounds(v.low, v.high) if v else None
+
+    @property
+    def zeta(self) -> Bounds | None:
+        v = self.variable("model.zeta")
+        return Bounds(v.low, v.high) if v else None
+
+    def to_design(self, action) -> np.ndarray:
+        """Map a normalised action in [-1, 1]^d to a design (d,) in the variables' units; clipped."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.dim), -1.0, 1.0)
+        lows, highs = self.lows, self.highs
+        return lows + 0.5 * (a + 1.0) * (highs - lows)
+
+    def to_designs(self, actions) -> np.ndarray:
+        """Many actions (n, d) to designs (n, d)."""
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1, self.dim), -1.0, 1.0)
+        return self.lows + 0.5 * (a + 1.0) * (self.highs - self.lows)
+
+    def to_action(self, design) -> np.ndarray:
+        """Inverse of :meth:`to_design`."""
+        values = np.asarray(design, dtype=np.float64).reshape(-1, self.dim)
+        out = 2.0 * (values - self.lows) / (self.highs - self.lows) - 1.0
+        return out.reshape(np.shape(design))
+
+    def apply(self, model: ModelParams, command: CommandParams, design) -> tuple[ModelParams, CommandParams]:
+        """The model and command parameters of one design (values in the variables' units)."""
+        model_changes, command_changes = {}, {}
+        for variable, value in zip(self.variables, np.asarray(design, dtype=np.float64).ravel()):
+            (model_changes if variable.section == "model" else command_changes)[variable.key] = float(value)
+        return replace(model, **model_changes), replace(command, **command_changes)
+
+    def grid(self, resolution: int) -> tuple[np.ndarray, ...]:
+        """``resolution`` points per variable over the box, as 1-d axes (one per variable)."""
+        return tuple(np.linspace(v.low, v.high, resolution) for v in self.variables)

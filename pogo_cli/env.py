@@ -12,13 +12,15 @@ from pogo_cli.rewards import Reward
 
 
 class DesignEnv(gym.Env):
-    """Action: normalised (spring_k, zeta) in [-1, 1]^2, mapped onto the design space.
+    """Action: the design space's variables, normalised to [-1, 1]^d.
 
     ``reset`` returns the zero observation. ``step`` simulates the design for
     1 s, ends the episode (terminated=True, truncated=False) and returns as
     observation the four sums of eq. 4 (``observation="sums"``) or the whole
     4 x n_samples series of x, xdot, x_a, xdot_a (``"series"``, as the
-    original code did). ``info`` carries the design (N/m, -), height (m) and sums.
+    original code did). ``info`` carries the design (d values in the
+    variables' units), the spring constant (N/m) and damping ratio it used,
+    the height (m) and the sums.
     """
 
     metadata = {"render_modes": []}
@@ -36,7 +38,7 @@ class DesignEnv(gym.Env):
         # Unbounded in principle; finite limits keep the env checkers quiet.
         big = np.finfo(np.float32).max
         self.observation_space = gym.spaces.Box(-big, big, shape=shape, dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(space.dim,), dtype=np.float32)
         self._zero = np.zeros(shape, dtype=np.float32)
 
     def reset(self, *, seed=None, options=None):
@@ -44,8 +46,14 @@ class DesignEnv(gym.Env):
         return self._zero.copy(), {}
 
     def step(self, action):
-        spring_k, zeta = self.space.to_design(action)
-        jump = self.simulator.simulate(Design(spring_k, zeta))
+        design = self.space.to_design(action)
+        model, command = self.space.apply(self.simulator.params, self.simulator.command_params, design)
+        spring_k, zeta = model.spring_k, model.zeta
+        if self.space.rod_only:
+            simulator = self.simulator  # one command for every design: built once
+        else:
+            simulator = Simulator(model, command, self.simulator.min_substeps)
+        jump = simulator.simulate(Design(spring_k, zeta))
         height = jump.max_height
         sums = jump.sums
         if self.observation == "sums":
@@ -54,7 +62,8 @@ class DesignEnv(gym.Env):
             obs = np.stack([jump.x, jump.xdot, jump.x_a, jump.xdot_a]).astype(np.float32)
         reward = float(self.reward_fn(height))
         # The reward goes into info too: SB3's vector env keeps only a float32 copy.
-        info = {"spring_k": spring_k, "zeta": zeta, "height": height, "reward": reward, "sums": sums}
+        info = {"design": design, "spring_k": spring_k, "zeta": zeta, "height": height,
+                "reward": reward, "sums": sums}
         return obs, reward, True, False, info
 
 

@@ -12,9 +12,11 @@ import numpy as np
 class SeedResult:
     """All episodes of one trained seed, in episode order.
 
-    ``spring_k`` in N/m, ``zeta`` dimensionless, ``height`` in m, ``reward`` in
-    the reward's unit, ``sums`` (n x 4) eq. 4's sums of x (m), xdot (m/s),
-    x_a (m), xdot_a (m/s). Times are UTC; ``wall_s`` in s.
+    ``design`` (n x d) holds each episode's design variables, in the order and
+    units of ``variables``; ``spring_k`` (N/m) and ``zeta`` are the values the
+    simulation used (a variable, or the model's nominal value). ``height`` in
+    m, ``reward`` in the reward's unit, ``sums`` (n x 4) eq. 4's sums of x
+    (m), xdot (m/s), x_a (m), xdot_a (m/s). Times are UTC; ``wall_s`` in s.
     """
 
     seed: int
@@ -26,6 +28,14 @@ class SeedResult:
     started_at: datetime
     finished_at: datetime
     wall_s: float
+    variables: tuple[str, ...] = ("spring_k", "zeta")
+    design: np.ndarray | None = None  # (n, d); None: the columns spring_k, zeta
+
+    def design_matrix(self) -> np.ndarray:
+        """(n, d) values of ``variables``."""
+        if self.design is not None:
+            return self.design
+        return np.column_stack([self.spring_k, self.zeta])
 
     @property
     def episodes(self) -> int:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Mapping, Optional, Union
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError,
                       model_validator)
 from pydantic_core import PydanticCustomError
 
@@ -63,8 +63,15 @@ ZETA_MAX = 10.0  # damping ratio: 70x the paper's broad space, far past critical
 
 
 class ModelConfig(_Section):
-    """Physical constants of the monopode and the simulation grid (kg, m/s^2, N/m^3, m, s)."""
+    """Physical constants of the monopode, its nominal design and the simulation grid.
 
+    Units: kg, m/s^2, N/m^3, m, s; ``spring_k`` (alpha) in N/m, ``zeta`` dimensionless.
+    The design space's variables override ``spring_k``, ``zeta`` or any other
+    numeric key per design; a key that is not a variable keeps this value.
+    """
+
+    spring_k: Real = Field(ge=0.0, le=SPRING_K_MAX)
+    zeta: Real = Field(ge=0.0, le=ZETA_MAX)
     rod_mass: Real = Field(ge=0.001, le=1000.0)
     actuator_mass: Real = Field(ge=0.001, le=1000.0)
     gravity: Real = Field(gt=0.0, le=100.0)
@@ -93,37 +100,95 @@ class CommandConfig(_Section):
     pause: Real = Field(ge=0.0, le=10.0)
 
 
-class BoundsConfig(_Section):
+#: Keys of ``model`` that are not design parameters: they define the
+#: simulation grid (and so the observation's size), not the robot.
+NOT_DESIGNABLE = ("model.duration", "model.sample_interval")
+
+
+class VariableConfig(_Section):
+    """One design variable: a numeric key of ``model`` or ``command`` and its bounds (in its unit)."""
+
+    target: str = Field(pattern=r"^(model|command)\.[a-z_]+$")
     low: Real
     high: Real
+    unit: str = Field(max_length=20)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "BoundsConfig":
+    def _bounds(self) -> "VariableConfig":
+        if self.target in NOT_DESIGNABLE:
+            raise _keyed("target", f"{self.target} sets the simulation grid, not the design; choose a "
+                                   f"key of model or command ({', '.join(designable_targets())})")
+        section, _, key = self.target.partition(".")
+        model = {"model": ModelConfig, "command": CommandConfig}[section]
+        if key not in model.model_fields:
+            raise _keyed("target", f"unknown target {self.target!r} (valid: "
+                                   f"{', '.join(designable_targets())})")
         if self.low > self.high:
             raise PydanticCustomError(
                 "pogo_message", "{message}",
                 {"message": f"low ({self.low!r}) is greater than high ({self.high!r})"})
+        if self.low == self.high:
+            raise PydanticCustomError(
+                "pogo_message", "{message}",
+                {"message": f"low and high are both {self.low!r}: an empty range; drop the variable "
+                            f"and set {self.target} instead"})
+        # The bounds must lie in the target's own accepted range.
+        adapter = _field_adapter(model, key)
+        for end in ("low", "high"):
+            try:
+                adapter.validate_python(getattr(self, end))
+            except ValidationError as exc:
+                raise _keyed(end, _describe(exc.errors(include_url=False)[0])
+                             + f" (the range of {self.target})") from None
         return self
 
 
-def _bounds(maximum: float):
-    class Bounds(BoundsConfig):
-        low: Real = Field(ge=0.0, le=maximum)
-        high: Real = Field(ge=0.0, le=maximum)
+def _field_adapter(model: type[BaseModel], key: str) -> TypeAdapter:
+    """A validator for one field of a section, with its type and range."""
+    field = model.model_fields[key]
+    return TypeAdapter(Annotated[field.annotation, field],
+                       config=ConfigDict(strict=True, allow_inf_nan=False))
 
-    return Bounds
 
-
-SpringBounds = _bounds(SPRING_K_MAX)
-ZetaBounds = _bounds(ZETA_MAX)
+def designable_targets() -> list[str]:
+    """Every key a design variable may set."""
+    return [f"{section}.{key}" for section, model in (("model", ModelConfig), ("command", CommandConfig))
+            for key in model.model_fields if f"{section}.{key}" not in NOT_DESIGNABLE]
 
 
 class SpaceConfig(_Section):
-    """A box of designs: spring constant bounds in N/m, damping ratio bounds."""
+    """A named set of design variables, each keyed by its name: ``space.<name>.low/high``.
+
+    The variables' order (as in the YAML, then as added) is the order of the
+    action's components.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True, strict=True, allow_inf_nan=False)
+    __pydantic_extra__: dict[str, VariableConfig]
 
     name: str = Field(min_length=1, max_length=100)
-    spring_k: SpringBounds  # type: ignore[valid-type]
-    zeta: ZetaBounds  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _variables(self) -> "SpaceConfig":
+        variables = self.variables
+        if not variables:
+            raise PydanticCustomError("pogo_message", "{message}",
+                                      {"message": "no design variables (give at least one, e.g. "
+                                                  "space.spring_k={target:model.spring_k,low:0,"
+                                                  "high:11520,unit:N/m})"})
+        seen: dict[str, str] = {}
+        for name, variable in variables.items():
+            if not name.isidentifier():
+                raise _keyed(name, "a variable name must be an identifier (letters, digits, _)")
+            if variable.target in seen:
+                raise _keyed(name, f"sets {variable.target} like space.{seen[variable.target]}; "
+                                   "each key can be one variable only")
+            seen[variable.target] = name
+        return self
+
+    @property
+    def variables(self) -> dict[str, VariableConfig]:
+        return dict(self.__pydantic_extra__ or {})
 
 
 class HeightReward(_Section):
@@ -210,8 +275,7 @@ class PogoConfig(_Section):
 
     @model_validator(mode="after")
     def _cross_field(self) -> "PogoConfig":
-        check_cost(self.model, self.space.spring_k.high, self.space.zeta.high,
-                   keys=("space.spring_k.high", "space.zeta.high"))
+        check_space_cost(self.model, self.space)
         if self.name is not None and not self.name.strip():
             raise UsageError(f"name: expected a non-empty string, got {self.name!r}")
         if self.agent.buffer_size is not None and self.agent.buffer_size < self.episodes:
@@ -235,6 +299,22 @@ class PogoConfig(_Section):
 def n_samples(model: ModelConfig) -> int:
     """Stored samples per simulation, both ends included (1001 for 1 s at 1 ms)."""
     return int(round(model.duration / model.sample_interval)) + 1
+
+
+def check_space_cost(model: ModelConfig, space: SpaceConfig) -> None:
+    """The stiffest, most damped design of a space (its worst corner) must fit the step budget."""
+    worst = {"spring_k": model.spring_k, "zeta": model.zeta}
+    keys = {"spring_k": "model.spring_k", "zeta": "model.zeta"}
+    values = model.model_dump()
+    for name, variable in space.variables.items():
+        section, _, key = variable.target.partition(".")
+        if section == "model":
+            values[key] = variable.high if key != "rod_mass" and key != "actuator_mass" else variable.low
+            if key in worst:
+                worst[key] = variable.high
+                keys[key] = f"space.{name}.high"
+    worst_model = ModelConfig.model_construct(**values)
+    check_cost(worst_model, worst["spring_k"], worst["zeta"], keys=(keys["spring_k"], keys["zeta"]))
 
 
 def check_cost(model: ModelConfig, spring_k: float, zeta: float, keys: tuple[str, str]) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pogo_cli.design import Bounds, DesignSpace
+from pogo_cli.design import DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.rewards import Reward
@@ -92,8 +92,7 @@ class RunSpec:
         normalised["name"] = name
         return cls(
             name=name,
-            space=DesignSpace(cfg.space.name, Bounds(cfg.space.spring_k.low, cfg.space.spring_k.high),
-                              Bounds(cfg.space.zeta.low, cfg.space.zeta.high)),
+            space=DesignSpace.from_config(cfg.space),
             reward=Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)),
             agent_name=cfg.agent.name, agent=cfg.agent,
             model=ModelParams(**cfg.model.model_dump()),
@@ -122,6 +121,34 @@ class RunSpec:
         return trial_seeds(self.seed_base, self.seed_count)
 
 
+#: Units of the two variables of releases before 0.3.0, whose spaces held only bounds.
+_LEGACY_VARIABLES = {"spring_k": ("model.spring_k", "N/m"), "zeta": ("model.zeta", "-")}
+#: The nominal design the presets give since 0.3.0 (the model's spring_k and zeta).
+_LEGACY_NOMINAL = {"spring_k": 5760.0, "zeta": 0.01}
+
+
+def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
+    """A stored config in this release's format (a copy; older formats are converted).
+
+    0.1.0 and 0.2.0 spaces were ``{name, spring_k: {low, high}, zeta: {low, high}}``
+    and the model had no nominal design; both variables were always designed,
+    so the nominal values never entered a result.
+    """
+    config = json.loads(json.dumps(stored))
+    space = config.get("space")
+    if isinstance(space, dict):
+        for name, (target, unit) in _LEGACY_VARIABLES.items():
+            variable = space.get(name)
+            if isinstance(variable, dict) and "target" not in variable:
+                space[name] = {"target": target, "low": variable.get("low"),
+                               "high": variable.get("high"), "unit": unit}
+    model = config.get("model")
+    if isinstance(model, dict):
+        for key, value in _LEGACY_NOMINAL.items():
+            model.setdefault(key, value)
+    return config
+
+
 def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     """The identity hash this pogo gives a stored experiment config, or None if it no longer validates.
 
@@ -131,7 +158,7 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     from pogo_cli import schema
     from pogo_cli.errors import UsageError
 
-    config = json.loads(json.dumps(stored))
+    config = upgrade_stored_config(stored)
     name = config.get("name")
     config.setdefault("n_jobs", 1)
     if isinstance(config.get("seeds"), dict):

@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from pogo_cli.config import compose, validate
-from pogo_cli.design import Bounds, DesignSpace
+from pogo_cli.design import DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.errors import RuntimeFault, UsageError
@@ -68,8 +68,14 @@ def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
     if resolution > 2001:
         raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
     cfg = validate(compose(overrides))  # the whole config, as for every command
-    space = DesignSpace(cfg.space.name, Bounds(cfg.space.spring_k.low, cfg.space.spring_k.high),
-                        Bounds(cfg.space.zeta.low, cfg.space.zeta.high))
+    full = DesignSpace.from_config(cfg.space)
+    k, z = full.variable("model.spring_k"), full.variable("model.zeta")
+    if full.dim != 2 or k is None or z is None:
+        raise UsageError(
+            f"space={full.name}: pogo sweep draws a 2-D grid over the spring constant and the damping "
+            f"ratio; this space has {full.dim} variable(s) ({', '.join(full.names)}): use "
+            f"`pogo optimum space={full.name}` for its ground truth")
+    space = DesignSpace(full.name, (k, z))  # grid order: spring_k, then zeta
     dump = cfg.model_dump(mode="json")
     identity = sweep_identity(dump["space"], dump["model"], dump["command"], resolution)
     return SweepSpec(space, ModelParams(**cfg.model.model_dump()),
@@ -112,7 +118,7 @@ def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float,
         k, z = space.to_design(a)
         return -sim.simulate(Design(k, z)).max_height
 
-    start = space.to_action(spring_k, zeta)
+    start = space.to_action(np.array([spring_k, zeta]))
     # A simplex about one grid cell wide around the grid optimum.
     cell = 2.0 / (spec.resolution - 1)
     simplex = np.array([start, start + [cell, 0.0], start + [0.0, cell]])
@@ -140,7 +146,9 @@ def run_sweep(spec: SweepSpec, store) -> SweepResult:
 def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
     from pogo_cli import schema
+    from pogo_cli.spec import upgrade_stored_config
 
+    stored = upgrade_stored_config(stored)
     try:
         dump = {section: schema.validate_section(model, stored[section], section).model_dump(mode="json")
                 for section, model in (("space", schema.SpaceConfig), ("model", schema.ModelConfig),

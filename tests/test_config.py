@@ -56,7 +56,7 @@ def test_multirun_expands_the_cartesian_product():
 
 
 @pytest.mark.parametrize("overrides,contains", [
-    (["space=wide"], "space=wide: unknown space (valid: broad, narrow)"),
+    (["space=wide"], "space=wide: unknown space (valid: broad, codesign, narrow, spring)"),
     (["reward=speed"], "reward=speed: unknown reward (valid: height, target)"),
     (["agent=ppo"], "agent=ppo: unknown agent (valid: td3)"),
     (["foo=1"], "foo: unknown config key"),

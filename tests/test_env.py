@@ -58,9 +58,9 @@ def test_step_simulates_the_mapped_design_and_ends_the_episode(env):
 def test_action_maps_linearly_and_clips(env):
     space = env.space
     assert space.to_design([0.0, 0.0]) == pytest.approx((5760.0, 0.075), rel=1e-14)
-    assert space.to_design([1.0, -1.0]) == (10944.0, 0.0075)
-    assert space.to_design([3.0, -7.0]) == (10944.0, 0.0075)
-    np.testing.assert_allclose(space.to_action(*space.to_design([0.3, -0.2])), [0.3, -0.2], atol=1e-12)
+    assert tuple(space.to_design([1.0, -1.0])) == (10944.0, 0.0075)
+    assert tuple(space.to_design([3.0, -7.0])) == (10944.0, 0.0075)
+    np.testing.assert_allclose(space.to_action(space.to_design([0.3, -0.2])), [0.3, -0.2], atol=1e-12)
 
 
 def test_height_reward_is_the_height():

@@ -28,14 +28,6 @@ def test_equal_configs_hash_equally(a, b):
     assert build_run_spec(a).config_hash == build_run_spec(b).config_hash
 
 
-def test_release_0_1_0_default_hash_is_unchanged():
-    # The 0.1.0 database's first experiment was made with defaults only.
-    conn = sqlite3.connect(f"file:{ASSET}?mode=ro&immutable=1", uri=True)
-    stored = conn.execute("SELECT config_hash FROM experiments WHERE id = 1").fetchone()[0]
-    conn.close()
-    assert build_run_spec(["episodes=4"]).config_hash == stored
-
-
 def _rows(db, query):
     conn = sqlite3.connect(db)
     try:
@@ -56,7 +48,7 @@ def upgraded(tmp_path, capsys):
     before = _table_counts(db)
     episodes = _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode")
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0003_identity (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0004_design_variables (head)\n", "")
     assert _table_counts(db) == before  # every row kept
     assert _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode") == episodes
     return db

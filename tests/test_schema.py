@@ -56,8 +56,10 @@ def test_config_show_prints_the_resolved_validated_config(capsys):
     assert (code, err) == (0, "")
     shown = yaml.safe_load(out)
     assert out.startswith("name: broad-target-td3\nseeds:\n  count: 100\n  base: 70504\nepisodes: 3\n")
-    assert shown["space"] == {"name": "broad", "spring_k": {"low": 576.0, "high": 10944.0},
-                              "zeta": {"low": 0.0075, "high": 0.1425}}
+    assert shown["space"] == {
+        "name": "broad",
+        "spring_k": {"target": "model.spring_k", "low": 576.0, "high": 10944.0, "unit": "N/m"},
+        "zeta": {"target": "model.zeta", "low": 0.0075, "high": 0.1425, "unit": "-"}}
     assert shown["reward"] == {"name": "target", "target_height": 0.1}
     assert shown["agent"]["net_arch"] == [400, 300] and shown["agent"]["train_freq"] == [1, "episode"]
 
@@ -94,7 +96,7 @@ def _complete(words: str, cword: int) -> list[str]:
 def test_shell_completion_of_commands_options_and_config_groups():
     assert _complete("pogo r", 1) == ["run", "report"]
     assert _complete("pogo run --m", 2) == ["--multirun"]
-    assert _complete("pogo run space=", 2) == ["space=broad", "space=narrow"]
+    assert _complete("pogo run space=", 2) == ["space=broad", "space=codesign", "space=narrow", "space=spring"]
     assert _complete("pogo simulate model=p", 2) == ["model=paper_table"]
     assert _complete("pogo run agent.learning_", 2) == ["agent.learning_rate=", "agent.learning_starts="]
     assert _complete("pogo run seeds.", 2) == ["seeds.base=", "seeds.count="]
@@ -114,7 +116,7 @@ def _field(dotted):
 
     models = {"model": schema.ModelConfig, "command": schema.CommandConfig, "reward": schema.TargetReward,
               "agent": schema.TD3Config, "seeds": schema.SeedsConfig,
-              "space.spring_k": schema.SpringBounds, "space.zeta": schema.ZetaBounds}
+              }
     prefix, _, name = dotted.rpartition(".")
     field = (models[prefix] if prefix else schema.PogoConfig).model_fields[name]
     low = high = None
@@ -140,7 +142,7 @@ def test_the_readme_range_table_is_the_schema():
         keys = re.findall(r"`([^`]+)`", match.group(1))
         first = keys[0]
         for key in keys:
-            if key.startswith("--") or " " in key:
+            if key.startswith("--") or " " in key or "/" in key:
                 continue
             if "." not in key and key not in schema.PogoConfig.model_fields:
                 continue  # a CSV column: the same range as the key before it

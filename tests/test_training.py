@@ -125,7 +125,7 @@ def test_experiment_row_has_config_and_versions(small_run):
                    "FROM experiments")[0]
     config, versions = json.loads(config), json.loads(versions)
     assert (name, space, reward, agent) == ("broad-target-td3", "broad", "target", "td3")
-    assert config["space"]["zeta"] == {"low": 0.0075, "high": 0.1425}
+    assert config["space"]["zeta"] == {"target": "model.zeta", "low": 0.0075, "high": 0.1425, "unit": "-"}
     assert config["agent"]["batch_size"] == 100 and config["reward"]["target_height"] == 0.1
     assert "n_jobs" not in config and "count" not in config["seeds"]
     from pogo_cli import __version__

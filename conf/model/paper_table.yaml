@@ -1,5 +1,7 @@
 # The values printed in the paper's Table I, with g = 9.81 m/s^2. With these the
 # nominal design jumps only about 0.018 m; the paper's results used `reference`.
+spring_k: 5760.0             # N/m, alpha: the nominal design (a design variable sets it per design)
+zeta: 0.01                   # damping ratio, nominal
 rod_mass: 0.175              # kg
 actuator_mass: 1.003         # kg
 gravity: 9.81                # m/s^2

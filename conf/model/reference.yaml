@@ -1,4 +1,6 @@
 # The parameter set behind the paper's results (SPEC.md): inclined rig, fast actuator.
+spring_k: 5760.0             # N/m, alpha: the nominal design (a design variable sets it per design)
+zeta: 0.01                   # damping ratio, nominal
 rod_mass: 0.175              # kg, m_l
 actuator_mass: 1.003         # kg, m_a
 gravity: 2.70756             # m/s^2, 0.276 * 9.81 (rig inclined at 16 deg)

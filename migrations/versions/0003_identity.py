@@ -15,9 +15,6 @@ Revision ID: 0003_identity
 Revises: 0002_sweeps
 Create Date: 2026-12-13
 """
-import hashlib
-import json
-
 import sqlalchemy as sa
 from alembic import op
 
@@ -27,32 +24,9 @@ branch_labels = None
 depends_on = None
 
 
-def _load(value):
-    return json.loads(value) if isinstance(value, str) else value
-
-
-def _rehash(conn, table: str, new_hash) -> None:
-    rows = conn.execute(sa.text(f"SELECT id, config, config_hash FROM {table} ORDER BY id")).all()
-    wanted: dict[int, str] = {}
-    owners: dict[str, int] = {}
-    for row_id, config, old in rows:
-        fresh = new_hash(_load(config)) or old
-        if fresh in owners:
-            # Same identity as an older row: keep this one's rows, under a hash of its own.
-            fresh = hashlib.sha256(f"{fresh}:duplicate:{row_id}".encode()).hexdigest()
-        owners[fresh] = row_id
-        wanted[row_id] = fresh
-    # Two passes, so that no intermediate state collides on the unique hash.
-    for row_id in wanted:
-        conn.execute(sa.text(f"UPDATE {table} SET config_hash = :h WHERE id = :i"),
-                     {"h": f"migrating-{row_id}", "i": row_id})
-    for row_id, fresh in wanted.items():
-        conn.execute(sa.text(f"UPDATE {table} SET config_hash = :h WHERE id = :i"),
-                     {"h": fresh, "i": row_id})
-
-
 def upgrade() -> None:
     from pogo_cli.spec import stored_identity_hash
+    from pogo_cli.store.rehash import rehash
     from pogo_cli.sweep import stored_sweep_hash
 
     with op.batch_alter_table("runs") as batch:
@@ -61,8 +35,8 @@ def upgrade() -> None:
     conn.execute(sa.text(
         "UPDATE runs SET pogo_version = (SELECT x.pogo_version FROM experiments x "
         "WHERE x.id = runs.experiment_id)"))
-    _rehash(conn, "experiments", stored_identity_hash)
-    _rehash(conn, "sweeps", stored_sweep_hash)
+    rehash(conn, "experiments", stored_identity_hash)
+    rehash(conn, "sweeps", stored_sweep_hash)
 
 
 def downgrade() -> None:

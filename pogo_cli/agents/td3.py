@@ -14,9 +14,6 @@ import numpy as np
 
 from pogo_cli.results import SeedResult
 
-_ACTION_DIM = 2
-
-
 def build_model(settings, env, seed: int, episodes: int):
     """An SB3 TD3 model on ``env`` with these settings (a TD3Config), first layers re-initialised if asked.
 
@@ -29,8 +26,9 @@ def build_model(settings, env, seed: int, episodes: int):
     from stable_baselines3.common.noise import NormalActionNoise
 
     noise = None
+    action_dim = env.action_space.shape[0]
     if settings.action_noise is not None:
-        noise = NormalActionNoise(np.zeros(_ACTION_DIM), settings.action_noise * np.ones(_ACTION_DIM))
+        noise = NormalActionNoise(np.zeros(action_dim), settings.action_noise * np.ones(action_dim))
     model = TD3(
         "MlpPolicy", env,
         learning_rate=settings.learning_rate,
@@ -74,7 +72,8 @@ def reinit_first_layers(model, obs_dim: int) -> None:
     import torch
 
     layers = [(_first_linear(model.actor.mu), obs_dim)]
-    layers += [(_first_linear(q), obs_dim + _ACTION_DIM) for q in model.critic.q_networks]
+    action_dim = model.action_space.shape[0]
+    layers += [(_first_linear(q), obs_dim + action_dim) for q in model.critic.q_networks]
     with torch.no_grad():
         for layer, fan_in in layers:
             bound = 1.0 / math.sqrt(fan_in)
@@ -90,9 +89,10 @@ def _recorder_class():
     class EpisodeRecorder(BaseCallback):
         """Copies each finished episode's design, height, reward and sums into arrays."""
 
-        def __init__(self, episodes: int):
+        def __init__(self, episodes: int, dim: int):
             super().__init__()
             self.n = 0
+            self.design = np.empty((episodes, dim))
             self.spring_k = np.empty(episodes)
             self.zeta = np.empty(episodes)
             self.height = np.empty(episodes)
@@ -102,6 +102,7 @@ def _recorder_class():
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 i = self.n
+                self.design[i] = info["design"]
                 self.spring_k[i] = info["spring_k"]
                 self.zeta[i] = info["zeta"]
                 self.height[i] = info["height"]
@@ -123,10 +124,11 @@ def train_seed(spec, seed: int) -> SeedResult:
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
     model = build_model(spec.agent, make_env(spec), seed, spec.episodes)
-    recorder = _recorder_class()(spec.episodes)
+    recorder = _recorder_class()(spec.episodes, spec.space.dim)
     model.learn(total_timesteps=spec.episodes, callback=recorder)
     if recorder.n != spec.episodes:
         raise RuntimeError(f"seed {seed}: recorded {recorder.n} of {spec.episodes} episodes")
     wall = time.perf_counter() - t0
     return SeedResult(seed, recorder.spring_k, recorder.zeta, recorder.height, recorder.reward,
-                      recorder.sums, started, datetime.now(timezone.utc), wall)
+                      recorder.sums, started, datetime.now(timezone.utc), wall,
+                      variables=spec.space.names, design=recorder.design)

@@ -15,11 +15,14 @@ from dataclasses import dataclass
 class ModelParams:
     """Physical constants of the monopode and the simulation grid.
 
-    Units: masses in kg, gravity in m/s^2, ``spring_cubic`` (beta) in N/m^3,
-    ``compression_limit`` in m (the stop sits at x = -compression_limit),
+    Units: ``spring_k`` (alpha, the nominal design) in N/m, ``zeta``
+    dimensionless, masses in kg, gravity in m/s^2, ``spring_cubic`` (beta) in
+    N/m^3, ``compression_limit`` in m (the stop sits at x = -compression_limit),
     actuator limits in m/s^2 and m/s, times in s.
     """
 
+    spring_k: float
+    zeta: float
     rod_mass: float
     actuator_mass: float
     gravity: float

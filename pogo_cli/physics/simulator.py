@@ -24,7 +24,7 @@ call after installation pays for compilation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit, prange
@@ -392,3 +392,29 @@ class Simulator:
         sums[:, 2] = self.actuator_sums[0]
         sums[:, 3] = self.actuator_sums[1]
         return heights, sums
+
+
+def simulate_designs(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Max heights (m) and sums (n x 4) of designs that may differ in any model or command parameter.
+
+    ``models`` and ``commands`` are sequences of ModelParams and CommandParams,
+    one pair per design. Designs that share everything but the spring constant
+    and damping ratio share one command and one parallel batch call; the
+    others get a command each. NaN marks a design whose simulation did not finish.
+    """
+    n = len(models)
+    if len(commands) != n:
+        raise ValueError("one command per model")
+    heights = np.empty(n)
+    sums = np.empty((n, 4))
+    groups: dict[tuple, list[int]] = {}
+    for i, (model, command) in enumerate(zip(models, commands)):
+        key = (replace(model, spring_k=0.0, zeta=0.0), command)
+        groups.setdefault(key, []).append(i)
+    for (model, command), rows in groups.items():
+        index = np.array(rows)
+        sim = Simulator(model, command, min_substeps)
+        ks = np.array([models[i].spring_k for i in rows])
+        zs = np.array([models[i].zeta for i in rows])
+        heights[index], sums[index] = sim.evaluate(ks, zs)
+    return heights, sums

@@ -20,7 +20,8 @@ from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path)
-from pogo_cli.store.models import Episode, Experiment, Run, Sweep, SweepPoint
+from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, Run, Sweep,
+                                   SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -128,6 +129,11 @@ class Store:
                 try:
                     session.flush()
                     created = True
+                    session.add_all([
+                        ExperimentVariable(experiment_id=exp.id, position=i, name=v.name, target=v.target,
+                                           low=v.low, high=v.high, unit=v.unit)
+                        for i, v in enumerate(spec.space.variables)])
+                    session.flush()
                 except IntegrityError:  # created concurrently by another pogo
                     session.rollback()
                     exp = session.scalar(
@@ -172,7 +178,25 @@ class Store:
                 for i in range(result.episodes)
             ]
             conn.execute(insert(Episode), rows)
+            extra = [(j, name) for j, name in enumerate(result.variables)
+                     if name not in self._rod_variables(conn, experiment_id)]
+            if extra:
+                design = result.design_matrix()
+                conn.execute(insert(EpisodeDesign), [
+                    {"run_id": run_id, "episode": i, "variable": name, "value": float(design[i, j])}
+                    for i in range(result.episodes) for j, name in extra])
         return True
+
+    def _rod_variables(self, conn, experiment_id: int) -> set[str]:
+        """Names of the experiment's variables stored as the episodes' spring_k / zeta columns."""
+        cache = self.__dict__.setdefault("_rod_cache", {})
+        if experiment_id not in cache:
+            rows = conn.execute(select(ExperimentVariable.name, ExperimentVariable.target)
+                                .where(ExperimentVariable.experiment_id == experiment_id)).all()
+            names = {name for name, target in rows if target in ("model.spring_k", "model.zeta")}
+            # Experiments without variable rows (tests that write by hand) use the paper's two.
+            cache[experiment_id] = names if rows else {"spring_k", "zeta"}
+        return cache[experiment_id]
 
     def count_runs(self, experiment_id: int) -> int:
         with self.engine.connect() as conn:

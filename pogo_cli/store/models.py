@@ -10,7 +10,8 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy import (JSON, DateTime, Float, ForeignKey, ForeignKeyConstraint, Integer, String,
+                        UniqueConstraint)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 
@@ -83,3 +84,32 @@ class SweepPoint(Base):
     spring_k: Mapped[float] = mapped_column(Float)
     zeta: Mapped[float] = mapped_column(Float)
     height: Mapped[float] = mapped_column(Float)
+
+
+class ExperimentVariable(Base):
+    """An experiment's design variables, in the order of the action's components."""
+
+    __tablename__ = "experiment_variables"
+    __table_args__ = (UniqueConstraint("experiment_id", "name", name="uq_experiment_variables_name"),)
+
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id", ondelete="CASCADE"),
+                                               primary_key=True)
+    position: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100))
+    target: Mapped[str] = mapped_column(String(100))  # model.<key> or command.<key>
+    low: Mapped[float] = mapped_column(Float)
+    high: Mapped[float] = mapped_column(Float)
+    unit: Mapped[str] = mapped_column(String(20))
+
+
+class EpisodeDesign(Base):
+    """Per episode, each variable other than spring_k and zeta (those are episodes' columns)."""
+
+    __tablename__ = "episode_designs"
+    __table_args__ = (ForeignKeyConstraint(["run_id", "episode"], ["episodes.run_id", "episodes.episode"],
+                                           ondelete="CASCADE"),)
+
+    run_id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    episode: Mapped[int] = mapped_column(Integer, primary_key=True)
+    variable: Mapped[str] = mapped_column(String(100), primary_key=True)
+    value: Mapped[float] = mapped_column(Float)

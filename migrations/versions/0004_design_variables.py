@@ -1,0 +1,94 @@
+"""Design spaces as data: any number of design variables per episode.
+
+- ``experiment_variables``: each experiment's design variables, in action
+  order (name, target key, bounds, unit).
+- ``episode_designs``: per episode, the value of every variable that is not
+  the spring constant or the damping ratio (those stay in ``episodes.spring_k``
+  and ``episodes.zeta``, which always hold the values simulated, so every
+  existing query keeps working).
+- view ``v_design_values``: the long form (experiment_id, run_id, seed,
+  episode, variable, target, position, value) of every variable of every episode.
+
+Stored configs move to 0.3.0's format (spaces as named variables with a
+target and unit; the model's nominal spring_k and zeta), and every hash is
+recomputed, so experiments made before stay resumable.
+
+Revision ID: 0004_design_variables
+Revises: 0003_identity
+Create Date: 2026-12-13
+"""
+import json
+
+import sqlalchemy as sa
+from alembic import op
+
+revision = "0004_design_variables"
+down_revision = "0003_identity"
+branch_labels = None
+depends_on = None
+
+V_DESIGN_VALUES = """
+CREATE VIEW v_design_values AS
+SELECT r.experiment_id AS experiment_id, e.run_id AS run_id, r.seed AS seed, e.episode AS episode,
+       v.name AS variable, v.target AS target, v.position AS position,
+       CASE v.target WHEN 'model.spring_k' THEN e.spring_k
+                     WHEN 'model.zeta' THEN e.zeta
+                     ELSE d.value END AS value
+FROM episodes e
+JOIN runs r ON r.id = e.run_id
+JOIN experiment_variables v ON v.experiment_id = r.experiment_id
+LEFT JOIN episode_designs d ON d.run_id = e.run_id AND d.episode = e.episode AND d.variable = v.name
+"""
+
+
+def upgrade() -> None:
+    from pogo_cli.spec import stored_identity_hash, upgrade_stored_config
+    from pogo_cli.store.rehash import load_json, rehash
+    from pogo_cli.sweep import stored_sweep_hash
+
+    op.create_table(
+        "experiment_variables",
+        sa.Column("experiment_id", sa.Integer, sa.ForeignKey("experiments.id", ondelete="CASCADE"),
+                  primary_key=True),
+        sa.Column("position", sa.Integer, primary_key=True),
+        sa.Column("name", sa.String(100), nullable=False),
+        sa.Column("target", sa.String(100), nullable=False),
+        sa.Column("low", sa.Float, nullable=False),
+        sa.Column("high", sa.Float, nullable=False),
+        sa.Column("unit", sa.String(20), nullable=False),
+        sa.UniqueConstraint("experiment_id", "name", name="uq_experiment_variables_name"),
+    )
+    op.create_table(
+        "episode_designs",
+        sa.Column("run_id", sa.Integer, primary_key=True),
+        sa.Column("episode", sa.Integer, primary_key=True),
+        sa.Column("variable", sa.String(100), primary_key=True),
+        sa.Column("value", sa.Float, nullable=False),
+        sa.ForeignKeyConstraint(["run_id", "episode"], ["episodes.run_id", "episodes.episode"],
+                                ondelete="CASCADE"),
+    )
+    conn = op.get_bind()
+    for table in ("experiments", "sweeps"):
+        for row_id, config in conn.execute(sa.text(f"SELECT id, config FROM {table}")).all():
+            upgraded = upgrade_stored_config(load_json(config))
+            conn.execute(sa.text(f"UPDATE {table} SET config = :c WHERE id = :i"),
+                         {"c": json.dumps(upgraded), "i": row_id})
+            if table != "experiments":
+                continue
+            space = upgraded.get("space") or {}
+            variables = [(k, v) for k, v in space.items() if k != "name" and isinstance(v, dict)]
+            for position, (name, variable) in enumerate(variables):
+                conn.execute(sa.text(
+                    "INSERT INTO experiment_variables (experiment_id, position, name, target, low, high, unit) "
+                    "VALUES (:e, :p, :n, :t, :lo, :hi, :u)"),
+                    {"e": row_id, "p": position, "n": name, "t": variable["target"],
+                     "lo": variable["low"], "hi": variable["high"], "u": variable["unit"]})
+    rehash(conn, "experiments", stored_identity_hash)
+    rehash(conn, "sweeps", stored_sweep_hash)
+    op.execute(V_DESIGN_VALUES)
+
+
+def downgrade() -> None:
+    op.execute("DROP VIEW v_design_values")
+    op.drop_table("episode_designs")
+    op.drop_table("experiment_variables")
