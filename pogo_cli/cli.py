@@ -275,6 +275,57 @@ def sweep(
         f"max_height {refined[2]:.6f} m\n")
 
 
+@app.command()
+def optimum(
+    overrides: OverridesArg = None,
+    db: DbOption = None,
+    fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
+) -> None:
+    """Find and store the ground truth of a design space: the design with the best reward.
+
+    Any number of variables: scipy's differential evolution on the batch
+    simulator, then Nelder-Mead inside the bounds. Keyed by space, model,
+    command and reward; an identical optimum already stored is reused.
+
+    Examples:
+
+      pogo optimum space=codesign
+
+      pogo optimum space=narrow reward=target
+    """
+    from pogo_cli import truth
+    from pogo_cli.store import Store
+
+    spec = truth.truth_spec(overrides or [])
+    store = Store.open(db)
+    try:
+        found = store.find_optimum(spec.config_hash)
+        reused = found is not None
+        if not reused:
+            found = truth.find_optimum(spec)
+            store.write_optimum(spec, found)
+    finally:
+        store.close()
+    if fmt is SweepFormat.json:
+        sys.stdout.write(json.dumps({
+            "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
+            "max_height": found.height, "reward_value": found.value, "method": found.method,
+            "evaluations": found.evaluations, "wall_s": found.wall_s, "reused": reused,
+        }, allow_nan=False) + "\n")
+        return
+    units = {v.name: v.unit for v in spec.space.variables}
+    how = "reused stored optimum" if reused else "stored"
+    lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
+             f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
+    width = max(map(len, [*found.design, "max_height", "reward"]))
+    for name, value in found.design.items():
+        unit = "" if units.get(name) in ("-", "") else f" {units.get(name)}"
+        lines.append(f"{name.ljust(width)}  {value:.9g}{unit}")
+    lines.append(f"{'max_height'.ljust(width)}  {found.height:.9g} m")
+    lines.append(f"{'reward'.ljust(width)}  {found.value:.9g}")
+    sys.stdout.write("\n".join(lines) + "\n")
+
+
 class ReportFormat(str, Enum):
     text = "text"
     markdown = "markdown"

@@ -6,6 +6,9 @@
   the spring constant or the damping ratio (those stay in ``episodes.spring_k``
   and ``episodes.zeta``, which always hold the values simulated, so every
   existing query keeps working).
+- ``optima``: ground truth of a (space, model, command, reward): the best
+  design found by a global optimiser, its height and reward value, the method,
+  the evaluations it spent and its time.
 - view ``v_design_values``: the long form (experiment_id, run_id, seed,
   episode, variable, target, position, value) of every variable of every episode.
 
@@ -67,6 +70,22 @@ def upgrade() -> None:
         sa.ForeignKeyConstraint(["run_id", "episode"], ["episodes.run_id", "episodes.episode"],
                                 ondelete="CASCADE"),
     )
+    op.create_table(
+        "optima",
+        sa.Column("id", sa.Integer, primary_key=True),
+        sa.Column("space", sa.String(100), nullable=False),
+        sa.Column("reward", sa.String(100), nullable=False),
+        sa.Column("config_hash", sa.String(64), nullable=False, unique=True),
+        sa.Column("config", sa.JSON, nullable=False),
+        sa.Column("design", sa.JSON, nullable=False),
+        sa.Column("height", sa.Float, nullable=False),
+        sa.Column("value", sa.Float, nullable=False),
+        sa.Column("method", sa.String(100), nullable=False),
+        sa.Column("evaluations", sa.Integer, nullable=False),
+        sa.Column("wall_s", sa.Float, nullable=False),
+        sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
+        sa.Column("pogo_version", sa.String(50), nullable=False),
+    )
     conn = op.get_bind()
     for table in ("experiments", "sweeps"):
         for row_id, config in conn.execute(sa.text(f"SELECT id, config FROM {table}")).all():
@@ -90,5 +109,6 @@ def upgrade() -> None:
 
 def downgrade() -> None:
     op.execute("DROP VIEW v_design_values")
+    op.drop_table("optima")
     op.drop_table("episode_designs")
     op.drop_table("experiment_variables")

@@ -41,6 +41,14 @@ class ReportData:
 
         return physics_preset(self.overrides)
 
+    def normalised(self, section: str) -> dict:
+        """A section of the validated config of these overrides, as stored configs hold it."""
+        from pogo_cli.config import compose, validate
+
+        if "_normalised" not in self.__dict__:
+            self.__dict__["_normalised"] = validate(compose(self.overrides)).model_dump(mode="json")
+        return self.__dict__["_normalised"][section]
+
     @cached_property
     def command(self):
         from pogo_cli.physics.command import JumpCommand
@@ -95,7 +103,7 @@ class ReportData:
 
     def sweep(self, space: str) -> pd.DataFrame:
         store = self._require_store(f"design-space-{space}")
-        points = store.latest_sweep(space)
+        points = store.latest_sweep(space, self.normalised("model"), self.normalised("command"))
         if points is None:
             raise MissingData(f"design-space-{space}: no sweep of the {space} space; "
                               f"run `pogo sweep space={space}`")

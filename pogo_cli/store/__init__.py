@@ -5,6 +5,7 @@ Callers get frozen dataclasses and pandas DataFrames, never ORM rows.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -20,8 +21,8 @@ from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path)
-from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, Run, Sweep,
-                                   SweepPoint)
+from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
+                                   Run, Sweep, SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -250,16 +251,50 @@ class Store:
                 for i, (k, z, h) in enumerate(zip(spring_k, zeta, height))])
         return sweep_id
 
-    def latest_sweep(self, space: str) -> pd.DataFrame | None:
-        """Points (spring_k, zeta, height) of the newest, finest sweep of a space, or None."""
+    def latest_sweep(self, space: str, model: dict | None = None,
+                     command: dict | None = None) -> pd.DataFrame | None:
+        """Points (spring_k, zeta, height) of the newest, finest sweep of a space, or None.
+
+        ``model`` and ``command`` (normalised config sections) restrict it to
+        sweeps of that model and command: a ``model=paper_table`` sweep is never
+        drawn under reference-model designs.
+        """
         with self.engine.connect() as conn:
-            row = conn.execute(select(Sweep.id).where(Sweep.space == space)
-                               .order_by(Sweep.resolution.desc(), Sweep.id.desc())).first()
-            if row is None:
+            rows = conn.execute(select(Sweep.id, Sweep.config).where(Sweep.space == space)
+                                .order_by(Sweep.resolution.desc(), Sweep.id.desc())).all()
+            chosen = None
+            for row in rows:
+                config = row.config if isinstance(row.config, dict) else json.loads(row.config)
+                if ((model is None or config.get("model") == model)
+                        and (command is None or config.get("command") == command)):
+                    chosen = row.id
+                    break
+            if chosen is None:
                 return None
             return pd.read_sql_query(
                 select(SweepPoint.spring_k, SweepPoint.zeta, SweepPoint.height)
-                .where(SweepPoint.sweep_id == row.id).order_by(SweepPoint.point), conn)
+                .where(SweepPoint.sweep_id == chosen).order_by(SweepPoint.point), conn)
+
+    # -- ground truth ---------------------------------------------------------
+
+    def find_optimum(self, config_hash: str):
+        """The stored optimum (a truth.Optimum) of this identity, or None."""
+        from pogo_cli.truth import Optimum
+
+        with self.engine.connect() as conn:
+            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == config_hash)).first()
+        if row is None:
+            return None
+        return Optimum(dict(row.design), row.height, row.value, row.method, row.evaluations, row.wall_s)
+
+    def write_optimum(self, spec, optimum) -> None:
+        """Store an optimum (one row); an identical one stored concurrently is kept."""
+        with self.engine.begin() as conn:
+            conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(
+                space=spec.space.name, reward=spec.reward.name, config_hash=spec.config_hash,
+                config=spec.identity, design=optimum.design, height=optimum.height,
+                value=optimum.value, method=optimum.method, evaluations=optimum.evaluations,
+                wall_s=optimum.wall_s, created_at=datetime.now(timezone.utc), pogo_version=__version__))
 
     # -- frames for reports and notebooks ----------------------------------
 

@@ -113,3 +113,23 @@ class EpisodeDesign(Base):
     episode: Mapped[int] = mapped_column(Integer, primary_key=True)
     variable: Mapped[str] = mapped_column(String(100), primary_key=True)
     value: Mapped[float] = mapped_column(Float)
+
+
+class OptimumRow(Base):
+    """Ground truth of one (space, model, command, reward), keyed by their normalised config."""
+
+    __tablename__ = "optima"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    space: Mapped[str] = mapped_column(String(100))
+    reward: Mapped[str] = mapped_column(String(100))
+    config_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    design: Mapped[dict[str, Any]] = mapped_column(JSON)  # variable name -> value (its unit)
+    height: Mapped[float] = mapped_column(Float)
+    value: Mapped[float] = mapped_column(Float)
+    method: Mapped[str] = mapped_column(String(100))
+    evaluations: Mapped[int] = mapped_column(Integer)
+    wall_s: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    pogo_version: Mapped[str] = mapped_column(String(50))

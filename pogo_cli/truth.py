@@ -1,0 +1,132 @@
+"""Ground truth in any dimension: a library global optimiser on the batch simulator, then local refinement.
+
+scipy's ``differential_evolution`` (vectorised: each generation is one batch
+of designs) searches the normalised box [-1, 1]^d, and Nelder-Mead refines the
+best design inside the bounds. The result is keyed by everything that
+determines the reward of a design: space, model, command and reward.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from pogo_cli.config import compose, validate
+from pogo_cli.design import DesignSpace
+from pogo_cli.errors import RuntimeFault
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ModelParams
+from pogo_cli.rewards import Reward
+
+METHOD = "differential_evolution+nelder-mead"
+
+
+@dataclass(frozen=True)
+class TruthSpec:
+    """What an optimum depends on, validated."""
+
+    space: DesignSpace
+    model: ModelParams
+    command: CommandParams
+    reward: Reward
+    identity: dict  # normalised space, model, command, reward
+
+    @property
+    def config_hash(self) -> str:
+        return truth_hash(self.identity)
+
+
+def truth_hash(identity: dict) -> str:
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+
+
+def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dict:
+    return {"space": space, "model": model, "command": command, "reward": reward}
+
+
+def truth_spec(overrides: Sequence[str]) -> TruthSpec:
+    """Validate the config (all of it, as every command does) and keep what the optimum depends on."""
+    cfg = validate(compose(overrides))
+    dump = cfg.model_dump(mode="json")
+    return TruthSpec(DesignSpace.from_config(cfg.space), ModelParams(**cfg.model.model_dump()),
+                     CommandParams(**cfg.command.model_dump()),
+                     Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)),
+                     truth_identity(dump["space"], dump["model"], dump["command"], dump["reward"]))
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """The best design (in the variables' units), its height (m) and reward value, and its cost."""
+
+    design: dict[str, float]
+    height: float
+    value: float
+    method: str
+    evaluations: int
+    wall_s: float
+
+
+class _Objective:
+    """Negative reward of normalised designs, batched, counting evaluations."""
+
+    def __init__(self, spec: TruthSpec):
+        self.spec = spec
+        self.evaluations = 0
+
+    def heights(self, actions: np.ndarray) -> np.ndarray:
+        from pogo_cli.physics.simulator import simulate_designs
+
+        designs = self.spec.space.to_designs(actions)
+        pairs = [self.spec.space.apply(self.spec.model, self.spec.command, d) for d in designs]
+        heights, _ = simulate_designs([m for m, _ in pairs], [c for _, c in pairs])
+        self.evaluations += len(designs)
+        if not np.isfinite(heights).all():
+            raise RuntimeFault("optimum: a design gave a non-finite height (please report it)")
+        return heights
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        # differential_evolution (vectorized) passes (d, S); Nelder-Mead passes (d,).
+        actions = np.atleast_2d(np.asarray(x).T) if np.ndim(x) == 2 else np.asarray(x)[None, :]
+        values = np.array([self.spec.reward(h) for h in self.heights(actions)])
+        return -values if np.ndim(x) == 2 else -float(values[0])
+
+
+def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int = 300,
+                 tol: float = 1e-10) -> Optimum:
+    """Global optimum of the reward over the space: differential evolution, then Nelder-Mead."""
+    from scipy.optimize import differential_evolution, minimize
+
+    objective = _Objective(spec)
+    d = spec.space.dim
+    bounds = [(-1.0, 1.0)] * d
+    start = time.perf_counter()
+    result = differential_evolution(objective, bounds, popsize=popsize, maxiter=maxiter, tol=tol,
+                                    atol=0.0, seed=seed, vectorized=True, updating="deferred",
+                                    polish=False, init="sobol")
+    best_x, best_f = np.asarray(result.x), float(result.fun)
+    local = minimize(objective, best_x, method="Nelder-Mead", bounds=bounds,
+                     options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 400 * d,
+                              "initial_simplex": _simplex(best_x, 1e-3)})
+    if float(local.fun) < best_f:
+        best_x, best_f = np.clip(local.x, -1.0, 1.0), float(local.fun)
+    wall = time.perf_counter() - start
+    design = spec.space.to_design(best_x)
+    height = float(objective.heights(best_x[None, :])[0])
+    objective.evaluations -= 1  # the check above is not part of the search
+    return Optimum(dict(zip(spec.space.names, map(float, design))), height, float(spec.reward(height)),
+                   METHOD, objective.evaluations, wall)
+
+
+def _simplex(x: np.ndarray, step: float) -> np.ndarray:
+    """A small simplex around x inside [-1, 1]^d (steps point inwards at a bound)."""
+    points = [x.copy()]
+    for i in range(x.size):
+        p = x.copy()
+        p[i] = p[i] + step if p[i] + step <= 1.0 else p[i] - step
+        points.append(p)
+    return np.array(points)

@@ -1,0 +1,91 @@
+"""Ground truth in any dimension, stored with its method, evaluations and time."""
+
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+
+from clihelp import assert_usage_error, run_cli
+from pogo_cli.physics.simulator import Simulator
+from pogo_cli.physics.params import Design
+from pogo_cli.truth import find_optimum, truth_spec
+
+FIXED_COMMAND_OPTIMUM = 0.116829  # SPEC.md: narrow, reference model, the paper's command
+
+
+def test_narrow_and_broad_match_the_known_ground_truth():
+    narrow = find_optimum(truth_spec(["space=narrow"]))
+    assert narrow.height == pytest.approx(FIXED_COMMAND_OPTIMUM, abs=1e-6)
+    assert narrow.design["spring_k"] == pytest.approx(3605.3, abs=2.0)
+    assert narrow.design["zeta"] == pytest.approx(0.0, abs=1e-6)
+    broad = find_optimum(truth_spec(["space=broad"]))
+    assert broad.height == pytest.approx(0.113839, abs=1e-6)
+    assert broad.design["zeta"] == pytest.approx(0.0075, abs=1e-9)
+
+
+def test_the_one_variable_space_agrees_with_a_dense_scan():
+    spec = truth_spec(["space=spring"])
+    found = find_optimum(spec)
+    sim = Simulator(spec.model, spec.command)
+    ks = np.linspace(0.0, 11520.0, 20001)
+    heights, _ = sim.evaluate(ks, np.full(ks.size, spec.model.zeta))
+    assert found.height >= heights.max() - 1e-9
+    assert found.design["spring_k"] == pytest.approx(ks[np.argmax(heights)], abs=1.0)
+    assert found.height == pytest.approx(sim.simulate(Design(found.design["spring_k"], 0.01)).max_height,
+                                         abs=1e-12)
+
+
+def test_the_target_reward_reaches_one():
+    found = find_optimum(truth_spec(["space=narrow", "reward=target"]))
+    assert found.value == pytest.approx(1.0, abs=1e-7)
+    assert found.height == pytest.approx(0.1, abs=1e-8)
+
+
+def test_codesign_beats_the_fixed_command_and_random_search():
+    spec = truth_spec(["space=codesign"])
+    found = find_optimum(spec)
+    assert found.height > FIXED_COMMAND_OPTIMUM + 0.01
+    rng = np.random.default_rng(0)
+    designs = spec.space.to_designs(rng.uniform(-1, 1, (3000, 5)))
+    from pogo_cli.physics.simulator import simulate_designs
+    pairs = [spec.space.apply(spec.model, spec.command, d) for d in designs]
+    heights, _ = simulate_designs([m for m, _ in pairs], [c for _, c in pairs])
+    assert found.height >= heights.max()
+    lows, highs = spec.space.lows, spec.space.highs
+    values = np.array(list(found.design.values()))
+    assert np.all(values >= lows) and np.all(values <= highs)
+
+
+def test_optimum_is_stored_keyed_by_the_full_config_and_reused(capsys, tmp_path):
+    db = tmp_path / "t.db"
+    code, out, err = run_cli(capsys, "optimum", "space=spring", "--format", "json", "--db", str(db))
+    assert code == 0, err
+    first = json.loads(out)
+    assert first["method"] == "differential_evolution+nelder-mead" and first["reused"] is False
+    assert first["evaluations"] > 100 and first["wall_s"] > 0
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "--format", "json", "--db", str(db))
+    assert json.loads(out) == dict(first, reused=True)
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "model=paper_table", "--format", "json",
+                           "--db", str(db))
+    assert json.loads(out)["reused"] is False
+    conn = sqlite3.connect(db)
+    rows = conn.execute("SELECT space, reward, method, evaluations > 0, height FROM optima").fetchall()
+    conn.close()
+    assert len(rows) == 2 and rows[0][:4] == ("spring", "height", "differential_evolution+nelder-mead", 1)
+    assert rows[1][4] < 0.05  # the paper_table preset jumps far lower
+
+
+def test_optimum_text_output(capsys, tmp_path):
+    code, out, err = run_cli(capsys, "optimum", "space=spring", "--db", str(tmp_path / "t.db"))
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("optimum of spring, reward height: differential_evolution+nelder-mead, ")
+    assert lines[1].startswith("spring_k    ") and lines[1].endswith(" N/m")
+    assert lines[2].startswith("max_height  0.1") and lines[2].endswith(" m")
+
+
+def test_sweep_refuses_spaces_that_are_not_the_rod_pair(capsys, tmp_path):
+    assert_usage_error(capsys, "sweep", "space=codesign", "--db", str(tmp_path / "x.db"),
+                       contains="space=codesign: pogo sweep draws a 2-D grid over the spring constant and "
+                                "the damping ratio; this space has 5 variable(s)")
