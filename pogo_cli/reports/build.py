@@ -7,6 +7,7 @@ module loads and aggregates once, picks which experiment stands for each
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,8 +20,9 @@ from pogo_cli.errors import RuntimeFault, UsageError
 SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
-           "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time")
-TABLES = ("learned-params", "hyperparameters", "model-params")
+           "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
+           "variables-vs-episode", "codesign-jump")
+TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 
 
@@ -101,6 +103,25 @@ class ReportData:
         stats.columns = [f"{col}_{'mean' if how == 'mean' else 'std'}" for col, how in stats.columns]
         return stats.reset_index()
 
+    def optimum_of(self, config: dict):
+        """The stored optimum of an experiment's (space, model, command, reward), or None."""
+        from pogo_cli.truth import truth_hash, truth_identity
+
+        store = self._require_store("optima")
+        identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
+        return store.find_optimum(truth_hash(identity))
+
+    def optimum_for(self, overrides: list[str], what: str):
+        """The stored optimum of these overrides (with the report's own), or MissingData naming the command."""
+        from pogo_cli.truth import truth_spec
+
+        spec = truth_spec([*self.overrides, *overrides])
+        found = self._require_store(what).find_optimum(spec.config_hash)
+        if found is None:
+            raise MissingData(f"{what}: no stored optimum of {' '.join(overrides)}; run "
+                              f"`pogo optimum {' '.join([*overrides, *self.overrides])}`")
+        return spec, found
+
     def sweep(self, space: str) -> pd.DataFrame:
         store = self._require_store(f"design-space-{space}")
         points = store.latest_sweep(space, self.normalised("model"), self.normalised("command"))
@@ -120,6 +141,55 @@ def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
     command = schema.validate_section(schema.CommandConfig, config["command"], "command")
     sim = Simulator(ModelParams(**model.model_dump()), CommandParams(**command.model_dump()))
     return sim.simulate(Design(spring_k, zeta))
+
+
+def _slug(name: str) -> str:
+    import re
+
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    exps = data.experiments
+    if exps.empty:
+        raise MissingData(f"variables-vs-episode: no finished runs in the database; run `{RUN_ALL}`")
+    store = data._require_store("variables-vs-episode")
+    variables = store.experiment_variables()
+    pairs = []
+    for _, exp in exps.iterrows():
+        values = store.design_values([exp.id])
+        if values.empty:
+            continue
+        curves = (values.groupby(["variable", "episode"]).value
+                  .agg(["mean", lambda v: v.std(ddof=0)]).reset_index())
+        curves.columns = ["variable", "episode", "mean", "std"]
+        mine = variables[variables.experiment_id == exp.id].sort_values("position")
+        units = dict(zip(mine["name"], mine["unit"]))
+        pairs.append((f"variables-vs-episode-{_slug(exp['name'])}",
+                      figures.variable_curves(curves, units, f"{exp['name']} ({exp.seeds} seeds)")))
+    return pairs
+
+
+def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.physics.params import Design
+    from pogo_cli.physics.simulator import Simulator
+    from pogo_cli.reports import figures
+
+    spec, best = data.optimum_for(["space=codesign"], "codesign-jump")
+    fixed_spec, fixed = data.optimum_for(["space=narrow"], "codesign-jump")
+    model, command = spec.space.apply(spec.model, spec.command, list(best.design.values()))
+    codesigned = Simulator(model, command).simulate(Design(model.spring_k, model.zeta))
+    f_model, f_command = fixed_spec.space.apply(fixed_spec.model, fixed_spec.command,
+                                                list(fixed.design.values()))
+    paper = Simulator(f_model, f_command).simulate(Design(f_model.spring_k, f_model.zeta))
+    return [("codesign-jump", figures.codesign_jump(
+        codesigned, paper,
+        f"co-designed: k {model.spring_k:.0f} N/m, pause {command.pause * 1e3:.0f} ms, strokes "
+        f"{command.stroke_down * 1e3:.1f}/{command.stroke_up * 1e3:.1f} mm ({best.height:.4f} m)",
+        f"paper's command: k {f_model.spring_k:.0f} N/m, pause {f_command.pause * 1e3:.0f} ms "
+        f"({fixed.height:.4f} m)"))]
 
 
 def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
@@ -157,6 +227,10 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
             label = f"{exp.space}, {figures.REWARD_LABELS.get(exp.reward, exp.reward).lower()}"
             jumps[label] = _simulate_mean_design(exp.config, rows.spring_k.mean(), rows.zeta.mean())
         return [(name, figures.height_vs_time(jumps))]
+    if name == "variables-vs-episode":
+        return _draw_variable_curves(data)
+    if name == "codesign-jump":
+        return _draw_codesign_jump(data)
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
@@ -173,6 +247,16 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
     if name == "model-params":
         model, command = data.physics
         return tables.model_params(model, command)
+    if name == "learned-designs":
+        learned = data.require_learned(name)
+        store = data._require_store(name)
+        optima = {}
+        for _, exp in data.experiments.iterrows():
+            found = data.optimum_of(exp.config if isinstance(exp.config, dict) else json.loads(exp.config))
+            if found is not None:
+                optima[exp.id] = found
+        return tables.learned_designs(store.design_values(last_only=True), learned,
+                                      store.experiment_variables(), optima)
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 

@@ -153,3 +153,35 @@ def height_vs_time(jumps: dict[str, Jump]) -> Figure:
     ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=1)
     ax.grid(alpha=0.3)
     return fig
+
+
+def variable_curves(curves: pd.DataFrame, units: dict[str, str], title: str) -> Figure:
+    """Each design variable's mean +- std over seeds against the episode (one panel per variable)."""
+    names = list(units)
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(6.4, 1.9 * len(names) + 0.8),
+                             layout="constrained", squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        g = curves[curves.variable == name].sort_values("episode")
+        ax.plot(g.episode, g["mean"], lw=1.2)
+        ax.fill_between(g.episode, g["mean"] - g["std"], g["mean"] + g["std"], alpha=0.25)
+        unit = units[name]
+        ax.set(ylabel=f"{name}" + (f" ({unit})" if unit not in ("", "-") else ""))
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set(xlabel="Episode")
+    fig.suptitle(title)
+    return fig
+
+
+def codesign_jump(codesigned: Jump, fixed: Jump, codesigned_label: str, fixed_label: str) -> Figure:
+    """Rod height and actuator position of the best co-designed command against the paper's fixed one."""
+    fig, (ax_x, ax_a) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.6), layout="constrained")
+    for jump, label, style in ((codesigned, codesigned_label, "-"), (fixed, fixed_label, "--")):
+        ax_x.plot(jump.t, jump.x, lw=1.5, ls=style, label=label)
+        ax_a.plot(jump.t, 1e3 * jump.x_a, lw=1.2, ls=style, label=label)
+    ax_x.axhline(0.0, color="k", lw=0.5)
+    ax_x.set(ylabel="Rod height $x$ (m)", title="Co-designed Stutter Jump against the Paper's Command")
+    ax_a.set(xlabel="Time (s)", ylabel="Actuator position $x_a$ (mm)")
+    ax_x.legend(fontsize="small", loc="upper right")
+    for ax in (ax_x, ax_a):
+        ax.grid(alpha=0.3)
+    return fig

@@ -101,3 +101,37 @@ def model_params(model: ModelParams, command: CommandParams) -> pd.DataFrame:
         ("Sample interval", "dt", model.sample_interval, "s"),
     ]
     return pd.DataFrame(rows, columns=MODEL_COLUMNS)
+
+
+DESIGN_COLUMNS = ["experiment_id", "experiment", "space", "reward", "agent", "seeds", "variable", "unit",
+                  "mean", "std", "optimum", "height_mean", "height_std", "optimum_height",
+                  "reward_mean", "optimum_reward", "regret", "relative_regret"]
+
+
+def learned_designs(values: pd.DataFrame, learned: pd.DataFrame, variables: pd.DataFrame,
+                    optima: dict) -> pd.DataFrame:
+    """Per experiment and design variable: mean and std (ddof=0) over seeds of the learned design,
+    beside the stored optimum of the same space, model, command and reward.
+
+    ``values``: v_design_values rows of the last episodes (experiment_id, run_id, variable, value);
+    ``learned``: v_learned_designs; ``variables``: experiment_variables; ``optima``:
+    experiment id -> truth.Optimum (absent where no optimum is stored). Regret is the
+    optimum's reward value minus the mean reward of the learned designs, in the
+    reward's unit (m for height), and relative to the optimum.
+    """
+    rows = []
+    for (exp_id, name, space, reward, agent), g in learned.groupby(
+            ["experiment_id", "experiment", "space", "reward_name", "agent"], sort=True):
+        best = optima.get(exp_id)
+        mine = values[values.experiment_id == exp_id]
+        for _, var in variables[variables.experiment_id == exp_id].sort_values("position").iterrows():
+            v = mine[mine.variable == var["name"]].value
+            regret = (best.value - g.reward.mean()) if best else None
+            rows.append([exp_id, name, space, reward, agent, len(g), var["name"], var["unit"],
+                         float(v.mean()), float(v.std(ddof=0)),
+                         best.design.get(var["name"]) if best else None,
+                         float(g.height.mean()), float(g.height.std(ddof=0)),
+                         best.height if best else None, float(g.reward.mean()),
+                         best.value if best else None, regret,
+                         regret / best.value if best and best.value else None])
+    return pd.DataFrame(rows, columns=DESIGN_COLUMNS)

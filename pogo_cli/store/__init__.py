@@ -312,6 +312,27 @@ class Store:
         return pd.DataFrame(rows, columns=["id", "name", "space", "reward", "agent", "config_hash",
                                            "config", "created_at", "pogo_version", "versions", "seeds"])
 
+    def experiment_variables(self) -> pd.DataFrame:
+        """experiment_variables (experiment_id, position, name, target, low, high, unit)."""
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(select(ExperimentVariable).order_by(
+                ExperimentVariable.experiment_id, ExperimentVariable.position), conn)
+
+    def design_values(self, experiment_ids=None, last_only: bool = False) -> pd.DataFrame:
+        """v_design_values (experiment_id, run_id, seed, episode, variable, target, position, value).
+
+        ``last_only``: only each finished run's last episode (its learned design).
+        """
+        query = "SELECT v.* FROM v_design_values v JOIN runs r ON r.id = v.run_id WHERE r.status = 'finished'"
+        if last_only:
+            query += (" AND v.episode = (SELECT MAX(e2.episode) FROM episodes e2 "
+                      "WHERE e2.run_id = v.run_id)")
+        if experiment_ids is not None:
+            ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
+            query += f" AND v.experiment_id IN ({ids})"
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(query, conn)
+
     def episodes(self, experiment_ids=None, columns: str = "*") -> pd.DataFrame:
         """v_episodes (experiment, space, reward_name, agent, seed, episode, design, height, reward)."""
         query = f"SELECT {columns} FROM v_episodes"
