@@ -107,7 +107,7 @@ EXPECTED_AXES = {
 }
 
 
-@pytest.mark.parametrize("name", reports.FIGURES)
+@pytest.mark.parametrize("name", [f for f in reports.FIGURES if f != "codesign-jump"])  # needs optima:
 def test_every_figure_renders_from_fixtures(db, capsys, tmp_path, name):
     code, out, err = run_cli(capsys, "report", "--figure", name, "--out", str(tmp_path), "--db", str(db))
     assert code == 0, err
@@ -175,17 +175,21 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     code, out, err = run_cli(capsys, "report", "--all", "--out", str(out_dir), "--db", str(tmp_path / "partial.db"))
     assert code == 0
     assert err == ("skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
-                   "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n")
+                   "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
+                   "skipped figure codesign-jump: no stored optimum of space=codesign; run "
+                   "`pogo optimum space=codesign`\n")
     written = {Path(p).name for p in out.splitlines()}
     assert {"learned-params.csv", "learned-params.md", "learned-params.tex", "model-params.csv",
             "jump-command.png", "height-vs-time.pdf", "zeta-vs-episode-broad.png"} <= written
-    assert len(written) == 9 + 2 * (4 + 4 * 2 + 1)
+    # 4 tables x 3 formats; figures x 2 formats: 4 command/jump figures, 4 curves x 2 spaces,
+    # height-vs-time, one variables-vs-episode per experiment (3).
+    assert len(written) == 12 + 2 * (4 + 4 * 2 + 1 + 3)
 
 
 @pytest.mark.parametrize("args,contains", [
     ((), "give exactly one of --table NAME, --figure NAME or --all"),
     (("--table", "learned-params", "--all"), "give exactly one"),
-    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params)"),
+    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

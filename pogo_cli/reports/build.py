@@ -70,9 +70,35 @@ class ReportData:
         return frame[frame.seeds > 0].reset_index(drop=True)
 
     @cached_property
+    def paper_cases(self) -> dict[int, tuple[str, str]]:
+        """Experiment id -> (space, reward) for the experiments that are one of the paper's four cases.
+
+        A paper case has the preset's space, reward, model (reference), command
+        and TD3 settings exactly; the number of episodes and seeds may differ.
+        Only these get the paper's published values and appear in its figures,
+        so other models, spaces or learners are never mixed in.
+        """
+        from pogo_cli.config import compose, validate
+
+        keys = ("space", "reward", "model", "command", "agent", "env")
+        presets = {}
+        for space in SPACES:
+            for reward in ("height", "target"):
+                dump = validate(compose([f"space={space}", f"reward={reward}"])).model_dump(mode="json")
+                presets[(space, reward)] = {k: dump[k] for k in keys}
+        cases = {}
+        for _, exp in self.experiments.iterrows():
+            config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
+            for case, preset in presets.items():
+                if all(config.get(k) == v for k, v in preset.items()):
+                    cases[int(exp.id)] = case
+        return cases
+
+    @cached_property
     def representative(self) -> pd.DataFrame:
-        """One experiment per (space, reward): the one with most seeds (newest on a tie)."""
+        """One experiment per paper case (space, reward): the one with most seeds (newest on a tie)."""
         exps = self.experiments
+        exps = exps[exps.id.isin(list(self.paper_cases))]
         if exps.empty:
             return exps
         ordered = exps.sort_values(["seeds", "id"], ascending=[False, False])
@@ -143,6 +169,10 @@ def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
     return sim.simulate(Design(spring_k, zeta))
 
 
+def _config(experiment) -> dict:
+    return experiment.config if isinstance(experiment.config, dict) else json.loads(experiment.config)
+
+
 def _slug(name: str) -> str:
     import re
 
@@ -211,7 +241,12 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
         space = name.removeprefix("design-space-")
         sweep = data.sweep(space)
         learned = data.learned
-        return [(name, figures.design_space(sweep, learned[learned.space == space], space))]
+        # Only designs learned on the same model and command as the sweep's heights.
+        same = [int(e.id) for _, e in data.experiments.iterrows()
+                if _config(e).get("model") == data.normalised("model")
+                and _config(e).get("command") == data.normalised("command")]
+        learned = learned[(learned.space == space) & learned.experiment_id.isin(same)]
+        return [(name, figures.design_space(sweep, learned, space))]
     if name in CURVE_FIGURES:
         curves = data.curves
         if curves.empty:
@@ -238,7 +273,7 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
     from pogo_cli.reports import tables
 
     if name == "learned-params":
-        return tables.learned_params(data.require_learned(name))
+        return tables.learned_params(data.require_learned(name), data.paper_cases)
     if name == "hyperparameters":
         exps = data.experiments
         if exps.empty:

@@ -18,17 +18,20 @@ LEARNED_COLUMNS = [
 ]
 
 
-def learned_params(learned: pd.DataFrame) -> pd.DataFrame:
+def learned_params(learned: pd.DataFrame, paper_cases: dict | None = None) -> pd.DataFrame:
     """Table II: per experiment, mean and std (ddof=0) over seeds of the learned design and height.
 
     ``learned`` has v_learned_designs' columns. The paper's published values
     (and the original runs' heights) sit in the adjacent ``paper_*`` /
-    ``original_*`` columns; they are empty where the paper has no such case.
+    ``original_*`` columns of the experiments that are one of its cases
+    (``paper_cases``: experiment id -> (space, reward)); they are empty for
+    every other experiment (another model, space, command or learner).
     """
     rows = []
     for (_, name, space, reward), g in learned.groupby(
             ["experiment_id", "experiment", "space", "reward_name"], sort=True):
-        paper = LEARNED_PARAMS.get((space, reward), (None,) * 6)
+        case = (paper_cases or {}).get(int(_))
+        paper = LEARNED_PARAMS.get(case, (None,) * 6)
         rows.append([name, space, reward, len(g),
                      g.spring_k.mean(), g.spring_k.std(ddof=0), paper[0], paper[1],
                      g.zeta.mean(), g.zeta.std(ddof=0), paper[2], paper[3],
