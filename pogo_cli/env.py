@@ -40,6 +40,9 @@ class DesignEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-big, big, shape=shape, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(space.dim,), dtype=np.float32)
         self._zero = np.zeros(shape, dtype=np.float32)
+        targets = [v.target for v in space.variables]
+        self._rod_index = tuple(targets.index(t) if t in targets else None
+                                for t in ("model.spring_k", "model.zeta"))
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -47,11 +50,15 @@ class DesignEnv(gym.Env):
 
     def step(self, action):
         design = self.space.to_design(action)
-        model, command = self.space.apply(self.simulator.params, self.simulator.command_params, design)
-        spring_k, zeta = model.spring_k, model.zeta
         if self.space.rod_only:
-            simulator = self.simulator  # one command for every design: built once
+            # One command for every design, built once; only alpha and zeta change.
+            simulator = self.simulator
+            k, z = self._rod_index
+            spring_k = float(design[k]) if k is not None else simulator.params.spring_k
+            zeta = float(design[z]) if z is not None else simulator.params.zeta
         else:
+            model, command = self.space.apply(self.simulator.params, self.simulator.command_params, design)
+            spring_k, zeta = model.spring_k, model.zeta
             simulator = Simulator(model, command, self.simulator.min_substeps)
         jump = simulator.simulate(Design(spring_k, zeta))
         height = jump.max_height
