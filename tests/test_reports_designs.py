@@ -68,3 +68,35 @@ def test_codesign_jump_draws_the_co_designed_command_against_the_papers(capsys, 
                              "--db", str(path))
     assert (code, err) == (0, "")
     assert out.splitlines() == [str(tmp_path / "f" / "codesign-jump.png"), str(tmp_path / "f" / "codesign-jump.pdf")]
+
+
+def test_nothing_is_mixed_across_models(capsys, tmp_path):
+    import numpy as np
+    from datetime import datetime, timezone
+
+    from pogo_cli.config import build_run_spec
+    from pogo_cli.reports.build import ReportData
+    from pogo_cli.results import SeedResult
+    from pogo_cli.store import Store
+
+    path = tmp_path / "m.db"
+    store = Store.open(str(path))
+    t = datetime(2026, 1, 1, tzinfo=timezone.utc)
+    for overrides, height in ((["seeds.count=1", "episodes=2"], 0.116),
+                              (["seeds.count=1", "episodes=2", "model=paper_table"], 0.018)):
+        spec = build_run_spec(overrides)
+        record = store.open_experiment(spec)
+        store.write_seed(record.id, SeedResult(spec.seeds[0], np.full(2, 3600.0), np.zeros(2), np.full(2, height),
+                                               np.full(2, height), np.zeros((2, 4)), t, t, 1.0))
+    store.close()
+    for model in ("reference", "paper_table"):
+        code, _, err = run_cli(capsys, "sweep", "space=narrow", f"model={model}", "--resolution", "5",
+                               "--db", str(path))
+        assert code == 0, err
+    code, out, _ = run_cli(capsys, "report", "--table", "learned-params", "--format", "csv", "--db", str(path))
+    rows = [line.split(",") for line in out.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["narrow-height-td3", "narrow-height-td3"]
+    assert rows[0][6] == "3620.0" and rows[1][6] == ""  # the paper's values only for the paper's case
+    reference = ReportData([], Store.open_existing(str(path))).sweep("narrow")
+    paper_table = ReportData(["model=paper_table"], Store.open_existing(str(path))).sweep("narrow")
+    assert reference.height.max() > 0.1 > paper_table.height.max()
