@@ -8,23 +8,13 @@ command per design and is reported beside them.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from benchmarks.timing import best_of
 from pogo_cli.config import build_run_spec
 from pogo_cli.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator, simulate_designs
-
-
-def _best_of(fn, repeats=3):
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def run() -> dict:
@@ -35,26 +25,26 @@ def run() -> dict:
     actions = rng.uniform(-1, 1, (1000, 2)).astype(np.float32)
     designs = narrow.space.to_designs(actions)
     sim.simulate(Design(*designs[0]))
-    direct = _best_of(lambda: [sim.simulate(Design(k, z)) for k, z in designs]) / len(designs)
+    direct = best_of(lambda: [sim.simulate(Design(k, z)) for k, z in designs]) / len(designs)
     env = make_env(narrow)
     env.step(actions[0])
-    through_env = _best_of(lambda: [env.step(a) for a in actions]) / len(actions)
+    through_env = best_of(lambda: [env.step(a) for a in actions]) / len(actions)
 
     many = narrow.space.to_designs(rng.uniform(-1, 1, (8000, 2)))
     sim.evaluate(many[:4, 0], many[:4, 1])
-    batch_direct = _best_of(lambda: sim.evaluate(many[:, 0], many[:, 1])) / len(many)
+    batch_direct = best_of(lambda: sim.evaluate(many[:, 0], many[:, 1])) / len(many)
     pairs = [narrow.space.apply(narrow.model, narrow.command, d) for d in many]
     models, commands = [m for m, _ in pairs], [c for _, c in pairs]
-    batch_data = _best_of(lambda: simulate_designs(models, commands)) / len(many)
+    batch_data = best_of(lambda: simulate_designs(models, commands)) / len(many)
 
     codesign = build_run_spec(["space=codesign"])
     c_actions = rng.uniform(-1, 1, (1000, 5)).astype(np.float32)
     c_env = make_env(codesign)
     c_env.step(c_actions[0])
-    c_through_env = _best_of(lambda: [c_env.step(a) for a in c_actions]) / len(c_actions)
+    c_through_env = best_of(lambda: [c_env.step(a) for a in c_actions]) / len(c_actions)
     c_designs = codesign.space.to_designs(c_actions)
     c_pairs = [codesign.space.apply(codesign.model, codesign.command, d) for d in c_designs]
-    c_batch = _best_of(lambda: simulate_designs([m for m, _ in c_pairs], [c for _, c in c_pairs])) / len(c_pairs)
+    c_batch = best_of(lambda: simulate_designs([m for m, _ in c_pairs], [c for _, c in c_pairs])) / len(c_pairs)
 
     rows = [
         ("2 variables, Simulator.simulate (baseline)", direct, None),

@@ -6,24 +6,14 @@ right-hand side (RK45, rtol 1e-6, max_step 1 ms), same equations, same run.
 
 from __future__ import annotations
 
-import time
-
 import numba
 import numpy as np
 
-from pogo_cli.physics.params import Design
+from benchmarks.timing import best_of
 from pogo_cli.config import physics_preset
+from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged, simulate_naive
 from pogo_cli.physics.simulator import Simulator
-
-
-def _best_of(fn, repeats=3):
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def run() -> dict:
@@ -37,14 +27,14 @@ def run() -> dict:
     sim.simulate(designs[0])
     sim.evaluate(ks[:4], zs[:4])
 
-    single = _best_of(lambda: [sim.simulate(d) for d in designs]) / len(designs)
+    single = best_of(lambda: [sim.simulate(d) for d in designs]) / len(designs)
     max_threads = numba.config.NUMBA_NUM_THREADS
     numba.set_num_threads(1)
-    batch1 = _best_of(lambda: sim.evaluate(ks, zs)) / n
+    batch1 = best_of(lambda: sim.evaluate(ks, zs)) / n
     numba.set_num_threads(min(2, max_threads))
-    batch2 = _best_of(lambda: sim.evaluate(ks, zs)) / n
+    batch2 = best_of(lambda: sim.evaluate(ks, zs)) / n
     grid_k, grid_z = np.meshgrid(np.linspace(0, 11520, 201), np.linspace(0, 0.02, 201))
-    sweep = _best_of(lambda: sim.evaluate(grid_k.ravel(), grid_z.ravel()), repeats=2)
+    sweep = best_of(lambda: sim.evaluate(grid_k.ravel(), grid_z.ravel()), repeats=2)
     numba.set_num_threads(max_threads)
 
     # The edges of the accepted range: the contact step shrinks with stiffness and
@@ -53,10 +43,10 @@ def run() -> dict:
     for label, k, z in (("k 1e5 N/m, zeta 0", 1e5, 0.0), ("k 1e6 N/m, zeta 0", 1e6, 0.0),
                         ("k 1e6 N/m, zeta 10 (the stiffest)", 1e6, 10.0)):
         sim.simulate(Design(k, z))
-        edges[label] = _best_of(lambda: sim.simulate(Design(k, z)), repeats=5)
+        edges[label] = best_of(lambda: sim.simulate(Design(k, z)), repeats=5)
     naive_designs = designs[:6]
-    naive = _best_of(lambda: [simulate_naive(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
-    converged = _best_of(lambda: [simulate_converged(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
+    naive = best_of(lambda: [simulate_naive(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
+    converged = best_of(lambda: [simulate_converged(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
 
     results = {
         "single_us": single * 1e6,
