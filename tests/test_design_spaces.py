@@ -136,16 +136,20 @@ def test_release_0_2_0_databases_upgrade_keep_rows_and_resume(capsys, tmp_path):
     assert "reused stored sweep 1" in out
 
 
-def test_the_learned_episodes_of_a_paper_space_are_release_0_2_0s(capsys, tmp_path):
-    # Past learning_starts the designs come from TD3's actor: the action dimension,
-    # the critics' first-layer init and the recording must all be as before.
-    reference = Path(__file__).parent / "assets" / "pogo-0.2.0-150.db"
+@pytest.mark.parametrize("space", ["narrow", "broad"])
+@pytest.mark.parametrize("reward", ["height", "target"])
+def test_the_papers_four_experiments_give_release_0_2_0s_episodes(capsys, tmp_path, space, reward):
+    # 120 episodes: the 100 random designs and 20 from TD3's trained actor, so the
+    # action dimension, the critics' first-layer init and the recording are all as before.
+    reference = Path(__file__).parent / "assets" / "pogo-0.2.0-four.db"
     db = tmp_path / "now.db"
-    code, _, err = run_cli(capsys, "run", "seeds.count=1", "episodes=150", "n_jobs=1", "--quiet", "--db", str(db))
+    code, _, err = run_cli(capsys, "run", f"space={space}", f"reward={reward}", "seeds.count=1",
+                           "episodes=120", "n_jobs=1", "--quiet", "--db", str(db))
     assert code == 0, err
-    now, before = _episodes(db, "narrow-height-td3"), _episodes(reference, "narrow-height-td3")
-    assert len(now) == len(before) == 150
+    name = f"{space}-{reward}-td3"
+    now, before = _episodes(db, name), _episodes(reference, name)
+    assert len(now) == len(before) == 120
     assert now[:100] == before[:100]  # the random designs: bit-identical on any machine
     # The trained ones: bit-identical on one machine; torch kernels may differ in the last
-    # bits on another CPU (SPEC.md), far below this tolerance after 50 updates.
+    # bits on another CPU (SPEC.md), far below this tolerance after 20 updates.
     np.testing.assert_allclose(np.array(now[100:]), np.array(before[100:]), rtol=1e-6, atol=1e-12)
