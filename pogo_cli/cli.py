@@ -337,7 +337,7 @@ class ReportFormat(str, Enum):
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters or model-params.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params or learned-designs.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[ReportFormat, typer.Option("--format", help="Table output format.")] = ReportFormat.text,
@@ -347,11 +347,12 @@ def report(
     """Regenerate the paper's tables and figures from the database.
 
     Tables: learned-params (Table II, with the paper's values alongside),
-    hyperparameters (Table I as each experiment used it), model-params.
+    hyperparameters (Table I as each experiment used it), model-params,
+    learned-designs (every variable of every experiment, the optimum beside it).
     Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
     stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
     reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
-    height-vs-time.
+    height-vs-time, variables-vs-episode (one file per experiment), codesign-jump.
 
     Examples:
 
