@@ -403,7 +403,8 @@ def sql(
 
     Writes, ATTACH, VACUUM INTO, PRAGMA changes, extension loading and multiple
     statements are refused. Tables: experiments, runs, episodes, sweeps,
-    sweep_points; views: v_episodes, v_learned_designs.
+    sweep_points, experiment_variables, episode_designs, optima; views:
+    v_episodes, v_learned_designs, v_design_values.
 
     Examples:
 
