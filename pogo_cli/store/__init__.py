@@ -75,6 +75,7 @@ class Store:
         self.url = url
         self.engine = engine
         self.writer = writer
+        self._rod_cache: dict[int, set[str]] = {}  # experiment id -> variables stored as columns
 
     @classmethod
     def open(cls, db=None, *, create: bool = True) -> "Store":
@@ -190,7 +191,7 @@ class Store:
 
     def _rod_variables(self, conn, experiment_id: int) -> set[str]:
         """Names of the experiment's variables stored as the episodes' spring_k / zeta columns."""
-        cache = self.__dict__.setdefault("_rod_cache", {})
+        cache = self._rod_cache
         if experiment_id not in cache:
             rows = conn.execute(select(ExperimentVariable.name, ExperimentVariable.target)
                                 .where(ExperimentVariable.experiment_id == experiment_id)).all()
