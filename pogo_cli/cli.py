@@ -337,7 +337,7 @@ class ReportFormat(str, Enum):
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params or learned-designs.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs or learners.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[ReportFormat, typer.Option("--format", help="Table output format.")] = ReportFormat.text,
@@ -348,11 +348,16 @@ def report(
 
     Tables: learned-params (Table II, with the paper's values alongside),
     hyperparameters (Table I as each experiment used it), model-params,
-    learned-designs (every variable of every experiment, the optimum beside it).
+    learned-designs (every variable of every experiment, the optimum beside it),
+    learners (per experiment: inference and simple regret against the stored
+    optimum, seeds within 1/0.1/0.01 % of it, evaluations to get there, aRT,
+    seconds per seed; needs `pogo optimum` of each space and reward).
     Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
     stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
     reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
-    height-vs-time, variables-vs-episode (one file per experiment), codesign-jump.
+    height-vs-time, variables-vs-episode (one file per experiment), codesign-jump,
+    learner-regret and learner-ecdf (one file per space and reward: median
+    simple regret with 25-75 % bands, and COCO's runtime ECDF, per learner).
 
     Examples:
 

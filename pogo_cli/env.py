@@ -49,7 +49,22 @@ class DesignEnv(gym.Env):
         return self._zero.copy(), {}
 
     def step(self, action):
-        design = self.space.to_design(action)
+        info, jump = self._simulate(self.space.to_design(action))
+        if self.observation == "sums":
+            obs = info["sums"].astype(np.float32)
+        else:
+            obs = np.stack([jump.x, jump.xdot, jump.x_a, jump.xdot_a]).astype(np.float32)
+        return obs, info["reward"], True, False, info
+
+    def evaluate(self, design) -> dict:
+        """Simulate one design (d values in the variables' units): the ``info`` dict ``step`` gives.
+
+        The one evaluation every learner uses, so all see the same simulator,
+        bounds and reward.
+        """
+        return self._simulate(np.asarray(design, dtype=float))[0]
+
+    def _simulate(self, design: np.ndarray):
         if self.space.rod_only:
             # One command for every design, built once; only alpha and zeta change.
             simulator = self.simulator
@@ -62,16 +77,10 @@ class DesignEnv(gym.Env):
             simulator = Simulator(model, command, self.simulator.min_substeps)
         jump = simulator.simulate(Design(spring_k, zeta))
         height = jump.max_height
-        sums = jump.sums
-        if self.observation == "sums":
-            obs = sums.astype(np.float32)
-        else:
-            obs = np.stack([jump.x, jump.xdot, jump.x_a, jump.xdot_a]).astype(np.float32)
-        reward = float(self.reward_fn(height))
         # The reward goes into info too: SB3's vector env keeps only a float32 copy.
         info = {"design": design, "spring_k": spring_k, "zeta": zeta, "height": height,
-                "reward": reward, "sums": sums}
-        return obs, reward, True, False, info
+                "reward": float(self.reward_fn(height)), "sums": jump.sums}
+        return info, jump
 
 
 def make_env(spec) -> DesignEnv:

@@ -9,6 +9,16 @@ import numpy as np
 
 
 @dataclass(frozen=True)
+class Recommendation:
+    """The design a learner recommends at the end of its budget (d values in the
+    variables' units), with its height (m) and reward (the reward's unit)."""
+
+    design: np.ndarray
+    height: float
+    reward: float
+
+
+@dataclass(frozen=True)
 class SeedResult:
     """All episodes of one trained seed, in episode order.
 
@@ -30,6 +40,7 @@ class SeedResult:
     wall_s: float
     variables: tuple[str, ...] = ("spring_k", "zeta")
     design: np.ndarray | None = None  # (n, d); None: the columns spring_k, zeta
+    recommendation: Recommendation | None = None
 
     def design_matrix(self) -> np.ndarray:
         """(n, d) values of ``variables``."""

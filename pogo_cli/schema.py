@@ -242,7 +242,66 @@ class TD3Config(_Section):
         return self
 
 
-AgentConfig = TD3Config
+class RandomConfig(_Section):
+    """Optuna's RandomSampler: independent uniform designs (seeded from the trial seed)."""
+
+    name: Literal["random"]
+
+
+class SobolConfig(_Section):
+    """Optuna's QMCSampler on a scrambled Sobol sequence (the scrambling is seeded from the trial seed)."""
+
+    name: Literal["sobol"]
+    qmc_type: Literal["sobol"]
+    # An unscrambled Sobol sequence ignores the seed: every seed would try the same designs.
+    scramble: Literal[True]
+
+
+class GridConfig(_Section):
+    """A budget-matched grid (Optuna's GridSampler), visited in a seeded random order."""
+
+    name: Literal["grid"]
+
+
+class CmaEsConfig(_Section):
+    """Optuna's CmaEsSampler (the ``cmaes`` package), one run without restarts."""
+
+    name: Literal["cmaes"]
+    n_startup_trials: Int = Field(ge=0, le=1_000_000)
+    popsize: Optional[Int] = Field(ge=2, le=100_000)  # None: 4 + floor(3 ln d)
+    use_separable_cma: bool
+    with_margin: bool
+    lr_adapt: bool
+
+
+class TPEConfig(_Section):
+    """Optuna's TPESampler."""
+
+    name: Literal["tpe"]
+    n_startup_trials: Int = Field(ge=0, le=1_000_000)
+    n_ei_candidates: Int = Field(ge=1, le=100_000)
+    multivariate: bool
+    group: bool
+    constant_liar: bool
+
+
+class GPConfig(_Section):
+    """Optuna's GPSampler (a Gaussian process with log-EI, on torch)."""
+
+    name: Literal["gp"]
+    n_startup_trials: Int = Field(ge=0, le=1_000_000)
+    deterministic_objective: bool
+    # Its cost per trial grows roughly with the cube of the trials so far, so
+    # it may spend fewer evaluations than ``episodes``; null: ``episodes``.
+    max_evaluations: Optional[Int] = Field(ge=1, le=100_000)
+
+
+#: Learners behind one ``agent`` group, told apart by ``name``.
+AgentConfig = Annotated[Union[TD3Config, RandomConfig, SobolConfig, GridConfig, CmaEsConfig,
+                              TPEConfig, GPConfig], Field(discriminator="name")]
+#: The learners driven by an Optuna sampler through ask-and-tell.
+SAMPLER_AGENTS = ("random", "sobol", "grid", "cmaes", "tpe", "gp")
+AGENT_NAMES = ("td3", *SAMPLER_AGENTS)
 
 
 class SeedsConfig(_Section):
@@ -278,6 +337,17 @@ class PogoConfig(_Section):
         check_space_cost(self.model, self.space)
         if self.name is not None and not self.name.strip():
             raise UsageError(f"name: expected a non-empty string, got {self.name!r}")
+        if isinstance(self.agent, TD3Config):
+            self._check_replay()
+        return self
+
+    @property
+    def budget(self) -> int:
+        """Evaluations (episodes) each seed spends: ``episodes``, or a learner's smaller cap."""
+        cap = getattr(self.agent, "max_evaluations", None)
+        return self.episodes if cap is None else min(self.episodes, cap)
+
+    def _check_replay(self) -> None:
         if self.agent.buffer_size is not None and self.agent.buffer_size < self.episodes:
             raise UsageError(f"agent.buffer_size: must hold every episode (>= {self.episodes}), "
                              f"got {self.agent.buffer_size}")
@@ -288,7 +358,6 @@ class PogoConfig(_Section):
                 f"episodes: a replay buffer of {replay / 2**30:.1f} GiB for the {self.env.observation} "
                 f"observation exceeds {MAX_REPLAY_BYTES // 2**30} GiB; use fewer episodes or "
                 "env.observation=sums")
-        return self
 
     @property
     def experiment_name(self) -> str:

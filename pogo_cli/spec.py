@@ -78,7 +78,7 @@ class RunSpec:
     model: ModelParams
     command: CommandParams
     observation: str
-    episodes: int
+    episodes: int  # evaluations per seed: ``episodes``, or the learner's smaller cap
     seed_base: int
     seed_count: int
     n_jobs: int
@@ -97,7 +97,7 @@ class RunSpec:
             agent_name=cfg.agent.name, agent=cfg.agent,
             model=ModelParams(**cfg.model.model_dump()),
             command=CommandParams(**cfg.command.model_dump()),
-            observation=cfg.env.observation, episodes=cfg.episodes,
+            observation=cfg.env.observation, episodes=cfg.budget,
             seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs,
             config_json=json.dumps(normalised, sort_keys=True),
         )

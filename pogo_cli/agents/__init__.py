@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import importlib
 
-AGENTS = {"td3": "pogo_cli.agents.td3"}
+AGENTS = {"td3": "pogo_cli.agents.td3",
+          **{name: "pogo_cli.agents.samplers"
+             for name in ("random", "sobol", "grid", "cmaes", "tpe", "gp")}}
 
 
 def train_seed(spec, seed: int):

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import math
 import time
-from datetime import datetime, timezone
-
 import numpy as np
 
+from pogo_cli.agents.recording import EpisodeLog, recommend
 from pogo_cli.results import SeedResult
 
 def build_model(settings, env, seed: int, episodes: int):
@@ -87,48 +86,43 @@ def _recorder_class():
     from stable_baselines3.common.callbacks import BaseCallback
 
     class EpisodeRecorder(BaseCallback):
-        """Copies each finished episode's design, height, reward and sums into arrays."""
+        """Copies each finished episode into the shared :class:`EpisodeLog`."""
 
-        def __init__(self, episodes: int, dim: int):
+        def __init__(self, log: EpisodeLog):
             super().__init__()
-            self.n = 0
-            self.design = np.empty((episodes, dim))
-            self.spring_k = np.empty(episodes)
-            self.zeta = np.empty(episodes)
-            self.height = np.empty(episodes)
-            self.reward = np.empty(episodes)
-            self.sums = np.empty((episodes, 4))
+            self.log = log
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
-                i = self.n
-                self.design[i] = info["design"]
-                self.spring_k[i] = info["spring_k"]
-                self.zeta[i] = info["zeta"]
-                self.height[i] = info["height"]
-                self.reward[i] = info["reward"]
-                self.sums[i] = info["sums"]
-                self.n += 1
+                self.log.add(info)
             return True
 
     return EpisodeRecorder
 
 
+def recommended_action(model, env) -> np.ndarray:
+    """The deterministic actor's action (noise off) for the reset observation, in [-1, 1]^d."""
+    observation, _ = env.reset()
+    action, _ = model.predict(observation, deterministic=True)
+    return np.asarray(action, dtype=float)
+
+
 def train_seed(spec, seed: int) -> SeedResult:
-    """Train one TD3 agent for ``spec.episodes`` episodes; one torch thread."""
+    """Train one TD3 agent for ``spec.episodes`` episodes (learning_starts included); one torch thread.
+
+    Its recommendation is the trained actor's design with noise off,
+    simulated once more after the budget.
+    """
     import torch
 
     from pogo_cli.env import make_env
 
     torch.set_num_threads(1)
-    started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
-    model = build_model(spec.agent, make_env(spec), seed, spec.episodes)
-    recorder = _recorder_class()(spec.episodes, spec.space.dim)
-    model.learn(total_timesteps=spec.episodes, callback=recorder)
-    if recorder.n != spec.episodes:
-        raise RuntimeError(f"seed {seed}: recorded {recorder.n} of {spec.episodes} episodes")
-    wall = time.perf_counter() - t0
-    return SeedResult(seed, recorder.spring_k, recorder.zeta, recorder.height, recorder.reward,
-                      recorder.sums, started, datetime.now(timezone.utc), wall,
-                      variables=spec.space.names, design=recorder.design)
+    env = make_env(spec)
+    model = build_model(spec.agent, env, seed, spec.episodes)
+    log = EpisodeLog(spec.episodes, spec.space.dim)
+    model.learn(total_timesteps=spec.episodes, callback=_recorder_class()(log))
+    design = spec.space.to_design(recommended_action(model, env))
+    recommendation = recommend(env, design)
+    return log.result(seed, spec.space.names, time.perf_counter() - t0, recommendation)

@@ -21,8 +21,8 @@ SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
            "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
-           "variables-vs-episode", "codesign-jump")
-TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs")
+           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf")
+TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 
 
@@ -148,6 +148,52 @@ class ReportData:
                               f"`pogo optimum {' '.join([*overrides, *self.overrides])}`")
         return spec, found
 
+    @cached_property
+    def learner_cases(self) -> dict[str, list]:
+        """Experiments with a stored optimum, as LearnerExperiments, grouped by what the optimum
+        depends on (space, model, command, reward); keys are figure-name stems.
+
+        Raises MissingData naming `pogo optimum` when no experiment has one.
+        """
+        from pogo_cli.reports.learners import LearnerExperiment, SeedTrace
+        from pogo_cli.truth import truth_hash, truth_identity
+
+        exps = self.experiments
+        if exps.empty:
+            raise MissingData(f"learners: no finished runs in the database; run `{RUN_ALL}`")
+        store = self._require_store("learners")
+        judged, missing = [], []
+        for _, exp in exps.iterrows():
+            config = _config(exp)
+            found = self.optimum_of(config)
+            if found is None:
+                missing.append(exp)
+            else:
+                identity = truth_identity(config["space"], config["model"], config["command"],
+                                          config["reward"])
+                judged.append((exp, found, truth_hash(identity)))
+        if not judged:
+            exp = missing[0]
+            raise MissingData(f"learners: no stored optimum for {exp['name']}; run `pogo optimum "
+                              f"space={exp.space} reward={exp.reward}` with its model and command overrides")
+        runs = store.finished_runs()
+        traces = store.reward_traces([int(exp.id) for exp, _, _ in judged])
+        by_run = {run_id: g.reward.to_numpy() for run_id, g in traces.groupby("run_id", sort=False)}
+        cases: dict[str, list] = {}
+        stems: dict[str, str] = {}
+        for exp, found, key in judged:
+            mine = runs[runs.experiment_id == exp.id]
+            seeds = tuple(SeedTrace(int(r.seed), by_run[int(r.run_id)],
+                                    None if pd.isna(r.recommended_reward) else float(r.recommended_reward),
+                                    None if pd.isna(r.wall_s) else float(r.wall_s))
+                          for r in mine.itertuples())
+            stem = f"{_slug(exp.space)}-{_slug(exp.reward)}"
+            if stems.setdefault(stem, key) != key:  # the same names, another model or command
+                stem = f"{stem}-{key[:8]}"
+            cases.setdefault(stem, []).append(LearnerExperiment(
+                int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, float(found.value), seeds))
+        return cases
+
     def sweep(self, space: str) -> pd.DataFrame:
         store = self._require_store(f"design-space-{space}")
         points = store.latest_sweep(space, self.normalised("model"), self.normalised("command"))
@@ -222,6 +268,33 @@ def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
         f"({fixed.height:.4f} m)"))]
 
 
+def _learner_label(exp, case) -> str:
+    names = [e.name for e in case]
+    label = exp.name if names.count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
+    budgets = {e.budget for e in case}
+    return label if len(budgets) == 1 else f"{label}, {exp.budget} evaluations"
+
+
+def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
+    import numpy as np
+
+    from pogo_cli.reports import figures, learners
+
+    pairs = []
+    for stem, case in data.learner_cases.items():
+        first = case[0]
+        title = f"{first.space} space, reward {first.reward}: {len(case)} learners"
+        if name == "learner-regret":
+            bands = {_learner_label(e, case): learners.regret_bands(e) for e in case}
+            pairs.append((f"{name}-{stem}", figures.learner_regret(bands, title)))
+        else:
+            budget = max(e.budget for e in case)
+            grid = np.unique(np.geomspace(1, budget, 400).round().astype(int))
+            curves = {_learner_label(e, case): learners.runtime_ecdf(e, grid) for e in case}
+            pairs.append((f"{name}-{stem}", figures.learner_ecdf(grid, curves, learners.TARGETS, title)))
+    return pairs
+
+
 def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
     """(file stem, Figure) pairs for one named figure; raises MissingData if it cannot be drawn."""
     from pogo_cli.physics.params import Design
@@ -266,6 +339,8 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
         return _draw_variable_curves(data)
     if name == "codesign-jump":
         return _draw_codesign_jump(data)
+    if name in ("learner-regret", "learner-ecdf"):
+        return _draw_learners(name, data)
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
@@ -292,6 +367,10 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
                 optima[exp.id] = found
         return tables.learned_designs(store.design_values(last_only=True), learned,
                                       store.experiment_variables(), optima)
+    if name == "learners":
+        from pogo_cli.reports.learners import learners_table
+
+        return learners_table([e for case in data.learner_cases.values() for e in case])
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 

@@ -185,3 +185,39 @@ def codesign_jump(codesigned: Jump, fixed: Jump, codesigned_label: str, fixed_la
     for ax in (ax_x, ax_a):
         ax.grid(alpha=0.3)
     return fig
+
+
+def learner_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
+    """Median relative simple regret (optimum - best so far) / optimum against evaluations,
+    with the 25-75 % band over seeds, one line per learner; log-log axes."""
+    from pogo_cli.reports.learners import REGRET_FLOOR
+
+    fig, ax = _figure(7.0, 4.4)
+    for i, (label, frame) in enumerate(bands.items()):
+        color = f"C{i % 10}"
+        ax.plot(frame.evaluations, frame["median"], color=color, lw=1.5, label=label)
+        ax.fill_between(frame.evaluations, frame.q25, frame.q75, color=color, alpha=0.2, lw=0)
+    ax.set(xscale="log", yscale="log", xlabel="Evaluations (designs simulated)",
+           ylabel="Relative simple regret (median, 25-75 %)", title=title)
+    ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
+    ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
+    ax.annotate(f"optimum reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
+                textcoords="offset points", fontsize=7, color="0.4")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncols=2)
+    return fig
+
+
+def learner_ecdf(grid: np.ndarray, curves: dict[str, np.ndarray], targets: tuple[float, ...],
+                 title: str) -> Figure:
+    """COCO-style runtime ECDF: fraction of (seed, target) pairs solved against evaluations."""
+    fig, ax = _figure(7.0, 4.4)
+    for i, (label, fractions) in enumerate(curves.items()):
+        ax.step(grid, fractions, where="post", color=f"C{i % 10}", lw=1.5, label=label)
+    shown = ", ".join(f"{t * 100:g} %" for t in targets)
+    ax.set(xscale="log", ylim=(-0.02, 1.02), xlabel="Evaluations (designs simulated)",
+           ylabel=f"Fraction of (seed, target) pairs solved\n(targets: within {shown} of the optimum)",
+           title=title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncols=2, loc="upper left")
+    return fig

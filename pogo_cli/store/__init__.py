@@ -22,7 +22,7 @@ from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path)
 from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
-                                   Run, Sweep, SweepPoint)
+                                   RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -43,9 +43,14 @@ def _require_finite(result: SeedResult) -> None:
             episode = int(np.argwhere(~np.isfinite(values))[0][0])
             raise RuntimeFault(f"seed {result.seed}: episode {episode} has a non-finite {name}; "
                                "nothing of this seed was stored")
+    chosen = result.recommendation
+    if chosen is not None and not np.isfinite([chosen.height, chosen.reward, *chosen.design]).all():
+        raise RuntimeFault(f"seed {result.seed}: its recommended design has a non-finite value; "
+                           "nothing of this seed was stored")
 
 
-TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy")
+TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy", "optuna",
+                    "cmaes")
 
 
 def library_versions() -> dict[str, str]:
@@ -187,6 +192,13 @@ class Store:
                 conn.execute(insert(EpisodeDesign), [
                     {"run_id": run_id, "episode": i, "variable": name, "value": float(design[i, j])}
                     for i in range(result.episodes) for j, name in extra])
+            chosen = result.recommendation
+            if chosen is not None:
+                conn.execute(insert(RecommendationRow).values(
+                    run_id=run_id, height=float(chosen.height), reward=float(chosen.reward)))
+                conn.execute(insert(RecommendationDesign), [
+                    {"run_id": run_id, "variable": name, "value": float(chosen.design[j])}
+                    for j, name in enumerate(result.variables)])
         return True
 
     def _rod_variables(self, conn, experiment_id: int) -> set[str]:
@@ -331,6 +343,24 @@ class Store:
         if experiment_ids is not None:
             ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
             query += f" AND v.experiment_id IN ({ids})"
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(query, conn)
+
+    def finished_runs(self) -> pd.DataFrame:
+        """Finished runs (run_id, experiment_id, seed, wall_s) with their recommendation's
+        reward and height (NaN for runs stored before 0.4.0, which made none)."""
+        query = ("SELECT r.id AS run_id, r.experiment_id, r.seed, r.wall_s, "
+                 "c.reward AS recommended_reward, c.height AS recommended_height "
+                 "FROM runs r LEFT JOIN recommendations c ON c.run_id = r.id "
+                 "WHERE r.status = 'finished' ORDER BY r.experiment_id, r.id")
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(query, conn)
+
+    def reward_traces(self, experiment_ids) -> pd.DataFrame:
+        """(run_id, episode, reward) of these experiments' finished runs, in episode order."""
+        ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
+        query = ("SELECT e.run_id, e.episode, e.reward FROM episodes e JOIN runs r ON r.id = e.run_id "
+                 f"WHERE r.status = 'finished' AND r.experiment_id IN ({ids}) ORDER BY e.run_id, e.episode")
         with self.engine.connect() as conn:
             return pd.read_sql_query(query, conn)
 

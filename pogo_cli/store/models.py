@@ -133,3 +133,24 @@ class OptimumRow(Base):
     wall_s: Mapped[float] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     pogo_version: Mapped[str] = mapped_column(String(50))
+
+
+class RecommendationRow(Base):
+    """The design a run recommends at the end of its budget: its height (m) and reward."""
+
+    __tablename__ = "recommendations"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    height: Mapped[float] = mapped_column(Float)
+    reward: Mapped[float] = mapped_column(Float)
+
+
+class RecommendationDesign(Base):
+    """One variable's value of a run's recommended design (the variable's unit)."""
+
+    __tablename__ = "recommendation_designs"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("recommendations.run_id", ondelete="CASCADE"),
+                                        primary_key=True)
+    variable: Mapped[str] = mapped_column(String(100), primary_key=True)
+    value: Mapped[float] = mapped_column(Float)

@@ -1,0 +1,62 @@
+"""Episode recording shared by every learner: one row per evaluated design, in evaluation order."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+
+import numpy as np
+
+from pogo_cli.results import Recommendation, SeedResult
+
+
+class EpisodeLog:
+    """Preallocated arrays for ``episodes`` evaluations of ``dim`` design variables.
+
+    ``add`` takes the ``info`` dict of :meth:`pogo_cli.env.DesignEnv.evaluate`
+    (or of ``step``); ``result`` checks that exactly the budget was spent.
+    """
+
+    def __init__(self, episodes: int, dim: int):
+        self.n = 0
+        self.design = np.empty((episodes, dim))
+        self.spring_k = np.empty(episodes)
+        self.zeta = np.empty(episodes)
+        self.height = np.empty(episodes)
+        self.reward = np.empty(episodes)
+        self.sums = np.empty((episodes, 4))
+        self.started_at = datetime.now(timezone.utc)
+
+    @property
+    def budget(self) -> int:
+        return self.height.shape[0]
+
+    def add(self, info: dict) -> None:
+        i = self.n
+        if i >= self.budget:
+            raise RuntimeError(f"a learner evaluated more than its budget of {self.budget} designs")
+        self.design[i] = info["design"]
+        self.spring_k[i] = info["spring_k"]
+        self.zeta[i] = info["zeta"]
+        self.height[i] = info["height"]
+        self.reward[i] = info["reward"]
+        self.sums[i] = info["sums"]
+        self.n += 1
+
+    def best(self) -> int:
+        """Index of the best evaluation so far (the first of equal rewards)."""
+        return int(np.argmax(self.reward[: self.n]))
+
+    def result(self, seed: int, variables: tuple[str, ...], wall_s: float,
+               recommendation: Recommendation | None) -> SeedResult:
+        if self.n != self.budget:
+            raise RuntimeError(f"seed {seed}: recorded {self.n} of {self.budget} episodes")
+        return SeedResult(seed, self.spring_k, self.zeta, self.height, self.reward, self.sums,
+                          self.started_at, datetime.now(timezone.utc), wall_s,
+                          variables=variables, design=self.design, recommendation=recommendation)
+
+
+def recommend(env, design) -> Recommendation:
+    """Evaluate a learner's recommended design (not part of its budget) and keep design, height, reward."""
+    info = env.evaluate(design)
+    return Recommendation(np.asarray(info["design"], dtype=float), float(info["height"]),
+                          float(info["reward"]))

@@ -1,0 +1,178 @@
+"""Optuna 5 samplers as design learners, through ask-and-tell with in-memory storage.
+
+The grid is not Optuna's GridSampler: that one rescans every trial at each
+ask (59 s for one 1000-point seed, measured here, against 0.5 s for this
+one) and stops the study after its last point, which ask-and-tell turns into
+an error.
+
+Every learner here evaluates exactly its budget (``spec.episodes``) of designs
+on the same :class:`~pogo_cli.env.DesignEnv` TD3 uses (same simulator, bounds
+and reward), one trial per episode, and is seeded from the trial seed, so a
+seed is reproducible. Designs are sampled in the variables' own units, each
+variable a ``FloatDistribution(low, high)``.
+
+Recommendation at the end of the budget: the best design seen, except
+CMA-ES, which recommends the mean of its search distribution.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from functools import reduce
+from operator import mul
+
+import numpy as np
+
+from pogo_cli.agents.recording import EpisodeLog, recommend
+from pogo_cli.results import SeedResult
+
+
+def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
+    """Values per variable of the budget-matched grid: as equal as possible, product <= ``budget``.
+
+    Starts from floor(budget ** (1/d)) values on every axis and adds one value
+    to an axis (the first ones first) while the product stays within the
+    budget: 1000 designs in 2-D give 32 x 31 = 992, in 5-D 5 x 4 x 4 x 4 x 3 = 960.
+    """
+    if budget < 1 or dim < 1:
+        raise ValueError("budget and dim must be >= 1")
+    base = max(1, int(np.floor(budget ** (1.0 / dim))))
+    while base ** dim > budget:  # floating-point root rounded up
+        base -= 1
+    while (base + 1) ** dim <= budget:  # ... or down
+        base += 1
+    counts = [base] * dim
+    grown = True
+    while grown:
+        grown = False
+        for axis in range(dim):
+            trial = counts.copy()
+            trial[axis] += 1
+            if reduce(mul, trial, 1) <= budget:
+                counts = trial
+                grown = True
+                break
+    return tuple(counts)
+
+
+def make_sampler(settings, space, budget: int, seed: int):
+    """The Optuna sampler of an agent config (``pogo_cli.schema``), seeded with ``seed``."""
+    import optuna
+
+    name = settings.name
+    if name == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    if name == "sobol":
+        return optuna.samplers.QMCSampler(qmc_type=settings.qmc_type, scramble=settings.scramble,
+                                          seed=seed)
+    if name == "cmaes":
+        return optuna.samplers.CmaEsSampler(
+            n_startup_trials=settings.n_startup_trials, popsize=settings.popsize,
+            use_separable_cma=settings.use_separable_cma, with_margin=settings.with_margin,
+            lr_adapt=settings.lr_adapt, seed=seed)
+    if name == "tpe":
+        return optuna.samplers.TPESampler(
+            n_startup_trials=settings.n_startup_trials, n_ei_candidates=settings.n_ei_candidates,
+            multivariate=settings.multivariate, group=settings.group,
+            constant_liar=settings.constant_liar, seed=seed)
+    if name == "gp":
+        return optuna.samplers.GPSampler(
+            n_startup_trials=settings.n_startup_trials,
+            deterministic_objective=settings.deterministic_objective, seed=seed)
+    raise ValueError(f"no Optuna sampler for agent {name!r}")
+
+
+def cmaes_mean(sampler, study, space) -> np.ndarray | None:
+    """The mean of CMA-ES's distribution after its last full generation (variables' units).
+
+    None before the first generation is told. Optuna keeps the CMA object
+    pickled in the trials' system attributes, in the [0, 1]^d coordinates of
+    its search-space transform; this reads it back (Optuna is pinned, and a
+    test checks this against the designs CMA-ES sampled).
+    """
+    from optuna._transform import _SearchSpaceTransform
+
+    optimizer = sampler._restore_optimizer(sampler._get_trials(study))
+    if optimizer is None:
+        return None
+    # The sampler's search space is Optuna's intersection search space, whose
+    # parameters are sorted by name: the same order here.
+    search_space = dict(sorted(_distributions(space).items()))
+    transform = _SearchSpaceTransform(search_space, transform_step=True, transform_0_1=True)
+    mean = np.clip(optimizer.mean, transform.bounds[:, 0], transform.bounds[:, 1])
+    params = transform.untransform(mean)
+    return np.array([params[name] for name in space.names], dtype=float)
+
+
+def _distributions(space) -> dict:
+    from optuna.distributions import FloatDistribution
+
+    return {v.name: FloatDistribution(v.low, v.high) for v in space.variables}
+
+
+def grid_designs(space, budget: int, seed: int) -> np.ndarray:
+    """The budget-matched grid (budget x d, variables' units), in the seed's random order.
+
+    The grid's points come first, shuffled by ``numpy.random.default_rng(seed)``;
+    the evaluations left over (budget minus the grid's size) are uniform
+    random designs from the same generator.
+    """
+    rng = np.random.default_rng(seed)
+    axes = [np.linspace(v.low, v.high, n) for v, n in zip(space.variables, grid_counts(budget, space.dim))]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, space.dim)
+    points = points[rng.permutation(len(points))]
+    rest = rng.uniform(space.lows, space.highs, size=(budget - len(points), space.dim))
+    return np.vstack([points, rest])
+
+
+def run_grid(spec, seed: int, env):
+    """The grid learner: every budget-matched grid point once, then random designs to the budget."""
+    log = EpisodeLog(spec.episodes, spec.space.dim)
+    for design in grid_designs(spec.space, spec.episodes, seed):
+        log.add(env.evaluate(design))
+    return log
+
+
+def run_study(spec, seed: int, env):
+    """Ask-and-tell ``spec.episodes`` trials; returns (EpisodeLog, study, sampler)."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    space, budget = spec.space, spec.episodes
+    distributions = _distributions(space)
+    log = EpisodeLog(budget, space.dim)
+    with warnings.catch_warnings():
+        # Optuna marks GPSampler's deterministic_objective and QMCSampler as
+        # experimental; the settings are pinned with Optuna itself.
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        sampler = make_sampler(spec.agent, space, budget, seed)
+        study = optuna.create_study(direction="maximize", sampler=sampler,
+                                    storage=optuna.storages.InMemoryStorage())
+        for _ in range(budget):
+            trial = study.ask(distributions)
+            info = env.evaluate([trial.params[name] for name in space.names])
+            log.add(info)
+            study.tell(trial, info["reward"])
+    return log, study, sampler
+
+
+def train_seed(spec, seed: int) -> SeedResult:
+    """One seed of a sampler learner: exactly ``spec.episodes`` evaluations, then its recommendation."""
+    import torch
+
+    torch.set_num_threads(1)  # GPSampler fits its GP with torch
+    from pogo_cli.env import make_env
+
+    t0 = time.perf_counter()
+    env = make_env(spec)
+    design = None
+    if spec.agent.name == "grid":
+        log = run_grid(spec, seed, env)
+    else:
+        log, study, sampler = run_study(spec, seed, env)
+        if spec.agent.name == "cmaes":
+            design = cmaes_mean(sampler, study, spec.space)
+    if design is None:
+        design = log.design[log.best()]
+    return log.result(seed, spec.space.names, time.perf_counter() - t0, recommend(env, design))
