@@ -107,7 +107,8 @@ EXPECTED_AXES = {
 }
 
 
-@pytest.mark.parametrize("name", [f for f in reports.FIGURES if f != "codesign-jump"])  # needs optima:
+@pytest.mark.parametrize("name", [f for f in reports.FIGURES  # these need optima (test_truth, test_learners_report)
+                                  if f not in ("codesign-jump", "learner-regret", "learner-ecdf")])
 def test_every_figure_renders_from_fixtures(db, capsys, tmp_path, name):
     code, out, err = run_cli(capsys, "report", "--figure", name, "--out", str(tmp_path), "--db", str(db))
     assert code == 0, err
@@ -174,10 +175,15 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     out_dir = tmp_path / "figs"
     code, out, err = run_cli(capsys, "report", "--all", "--out", str(out_dir), "--db", str(tmp_path / "partial.db"))
     assert code == 0
-    assert err == ("skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
+    no_optimum = ("no stored optimum for narrow-height-td3; run `pogo optimum space=narrow reward=height` "
+                  "with its model and command overrides")
+    assert err == (f"skipped table learners: {no_optimum}\n"
+                   "skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
                    "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
                    "skipped figure codesign-jump: no stored optimum of space=codesign; run "
-                   "`pogo optimum space=codesign`\n")
+                   "`pogo optimum space=codesign`\n"
+                   f"skipped figure learner-regret: {no_optimum}\n"
+                   f"skipped figure learner-ecdf: {no_optimum}\n")
     written = {Path(p).name for p in out.splitlines()}
     assert {"learned-params.csv", "learned-params.md", "learned-params.tex", "model-params.csv",
             "jump-command.png", "height-vs-time.pdf", "zeta-vs-episode-broad.png"} <= written
@@ -189,7 +195,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
 @pytest.mark.parametrize("args,contains", [
     ((), "give exactly one of --table NAME, --figure NAME or --all"),
     (("--table", "learned-params", "--all"), "give exactly one"),
-    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs)"),
+    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

@@ -31,9 +31,9 @@ from pogo_cli.results import SeedResult
 def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
     """Values per variable of the budget-matched grid: as equal as possible, product <= ``budget``.
 
-    Starts from floor(budget ** (1/d)) values on every axis and adds one value
-    to an axis (the first ones first) while the product stays within the
-    budget: 1000 designs in 2-D give 32 x 31 = 992, in 5-D 5 x 4 x 4 x 4 x 3 = 960.
+    Starts from floor(budget ** (1/d)) values on every axis, then adds one
+    value at a time to the smallest axis whose growth keeps the product within
+    the budget: 1000 designs in 2-D give 32 x 31 = 992, in 5-D 5 x 4 x 4 x 4 x 3 = 960.
     """
     if budget < 1 or dim < 1:
         raise ValueError("budget and dim must be >= 1")
@@ -43,16 +43,16 @@ def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
     while (base + 1) ** dim <= budget:  # ... or down
         base += 1
     counts = [base] * dim
-    grown = True
-    while grown:
-        grown = False
-        for axis in range(dim):
-            trial = counts.copy()
-            trial[axis] += 1
-            if reduce(mul, trial, 1) <= budget:
-                counts = trial
-                grown = True
+    while True:
+        # Grow the smallest count whose growth still fits (the first axis on a tie).
+        for axis in sorted(range(dim), key=lambda a: counts[a]):
+            grown = counts.copy()
+            grown[axis] += 1
+            if reduce(mul, grown, 1) <= budget:
+                counts = grown
                 break
+        else:
+            break
     return tuple(counts)
 
 

@@ -280,8 +280,12 @@ def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
 
     from pogo_cli.reports import figures, learners
 
+    try:
+        cases = data.learner_cases
+    except MissingData as exc:  # "learners: why" names this figure instead
+        raise MissingData(f"{name}: {str(exc).split(': ', 1)[1]}") from None
     pairs = []
-    for stem, case in data.learner_cases.items():
+    for stem, case in cases.items():
         first = case[0]
         title = f"{first.space} space, reward {first.reward}: {len(case)} learners"
         if name == "learner-regret":
