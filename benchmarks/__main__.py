@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports"]
+BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports", "bench_samplers"]
 
 
 def main(argv: list[str]) -> None:

@@ -149,6 +149,8 @@ def run(
 
       pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
     """
+    import pandas as pd
+
     from pogo_cli import config, orchestrate
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
@@ -167,7 +169,11 @@ def run(
         outcomes = []
         for spec in specs:
             outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
-        frame = store.learned_designs([o.experiment_id for o in outcomes])
+        # TD3's learned design is its last episode (the paper's); a sampler's last
+        # episode is only its last trial, so its recommendation stands for it.
+        td3 = [o.experiment_id for o, s in zip(outcomes, specs) if s.agent_name == "td3"]
+        others = [o.experiment_id for o, s in zip(outcomes, specs) if s.agent_name != "td3"]
+        frame = pd.concat([store.learned_designs(td3), store.recommended_designs(others)])
         summary = render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text")
         orchestrate.shutdown_workers()
         store.close()
@@ -408,8 +414,9 @@ def sql(
 
     Writes, ATTACH, VACUUM INTO, PRAGMA changes, extension loading and multiple
     statements are refused. Tables: experiments, runs, episodes, sweeps,
-    sweep_points, experiment_variables, episode_designs, optima; views:
-    v_episodes, v_learned_designs, v_design_values.
+    sweep_points, experiment_variables, episode_designs, optima,
+    recommendations, recommendation_designs; views: v_episodes,
+    v_learned_designs, v_design_values, v_recommendations.
 
     Examples:
 

@@ -264,7 +264,7 @@ class GridConfig(_Section):
 
 
 class CmaEsConfig(_Section):
-    """Optuna's CmaEsSampler (the ``cmaes`` package), one run without restarts."""
+    """Optuna's CmaEsSampler (the ``cmaes`` package), restarted IPOP-style by pogo."""
 
     name: Literal["cmaes"]
     n_startup_trials: Int = Field(ge=0, le=1_000_000)
@@ -272,6 +272,8 @@ class CmaEsConfig(_Section):
     use_separable_cma: bool
     with_margin: bool
     lr_adapt: bool
+    restart_strategy: Literal["none", "ipop"]  # after a run converges or its state overflows
+    inc_popsize: Int = Field(ge=1, le=100)  # IPOP: population factor per restart
 
 
 class TPEConfig(_Section):

@@ -120,3 +120,24 @@ def test_unscrambled_sobol_is_refused(capsys):
 def test_agent_settings_of_another_learner_are_refused(capsys):
     assert_usage_error(capsys, "run", "agent=tpe", "+agent.learning_rate=0.1",
                        contains="agent.learning_rate")
+
+
+def test_cmaes_restarts_ipop_when_a_run_converges_and_spends_exactly_its_budget():
+    from pogo_cli.agents.samplers import cmaes_recommendation, run_cmaes
+
+    spec = _spec("cmaes", "reward=target", episodes=1000)
+    log, runs = run_cmaes(spec, 906, make_env(spec))
+    assert log.n == 1000
+    assert runs[0].ended == "converged" and runs[-1].ended == "budget"
+    assert [r.popsize for r in runs] == [6 * 2**i for i in range(len(runs))]
+    assert [r.start for r in runs] == sorted(r.start for r in runs) and runs[0].start == 0
+    best_run = max(runs, key=lambda r: r.best)
+    np.testing.assert_array_equal(cmaes_recommendation(runs), best_run.mean)
+    assert train_seed(spec, 906).recommendation.design.tolist() == best_run.mean.tolist()
+
+
+def test_cmaes_without_restarts_fails_the_seed_when_its_state_overflows():
+    # Seed 906 on the target reward's ridge of optima: the covariance degenerates.
+    spec = _spec("cmaes", "reward=target", "agent.restart_strategy=none", episodes=1000)
+    with pytest.raises(RuntimeError, match="non-finite after 937 evaluations; use agent.restart_strategy=ipop"):
+        train_seed(spec, 906)

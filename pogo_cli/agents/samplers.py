@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 from functools import reduce
 from operator import mul
 
@@ -134,21 +135,31 @@ def run_grid(spec, seed: int, env):
     return log
 
 
-def run_study(spec, seed: int, env):
-    """Ask-and-tell ``spec.episodes`` trials; returns (EpisodeLog, study, sampler)."""
+def _quiet_optuna():
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # Optuna marks GPSampler's deterministic_objective and QMCSampler as
+    # experimental; the settings are pinned with Optuna itself.
+    warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+
+
+def _new_study(sampler):
+    import optuna
+
+    return optuna.create_study(direction="maximize", sampler=sampler,
+                               storage=optuna.storages.InMemoryStorage())
+
+
+def run_study(spec, seed: int, env):
+    """Ask-and-tell ``spec.episodes`` trials; returns (EpisodeLog, study, sampler)."""
     space, budget = spec.space, spec.episodes
     distributions = _distributions(space)
     log = EpisodeLog(budget, space.dim)
     with warnings.catch_warnings():
-        # Optuna marks GPSampler's deterministic_objective and QMCSampler as
-        # experimental; the settings are pinned with Optuna itself.
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        _quiet_optuna()
         sampler = make_sampler(spec.agent, space, budget, seed)
-        study = optuna.create_study(direction="maximize", sampler=sampler,
-                                    storage=optuna.storages.InMemoryStorage())
+        study = _new_study(sampler)
         for _ in range(budget):
             trial = study.ask(distributions)
             info = env.evaluate([trial.params[name] for name in space.names])
@@ -157,8 +168,99 @@ def run_study(spec, seed: int, env):
     return log, study, sampler
 
 
+@dataclass(frozen=True)
+class CmaRun:
+    """One CMA-ES run of a seed: its first evaluation (0-based), population size, sampler seed,
+    final mean (variables' units; None before its first generation was told), best reward
+    and why it ended: "budget", "converged" (cmaes's own stopping test) or "non-finite"
+    (its state overflowed, which Optuna reports as a NaN design)."""
+
+    start: int
+    popsize: int
+    seed: int
+    mean: np.ndarray | None
+    best: float
+    ended: str
+
+
+def default_popsize(dim: int) -> int:
+    """CMA-ES's default population: 4 + floor(3 ln d)."""
+    return 4 + int(np.floor(3 * np.log(dim)))
+
+
+def run_cmaes(spec, seed: int, env) -> tuple[EpisodeLog, list[CmaRun]]:
+    """CMA-ES through Optuna's CmaEsSampler, restarted IPOP-style when a run ends early.
+
+    A run ends when cmaes's stopping test fires (its step size or spread has
+    collapsed: it has converged and would waste the rest of the budget) or
+    when its state stops being finite (after convergence on a ridge of equal
+    optima, as the target reward has, its covariance degenerates). With
+    ``restart_strategy: ipop`` the next run starts afresh with
+    ``inc_popsize`` times the population and a seed derived from the trial
+    seed; with ``none`` a non-finite state is an error and a converged run
+    goes on to the end of the budget.
+    """
+    import optuna
+
+    settings = spec.agent
+    space, budget = spec.space, spec.episodes
+    distributions = _distributions(space)
+    log = EpisodeLog(budget, space.dim)
+    popsize = settings.popsize or default_popsize(space.dim)
+    runs: list[CmaRun] = []
+    with warnings.catch_warnings():
+        _quiet_optuna()
+        # cmaes warns on the overflow that ends a run; the run's end is recorded instead.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        while log.n < budget:
+            restart = len(runs)
+            run_seed = seed if restart == 0 else int(np.random.default_rng([seed, restart]).integers(2**31 - 1))
+            sampler = optuna.samplers.CmaEsSampler(
+                n_startup_trials=settings.n_startup_trials, popsize=popsize,
+                use_separable_cma=settings.use_separable_cma, with_margin=settings.with_margin,
+                lr_adapt=settings.lr_adapt, seed=run_seed)
+            study = _new_study(sampler)
+            start, ended = log.n, "budget"
+            while log.n < budget:
+                try:
+                    trial = study.ask(distributions)
+                except ValueError:  # Optuna refuses the NaN design of a non-finite CMA state
+                    ended = "non-finite"
+                    break
+                info = env.evaluate([trial.params[name] for name in space.names])
+                log.add(info)
+                study.tell(trial, info["reward"])
+                after_startup = log.n - start - settings.n_startup_trials
+                if settings.restart_strategy == "ipop" and after_startup > 1 and \
+                        (after_startup - 1) % popsize == 0:
+                    # This trial's ask told CMA-ES a whole generation: test it.
+                    optimizer = sampler._restore_optimizer(sampler._get_trials(study))
+                    if optimizer is not None and optimizer.should_stop():
+                        ended = "converged"
+                        break
+            best = float(log.reward[start:log.n].max()) if log.n > start else -np.inf
+            runs.append(CmaRun(start, popsize, run_seed, cmaes_mean(sampler, study, space), best, ended))
+            if ended == "non-finite" and settings.restart_strategy == "none":
+                raise RuntimeError(f"CMA-ES's state became non-finite after {log.n} evaluations; "
+                                   "use agent.restart_strategy=ipop")
+            if settings.restart_strategy == "ipop":
+                popsize *= settings.inc_popsize
+    return log, runs
+
+
+def cmaes_recommendation(runs: list[CmaRun]) -> np.ndarray | None:
+    """The final mean of the run that found the best design (None if no run told a generation)."""
+    told = [r for r in runs if r.mean is not None and np.isfinite(r.mean).all()]
+    return max(told, key=lambda r: r.best).mean if told else None
+
+
 def train_seed(spec, seed: int) -> SeedResult:
-    """One seed of a sampler learner: exactly ``spec.episodes`` evaluations, then its recommendation."""
+    """One seed of a sampler learner: exactly ``spec.episodes`` evaluations, then its recommendation.
+
+    Grid, random, Sobol, TPE and GP recommend the best design seen; CMA-ES the
+    mean of its distribution (of the run that found the best design), or its
+    best design if it never completed a generation.
+    """
     import torch
 
     torch.set_num_threads(1)  # GPSampler fits its GP with torch
@@ -169,10 +271,11 @@ def train_seed(spec, seed: int) -> SeedResult:
     design = None
     if spec.agent.name == "grid":
         log = run_grid(spec, seed, env)
+    elif spec.agent.name == "cmaes":
+        log, runs = run_cmaes(spec, seed, env)
+        design = cmaes_recommendation(runs)
     else:
-        log, study, sampler = run_study(spec, seed, env)
-        if spec.agent.name == "cmaes":
-            design = cmaes_mean(sampler, study, spec.space)
+        log, _, _ = run_study(spec, seed, env)
     if design is None:
         design = log.design[log.best()]
     return log.result(seed, spec.space.names, time.perf_counter() - t0, recommend(env, design))

@@ -106,13 +106,20 @@ class ReportData:
 
     @cached_property
     def learned(self) -> pd.DataFrame:
+        """v_learned_designs of TD3 experiments: their last episode is what the agent learned.
+
+        A sampler's last episode is just its last trial, so the paper's tables
+        and figures of learned designs leave sampler learners out; the
+        learners table judges them by their recommendations.
+        """
         store = self._require_store("learned designs")
-        return store.learned_designs()
+        frame = store.learned_designs()
+        return frame[frame.agent == "td3"].reset_index(drop=True)
 
     def require_learned(self, what: str) -> pd.DataFrame:
         learned = self.learned
         if learned.empty:
-            raise MissingData(f"{what}: no finished runs in the database; run `{RUN_ALL}`")
+            raise MissingData(f"{what}: no finished TD3 runs in the database; run `{RUN_ALL}`")
         return learned
 
     @cached_property
@@ -355,8 +362,9 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
         return tables.learned_params(data.require_learned(name), data.paper_cases)
     if name == "hyperparameters":
         exps = data.experiments
+        exps = exps[exps.agent == "td3"]  # Table I is TD3's; conf/agent/*.yaml hold the samplers'
         if exps.empty:
-            raise MissingData(f"{name}: no finished runs in the database; run `{RUN_ALL}`")
+            raise MissingData(f"{name}: no finished TD3 runs in the database; run `{RUN_ALL}`")
         return tables.hyperparameters(exps)
     if name == "model-params":
         model, command = data.physics

@@ -236,6 +236,32 @@ class Store:
             frame = frame[frame["experiment_id"].isin(list(experiment_ids))]
         return frame.reset_index(drop=True)
 
+    def recommended_designs(self, experiment_ids) -> pd.DataFrame:
+        """Per run with a recommendation: experiment_id, experiment, seed, spring_k (N/m), zeta
+        and height (m) of the recommended design; spring_k and zeta are the model's nominal
+        values where they are not design variables."""
+        ids = [int(i) for i in experiment_ids]
+        exps = self.experiments()
+        exps = exps[exps.id.isin(ids)]
+        in_ids = ",".join(map(str, ids)) or "NULL"
+        with self.engine.connect() as conn:
+            recs = pd.read_sql_query(
+                "SELECT r.id AS run_id, r.experiment_id, r.seed, c.height FROM recommendations c "
+                f"JOIN runs r ON r.id = c.run_id WHERE r.experiment_id IN ({in_ids}) ORDER BY r.id", conn)
+            values = pd.read_sql_query(
+                "SELECT d.run_id, v.target, d.value FROM recommendation_designs d JOIN runs r ON r.id = d.run_id "
+                "JOIN experiment_variables v ON v.experiment_id = r.experiment_id AND v.name = d.variable "
+                f"WHERE r.experiment_id IN ({in_ids}) AND v.target IN ('model.spring_k', 'model.zeta')", conn)
+        rows = []
+        for rec in recs.itertuples():
+            exp = exps[exps.id == rec.experiment_id].iloc[0]
+            mine = dict(zip(values[values.run_id == rec.run_id].target, values[values.run_id == rec.run_id].value))
+            model = exp.config.get("model", {})
+            rows.append({"experiment_id": rec.experiment_id, "experiment": exp["name"], "seed": rec.seed,
+                         "spring_k": mine.get("model.spring_k", model.get("spring_k")),
+                         "zeta": mine.get("model.zeta", model.get("zeta")), "height": rec.height})
+        return pd.DataFrame(rows, columns=["experiment_id", "experiment", "seed", "spring_k", "zeta", "height"])
+
     # -- sweeps -------------------------------------------------------------
 
     def find_sweep(self, config_hash: str):
