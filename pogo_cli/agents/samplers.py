@@ -57,8 +57,11 @@ def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
     return tuple(counts)
 
 
-def make_sampler(settings, space, budget: int, seed: int):
-    """The Optuna sampler of an agent config (``pogo_cli.schema``), seeded with ``seed``."""
+def make_sampler(settings, space, budget: int, seed: int, popsize: int | None = None):
+    """The Optuna sampler of an agent config (``pogo_cli.schema``), seeded with ``seed``.
+
+    ``popsize``: CMA-ES's population for this run (a restart's), else the config's.
+    """
     import optuna
 
     name = settings.name
@@ -69,7 +72,7 @@ def make_sampler(settings, space, budget: int, seed: int):
                                           seed=seed)
     if name == "cmaes":
         return optuna.samplers.CmaEsSampler(
-            n_startup_trials=settings.n_startup_trials, popsize=settings.popsize,
+            n_startup_trials=settings.n_startup_trials, popsize=popsize or settings.popsize,
             use_separable_cma=settings.use_separable_cma, with_margin=settings.with_margin,
             lr_adapt=settings.lr_adapt, seed=seed)
     if name == "tpe":
@@ -200,8 +203,6 @@ def run_cmaes(spec, seed: int, env) -> tuple[EpisodeLog, list[CmaRun]]:
     seed; with ``none`` a non-finite state is an error and a converged run
     goes on to the end of the budget.
     """
-    import optuna
-
     settings = spec.agent
     space, budget = spec.space, spec.episodes
     distributions = _distributions(space)
@@ -215,10 +216,7 @@ def run_cmaes(spec, seed: int, env) -> tuple[EpisodeLog, list[CmaRun]]:
         while log.n < budget:
             restart = len(runs)
             run_seed = seed if restart == 0 else int(np.random.default_rng([seed, restart]).integers(2**31 - 1))
-            sampler = optuna.samplers.CmaEsSampler(
-                n_startup_trials=settings.n_startup_trials, popsize=popsize,
-                use_separable_cma=settings.use_separable_cma, with_margin=settings.with_margin,
-                lr_adapt=settings.lr_adapt, seed=run_seed)
+            sampler = make_sampler(settings, space, budget, run_seed, popsize=popsize)
             study = _new_study(sampler)
             start, ended = log.n, "budget"
             while log.n < budget:
