@@ -6,6 +6,7 @@ defaults:
   - space: narrow
   - reward: height
   - agent: td3
+  - launcher: local
   - _self_
 
 # Experiment name; null derives "<space>-<reward>-<agent>".

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from pogo_cli.spec import RunSpec
 
 #: Config groups and the directory they live in under conf/.
-GROUPS = ("model", "command", "space", "reward", "agent")
+GROUPS = ("model", "command", "space", "reward", "agent", "launcher")
 
 
 def group_options(group: str) -> list[str]:

@@ -1,4 +1,7 @@
-"""Seeds over joblib workers, resume, progress. The parent is the only database writer."""
+"""Experiments: which seeds to train, resume, progress, storing. The parent is the only database writer.
+
+The launchers (pogo_cli.launchers) decide where seeds train.
+"""
 
 from __future__ import annotations
 
@@ -9,55 +12,21 @@ from typing import Callable, Iterable, Iterator
 import pandas as pd
 
 from pogo_cli.errors import RuntimeFault
-
-
-def _train_in_worker(spec, seed, parent_pid):
-    import os
-    import signal
-
-    if os.getpid() != parent_pid:
-        # Ctrl-C reaches the whole process group; only the parent acts on it
-        # (it reports what is stored and joblib then stops the workers).
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Imported in the worker so the parent never loads torch for scheduling.
-    from pogo_cli.agents import train_seed
-
-    return train_seed(spec, seed)
+from pogo_cli.results import SeedFailure
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
-    """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
-    import os
+    """Train ``seeds`` with the spec's launcher (local loky workers or a Dask cluster)."""
+    from pogo_cli.launchers import run_seeds as launch
 
-    from joblib import Parallel, delayed
-
-    seeds = list(seeds)
-    if not seeds:
-        return iter(())
-    # loky's resource tracker (a child process sharing our stderr) frees the
-    # semaphores of workers stopped by Ctrl-C, and warns that it did. That
-    # clean-up is the expected path after an interrupt, and pogo has already
-    # said what is stored in one line; the tracker inherits this filter.
-    quiet = "ignore:resource_tracker:UserWarning"
-    existing = os.environ.get("PYTHONWARNINGS", "")
-    if quiet not in existing:
-        os.environ["PYTHONWARNINGS"] = f"{existing},{quiet}" if existing else quiet
-    n_jobs = min(spec.n_jobs, len(seeds))
-    parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
-    return parallel(delayed(_train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
+    return launch(spec, seeds)
 
 
 def shutdown_workers() -> None:
-    """Stop loky's idle worker pool now, so no executor thread is left for interpreter exit.
+    """Stop the local launcher's idle worker pool (a no-op if it never started)."""
+    from pogo_cli.launchers.local import shutdown_workers as stop
 
-    Left running, its management thread is joined at exit, where a Ctrl-C
-    surfaces as "Exception ignored in threading" instead of pogo's message.
-    """
-    from joblib.externals.loky import reusable_executor
-
-    executor = reusable_executor._executor
-    if executor is not None:
-        executor.shutdown(wait=True, kill_workers=True)
+    stop()
 
 
 @dataclass(frozen=True)
@@ -124,11 +93,15 @@ def run_experiment(spec, store, *, progress: bool = True,
     stored = len(set(spec.seeds) & record.finished_seeds)
     total = len(spec.seeds)
     trained = 0
+    failures = []
     with _Progress(progress) as bar:
         task = bar.add(spec.name, total, stored)
         start = time.perf_counter()
         try:
             for result in runner(spec, missing):
+                if isinstance(result, SeedFailure):  # the launcher gave up on it; the others go on
+                    failures.append(result)
+                    continue
                 try:
                     written = store.write_seed(record.id, result)
                 except RuntimeFault as exc:
@@ -147,6 +120,12 @@ def run_experiment(spec, store, *, progress: bool = True,
                 f"{spec.name}: training failed after {stored} of {total} seeds were stored "
                 f"({type(exc).__name__}: {' '.join(str(exc).split())[:300]}); rerun the same "
                 "command to resume") from exc
+    if failures:
+        first = failures[0]
+        raise RuntimeFault(
+            f"{spec.name}: {len(failures)} seed(s) failed ({', '.join(str(f.seed) for f in failures)}; "
+            f"seed {first.seed}: {' '.join(first.reason.split())[:200]}); {stored} of {total} seeds "
+            "are stored; rerun the same command to retry the failed ones")
     return ExperimentOutcome(record.id, spec.name, trained, stored, total)
 
 

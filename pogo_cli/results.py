@@ -51,3 +51,11 @@ class SeedResult:
     @property
     def episodes(self) -> int:
         return int(self.height.shape[0])
+
+
+@dataclass(frozen=True)
+class SeedFailure:
+    """A seed a launcher gave up on (e.g. Dask's KilledWorker); ``reason`` is one line."""
+
+    seed: int
+    reason: str

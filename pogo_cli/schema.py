@@ -306,6 +306,33 @@ SAMPLER_AGENTS = ("random", "sobol", "grid", "cmaes", "tpe", "gp")
 AGENT_NAMES = ("td3", *SAMPLER_AGENTS)
 
 
+class LocalLauncher(_Section):
+    """Seeds on ``n_jobs`` loky worker processes of this machine."""
+
+    name: Literal["local"]
+
+
+#: A Dask scheduler address: protocol://host:port (tcp, tls, ucx or inproc).
+DASK_ADDRESS = r"^(tcp|tls|ucx|inproc)://[^\s/]+$"
+
+
+class DaskLauncher(_Section):
+    """Seeds as futures on an existing Dask distributed cluster (``n_jobs`` is not used)."""
+
+    name: Literal["dask"]
+    address: Optional[Annotated[str, Field(max_length=500, pattern=DASK_ADDRESS)]]
+    connect_timeout_s: Real = Field(gt=0.0, le=3600.0)
+
+    @model_validator(mode="after")
+    def _address_given(self) -> "DaskLauncher":
+        if self.address is None:
+            raise _keyed("address", "required with launcher=dask, e.g. launcher.address=tcp://HOST:8786")
+        return self
+
+
+LauncherConfig = Annotated[Union[LocalLauncher, DaskLauncher], Field(discriminator="name")]
+
+
 class SeedsConfig(_Section):
     count: Int = Field(ge=1, le=10_000)
     base: Int = Field(ge=0, le=2**63 - 1)
@@ -333,6 +360,7 @@ class PogoConfig(_Section):
     space: SpaceConfig
     reward: RewardConfig
     agent: AgentConfig
+    launcher: LauncherConfig
 
     @model_validator(mode="after")
     def _cross_field(self) -> "PogoConfig":
@@ -412,7 +440,7 @@ class DesignInput(_Section):
 
 # -- errors ---------------------------------------------------------------------
 
-_TAGGED = {"reward", "agent"}  # discriminated unions: pydantic puts the tag in the path
+_TAGGED = {"reward", "agent", "launcher"}  # discriminated unions: pydantic puts the tag in the path
 
 
 def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:

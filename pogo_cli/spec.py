@@ -18,8 +18,9 @@ from pogo_cli.rewards import Reward
 OBSERVATIONS = ("sums", "series")
 
 #: Keys that do not change what a seed computes, so they are not part of an
-#: experiment's identity: rerunning with more seeds or workers resumes it.
-NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"))
+#: experiment's identity: rerunning with more seeds or workers, or on a Dask
+#: cluster instead of this machine, resumes it.
+NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"), ("launcher",))
 
 
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
@@ -82,6 +83,7 @@ class RunSpec:
     seed_base: int
     seed_count: int
     n_jobs: int
+    launcher: Any = field(repr=False)  # schema.LocalLauncher or DaskLauncher
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
 
     @classmethod
@@ -98,7 +100,7 @@ class RunSpec:
             model=ModelParams(**cfg.model.model_dump()),
             command=CommandParams(**cfg.command.model_dump()),
             observation=cfg.env.observation, episodes=cfg.budget,
-            seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs,
+            seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs, launcher=cfg.launcher,
             config_json=json.dumps(normalised, sort_keys=True),
         )
 
@@ -161,6 +163,7 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     config = upgrade_stored_config(stored)
     name = config.get("name")
     config.setdefault("n_jobs", 1)
+    config.setdefault("launcher", {"name": "local"})
     if isinstance(config.get("seeds"), dict):
         config["seeds"].setdefault("count", 1)
     try:

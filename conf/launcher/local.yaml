@@ -1,0 +1,2 @@
+# Seeds on `n_jobs` loky worker processes of this machine (joblib).
+name: local

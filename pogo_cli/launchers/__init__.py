@@ -1,0 +1,19 @@
+"""Launchers: "train these seeds, yield their results as they finish" (DESIGN.md section 4).
+
+``local`` runs seeds on loky worker processes of this machine, ``dask`` as
+futures on a Dask distributed cluster. Both yield SeedResults (or, for a
+seed whose task a launcher gave up on, a SeedFailure) to the parent process,
+which stays the only database writer.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Iterable, Iterator
+
+LAUNCHERS = {"local": "pogo_cli.launchers.local", "dask": "pogo_cli.launchers.dask"}
+
+
+def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
+    """Train ``seeds`` of ``spec`` with its launcher; yields SeedResult / SeedFailure as they finish."""
+    return importlib.import_module(LAUNCHERS[spec.launcher.name]).run_seeds(spec, seeds)

@@ -1,0 +1,67 @@
+"""Seeds as futures on an existing Dask distributed cluster.
+
+Dask's own futures and ``as_completed``, not joblib's dask backend: joblib
+1.6 waits forever when a task ends in ``KilledWorker`` (a task whose workers
+keep dying). Here such a seed is yielded as a :class:`SeedFailure` and the
+other seeds still land. Each seed is one task with a key derived from the
+experiment and the seed, so a task Dask recomputes after a worker loss is
+still one result; the store's ON CONFLICT DO NOTHING keeps a seed that
+arrives twice (from two pogo processes) stored once.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Iterable, Iterator
+
+from pogo_cli.errors import RuntimeFault
+from pogo_cli.results import SeedFailure
+
+
+def train_on_worker(spec, seed: int):
+    """The task: one seed, trained on a Dask worker (torch with one thread, like a loky worker)."""
+    from pogo_cli.agents import train_seed
+
+    return train_seed(spec, seed)
+
+
+def connect(address: str, timeout_s: float):
+    """A Client of the scheduler at ``address``, or a one-line RuntimeFault."""
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=timeout_s, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise RuntimeFault(f"launcher.address {address}: no Dask scheduler answered within "
+                           f"{timeout_s:g} s ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+
+
+def run_seeds(spec, seeds: Iterable[int], task: Callable = train_on_worker) -> Iterator:
+    """Submit one task per seed and yield SeedResults (or SeedFailures) in completion order."""
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    seeds = list(seeds)
+    if not seeds:
+        return
+    client = connect(spec.launcher.address, spec.launcher.connect_timeout_s)
+    futures = {}
+    try:
+        for seed in seeds:
+            key = f"pogo-{spec.config_hash[:16]}-seed-{seed}"
+            futures[client.submit(task, spec, seed, key=key, pure=False)] = seed
+        for future in as_completed(list(futures), loop=client.loop):
+            seed = futures[future]
+            try:
+                result = future.result()
+            except KilledWorker as exc:
+                yield SeedFailure(seed, f"KilledWorker: its task killed the workers that ran it ({exc})")
+                continue
+            finally:
+                future.release()
+            yield result
+    finally:
+        # Interrupted or failed: nothing left running on the cluster for us.
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+        client.close()

@@ -1,0 +1,52 @@
+"""Seeds on ``spec.n_jobs`` loky worker processes (joblib) of this machine."""
+
+from __future__ import annotations
+
+import os
+from typing import Iterable, Iterator
+
+
+def train_in_worker(spec, seed, parent_pid):
+    import signal
+
+    if os.getpid() != parent_pid:
+        # Ctrl-C reaches the whole process group; only the parent acts on it
+        # (it reports what is stored and joblib then stops the workers).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Imported in the worker so the parent never loads torch for scheduling.
+    from pogo_cli.agents import train_seed
+
+    return train_seed(spec, seed)
+
+
+def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
+    """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
+    from joblib import Parallel, delayed
+
+    seeds = list(seeds)
+    if not seeds:
+        return iter(())
+    # loky's resource tracker (a child process sharing our stderr) frees the
+    # semaphores of workers stopped by Ctrl-C, and warns that it did. That
+    # clean-up is the expected path after an interrupt, and pogo has already
+    # said what is stored in one line; the tracker inherits this filter.
+    quiet = "ignore:resource_tracker:UserWarning"
+    existing = os.environ.get("PYTHONWARNINGS", "")
+    if quiet not in existing:
+        os.environ["PYTHONWARNINGS"] = f"{existing},{quiet}" if existing else quiet
+    n_jobs = min(spec.n_jobs, len(seeds))
+    parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
+    return parallel(delayed(train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
+
+
+def shutdown_workers() -> None:
+    """Stop loky's idle worker pool now, so no executor thread is left for interpreter exit.
+
+    Left running, its management thread is joined at exit, where a Ctrl-C
+    surfaces as "Exception ignored in threading" instead of pogo's message.
+    """
+    from joblib.externals.loky import reusable_executor
+
+    executor = reusable_executor._executor
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
