@@ -470,17 +470,19 @@ def db_upgrade(db: DbOption = None) -> None:
     if is_sqlite_memory(url):
         raise UsageError(f"--db {url}: an in-memory database vanishes when pogo exits; give a file path")
     engine = None if sqlite_path(url) is not None else make_engine(url)
-    state = migrate.inspect_schema(url, engine)
     head = migrate.head_revision()
-    if state.status == "newer":
-        migrate.require_current(url, engine, create=True)  # raises with the message
-    if state.status == "current":
-        sys.stdout.write(f"already at {head} (head)\n")
-        return
-    engine = engine or make_engine(url)
-    migrate.upgrade(engine)
-    engine.dispose()
-    release_sqlite(sqlite_path(url))
+    # Two `pogo db upgrade` at once: the second waits, then finds the schema current.
+    with migrate.schema_lock(url, engine):
+        state = migrate.inspect_schema(url, engine)
+        if state.status == "newer":
+            migrate.require_current(url, engine, create=True)  # raises with the message
+        if state.status == "current":
+            sys.stdout.write(f"already at {head} (head)\n")
+            return
+        engine = engine or make_engine(url)
+        migrate.upgrade(engine)
+        engine.dispose()
+        release_sqlite(sqlite_path(url))
     sys.stdout.write(f"upgraded {state.revision or 'empty database'} -> {head} (head)\n")
 
 

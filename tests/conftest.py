@@ -19,3 +19,29 @@ def reference_rows():
 def _isolated_db(tmp_path, monkeypatch):
     # No test may touch results/pogo.db: POGO_DB points into the test's tmp dir.
     monkeypatch.setenv("POGO_DB", str(tmp_path / "pogo.db"))
+
+
+@pytest.fixture(scope="session")
+def pg_server():
+    """One real PostgreSQL server for the whole session (tests/pgserver.py)."""
+    from pgserver import PostgresServer
+
+    server = PostgresServer().start()
+    try:
+        yield server
+    finally:
+        server.stop()
+
+
+@pytest.fixture
+def pg_url(pg_server):
+    """A fresh, empty PostgreSQL database of that server, as an SQLAlchemy URL."""
+    return pg_server.create_database()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db_url(request, tmp_path):
+    """The store tests' database: an SQLite file, then a PostgreSQL database."""
+    if request.param == "sqlite":
+        return str(tmp_path / "store.db")
+    return request.getfixturevalue("pg_url")

@@ -97,7 +97,11 @@ class Store:
             engine = make_engine(url)
             state = migrate.require_current(url, engine, create=create)
         if state.status == "new":
-            migrate.upgrade(engine)
+            # Several pogo processes may find the same new database: one creates
+            # the schema while the others wait, then find it current.
+            with migrate.schema_lock(url, engine):
+                if migrate.require_current(url, engine, create=create).status == "new":
+                    migrate.upgrade(engine)
         return cls(url, engine)
 
     @classmethod

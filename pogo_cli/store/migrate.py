@@ -8,8 +8,11 @@ pogo is refused untouched.
 
 from __future__ import annotations
 
+import os
 import sqlite3
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Iterator
 
 from alembic import command
 from alembic.config import Config
@@ -88,6 +91,44 @@ def inspect_schema(url: str, engine: Engine | None = None) -> SchemaState:
         if VERSION_TABLE in tables:
             revision = conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar()
     return _classify(revision, bool(tables - {VERSION_TABLE}), url)
+
+
+#: Key of the PostgreSQL advisory lock that serialises schema creation and upgrades.
+ADVISORY_LOCK_KEY = 0x706F676F  # "pogo"
+
+
+@contextmanager
+def schema_lock(url: str, engine: Engine | None = None) -> Iterator[None]:
+    """Hold the database's schema lock: one pogo at a time creates or upgrades a schema.
+
+    Whoever gets it second re-inspects and finds the work done. SQLite: an
+    exclusive flock on the database's folder (no file is created; readers
+    never take it). PostgreSQL: a session advisory lock on its own connection.
+    """
+    path = sqlite_path(url)
+    if path is not None:
+        import fcntl
+
+        folder = path.parent
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
+        return
+    if engine is not None and engine.dialect.name == "postgresql":
+        with engine.connect() as conn:
+            conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": ADVISORY_LOCK_KEY})
+            conn.commit()
+            try:
+                yield
+            finally:
+                conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": ADVISORY_LOCK_KEY})
+                conn.commit()
+        return
+    yield
 
 
 def upgrade(engine: Engine, revision: str = "head") -> None:

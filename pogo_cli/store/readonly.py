@@ -7,7 +7,9 @@ an SQLite authorizer that allows reading and nothing else: SELECT (with
 WITH/recursion), reads of tables and views, plain functions, table-valued
 pragma functions, and a few introspection PRAGMAs. A progress handler stops a
 runaway query at the time limit. The file is opened so that nothing is
-created beside it (no -wal, no -shm).
+created beside it (no -wal, no -shm). On PostgreSQL the same keyword
+refusals come first, then one prepared statement runs in a READ ONLY
+transaction with a statement timeout, and is rolled back.
 """
 
 from __future__ import annotations
@@ -107,17 +109,30 @@ def statement_kind(sql: str) -> str | None:
     return None  # not a statement SQLite knows either: its own syntax error says so
 
 
+#: PostgreSQL functions that act outside the query even in a read-only transaction
+#: (signal other sessions, read or write server files, change settings, take locks).
+_PG_DENIED_FUNCTIONS = ("pg_terminate_backend", "pg_cancel_backend", "pg_reload_conf", "pg_rotate_logfile",
+                        "lo_import", "lo_export", "pg_read_file", "pg_read_binary_file", "pg_ls_dir",
+                        "pg_stat_file", "set_config", "pg_advisory", "pg_try_advisory", "dblink",
+                        "pg_notify", "pg_switch_wal", "pg_promote", "pg_log_backend_memory_contexts")
+_PG_READING = {"SELECT", "WITH", "VALUES", "TABLE", "EXPLAIN"}
+
+
 def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], list[tuple]]:
     """(column names, rows) of one read-only query; refused forms raise UsageError."""
     url = resolve_url(db)
-    path = sqlite_path(url)
-    if path is None:
-        raise UsageError(f"pogo sql reads SQLite databases only, got {url}")
     if not sql.strip():
         raise UsageError("empty query")
     kind = statement_kind(sql)
     if kind is not None:
         raise UsageError(f"refused: {kind} is not allowed (pogo sql is read-only)")
+    path = sqlite_path(url)
+    if path is None:
+        from sqlalchemy.engine import make_url
+
+        if make_url(url).get_backend_name() != "postgresql":
+            raise UsageError(f"pogo sql reads SQLite and PostgreSQL databases, got {url}")
+        return _run_postgresql(sql, url, timeout_s)
     conn = _connect(path)
     refused: list[str] = []
 
@@ -163,3 +178,56 @@ def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], li
         raise UsageError(f"SQL error: {message}") from None
     finally:
         conn.close()
+
+
+def _run_postgresql(sql: str, url: str, timeout_s: float) -> tuple[list[str], list[tuple]]:
+    """One query in a READ ONLY transaction with a statement timeout, rolled back after.
+
+    The same leading-keyword refusals as on SQLite come first; PostgreSQL
+    then refuses any write itself, and a prepared statement refuses a second
+    statement. Functions that act outside the query are refused by name;
+    for a hard guarantee, give pogo sql a role with SELECT rights only.
+    """
+    import re
+
+    import psycopg
+    from sqlalchemy import create_engine
+    from sqlalchemy.exc import OperationalError
+    from sqlalchemy.pool import NullPool
+
+    words = _leading_words(sql, 1)
+    if words and words[0] not in _PG_READING:
+        raise UsageError(f"refused: {words[0]} is not allowed (pogo sql is read-only)")
+    lowered = sql.lower()
+    for name in _PG_DENIED_FUNCTIONS:
+        if re.search(rf"\b{name}\w*\s*\(", lowered) or f'"{name}' in lowered:
+            raise UsageError(f"refused: {name}() is not allowed (pogo sql is read-only)")
+    engine = create_engine(url, poolclass=NullPool)
+    try:
+        try:
+            raw = engine.raw_connection()
+        except OperationalError as exc:
+            raise RuntimeFault(f"{url}: cannot connect ({' '.join(str(exc.orig).split())[:200]})") from None
+        try:
+            cursor = raw.cursor()
+            cursor.execute("SET TRANSACTION READ ONLY")
+            cursor.execute(f"SET LOCAL statement_timeout = {max(1, int(timeout_s * 1000))}")
+            # Parameters force the extended protocol (one statement); % is then literal as %%.
+            cursor.execute(sql.replace("%", "%%"), (), prepare=True)
+            columns = [d[0] for d in cursor.description or []]
+            rows = [tuple(r) for r in cursor.fetchall()] if cursor.description else []
+            return columns, rows
+        except psycopg.errors.QueryCanceled:
+            raise RuntimeFault(f"query stopped after the {timeout_s:g} s time limit (--timeout)") from None
+        except psycopg.errors.ReadOnlySqlTransaction as exc:
+            raise UsageError(f"refused: {exc.diag.message_primary} (pogo sql is read-only)") from None
+        except psycopg.Error as exc:
+            message = exc.diag.message_primary or str(exc)
+            if "multiple commands" in message:
+                raise UsageError("refused: multiple statements (pogo sql runs one query)") from None
+            raise UsageError(f"SQL error: {' '.join(message.split())}") from None
+        finally:
+            raw.rollback()
+            raw.close()
+    finally:
+        engine.dispose()
