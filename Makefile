@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-slow test-all bench clean
+.PHONY: run test test-slow test-all bench clean postgres
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,8 +15,12 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/pogo run
 
-## All fast tests (a few minutes on 2 cores).
-test: $(STAMP)
+## Debian's PostgreSQL server, which the store tests run against (installed if missing).
+postgres:
+	sh scripts/ensure-postgres
+
+## All fast tests (a few minutes on 2 cores), SQLite and a real PostgreSQL server.
+test: $(STAMP) postgres
 	$(PY) -m pytest -q
 
 ## Slow tests (training end to end); CI runs these too.

@@ -486,6 +486,45 @@ def db_upgrade(db: DbOption = None) -> None:
     sys.stdout.write(f"upgraded {state.revision or 'empty database'} -> {head} (head)\n")
 
 
+@db_app.command("copy")
+def db_copy(
+    source: Annotated[str, typer.Argument(metavar="SRC", help="Database to read: a path or SQLAlchemy URL.")],
+    target: Annotated[str, typer.Argument(metavar="DST", help="Empty or new database to write.")],
+) -> None:
+    """Copy every row of a pogo database into an empty one, e.g. SQLite into PostgreSQL and back.
+
+    SRC is only read; DST must be empty (it is created if new) and gets
+    everything in one transaction, ids included.
+
+    Example: pogo db copy results/pogo.db postgresql+psycopg://pogo@db.example/pogo
+    """
+    from pogo_cli.store import Store
+    from pogo_cli.store.copy import copy_database, require_empty
+    from pogo_cli.store.db import resolve_url
+
+    if resolve_url(source) == resolve_url(target):
+        raise UsageError("db copy: SRC and DST are the same database")
+    src = Store.open_existing(source)
+    if src is None:
+        raise UsageError(f"{source}: no pogo database there to copy")
+    try:
+        existing = Store.open_existing(target)  # read-only: a refused DST is left byte for byte
+        if existing is not None:
+            try:
+                require_empty(existing)
+            finally:
+                existing.close()
+        dst = Store.open(target)
+        try:
+            copied = copy_database(src, dst)
+        finally:
+            dst.close()
+    finally:
+        src.close()
+    summary = ", ".join(f"{n} {table}" for table, n in copied.items())
+    sys.stdout.write(f"copied {summary}\n")
+
+
 @db_app.command("current")
 def db_current(db: DbOption = None) -> None:
     """Print the database's schema revision (reads only; creates nothing).

@@ -48,7 +48,7 @@ def upgraded(tmp_path, capsys):
     before = _table_counts(db)
     episodes = _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode")
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0005_recommendations (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0006_postgresql (head)\n", "")
     assert _table_counts(db) == before  # every row kept
     assert _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode") == episodes
     return db

@@ -121,7 +121,12 @@ def make_engine(url: str) -> Engine:
         engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
-    return create_engine(url)
+    # A server: READ COMMITTED (each seed is one short transaction, and a
+    # seed another pogo stored meanwhile is seen at once), and a connection
+    # checked before use, since a server may drop idle ones.
+    # Times are stored and read in UTC whatever the server's zone.
+    args = {"options": "-c timezone=UTC"} if make_url(url).get_backend_name() == "postgresql" else {}
+    return create_engine(url, isolation_level="READ COMMITTED", pool_pre_ping=True, connect_args=args)
 
 
 def release_sqlite(path: Path | None) -> None:

@@ -12,7 +12,11 @@ from typing import Any
 
 from sqlalchemy import (JSON, DateTime, Float, ForeignKey, ForeignKeyConstraint, Integer, String,
                         UniqueConstraint)
+from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+#: JSON on SQLite, JSONB on PostgreSQL (migration 0006_postgresql).
+PortableJSON = JSON().with_variant(JSONB(), "postgresql")
 
 
 class Base(DeclarativeBase):
@@ -28,10 +32,10 @@ class Experiment(Base):
     reward: Mapped[str] = mapped_column(String(100))
     agent: Mapped[str] = mapped_column(String(100))
     config_hash: Mapped[str] = mapped_column(String(64), unique=True)
-    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    config: Mapped[dict[str, Any]] = mapped_column(PortableJSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     pogo_version: Mapped[str] = mapped_column(String(50))
-    versions: Mapped[dict[str, Any]] = mapped_column(JSON)  # torch, stable-baselines3, ...
+    versions: Mapped[dict[str, Any]] = mapped_column(PortableJSON)  # torch, stable-baselines3, ...
 
 
 class Run(Base):
@@ -70,7 +74,7 @@ class Sweep(Base):
     space: Mapped[str] = mapped_column(String(100))
     resolution: Mapped[int] = mapped_column(Integer)
     config_hash: Mapped[str] = mapped_column(String(64), unique=True)
-    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    config: Mapped[dict[str, Any]] = mapped_column(PortableJSON)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     pogo_version: Mapped[str] = mapped_column(String(50))
     wall_s: Mapped[float] = mapped_column(Float)
@@ -124,8 +128,8 @@ class OptimumRow(Base):
     space: Mapped[str] = mapped_column(String(100))
     reward: Mapped[str] = mapped_column(String(100))
     config_hash: Mapped[str] = mapped_column(String(64), unique=True)
-    config: Mapped[dict[str, Any]] = mapped_column(JSON)
-    design: Mapped[dict[str, Any]] = mapped_column(JSON)  # variable name -> value (its unit)
+    config: Mapped[dict[str, Any]] = mapped_column(PortableJSON)
+    design: Mapped[dict[str, Any]] = mapped_column(PortableJSON)  # variable name -> value (its unit)
     height: Mapped[float] = mapped_column(Float)
     value: Mapped[float] = mapped_column(Float)
     method: Mapped[str] = mapped_column(String(100))
