@@ -9,7 +9,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports", "bench_samplers"]
+BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports", "bench_samplers",
+              "bench_launchers"]
 
 
 def main(argv: list[str]) -> None:
