@@ -40,6 +40,9 @@ def test_a_new_database_is_created_at_head(db_url, capsys):
                 "v_recommendations", "v_design_values", "pogo_schema_version"} <= names
         if store.engine.dialect.name == "postgresql":
             with store.engine.connect() as conn:
+                assert conn.get_isolation_level() == "READ COMMITTED"
+                assert conn.execute(text("SHOW timezone")).scalar_one() == "UTC"
+            with store.engine.connect() as conn:
                 types = dict(conn.execute(text(
                     "SELECT table_name || '.' || column_name, data_type FROM information_schema.columns "
                     "WHERE data_type IN ('json', 'jsonb')")).all())
