@@ -34,8 +34,15 @@ def test_python_holds_no_defaults_the_yaml_is_the_only_source():
 
 @pytest.mark.parametrize("group", GROUPS)
 def test_every_preset_validates(group):
+    # launcher=dask needs the user's scheduler address; every other preset is complete.
+    needs = {("launcher", "dask"): ["launcher.address=tcp://127.0.0.1:8786"]}
     for option in group_options(group):
-        validate(compose([f"{group}={option}"]))
+        validate(compose([f"{group}={option}", *needs.get((group, option), [])]))
+
+
+def test_the_dask_preset_asks_for_its_address():
+    with pytest.raises(Exception, match="^launcher.address: required with launcher=dask"):
+        validate(compose(["launcher=dask"]))
 
 
 def test_a_key_missing_from_the_yaml_is_named():
@@ -100,7 +107,7 @@ def test_shell_completion_of_commands_options_and_config_groups():
     assert _complete("pogo simulate model=p", 2) == ["model=paper_table"]
     assert _complete("pogo run agent.learning_", 2) == ["agent.learning_rate=", "agent.learning_starts="]
     assert _complete("pogo run seeds.", 2) == ["seeds.base=", "seeds.count="]
-    assert _complete("pogo db ", 2) == ["upgrade", "current"]
+    assert _complete("pogo db ", 2) == ["upgrade", "copy", "current"]
 
 
 def test_completion_can_be_installed(capsys):

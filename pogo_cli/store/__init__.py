@@ -116,7 +116,13 @@ class Store:
             return cls(url, make_readonly_engine(sqlite_path(url)), writer=False)
         if is_sqlite_memory(url):
             return None
-        return cls.open(db, create=False)
+        engine = make_engine(url)
+        state = migrate.inspect_schema(url, engine)
+        if state.status == "new":
+            engine.dispose()
+            return None
+        migrate.require_current(url, engine, create=False)
+        return cls(url, engine)
 
     def close(self) -> None:
         """Release the engine; a writer hands an SQLite file back in rollback-journal mode."""
