@@ -89,19 +89,16 @@ class Store:
         if is_sqlite_memory(url):
             raise UsageError(f"--db {url}: an in-memory database would lose every result when pogo "
                              "exits; give a file path")
-        if sqlite_path(url) is not None:
-            # Inspect the file before an engine (and WAL mode) can touch it.
-            state = migrate.require_current(url, create=create)
-            engine = make_engine(url)
-        else:
-            engine = make_engine(url)
+        # An SQLite file is inspected before an engine (and WAL mode) can touch it.
+        engine = None if sqlite_path(url) is not None else make_engine(url)
+        # Several pogo processes may open the same new database at once: under
+        # the schema lock one creates the schema while the others wait, then
+        # find it current (never half made).
+        with migrate.schema_lock(url, engine):
             state = migrate.require_current(url, engine, create=create)
-        if state.status == "new":
-            # Several pogo processes may find the same new database: one creates
-            # the schema while the others wait, then find it current.
-            with migrate.schema_lock(url, engine):
-                if migrate.require_current(url, engine, create=create).status == "new":
-                    migrate.upgrade(engine)
+            engine = engine or make_engine(url)
+            if state.status == "new":
+                migrate.upgrade(engine)
         return cls(url, engine)
 
     @classmethod

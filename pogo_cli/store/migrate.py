@@ -109,9 +109,12 @@ def schema_lock(url: str, engine: Engine | None = None) -> Iterator[None]:
     if path is not None:
         import fcntl
 
-        folder = path.parent
-        folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(folder, os.O_RDONLY)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path.parent, os.O_RDONLY)
+        except OSError:  # no folder to lock: opening the database reports why, in one line
+            yield
+            return
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             yield
