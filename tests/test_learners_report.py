@@ -41,7 +41,7 @@ def test_learner_row_by_hand():
     assert (row["within_0.1pct"], row["evaluations_0.1pct"], row["aRT_0.1pct"]) == (pytest.approx(1 / 3), 3, 23)
     # 0.01 %: only A, at 4.
     assert (row["evaluations_0.01pct"], row["aRT_0.01pct"]) == (4, 24)
-    assert row["s_per_seed"] == 3.0
+    assert row["s_per_seed"] == 3.0  # the median of 2, 4 and 3 s
 
 
 def test_a_target_nobody_reaches_has_no_runtime():

@@ -93,7 +93,8 @@ def learner_row(exp: LearnerExperiment) -> dict:
         art = metrics.average_runtime(runtimes, budgets)
         row[f"aRT_{label}"] = None if not np.isfinite(art) else art
     walls = [s.wall_s for s in exp.seeds if s.wall_s is not None]
-    row["s_per_seed"] = float(np.mean(walls)) if walls else None
+    # The median: one seed slowed by a busy machine should not move it.
+    row["s_per_seed"] = float(np.median(walls)) if walls else None
     return row
 
 
