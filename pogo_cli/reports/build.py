@@ -277,7 +277,11 @@ def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
 
 def _learner_label(exp, case) -> str:
     names = [e.name for e in case]
-    label = exp.name if names.count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
+    agents = [e.agent for e in case]
+    if agents.count(exp.agent) == 1:  # one experiment per learner: the learner names it
+        label = exp.agent
+    else:
+        label = exp.name if names.count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
     budgets = {e.budget for e in case}
     return label if len(budgets) == 1 else f"{label}, {exp.budget} evaluations"
 

@@ -192,7 +192,7 @@ def learner_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
     with the 25-75 % band over seeds, one line per learner; log-log axes."""
     from pogo_cli.reports.learners import REGRET_FLOOR
 
-    fig, ax = _figure(7.0, 4.4)
+    fig, ax = _figure(8.4, 4.4)
     for i, (label, frame) in enumerate(bands.items()):
         color = f"C{i % 10}"
         ax.plot(frame.evaluations, frame["median"], color=color, lw=1.5, label=label)
@@ -204,14 +204,14 @@ def learner_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
     ax.annotate(f"optimum reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
                 textcoords="offset points", fontsize=7, color="0.4")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncols=2)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
 def learner_ecdf(grid: np.ndarray, curves: dict[str, np.ndarray], targets: tuple[float, ...],
                  title: str) -> Figure:
     """COCO-style runtime ECDF: fraction of (seed, target) pairs solved against evaluations."""
-    fig, ax = _figure(7.0, 4.4)
+    fig, ax = _figure(8.4, 4.4)
     for i, (label, fractions) in enumerate(curves.items()):
         ax.step(grid, fractions, where="post", color=f"C{i % 10}", lw=1.5, label=label)
     shown = ", ".join(f"{t * 100:g} %" for t in targets)
@@ -219,5 +219,5 @@ def learner_ecdf(grid: np.ndarray, curves: dict[str, np.ndarray], targets: tuple
            ylabel=f"Fraction of (seed, target) pairs solved\n(targets: within {shown} of the optimum)",
            title=title)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncols=2, loc="upper left")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
