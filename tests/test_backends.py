@@ -90,6 +90,9 @@ def test_run_resume_report_and_sql_work_on_both(db_url, capsys):
     code, out, _ = run_cli(capsys, "sql", "SELECT count(*) AS n FROM runs", "--db", db_url, "--format", "csv")
     assert out == "n\n3\n"
     assert run_cli(capsys, "optimum", "--db", db_url)[0] == 0
+    code, out, _ = run_cli(capsys, "sweep", "--resolution", "5", "--db", db_url)
+    assert code == 0 and out.startswith("sweep narrow: 5 x 5 = 25 designs")
+    assert "reused stored sweep 1" in run_cli(capsys, "sweep", "--resolution", "5", "--db", db_url)[1]
     code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "csv", "--db", db_url)
     assert code == 0, err
     assert out.splitlines()[1].startswith("narrow-height-cmaes,cmaes,narrow,height,3,12,0.11682895")
