@@ -17,8 +17,11 @@ KILLER_SEED = 163  # the third trial seed
 def cluster():
     import dask
 
-    # A dying task is given up after one retry, so the test does not wait through three.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # A task is given up after its third worker dies (Dask's default is four). One task per
+    # worker thread at a time (worker-saturation 1.0): a dying worker then holds only the
+    # seed that killed it, and no innocent seed queued behind it is counted as a suspect.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 2,
+                          "distributed.scheduler.worker-saturation": 1.0}):
         with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                       dashboard_address=None, silence_logs=50) as local:
             yield local
