@@ -286,6 +286,7 @@ def optimum(
     overrides: OverridesArg = None,
     db: DbOption = None,
     fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
+    refresh: Annotated[bool, typer.Option("--refresh", help="Search again; keep whichever optimum is better.")] = False,
 ) -> None:
     """Find and store the ground truth of a design space: the design with the best reward.
 
@@ -305,11 +306,16 @@ def optimum(
     spec = truth.truth_spec(overrides or [])
     store = Store.open(db)
     try:
-        found = store.find_optimum(spec.config_hash)
-        reused = found is not None
-        if not reused:
-            found = truth.find_optimum(spec)
-            store.write_optimum(spec, found)
+        stored = store.find_optimum(spec.config_hash)
+        found, reused = stored, stored is not None
+        if stored is None or refresh:
+            fresh = truth.find_optimum(spec)
+            if stored is None:
+                store.write_optimum(spec, fresh)
+                found = fresh
+            elif fresh.value > stored.value:  # a better ground truth replaces the stored one
+                store.replace_optimum(spec, fresh)
+                found, reused = fresh, False
     finally:
         store.close()
     if fmt is SweepFormat.json:
@@ -321,6 +327,9 @@ def optimum(
         return
     units = {v.name: v.unit for v in spec.space.variables}
     how = "reused stored optimum" if reused else "stored"
+    if refresh:
+        how = ("the stored optimum is as good or better; kept" if reused
+               else "replaced the stored optimum" if stored is not None else "stored")
     lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
              f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
     width = max(map(len, [*found.design, "max_height", "reward"]))

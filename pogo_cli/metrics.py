@@ -44,7 +44,8 @@ def _checked(regret: np.ndarray, optimum: float) -> np.ndarray:
     if np.any(regret < floor):
         worst = float(regret.min())
         raise GroundTruthError(f"a design scored {optimum - worst!r}, above the stored optimum "
-                               f"{optimum!r}: the ground truth is wrong (rerun `pogo optimum`)")
+                               f"{optimum!r}: the ground truth is wrong (recompute it: `pogo optimum --refresh` "
+                               "with the experiment's space and reward)")
     return np.maximum(regret, 0.0)
 
 

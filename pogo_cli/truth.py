@@ -23,7 +23,7 @@ from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.rewards import Reward
 
-METHOD = "differential_evolution+nelder-mead"
+METHOD = "differential_evolution+nelder-mead x4"
 
 
 @dataclass(frozen=True)
@@ -96,24 +96,35 @@ class _Objective:
         return -values if np.ndim(x) == 2 else -float(values[0])
 
 
+#: Independent differential-evolution runs (seeds 0, 1, ...): the co-design space has
+#: several optima within 1e-6 of each other (the pause at 0.053, 0.229 or 0.405 s),
+#: and one run found the second best (seed 0: 0.13959940 m against 0.13959949 m).
+STARTS = 4
+
+
 def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int = 300,
-                 tol: float = 1e-10) -> Optimum:
-    """Global optimum of the reward over the space: differential evolution, then Nelder-Mead."""
+                 tol: float = 1e-10, starts: int = STARTS) -> Optimum:
+    """Global optimum of the reward over the space: ``starts`` differential-evolution runs
+    (seeds ``seed``, ``seed + 1``, ...), each refined by Nelder-Mead; the best of them."""
     from scipy.optimize import differential_evolution, minimize
 
     objective = _Objective(spec)
     d = spec.space.dim
     bounds = [(-1.0, 1.0)] * d
     start = time.perf_counter()
-    result = differential_evolution(objective, bounds, popsize=popsize, maxiter=maxiter, tol=tol,
-                                    atol=0.0, seed=seed, vectorized=True, updating="deferred",
-                                    polish=False, init="sobol")
-    best_x, best_f = np.asarray(result.x), float(result.fun)
-    local = minimize(objective, best_x, method="Nelder-Mead", bounds=bounds,
-                     options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 400 * d,
-                              "initial_simplex": _simplex(best_x, 1e-3)})
-    if float(local.fun) < best_f:
-        best_x, best_f = np.clip(local.x, -1.0, 1.0), float(local.fun)
+    best_x, best_f = None, np.inf
+    for run in range(starts):
+        result = differential_evolution(objective, bounds, popsize=popsize, maxiter=maxiter, tol=tol,
+                                        atol=0.0, seed=seed + run, vectorized=True,
+                                        updating="deferred", polish=False, init="sobol")
+        x, f = np.asarray(result.x), float(result.fun)
+        local = minimize(objective, x, method="Nelder-Mead", bounds=bounds,
+                         options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 400 * d,
+                                  "initial_simplex": _simplex(x, 1e-3)})
+        if float(local.fun) < f:
+            x, f = np.clip(local.x, -1.0, 1.0), float(local.fun)
+        if f < best_f:
+            best_x, best_f = x, f
     wall = time.perf_counter() - start
     design = spec.space.to_design(best_x)
     height = float(objective.heights(best_x[None, :])[0])

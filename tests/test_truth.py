@@ -62,7 +62,7 @@ def test_optimum_is_stored_keyed_by_the_full_config_and_reused(capsys, tmp_path)
     code, out, err = run_cli(capsys, "optimum", "space=spring", "--format", "json", "--db", str(db))
     assert code == 0, err
     first = json.loads(out)
-    assert first["method"] == "differential_evolution+nelder-mead" and first["reused"] is False
+    assert first["method"] == "differential_evolution+nelder-mead x4" and first["reused"] is False
     assert first["evaluations"] > 100 and first["wall_s"] > 0
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--format", "json", "--db", str(db))
     assert json.loads(out) == dict(first, reused=True)
@@ -72,7 +72,7 @@ def test_optimum_is_stored_keyed_by_the_full_config_and_reused(capsys, tmp_path)
     conn = sqlite3.connect(db)
     rows = conn.execute("SELECT space, reward, method, evaluations > 0, height FROM optima").fetchall()
     conn.close()
-    assert len(rows) == 2 and rows[0][:4] == ("spring", "height", "differential_evolution+nelder-mead", 1)
+    assert len(rows) == 2 and rows[0][:4] == ("spring", "height", "differential_evolution+nelder-mead x4", 1)
     assert rows[1][4] < 0.05  # the paper_table preset jumps far lower
 
 
@@ -80,7 +80,7 @@ def test_optimum_text_output(capsys, tmp_path):
     code, out, err = run_cli(capsys, "optimum", "space=spring", "--db", str(tmp_path / "t.db"))
     assert code == 0, err
     lines = out.splitlines()
-    assert lines[0].startswith("optimum of spring, reward height: differential_evolution+nelder-mead, ")
+    assert lines[0].startswith("optimum of spring, reward height: differential_evolution+nelder-mead x4, ")
     assert lines[1].startswith("spring_k    ") and lines[1].endswith(" N/m")
     assert lines[2].startswith("max_height  0.1") and lines[2].endswith(" m")
 
@@ -89,3 +89,19 @@ def test_sweep_refuses_spaces_that_are_not_the_rod_pair(capsys, tmp_path):
     assert_usage_error(capsys, "sweep", "space=codesign", "--db", str(tmp_path / "x.db"),
                        contains="space=codesign: pogo sweep draws a 2-D grid over the spring constant and "
                                 "the damping ratio; this space has 5 variable(s)")
+
+
+def test_refresh_replaces_a_worse_stored_optimum_and_keeps_a_better_one(capsys, tmp_path):
+    import sqlite3
+
+    db = str(tmp_path / "o.db")
+    assert run_cli(capsys, "optimum", "space=spring", "--db", db)[0] == 0
+    with sqlite3.connect(db) as conn:
+        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
+        conn.execute("UPDATE optima SET value = value - 0.001, height = height - 0.001")
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "--refresh", "--db", db)
+    assert code == 0 and "(replaced the stored optimum)" in out.splitlines()[0]
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT count(*), max(value) FROM optima").fetchone() == (1, true_value)
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "--refresh", "--db", db)
+    assert code == 0 and "(the stored optimum is as good or better; kept)" in out.splitlines()[0]

@@ -333,6 +333,16 @@ class Store:
             return None
         return Optimum(dict(row.design), row.height, row.value, row.method, row.evaluations, row.wall_s)
 
+    def replace_optimum(self, spec, optimum) -> None:
+        """Overwrite the stored optimum of ``spec`` with a better one (``pogo optimum --refresh``)."""
+        from sqlalchemy import update
+
+        with self.engine.begin() as conn:
+            conn.execute(update(OptimumRow).where(OptimumRow.config_hash == spec.config_hash).values(
+                design=optimum.design, height=optimum.height, value=optimum.value, method=optimum.method,
+                evaluations=optimum.evaluations, wall_s=optimum.wall_s,
+                created_at=datetime.now(timezone.utc), pogo_version=__version__))
+
     def write_optimum(self, spec, optimum) -> None:
         """Store an optimum (one row); an identical one stored concurrently is kept."""
         with self.engine.begin() as conn:
