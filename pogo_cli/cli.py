@@ -17,6 +17,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from pogo_cli import signals
 from pogo_cli.errors import PogoError, UsageError
 
 app = typer.Typer(
@@ -28,12 +29,15 @@ app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
-def _complete_overrides(incomplete: str) -> list[str]:
-    """Shell completion of overrides: group options after ``group=``, else config keys."""
+def _complete_overrides(ctx: typer.Context, incomplete: str) -> list[str]:
+    """Shell completion of overrides: group options after ``group=``, else the keys of the
+    config that the group choices already on the command line compose."""
     from pogo_cli.config import completions
 
     try:
-        return completions(incomplete)
+        # Typer passes no args to the callback; click has parsed the words before this one.
+        typed = (ctx.params.get("overrides") if ctx is not None else None) or []
+        return completions(incomplete, typed)
     except Exception:  # completion must never print a traceback into the shell
         return []
 
@@ -151,24 +155,27 @@ def run(
     """
     import pandas as pd
 
-    from pogo_cli import config, orchestrate
+    from pogo_cli import config, launchers, orchestrate
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
+    from pogo_cli.store.db import display_url
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides) if multirun else [overrides]
     specs = [config.build_run_spec(o) for o in override_sets]  # validate all before any work
+    launchers.preflight(specs)  # a Dask scheduler that does not answer: before the database exists
     store = Store.open(db)
-    where = store.url.removeprefix("sqlite:///")
-    # SIGINT and SIGTERM raise KeyboardInterrupt (named) from here to the process's
-    # end; main() takes over for the last moments of interpreter exit.
-    for sig in _SIGNAL_EXIT:
-        signal.signal(getattr(signal, sig), _raise_interrupt)
+    where = display_url(store.url).removeprefix("sqlite:///")  # a server's password as ***
+    # SIGINT and SIGTERM raise signals.Stop (named) from here to the process's
+    # end (the console script installs it at start-up already); main() takes
+    # over for the last moments of interpreter exit.
+    signals.install()
     spec = specs[0]
     try:
         outcomes = []
         for spec in specs:
             outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
+        signals.check()  # a Stop that a library swallowed still stops pogo here
         # TD3's learned design is its last episode (the paper's); a sampler's last
         # episode is only its last trial, so its recommendation stands for it.
         td3 = [o.experiment_id for o, s in zip(outcomes, specs) if s.agent_name == "td3"]
@@ -177,18 +184,19 @@ def run(
         summary = render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text")
         orchestrate.shutdown_workers()
         store.close()
+        signals.check()
         sys.stdout.write(summary)
         sys.stdout.flush()
     except (orchestrate.Interrupted, KeyboardInterrupt) as stop:
-        _ignore_signals()  # a second Ctrl-C must not cut the report short
-        name = getattr(stop, "signal_name", "SIGINT")
+        signals.ignore()  # a second Ctrl-C must not cut the report short
+        name = getattr(stop, "signal_name", None) or signals.received() or "SIGINT"
         orchestrate.shutdown_workers()
         stored, total = store.seed_counts(spec)
         store.close()
         sys.stderr.write(
             f"pogo: interrupted ({name}): {stored} of {total} seeds of {spec.name} are stored "
             f"in {where}; rerun the same command to resume\n")
-        raise SystemExit(_SIGNAL_EXIT[name]) from None
+        raise SystemExit(signals.EXIT_CODES[name]) from None
     stored = sum(o.stored for o in outcomes)
     total = sum(o.total for o in outcomes)
     global _FINISHED
@@ -197,18 +205,6 @@ def run(
 
 #: What a signal during interpreter exit reports, set by a command that finished its work.
 _FINISHED: str | None = None
-_SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
-
-
-def _raise_interrupt(signum, _frame):
-    exc = KeyboardInterrupt()
-    exc.signal_name = signal.Signals(signum).name
-    raise exc
-
-
-def _ignore_signals() -> None:
-    for sig in _SIGNAL_EXIT:
-        signal.signal(getattr(signal, sig), signal.SIG_IGN)
 
 
 def _late_signals() -> None:
@@ -218,14 +214,14 @@ def _late_signals() -> None:
     print "Exception ignored in threading ..." and exit 0.
     """
     def handler(signum, _frame):
-        _ignore_signals()
+        signals.ignore()
         name = signal.Signals(signum).name
         done = f" as pogo finished: {_FINISHED}" if _FINISHED else ""
         sys.stderr.write(f"pogo: interrupted ({name}){done}\n")
         sys.stderr.flush()
-        os._exit(_SIGNAL_EXIT[name])
+        os._exit(signals.EXIT_CODES[name])
 
-    for sig in _SIGNAL_EXIT:
+    for sig in signals.EXIT_CODES:
         signal.signal(getattr(signal, sig), handler)
 
 
@@ -287,44 +283,59 @@ def optimum(
     db: DbOption = None,
     fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
     refresh: Annotated[bool, typer.Option("--refresh", help="Search again; keep whichever optimum is better.")] = False,
+    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Every problem of the Cartesian product of comma lists (space=narrow,broad).")] = False,
 ) -> None:
     """Find and store the ground truth of a design space: the design with the best reward.
 
     Any number of variables: scipy's differential evolution on the batch
     simulator, then Nelder-Mead inside the bounds. Keyed by space, model,
     command and reward; an identical optimum already stored is reused.
+    With -m, every problem is validated first, then solved in turn: text
+    gives one block per problem, headed by its own `pogo optimum` command,
+    blocks apart by a blank line; JSON gives a list, each object with its "overrides".
 
     Examples:
 
       pogo optimum space=codesign
 
       pogo optimum space=narrow reward=target
+
+      pogo optimum -m space=narrow,broad reward=height,target
     """
-    from pogo_cli import truth
+    import shlex
+
+    from pogo_cli import config, truth
     from pogo_cli.store import Store
 
-    spec = truth.truth_spec(overrides or [])
+    overrides = overrides or []
+    override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
+    specs = [truth.truth_spec(o) for o in override_sets]  # validate all before any work
     store = Store.open(db)
+    results = []
     try:
-        stored = store.find_optimum(spec.config_hash)
-        found, reused = stored, stored is not None
-        if stored is None or refresh:
-            fresh = truth.find_optimum(spec)
-            if stored is None:
-                store.write_optimum(spec, fresh)
-                found = fresh
-            elif fresh.value > stored.value:  # a better ground truth replaces the stored one
-                store.replace_optimum(spec, fresh)
-                found, reused = fresh, False
+        for i, (problem, spec) in enumerate(zip(override_sets, specs)):
+            found, stored, reused = truth.stored_or_found(spec, store, refresh=refresh)
+            if fmt is SweepFormat.json:
+                result = {
+                    "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
+                    "max_height": found.height, "reward_value": found.value, "method": found.method,
+                    "evaluations": found.evaluations, "wall_s": found.wall_s, "reused": reused,
+                }
+                results.append({"overrides": problem, **result} if multirun else result)
+                continue
+            block = _optimum_text(spec, found, stored, reused, refresh)
+            if multirun:  # each block says which problem it is, and they stream as they are solved
+                block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
+            sys.stdout.write(block)
+            sys.stdout.flush()
     finally:
         store.close()
     if fmt is SweepFormat.json:
-        sys.stdout.write(json.dumps({
-            "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
-            "max_height": found.height, "reward_value": found.value, "method": found.method,
-            "evaluations": found.evaluations, "wall_s": found.wall_s, "reused": reused,
-        }, allow_nan=False) + "\n")
-        return
+        sys.stdout.write(json.dumps(results if multirun else results[0], allow_nan=False) + "\n")
+
+
+def _optimum_text(spec, found, stored, reused: bool, refresh: bool) -> str:
+    """`pogo optimum`'s text block for one problem."""
     units = {v.name: v.unit for v in spec.space.variables}
     how = "reused stored optimum" if reused else "stored"
     if refresh:
@@ -338,7 +349,7 @@ def optimum(
         lines.append(f"{name.ljust(width)}  {value:.9g}{unit}")
     lines.append(f"{'max_height'.ljust(width)}  {found.height:.9g} m")
     lines.append(f"{'reward'.ljust(width)}  {found.value:.9g}")
-    sys.stdout.write("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 class ReportFormat(str, Enum):
@@ -374,6 +385,13 @@ def report(
     learner-regret and learner-ecdf (one file per space and reward: median
     simple regret with 25-75 % bands, and COCO's runtime ECDF, per learner).
 
+    Files are named after the experiment (variables-vs-episode-NAME) or the
+    space and reward; where names collide, the experiment id (NAME-e3) or the
+    case's hash follows. Written paths go to stdout, one per line; stderr says
+    what each per-experiment or per-case file draws ("figure STEM: experiment
+    3 NAME (agent random, 2 seeds x 6 episodes)"), what was skipped, and which
+    experiments the learners table leaves out for lack of an optimum.
+
     Examples:
 
       pogo report --table learned-params --format markdown
@@ -394,15 +412,22 @@ def report(
         raise UsageError(f"--figure {figure}: unknown figure (valid: {', '.join(build.FIGURES)})")
     if figure or all_:
         build.check_out_dir(out)
-    data = build.ReportData(overrides or [], Store.open_existing(db))
+
+    def warn(message: str) -> None:
+        sys.stderr.write(message + "\n")
+
+    data = build.ReportData(overrides or [], Store.open_existing(db), warn=warn)
     data.physics  # validate overrides before any drawing
     if table:
         sys.stdout.write(build.render_table(build.table(table, data), fmt.value))
     elif figure:
-        for path in build.save_figures(build.draw(figure, data), out):
+        pairs = build.draw(figure, data)
+        for path in build.save_figures(pairs, out):
             sys.stdout.write(f"{path}\n")
+        for line in build.describe(pairs, data):
+            warn(line)
     else:
-        for path in build.report_all(data, out, lambda msg: sys.stderr.write(msg + "\n")):
+        for path in build.report_all(data, out, warn):
             sys.stdout.write(f"{path}\n")
 
 
@@ -427,6 +452,15 @@ def sql(
     recommendations, recommendation_designs; views: v_episodes,
     v_learned_designs, v_design_values, v_recommendations.
 
+    A result may hold at most 64 MiB (text counted in characters, each number
+    8 bytes); past it the query stops (exit 1): add a LIMIT. Values print
+    the same on SQLite and PostgreSQL. NULL is blank in text and csv, null in
+    JSON; inf, -inf and nan print as such in text and csv, and as the strings
+    "Infinity", "-Infinity", "NaN" in JSON. A BLOB (bytea) is <N bytes> in
+    text, X'0A1B' in csv, {"$base64": true, "encoded": "..."} in JSON. JSON
+    columns (config, versions, design) are compact JSON text, keys sorted,
+    in text and csv, and nested in JSON.
+
     Examples:
 
       pogo sql "SELECT experiment, seed, spring_k, height FROM v_learned_designs"
@@ -441,7 +475,7 @@ def sql(
     if not math.isfinite(timeout) or timeout <= 0:
         raise UsageError(f"--timeout: must be a positive number of seconds, got {timeout}")
     columns, rows = run_query(query, db, timeout)
-    sys.stdout.write(render_rows(columns, rows, fmt.value))
+    sys.stdout.write(render_rows(columns, rows, fmt.value, keep_nonfinite=True))
 
 
 config_app = typer.Typer(help="The resolved config.\n\nExample: pogo config show space=broad reward=target", no_args_is_help=True)
@@ -560,8 +594,10 @@ def db_current(db: DbOption = None) -> None:
 
 def main(argv: Optional[list[str]] = None) -> None:
     """Console entry point: runs the app and maps errors to exit codes."""
-    command = typer.main.get_command(app)
-    code = _dispatch(command, argv)
+    signals.reset()
+    if argv is None:  # the console script (tests call with argv and keep pytest's handlers)
+        signals.install()
+    code = _dispatch(argv)
     if argv is None:  # the console script: cover the exit itself (tests call with argv)
         _late_signals()
         if _FINISHED is not None:
@@ -575,8 +611,9 @@ def main(argv: Optional[list[str]] = None) -> None:
     sys.exit(code)
 
 
-def _dispatch(command, argv) -> int:
+def _dispatch(argv) -> int:
     try:
+        command = typer.main.get_command(app)
         code = command.main(args=argv, prog_name="pogo", standalone_mode=False)
     except typer.TyperException as exc:  # typer's (vendored click's) parse errors
         if type(exc).__name__ == "NoArgsIsHelpError":
@@ -591,10 +628,10 @@ def _dispatch(command, argv) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except (typer.Abort, KeyboardInterrupt) as exc:
-        _ignore_signals()
-        name = getattr(exc, "signal_name", "SIGINT")
+        signals.ignore()
+        name = getattr(exc, "signal_name", None) or signals.received() or "SIGINT"
         sys.stderr.write(f"pogo: interrupted ({name})\n")
-        return _SIGNAL_EXIT[name]
+        return signals.EXIT_CODES[name]
     except BrokenPipeError:
         return 0
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
@@ -603,6 +640,13 @@ def _dispatch(command, argv) -> int:
         sys.stderr.write(f"pogo: error: internal error: {type(exc).__name__}: "
                          f"{' '.join(str(exc).split())[:500]} (set POGO_DEBUG=1 for a traceback)\n")
         return 1
+    name = signals.received()
+    if name is not None:
+        # typer turns a KeyboardInterrupt inside a command into a silent
+        # `return 130`; the recorded signal says what happened.
+        signals.ignore()
+        sys.stderr.write(f"pogo: interrupted ({name})\n")
+        return signals.EXIT_CODES[name]
     return code if isinstance(code, int) else 0
 
 if __name__ == "__main__":  # pragma: no cover

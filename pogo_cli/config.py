@@ -46,7 +46,7 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
     except MissingConfigException as exc:
         raise UsageError(_one_line(str(exc))) from None
     except (HydraException, OmegaConfBaseException) as exc:
-        raise UsageError(_hydra_message(exc)) from None
+        raise UsageError(_hydra_message(exc, overrides)) from None
     except OSError as exc:  # Hydra looks overrides up as files
         raise UsageError(f"cannot compose the config from these overrides ({exc.strerror})") from None
     except (ValueError, TypeError) as exc:  # Hydra's own checks of override values
@@ -58,7 +58,13 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
 MAX_KEY_LENGTH = 200
 
 
+def _printable(text: str) -> str:
+    """``text`` with control characters escaped (\\n, \\x07): an error stays one line on the terminal."""
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)
+
+
 def _short(text: str, limit: int = 60) -> str:
+    text = _printable(text)
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
@@ -87,15 +93,55 @@ def _check_groups(overrides: list[str]) -> None:
 
 
 def _parse_message(exc: Exception) -> str:
-    return _one_line(str(exc)).split(" See https://")[0]
+    # Hydra echoes the override: a control character in it is shown escaped, never sent to the terminal.
+    return _printable(_one_line(str(exc)).split(" See https://")[0])
 
 
 def _one_line(text: str) -> str:
     return " ".join(text.split())
 
 
-def _hydra_message(exc: Exception) -> str:
+def default_choice(group: str) -> str | None:
+    """The option conf/config.yaml's defaults list picks for a config group (None if none)."""
+    import yaml
+
+    defaults = yaml.safe_load((config_dir() / "config.yaml").read_text()).get("defaults", [])
+    for entry in defaults:
+        if isinstance(entry, dict) and group in entry:
+            return entry[group]
+    return None
+
+
+def chosen_option(group: str, overrides: Sequence[str]) -> str | None:
+    """The option of ``group`` that these overrides compose: the last ``group=option``, else the default."""
+    choice = default_choice(group)
+    for item in overrides:
+        key, sep, option = item.partition("=")
+        if sep and key == group:
+            choice = option
+    return choice
+
+
+def _hydra_message(exc: Exception, overrides: Sequence[str] = ()) -> str:
     text = _one_line(str(exc))
+    match = re.search(r"Could not delete from config\. '([^']+)' does not exist", text)
+    if match:
+        key = match.group(1)
+        group = key.split(".", 1)[0]
+        where = f" with {group}={chosen_option(group, overrides)}" if group in GROUPS and "." in key else ""
+        return f"{key}: not in the config{where}, nothing to delete"
+    match = re.search(r"Could not delete from config\. The value of '([^']+)' is (.*) and not (.*)\.$", text)
+    if match:
+        key, value, given = match.groups()
+        return (f"~{key}={_short(given)}: {key} is {_short(value)}, not {_short(given)}; "
+                f"~{key} deletes it whatever its value")
+    match = re.search(r"Could not delete '([^']+)'\. No match in the defaults list", text)
+    if match:
+        what = match.group(1)
+        group = what.split("=", 1)[0]
+        chosen = chosen_option(group, overrides) if group in GROUPS else None
+        now = f" ({group} is {chosen})" if chosen else ""
+        return f"~{what}: not in the defaults list{now}, nothing to delete"
     match = re.search(r"Could not override '([^']+)'", text)
     if match:
         return f"{match.group(1)}: unknown config key"
@@ -153,20 +199,40 @@ def show(overrides: Sequence[str] = ()) -> str:
 
     Dumper.add_representer(float, exact_float)
     valid = validate(compose(overrides))
+    check_learner(valid.agent)  # what `pogo run` refuses, show refuses too
+    refuse_shadowed(overrides, valid)
     dumped = valid.model_dump(mode="json")
     dumped["name"] = valid.experiment_name
     return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
 
 
-def completions(incomplete: str) -> list[str]:
-    """Shell completions for an override being typed: ``space=`` -> space=broad, space=narrow."""
+def completions(incomplete: str, args: Sequence[str] = ()) -> list[str]:
+    """Shell completions for an override being typed: ``space=`` -> space=broad, space=narrow.
+
+    Config keys are those of the config that the group choices among ``args``
+    (the words already on the command line) compose: after ``agent=cmaes``,
+    ``agent.po`` completes to CMA-ES's keys, not TD3's. Only whole
+    ``group=option`` words naming an existing option count; anything else in
+    ``args`` is ignored.
+    """
     if "=" in incomplete:
         key, value = incomplete.split("=", 1)
         if key in GROUPS:
             return [f"{key}={o}" for o in group_options(key) if o.startswith(value)]
         return []
-    keys = [f"{g}=" for g in GROUPS] + [f"{k}=" for k in _leaf_keys(compose([]))]
+    keys = [f"{g}=" for g in GROUPS] + [f"{k}=" for k in _leaf_keys(compose(chosen_groups(args)))]
     return sorted(k for k in set(keys) if k.startswith(incomplete))
+
+
+def chosen_groups(args: Sequence[str]) -> list[str]:
+    """The ``group=option`` words of ``args`` that name an existing option, the last per group."""
+    chosen: dict[str, str] = {}
+    for word in args:
+        group, sep, option = str(word).partition("=")
+        if sep and group in GROUPS and option in group_options(group):
+            chosen.pop(group, None)
+            chosen[group] = option
+    return [f"{group}={option}" for group, option in chosen.items()]
 
 
 def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
@@ -179,12 +245,53 @@ def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
 
 
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
-    """compose + validate: the one call `pogo run` makes before any work starts."""
-    return spec_from_config(compose(overrides))
+    """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
+    cfg = compose(overrides)
+    spec = spec_from_config(cfg)
+    refuse_shadowed(overrides, validate(cfg))
+    check_learner(spec.agent)
+    return spec
 
 
-def expand_multirun(overrides: Sequence[str]) -> list[list[str]]:
-    """Hydra sweep overrides (``space=narrow,broad``) as their Cartesian product of plain overrides."""
+def refuse_shadowed(overrides: Sequence[str], valid) -> None:
+    """Refuse an override of a model or command key that a design variable sets.
+
+    Every design sets that key, so the value would never be used, yet it
+    would be part of the config and so of the experiment's identity: the
+    same experiment under another name (issue 14).
+    """
+    targets = {variable.target: name for name, variable in valid.space.variables.items()}
+    shadowed = [(item, item.partition("=")[0].lstrip("+")) for item in overrides
+                if "=" in item and item.partition("=")[0].lstrip("+") in targets]
+    if not shadowed:
+        return
+    # The same value as without the override (as `pogo config show` prints it
+    # back) changes nothing, and is allowed.
+    try:
+        baseline = validate(compose([o for o in overrides if o not in {i for i, _ in shadowed}]))
+    except UsageError:
+        baseline = None
+    for _, key in shadowed:
+        section, _, field = key.partition(".")
+        value = getattr(getattr(valid, section), field)
+        if baseline is None or getattr(getattr(baseline, section), field) != value:
+            name = targets[key]
+            raise UsageError(f"{key}: set by the design variable space.{name} in every design, so this "
+                             f"value would never be used; drop it, or drop the variable (~space.{name})")
+
+
+def check_learner(settings) -> None:
+    """The agent's learner constructed once from validated settings (pogo_cli.agents.check_learner)."""
+    from pogo_cli.agents import check_learner as check
+
+    check(settings)
+
+
+def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list[list[str]]:
+    """Hydra sweep overrides (``space=narrow,broad``) as their Cartesian product of plain overrides.
+
+    ``what`` names one combination in the too-many message (``pogo optimum``'s are problems).
+    """
     import itertools
 
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -223,7 +330,7 @@ def expand_multirun(overrides: Sequence[str]) -> list[list[str]]:
                              "(e.g. space=narrow,broad)")
     combos = [list(combo) for combo in itertools.product(*choices)]
     if len(combos) > MAX_MULTIRUN:
-        raise UsageError(f"-m: {len(combos)} experiments, at most {MAX_MULTIRUN} in one command")
+        raise UsageError(f"-m: {len(combos)} {what}, at most {MAX_MULTIRUN} in one command")
     return combos
 
 

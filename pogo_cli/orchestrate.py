@@ -11,6 +11,7 @@ from typing import Callable, Iterable, Iterator
 
 import pandas as pd
 
+from pogo_cli import signals
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.results import SeedFailure
 
@@ -111,6 +112,7 @@ def run_experiment(spec, store, *, progress: bool = True,
                     stored += 1
                 trained += 1
                 bar.advance(task, trained * spec.episodes / (time.perf_counter() - start))
+                signals.check()  # a Ctrl-C that a library callback swallowed stops here
         except KeyboardInterrupt as exc:
             raise Interrupted(stored, total, getattr(exc, "signal_name", "SIGINT")) from None
         except RuntimeFault:

@@ -6,13 +6,55 @@ text and markdown round floats to 6 significant digits for reading.
 
 from __future__ import annotations
 
+import base64
 import csv
+import datetime
+import decimal
 import io
 import json
 import math
 from typing import Any, Sequence
 
 FORMATS = ("text", "csv", "json", "markdown", "latex")
+
+_NONFINITE_JSON = {math.inf: "Infinity", -math.inf: "-Infinity"}
+
+
+class JsonValue:
+    """A value of a JSON column (SQLite's JSON, PostgreSQL's json/jsonb), parsed.
+
+    Text and csv print it as compact JSON text (keys sorted, as PostgreSQL's
+    JSONB would reorder them anyway); ``--format json`` nests it.
+    """
+
+    __slots__ = ("value", "size")
+
+    def __init__(self, value: Any, size: int = 0):
+        self.value = value
+        self.size = size  # bytes of the JSON text it came from
+
+    def __eq__(self, other):
+        return isinstance(other, JsonValue) and self.value == other.value
+
+    def __repr__(self):
+        return f"JsonValue({self.value!r})"
+
+
+def json_text(value: Any) -> str:
+    """Compact JSON text with sorted keys (inf and nan as JSON's usual Infinity/NaN tokens)."""
+    return json.dumps(value, separators=(",", ":"), sort_keys=True, ensure_ascii=False)
+
+
+def _plain(value: Any, keep_nonfinite: bool) -> Any:
+    if hasattr(value, "item") and not isinstance(value, (bytes, bytearray, memoryview)):  # numpy scalar
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return value if keep_nonfinite else None  # NULL for tables and summaries
+    if isinstance(value, decimal.Decimal) and not value.is_finite():
+        return float("nan" if value.is_nan() else value) if keep_nonfinite else None
+    if isinstance(value, (bytearray, memoryview)):
+        return bytes(value)
+    return value
 
 
 def _text_cell(value: Any) -> str:
@@ -22,15 +64,43 @@ def _text_cell(value: Any) -> str:
         if math.isnan(value):
             return "nan"
         return f"{value:.6g}"
+    if isinstance(value, bytes):
+        return f"<{len(value)} bytes>"
+    if isinstance(value, JsonValue):
+        return json_text(value.value)
     return str(value)
 
 
+def _json_tree(value: Any) -> Any:
+    """A JSON-ready value: sorted keys, non-finite floats as strings (PostgreSQL's to_json does so)."""
+    if isinstance(value, dict):
+        return {str(k): _json_tree(value[k]) for k in sorted(value, key=str)}
+    if isinstance(value, (list, tuple)):
+        return [_json_tree(v) for v in value]
+    return _json_value(value)
+
+
 def _json_value(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None  # JSON has no NaN/inf
-    if hasattr(value, "item"):  # numpy scalar
-        return _json_value(value.item())
-    return value
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "NaN"
+        return _NONFINITE_JSON.get(value, value)
+    if isinstance(value, decimal.Decimal):  # PostgreSQL numeric (finite here)
+        if value.as_tuple().exponent >= 0:
+            return int(value)
+        number = float(value)
+        return number if math.isfinite(number) else str(value)
+    if isinstance(value, bytes):  # sqlite-utils' convention for a BLOB in JSON
+        return {"$base64": True, "encoded": base64.b64encode(value).decode("ascii")}
+    if isinstance(value, JsonValue):
+        return _json_tree(value.value)
+    if isinstance(value, (dict, list, tuple)):
+        return _json_tree(value)
+    if isinstance(value, (datetime.date, datetime.time)):
+        return value.isoformat()
+    return str(value)
 
 
 def _csv_cell(value: Any) -> str:
@@ -38,14 +108,29 @@ def _csv_cell(value: Any) -> str:
         return ""
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, bytes):  # SQLite's own BLOB literal
+        return f"X'{value.hex().upper()}'"
+    if isinstance(value, JsonValue):
+        return json_text(value.value)
     return str(value)
 
 
-def render_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str) -> str:
-    """Render a table in ``fmt``; the result ends with a newline (or is empty for no columns)."""
-    rows = [tuple(_json_value(v) for v in row) for row in rows]
+def render_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str, *,
+                keep_nonfinite: bool = False) -> str:
+    """Render a table in ``fmt``; the result ends with a newline (or is empty for no columns).
+
+    By default inf, -inf and nan are NULL (blank, or null in JSON), as the
+    report tables and run summaries want. With ``keep_nonfinite`` (pogo sql)
+    they print as inf, -inf and nan in text and csv, and as the strings
+    "Infinity", "-Infinity" and "NaN" in JSON, apart from NULL. In every
+    format a BLOB (bytes) is ``<N bytes>`` in text, ``X'0A1B'`` in csv and
+    ``{"$base64": true, "encoded": "..."}`` in JSON; a :class:`JsonValue` is
+    compact JSON text (keys sorted) in text and csv, nested in JSON.
+    """
+    rows = [tuple(_plain(v, keep_nonfinite) for v in row) for row in rows]
     if fmt == "json":
-        return json.dumps([dict(zip(columns, row)) for row in rows], indent=2) + "\n"
+        return json.dumps([dict(zip(columns, (_json_value(v) for v in row))) for row in rows],
+                          indent=2, allow_nan=False) + "\n"
     if fmt == "csv":
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
@@ -78,4 +163,5 @@ def render_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str)
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) or value is None
+    return (isinstance(value, (int, float, decimal.Decimal)) and not isinstance(value, bool)
+            or value is None)

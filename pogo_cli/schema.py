@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Mapping, Optional, Union
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError,
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError,
                       model_validator)
 from pydantic_core import PydanticCustomError
 
@@ -39,8 +39,13 @@ def _integral(value: Any) -> Any:
 
 #: A strict integer that also accepts integral floats (3.0 -> 3).
 Int = Annotated[int, BeforeValidator(_integral)]
-#: A strict, finite float (ints are accepted and become floats).
-Real = float
+def _positive_zero(value: float) -> float:
+    # -0.0 == 0.0, but it dumps as "-0.0" and would hash as another experiment.
+    return value + 0.0
+
+
+#: A strict, finite float (ints are accepted and become floats; -0.0 becomes 0.0).
+Real = Annotated[float, AfterValidator(_positive_zero)]
 
 
 class _Section(BaseModel):
@@ -275,6 +280,16 @@ class CmaEsConfig(_Section):
     restart_strategy: Literal["none", "ipop"]  # after a run converges or its state overflows
     inc_popsize: Int = Field(ge=1, le=100)  # IPOP: population factor per restart
 
+    @model_validator(mode="after")
+    def _optuna_combinations(self) -> "CmaEsConfig":
+        # Optuna's CmaEsSampler refuses these in its constructor (at run time, in every seed).
+        for key, other in (("lr_adapt", "use_separable_cma"), ("lr_adapt", "with_margin"),
+                           ("with_margin", "use_separable_cma")):
+            if getattr(self, key) and getattr(self, other):
+                raise _keyed(key, f"cannot be combined with agent.{other}=true (Optuna's "
+                                  f"CmaEsSampler refuses it); set one of them to false")
+        return self
+
 
 class TPEConfig(_Section):
     """Optuna's TPESampler."""
@@ -285,6 +300,13 @@ class TPEConfig(_Section):
     multivariate: bool
     group: bool
     constant_liar: bool
+
+    @model_validator(mode="after")
+    def _group_needs_multivariate(self) -> "TPEConfig":
+        if self.group and not self.multivariate:
+            raise _keyed("group", "needs agent.multivariate=true (Optuna's TPESampler groups "
+                                  "the variables of one multivariate density)")
+        return self
 
 
 class GPConfig(_Section):
@@ -312,21 +334,73 @@ class LocalLauncher(_Section):
     name: Literal["local"]
 
 
-#: A Dask scheduler address: protocol://host:port (tcp, tls, ucx or inproc).
-DASK_ADDRESS = r"^(tcp|tls|ucx|inproc)://[^\s/]+$"
+#: A Dask scheduler address pogo can reach: tcp://HOST:PORT, HOST a name, an IPv4
+#: address or a bracketed IPv6 address ([::1]); ucx:// too where distributed-ucxx is installed.
+DASK_ADDRESS = r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://(?P<rest>\S+)$"
+_HOSTNAME = r"(?=.{1,253}$)[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?(?:\.[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?)*\.?"
+
+
+def dask_address_problem(address: str) -> str | None:
+    """Why a Dask scheduler address cannot work from pogo (None: it can)."""
+    import importlib.util
+    import ipaddress
+    import re
+
+    match = re.fullmatch(DASK_ADDRESS, address)
+    if match is None:
+        return f"expected tcp://HOST:PORT, got {address!r}"
+    scheme, rest = match.group("scheme").lower(), match.group("rest")
+    use = "use tcp://HOST:PORT"
+    if scheme == "tls":
+        return f"tls:// needs TLS certificates, which pogo does not configure; {use}"
+    if scheme == "inproc":
+        return f"inproc:// reaches only a scheduler inside this process; {use}"
+    if scheme == "ucx" and importlib.util.find_spec("distributed_ucxx") is None:
+        return f"ucx:// needs UCX (the distributed-ucxx package), which is not installed; {use}"
+    if scheme not in ("tcp", "ucx"):
+        return f"unknown protocol {scheme}://; {use}"
+    if rest.startswith("["):
+        host, bracket, port_part = rest[1:].partition("]")
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            return f"not an IPv6 address in brackets: [{host}{bracket}"
+        if port_part and not port_part.startswith(":"):
+            return f"expected {scheme}://[IPV6]:PORT, got {address!r}"
+        has_port, port = bool(port_part), port_part[1:]
+    else:
+        if rest.count(":") > 1:
+            return f"an IPv6 address goes in brackets, e.g. {scheme}://[::1]:8786"
+        host, colon, port = rest.partition(":")
+        has_port = bool(colon)
+        if re.fullmatch(r"[0-9.]+", host):
+            try:
+                ipaddress.IPv4Address(host)
+            except ValueError:
+                return f"{host!r} is not an IPv4 address"
+        elif not re.fullmatch(_HOSTNAME, host):
+            return f"{host!r} is not a host name or IP address"
+    if not has_port:
+        return f"no port in {address!r}; give {scheme}://HOST:PORT (a Dask scheduler listens on 8786 by default)"
+    if not re.fullmatch(r"[0-9]{1,5}", port) or not 1 <= int(port) <= 65535:
+        return f"the port must be 1-65535, got {port!r}"
+    return None
 
 
 class DaskLauncher(_Section):
     """Seeds as futures on an existing Dask distributed cluster (``n_jobs`` is not used)."""
 
     name: Literal["dask"]
-    address: Optional[Annotated[str, Field(max_length=500, pattern=DASK_ADDRESS)]]
+    address: Optional[Annotated[str, Field(max_length=500)]]
     connect_timeout_s: Real = Field(gt=0.0, le=3600.0)
 
     @model_validator(mode="after")
     def _address_given(self) -> "DaskLauncher":
         if self.address is None:
             raise _keyed("address", "required with launcher=dask, e.g. launcher.address=tcp://HOST:8786")
+        problem = dask_address_problem(self.address)
+        if problem is not None:
+            raise _keyed("address", problem)
         return self
 
 
@@ -345,6 +419,13 @@ class EnvConfig(_Section):
 #: Replay memory pogo lets one seed use (bytes): the `series` observation
 #: stores 2 x 4 x n_samples float32 per episode.
 MAX_REPLAY_BYTES = 4 * 2**30
+
+
+def _unsafe_file_name(name: str) -> bool:
+    """Whether ``name`` has a path separator, or a control, invisible-format or undecodable character."""
+    import unicodedata
+
+    return any(c in "/\\" or unicodedata.category(c) in ("Cc", "Cf", "Cs") for c in name)
 
 
 class PogoConfig(_Section):
@@ -367,6 +448,9 @@ class PogoConfig(_Section):
         check_space_cost(self.model, self.space)
         if self.name is not None and not self.name.strip():
             raise UsageError(f"name: expected a non-empty string, got {self.name!r}")
+        if self.name is not None and _unsafe_file_name(self.name):  # reports name files after it
+            raise UsageError(f"name: must be usable in a file name (no /, \\ or control "
+                             f"characters), got {self.name!r}")
         if isinstance(self.agent, TD3Config):
             self._check_replay()
         return self

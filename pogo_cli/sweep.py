@@ -10,7 +10,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, validate
+from pogo_cli.config import compose, refuse_shadowed, validate
 from pogo_cli.design import DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
@@ -68,6 +68,7 @@ def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
     if resolution > 2001:
         raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
     cfg = validate(compose(overrides))  # the whole config, as for every command
+    refuse_shadowed(overrides, cfg)
     full = DesignSpace.from_config(cfg.space)
     k, z = full.variable("model.spring_k"), full.variable("model.zeta")
     if full.dim != 2 or k is None or z is None:

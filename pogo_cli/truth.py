@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, validate
+from pogo_cli.config import compose, refuse_shadowed, validate
 from pogo_cli.design import DesignSpace
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.physics.command import CommandParams
@@ -52,6 +52,7 @@ def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dic
 def truth_spec(overrides: Sequence[str]) -> TruthSpec:
     """Validate the config (all of it, as every command does) and keep what the optimum depends on."""
     cfg = validate(compose(overrides))
+    refuse_shadowed(overrides, cfg)
     dump = cfg.model_dump(mode="json")
     return TruthSpec(DesignSpace.from_config(cfg.space), ModelParams(**cfg.model.model_dump()),
                      CommandParams(**cfg.command.model_dump()),
@@ -69,6 +70,21 @@ class Optimum:
     method: str
     evaluations: int
     wall_s: float
+
+    def ordered(self, names: Sequence[str]) -> "Optimum":
+        """The same optimum with its design in the order of ``names`` (the space's variables).
+
+        A stored design lacking one of them is not this space's optimum: a RuntimeFault.
+        """
+        missing = [n for n in names if n not in self.design]
+        if missing or len(names) != len(self.design):
+            raise RuntimeFault(f"the stored optimum's design has variables {sorted(self.design)}, "
+                               f"not the space's {list(names)}; run `pogo optimum --refresh`")
+        return replace(self, design={n: float(self.design[n]) for n in names})
+
+    def values(self, names: Sequence[str]) -> list[float]:
+        """The design's values in the order of ``names`` (read by name, never by position)."""
+        return list(self.ordered(names).design.values())
 
 
 class _Objective:
@@ -131,6 +147,22 @@ def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int
     objective.evaluations -= 1  # the check above is not part of the search
     return Optimum(dict(zip(spec.space.names, map(float, design))), height, float(spec.reward(height)),
                    METHOD, objective.evaluations, wall)
+
+
+def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
+    """The optimum of ``spec``: the stored one, or found and stored (``refresh``: search again
+    and keep whichever is better). Returns (optimum, previously stored or None, reused)."""
+    stored = store.find_optimum(spec.config_hash, spec.space.names)
+    if stored is not None and not refresh:
+        return stored, stored, True
+    fresh = find_optimum(spec)
+    if stored is None:
+        store.write_optimum(spec, fresh)
+        return fresh, None, False
+    if fresh.value > stored.value:  # a better ground truth replaces the stored one
+        store.replace_optimum(spec, fresh)
+        return fresh, stored, False
+    return stored, stored, True
 
 
 def _simplex(x: np.ndarray, step: float) -> np.ndarray:

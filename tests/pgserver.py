@@ -27,6 +27,11 @@ def server_bin() -> Path:
     return Path(found[-1]).parent
 
 
+#: The one role that must log in with a password (scram-sha-256); every other role is trusted.
+PASSWORD_ROLE = "pogo_password"
+PASSWORD = "pogo-secret"
+
+
 def _free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -53,6 +58,10 @@ class PostgresServer:
             shutil.chown(self.root, "postgres", "postgres")
         self._run("initdb", "-D", str(self.data), "-A", "trust", "-U", "postgres", "-E", "UTF8",
                   "--no-sync")
+        # Everyone is trusted, except PASSWORD_ROLE, which must give its password (the
+        # first matching line of pg_hba.conf decides).
+        hba = self.data / "pg_hba.conf"
+        hba.write_text(f"host all {PASSWORD_ROLE} 127.0.0.1/32 scram-sha-256\n" + hba.read_text())
         options = (f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off "
                    "-c full_page_writes=off -c max_connections=100")
         self._run("pg_ctl", "-D", str(self.data), "-o", options, "-l", str(self.root / "log"), "-w", "start")
@@ -66,6 +75,17 @@ class PostgresServer:
 
     def url(self, database: str = "postgres") -> str:
         return f"postgresql+psycopg://postgres@127.0.0.1:{self.port}/{database}"
+
+    def password_url(self, database: str = "postgres", password: str = PASSWORD) -> str:
+        """The URL of PASSWORD_ROLE (created on first use), which logs in with a password:
+        ``password`` other than PASSWORD is a wrong one."""
+        import psycopg
+
+        with psycopg.connect(f"host=127.0.0.1 port={self.port} user=postgres dbname=postgres",
+                             autocommit=True) as conn:
+            if conn.execute("SELECT 1 FROM pg_roles WHERE rolname = %s", (PASSWORD_ROLE,)).fetchone() is None:
+                conn.execute(f"CREATE ROLE {PASSWORD_ROLE} LOGIN SUPERUSER PASSWORD '{PASSWORD}'")
+        return f"postgresql+psycopg://{PASSWORD_ROLE}:{password}@127.0.0.1:{self.port}/{database}"
 
     def create_database(self) -> str:
         """A new, empty database; returns its SQLAlchemy URL."""

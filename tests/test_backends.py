@@ -104,7 +104,7 @@ def test_run_resume_report_and_sql_work_on_both(db_url, capsys):
     ("UPDATE runs SET seed = 1", "refused: UPDATE is not allowed"),
     ("DROP TABLE runs", "refused: DROP TABLE is not allowed"),
     ("SELECT 1; SELECT 2", "refused: multiple statements"),
-    ("WITH gone AS (DELETE FROM runs RETURNING 1) SELECT * FROM gone", "read-only transaction"),
+    ("WITH gone AS (DELETE FROM runs RETURNING 1) SELECT * FROM gone", "refused: DELETE inside WITH is not allowed"),
     ("SELECT pg_terminate_backend(1)", "refused: pg_terminate_backend() is not allowed"),
     ("COPY runs TO STDOUT", "refused: COPY is not allowed"),
     ("SET statement_timeout = 0", "refused: SET is not allowed"),

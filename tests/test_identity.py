@@ -94,3 +94,35 @@ def test_upgrade_rehashes_sweeps_so_an_identical_sweep_is_reused(upgraded, capsy
     code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "5", "--db", str(upgraded))
     assert code == 0, err
     assert "reused stored sweep 1" in out
+
+
+def test_negative_zero_is_the_same_experiment_as_zero():
+    from pogo_cli.config import build_run_spec
+
+    assert (build_run_spec(["space.spring_k.low=-0.0"]).config_hash
+            == build_run_spec(["space.spring_k.low=0.0"]).config_hash == build_run_spec([]).config_hash)
+    assert build_run_spec(["model.gravity=9.81", "space.zeta.low=-0.0"]).identity["space"]["zeta"]["low"] == 0.0
+
+
+@pytest.mark.parametrize("command,override,variable", [
+    ("run", "model.spring_k=1000", "spring_k"),
+    ("config show", "model.zeta=0.5", "zeta"),
+    ("optimum", "command.pause=0.1 space=codesign", "pause"),
+    ("sweep", "++model.spring_k=1000", "spring_k"),
+])
+def test_a_model_key_that_a_design_variable_sets_is_refused(capsys, tmp_path, command, override, variable):
+    from clihelp import assert_usage_error
+
+    db = tmp_path / "shadow.db"
+    extra = [] if command == "config show" else ["--db", str(db)]
+    err = assert_usage_error(capsys, *command.split(), *override.split(), *extra)
+    key = override.split()[0].lstrip("+").split("=")[0]
+    assert err == (f"pogo: error: {key}: set by the design variable space.{variable} in every design, so "
+                   f"this value would never be used; drop it, or drop the variable (~space.{variable})\n")
+    assert not db.exists()
+    # A key no variable sets is still a plain override.
+    assert build_run_spec(["model.spring_k=1000", "space=codesign", "~space.spring_k"]).model.spring_k == 1000.0
+
+
+def test_a_shadowed_key_at_its_own_value_changes_nothing_and_is_allowed():
+    assert build_run_spec(["model.spring_k=5760.0"]).config_hash == build_run_spec([]).config_hash

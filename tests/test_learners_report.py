@@ -167,3 +167,34 @@ def test_release_0_3_0_database_upgrades_keeps_rows_resumes_and_reports_learners
     assert rows["codesign-height-td3"]["inference_regret_median"] is None
     assert rows["narrow-height-td3"]["seeds"] == 3
     assert rows["narrow-height-td3"]["inference_regret_median"] is not None
+
+
+def test_release_0_4_0_database_resumes_every_experiment(capsys, tmp_path):
+    import shutil
+    from pathlib import Path
+
+    db = tmp_path / "old.db"
+    shutil.copy(Path(__file__).parent / "assets" / "pogo-0.4.0.db", db)
+    tables = ("experiments", "runs", "episodes", "episode_designs", "recommendations",
+              "recommendation_designs", "sweeps", "sweep_points", "optima")
+
+    def counts():
+        with sqlite3.connect(db) as conn:
+            return {t: conn.execute(f"SELECT count(*) FROM {t}").fetchone()[0] for t in tables}
+
+    before = counts()
+    assert before == {"experiments": 3, "runs": 5, "episodes": 26, "episode_designs": 18,
+                      "recommendations": 5, "recommendation_designs": 13, "sweeps": 1,
+                      "sweep_points": 25, "optima": 1}
+    code, _, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
+    assert code == 0, err
+    for args in (["seeds.count=2", "episodes=4"], ["agent=random", "seeds.count=2", "episodes=6"],
+                 ["space=codesign", "agent=cmaes", "seeds.count=1", "episodes=6"]):
+        code, _, err = run_cli(capsys, "run", *args, "n_jobs=1", "--quiet", "--db", str(db))
+        assert code == 0, err
+    assert counts() == before  # every experiment resumed: nothing was trained again
+    code, out, err = run_cli(capsys, "optimum", "space=narrow", "--format", "json", "--db", str(db))
+    assert (code, json.loads(out)["reused"]) == (0, True), err
+    code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "json", "--db", str(db))
+    assert code == 0, err
+    assert {r["experiment"] for r in json.loads(out)} == {"narrow-height-td3", "narrow-height-random"}

@@ -139,12 +139,34 @@ def run_grid(spec, seed: int, env):
 
 
 def _quiet_optuna():
+    """Optuna says nothing on stderr: pogo reports what matters in its own words.
+
+    Its log (e.g. "[W ...] sampled independently" while CMA-ES has no
+    generation yet, which pogo's n_startup_trials=0 asks for) goes only to
+    errors. Optuna marks GPSampler's deterministic_objective, QMCSampler and
+    several CMA-ES and TPE options as experimental; pogo uses them on purpose
+    and pins Optuna. Called where a study is made: in a loky or Dask worker too.
+    """
     import optuna
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    # Optuna marks GPSampler's deterministic_objective and QMCSampler as
-    # experimental; the settings are pinned with Optuna itself.
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
     warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+
+
+def check_settings(settings) -> None:
+    """Construct the agent's sampler once, as every seed will: a setting Optuna refuses is a
+    UsageError naming the agent, raised before anything is created or trained."""
+    from pogo_cli.errors import UsageError
+
+    if settings.name == "grid":  # pogo's own grid: no Optuna sampler
+        return
+    with warnings.catch_warnings():
+        _quiet_optuna()
+        try:
+            make_sampler(settings, None, 1, 0)
+        except Exception as exc:
+            raise UsageError(f"agent={settings.name}: Optuna refuses these settings "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:300]})") from None
 
 
 def _new_study(sampler):

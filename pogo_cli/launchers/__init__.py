@@ -17,3 +17,15 @@ LAUNCHERS = {"local": "pogo_cli.launchers.local", "dask": "pogo_cli.launchers.da
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` of ``spec`` with its launcher; yields SeedResult / SeedFailure as they finish."""
     return importlib.import_module(LAUNCHERS[spec.launcher.name]).run_seeds(spec, seeds)
+
+
+def preflight(specs) -> None:
+    """Check, before anything is created, that each launcher of ``specs`` can run them.
+
+    ``dask``: its scheduler answers within ``launcher.connect_timeout_s`` (a
+    one-line RuntimeFault if not). ``local`` needs nothing.
+    """
+    for name in sorted({spec.launcher.name for spec in specs}):
+        check = getattr(importlib.import_module(LAUNCHERS[name]), "preflight", None)
+        if check is not None:
+            check([spec for spec in specs if spec.launcher.name == name])

@@ -25,14 +25,55 @@ def train_on_worker(spec, seed: int):
 
 
 def connect(address: str, timeout_s: float):
-    """A Client of the scheduler at ``address``, or a one-line RuntimeFault."""
+    """A Client of the scheduler at ``address``, or a one-line RuntimeFault.
+
+    A Client whose constructor fails is closed here: left to ``Client.__del__``,
+    its close times out at interpreter exit and prints a traceback.
+    """
+    import logging
+
     from distributed import Client
 
+    # The client side of distributed logs retries and closes on stderr; pogo
+    # reports a failure itself, in one line. (distributed's config gives some of
+    # its loggers, e.g. distributed.client, their own level.)
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+    client = Client.__new__(Client)
     try:
-        return Client(address, timeout=timeout_s, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise RuntimeFault(f"launcher.address {address}: no Dask scheduler answered within "
-                           f"{timeout_s:g} s ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+        client.__init__(address, timeout=timeout_s, set_as_default=False)
+    except BaseException as exc:
+        _discard(client)
+        if isinstance(exc, (OSError, TimeoutError)):
+            raise RuntimeFault(f"launcher.address {address}: no Dask scheduler answered within "
+                               f"{timeout_s:g} s ({type(exc).__name__}: "
+                               f"{' '.join(str(exc).split())[:200]})") from None
+        if isinstance(exc, Exception):
+            raise RuntimeFault(f"launcher.address {address}: cannot connect to the Dask scheduler "
+                               f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") from None
+        raise
+    return client
+
+
+def _discard(client) -> None:
+    """Close a Client that failed to start, quietly and at once (best effort)."""
+    try:
+        client.close(timeout=2)
+    except Exception:
+        pass
+    if getattr(client, "status", "closed") != "closed":
+        client.status = "closed"  # so that Client.__del__ does not try again
+
+
+def preflight(specs) -> None:
+    """Connect to each distinct scheduler of ``specs`` once and close: RuntimeFault if one does not answer."""
+    seen = set()
+    for spec in specs:
+        key = (spec.launcher.address, spec.launcher.connect_timeout_s)
+        if key not in seen:
+            seen.add(key)
+            connect(*key).close()
 
 
 def run_seeds(spec, seeds: Iterable[int], task: Callable = train_on_worker) -> Iterator:

@@ -19,6 +19,37 @@ def train_in_worker(spec, seed, parent_pid):
     return train_seed(spec, seed)
 
 
+def _spawn_workers_deaf_to_sigint() -> None:
+    """Start every loky worker with SIGINT blocked, from its first instruction on.
+
+    A terminal's Ctrl-C goes to the whole process group. The parent alone acts
+    on it (it says what is stored and stops the workers); a worker that got
+    it while starting up, before any pogo code ran in it, printed a
+    KeyboardInterrupt traceback. A blocked signal mask survives fork and
+    exec, and Python does not unblock it, so each worker is spawned with
+    SIGINT blocked in the spawning thread, for the microseconds of the fork
+    only: a Ctrl-C to the parent in that moment stays pending and is
+    delivered right after, never lost. SIGTERM and SIGKILL still end workers.
+    """
+    import signal
+
+    from joblib.externals.loky.backend import fork_exec as module
+
+    if getattr(module.fork_exec, "_pogo_sigint_blocked", False):
+        return
+    spawn = module.fork_exec
+
+    def fork_exec(*args, **kwargs):
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            return spawn(*args, **kwargs)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+    fork_exec._pogo_sigint_blocked = True
+    module.fork_exec = fork_exec
+
+
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
     from joblib import Parallel, delayed
@@ -26,6 +57,7 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     seeds = list(seeds)
     if not seeds:
         return iter(())
+    _spawn_workers_deaf_to_sigint()
     # loky's resource tracker (a child process sharing our stderr) frees the
     # semaphores of workers stopped by Ctrl-C, and warns that it did. That
     # clean-up is the expected path after an interrupt, and pogo has already

@@ -8,7 +8,9 @@ module loads and aggregates once, picks which experiment stands for each
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import shlex
+from collections import Counter
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Callable, Sequence
@@ -24,6 +26,9 @@ FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-
            "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf")
 TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
+#: Why the paper's figures of learned designs are empty, and the command that fills them.
+NO_PAPER_CASES = ("no finished TD3 runs of the paper's cases (narrow or broad space, height or target "
+                  f"reward, preset model, command and TD3 settings); run `{RUN_ALL}`")
 
 
 class MissingData(RuntimeFault):
@@ -32,10 +37,28 @@ class MissingData(RuntimeFault):
 
 @dataclass
 class ReportData:
-    """Lazily loaded report inputs: the model preset from overrides, and a store (may be None)."""
+    """Lazily loaded report inputs: the model preset from overrides, and a store (may be None).
+
+    ``warn`` gets each note (one line: what a report left out and the command
+    that includes it) as it is made; ``notes`` keeps them all. ``described``
+    maps the stem of each per-experiment or per-case figure to what it draws.
+    """
 
     overrides: Sequence[str]
     store: object | None
+    warn: Callable[[str], None] | None = None
+    notes: list[str] = field(default_factory=list)
+    described: dict[str, str] = field(default_factory=dict)
+
+    def note(self, key, message: str) -> None:
+        """Record (and warn) one note, once per key however many tables and figures make it."""
+        seen = self.__dict__.setdefault("_noted", set())
+        if key in seen:
+            return
+        seen.add(key)
+        self.notes.append(message)
+        if self.warn is not None:
+            self.warn(message)
 
     @cached_property
     def physics(self):
@@ -145,14 +168,20 @@ class ReportData:
         return store.find_optimum(truth_hash(identity))
 
     def optimum_for(self, overrides: list[str], what: str):
-        """The stored optimum of these overrides (with the report's own), or MissingData naming the command."""
+        """The stored optimum of these overrides (with the report's own), or MissingData naming the command.
+
+        A key these overrides set replaces the report's override of it (the
+        report's `space=narrow` does not reach the co-design optimum's `space=codesign`).
+        """
         from pogo_cli.truth import truth_spec
 
-        spec = truth_spec([*self.overrides, *overrides])
-        found = self._require_store(what).find_optimum(spec.config_hash)
+        mine = {_override_key(o) for o in overrides}
+        merged = [*overrides, *(o for o in self.overrides if _override_key(o) not in mine)]
+        spec = truth_spec(merged)
+        found = self._require_store(what).find_optimum(spec.config_hash, spec.space.names)
         if found is None:
             raise MissingData(f"{what}: no stored optimum of {' '.join(overrides)}; run "
-                              f"`pogo optimum {' '.join([*overrides, *self.overrides])}`")
+                              f"`{shlex.join(['pogo', 'optimum', *merged])}`")
         return spec, found
 
     @cached_property
@@ -160,7 +189,11 @@ class ReportData:
         """Experiments with a stored optimum, as LearnerExperiments, grouped by what the optimum
         depends on (space, model, command, reward); keys are figure-name stems.
 
-        Raises MissingData naming `pogo optimum` when no experiment has one.
+        Raises MissingData naming `pogo optimum` when no experiment has one;
+        :meth:`note_left_out` names the experiments left out for lack of one.
+        A (space, reward) stem that several cases share, or that differs only in
+        letter case or characters a file name cannot hold, gets the first 8
+        digits of each case's hash (``narrow-height-1a2b3c4d``).
         """
         from pogo_cli.reports.learners import LearnerExperiment, SeedTrace
         from pogo_cli.truth import truth_hash, truth_identity
@@ -169,37 +202,106 @@ class ReportData:
         if exps.empty:
             raise MissingData(f"learners: no finished runs in the database; run `{RUN_ALL}`")
         store = self._require_store("learners")
-        judged, missing = [], []
+        judged, missing = [], {}
         for _, exp in exps.iterrows():
             config = _config(exp)
             found = self.optimum_of(config)
+            identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
             if found is None:
-                missing.append(exp)
+                missing.setdefault(truth_hash(identity), []).append(exp)
             else:
-                identity = truth_identity(config["space"], config["model"], config["command"],
-                                          config["reward"])
                 judged.append((exp, found, truth_hash(identity)))
         if not judged:
-            exp = missing[0]
+            exp = next(iter(missing.values()))[0]
             raise MissingData(f"learners: no stored optimum for {exp['name']}; run `pogo optimum "
                               f"space={exp.space} reward={exp.reward}` with its model and command overrides")
+        # One command per missing optimum (experiments of one problem share it).
+        self.__dict__["_left_out"] = [(self.optimum_command(_config(group[0])), group)
+                                      for group in missing.values()]
         runs = store.finished_runs()
         traces = store.reward_traces([int(exp.id) for exp, _, _ in judged])
         by_run = {run_id: g.reward.to_numpy() for run_id, g in traces.groupby("run_id", sort=False)}
+        slugs: dict[str, str] = {}
+        for exp, _, key in judged:
+            slugs.setdefault(key, f"{_slug(exp.space)}-{_slug(exp.reward)}")
+        shared = Counter(slug.casefold() for slug in slugs.values())
+        # The same names, another model or command: every such case carries its hash.
+        stems = {key: slug if shared[slug.casefold()] == 1 else f"{slug}-{key[:8]}"
+                 for key, slug in slugs.items()}
         cases: dict[str, list] = {}
-        stems: dict[str, str] = {}
         for exp, found, key in judged:
             mine = runs[runs.experiment_id == exp.id]
             seeds = tuple(SeedTrace(int(r.seed), by_run[int(r.run_id)],
                                     None if pd.isna(r.recommended_reward) else float(r.recommended_reward),
                                     None if pd.isna(r.wall_s) else float(r.wall_s))
                           for r in mine.itertuples())
-            stem = f"{_slug(exp.space)}-{_slug(exp.reward)}"
-            if stems.setdefault(stem, key) != key:  # the same names, another model or command
-                stem = f"{stem}-{key[:8]}"
-            cases.setdefault(stem, []).append(LearnerExperiment(
+            cases.setdefault(stems[key], []).append(LearnerExperiment(
                 int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, float(found.value), seeds))
         return cases
+
+    def note_left_out(self, what: str) -> None:
+        """One note per missing optimum: the experiments ``what`` leaves out, and the command that adds them."""
+        self.learner_cases  # noqa: B018 (finds what is left out)
+        for command, exps in self.__dict__.get("_left_out", []):
+            listed = ", ".join(f"{int(e.id)} {_printable(e['name'])}" for e in exps)
+            one = len(exps) == 1
+            which = (f"experiment {listed}, which has" if one else f"experiments {listed}, which have")
+            run = (f"`{command}`" if command else
+                   f"`pogo optimum space={exps[0].space} reward={exps[0].reward}` with its model and "
+                   "command overrides")
+            self.note(("left out", int(exps[0].id)),
+                      f"{what}: left out {which} no stored optimum; run {run} to include "
+                      f"{'it' if one else 'them'}")
+
+    def optimum_command(self, config: dict) -> str | None:
+        """The `pogo optimum ...` command whose optimum judges an experiment of this stored config.
+
+        Each of space, reward, model and command is a preset or a preset with
+        key overrides; the command is checked to compose exactly that problem
+        (None where no such command is found).
+        """
+        from pogo_cli.truth import truth_hash, truth_identity, truth_spec
+
+        try:
+            want = truth_hash(truth_identity(config["space"], config["model"], config["command"],
+                                             config["reward"]))
+            overrides = [o for group in ("space", "reward", "model", "command")
+                         for o in self._preset_overrides(group, config[group])]
+            if truth_spec(overrides).config_hash == want:
+                return shlex.join(["pogo", "optimum", *overrides])
+        except (UsageError, KeyError, TypeError):
+            pass
+        return None
+
+    def _preset_overrides(self, group: str, section) -> list[str]:
+        """Overrides that give a config group this stored section: its preset, then keys that differ."""
+        from pogo_cli.config import compose, default_choice, group_options, validate
+
+        cache = self.__dict__.setdefault("_presets", {})
+        if group not in cache:
+            cache[group] = {o: validate(compose([f"{group}={o}"])).model_dump(mode="json")[group]
+                            for o in group_options(group)}
+        presets = cache[group]
+        default = default_choice(group)
+        always = group in ("space", "reward")  # the problem's name; model and command only if not the default
+        for option, preset in presets.items():
+            if preset == section:
+                return [f"{group}={option}"] if always or option != default else []
+        named = [o for o, p in presets.items() if isinstance(section, dict) and "name" in p
+                 and p["name"] == section.get("name")]
+        option = named[0] if named else default
+        base = presets[option]
+        overrides = [f"{group}={option}"] if always or option != default else []
+        for key in base:
+            if key not in section:
+                overrides.append(f"~{group}.{key}")
+        for key, value in _leaves(section):
+            old = _leaf(base, key)
+            if old is _ABSENT:  # a key (a design variable) the preset lacks
+                overrides.append(f"+{group}.{key}={_hydra_value(value)}")
+            elif old != value:
+                overrides.append(f"{group}.{key}={_hydra_value(value)}")
+        return overrides
 
     def sweep(self, space: str) -> pd.DataFrame:
         store = self._require_store(f"design-space-{space}")
@@ -232,7 +334,66 @@ def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
+def _unique_stems(named: list[tuple[int, str]]) -> dict[int, str]:
+    """Experiment id -> its slugged name, or ``<slug>-e<id>`` where that slug is not unique.
+
+    Slugs compare ignoring letter case (macOS and Windows file systems do), and
+    after slugging (``a/b`` and ``a_b``, stored by older versions, are one file
+    name). A plain slug that equals another's ``-e<id>`` form is suffixed too.
+    """
+    slugs = {i: _slug(n) for i, n in named}
+    count = Counter(s.casefold() for s in slugs.values())
+    suffixed = {i for i, s in slugs.items() if count[s.casefold()] > 1}
+    stems = {i: f"{s}-e{i}" if i in suffixed else s for i, s in slugs.items()}
+    taken = Counter(s.casefold() for s in stems.values())
+    return {i: f"{s}-e{i}" if i not in suffixed and taken[s.casefold()] > 1 else s
+            for i, s in stems.items()}
+
+
+def _printable(name: str) -> str:
+    """A stored name as one line of text (names stored by older versions may hold anything)."""
+    return name if name.isprintable() else ascii(name)
+
+
+def _override_key(override: str) -> str:
+    """The key (or config group) an override sets: ``~space.x`` -> ``space.x``, ``space=broad`` -> ``space``."""
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _leaves(node, prefix: str = "") -> list[tuple[str, object]]:
+    if isinstance(node, dict):
+        return [leaf for key, value in node.items() for leaf in _leaves(value, f"{prefix}{key}.")]
+    return [(prefix.rstrip("."), node)]
+
+
+_ABSENT = object()
+
+
+def _leaf(node, dotted: str):
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return _ABSENT
+        node = node[part]
+    return node
+
+
+def _hydra_value(value) -> str:
+    """A value as Hydra's override grammar reads it back."""
+    import re
+
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", value):
+        return value
+    return json.dumps(value) if isinstance(value, (str, list)) else str(value)
+
+
 def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
+    """One figure per experiment, named after it; experiments whose names collide get ``-e<id>``."""
     from pogo_cli.reports import figures
 
     exps = data.experiments
@@ -240,6 +401,7 @@ def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
         raise MissingData(f"variables-vs-episode: no finished runs in the database; run `{RUN_ALL}`")
     store = data._require_store("variables-vs-episode")
     variables = store.experiment_variables()
+    stems = _unique_stems([(int(e.id), e["name"]) for _, e in exps.iterrows()])
     pairs = []
     for _, exp in exps.iterrows():
         values = store.design_values([exp.id])
@@ -250,8 +412,13 @@ def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
         curves.columns = ["variable", "episode", "mean", "std"]
         mine = variables[variables.experiment_id == exp.id].sort_values("position")
         units = dict(zip(mine["name"], mine["unit"]))
-        pairs.append((f"variables-vs-episode-{_slug(exp['name'])}",
-                      figures.variable_curves(curves, units, f"{exp['name']} ({exp.seeds} seeds)")))
+        name, episodes = _printable(exp["name"]), _config(exp).get("episodes")
+        stem = f"variables-vs-episode-{stems[int(exp.id)]}"
+        title = (f"{exp['name']} ({exp.seeds} seeds)" if stems[int(exp.id)] == _slug(exp["name"])
+                 else f"{exp['name']}, experiment {int(exp.id)} ({exp.seeds} seeds x {episodes} episodes)")
+        data.described[stem] = (f"experiment {int(exp.id)} {name} (agent {exp.agent}, {exp.seeds} "
+                                f"seeds x {episodes} episodes)")
+        pairs.append((stem, figures.variable_curves(curves, units, title)))
     return pairs
 
 
@@ -262,10 +429,11 @@ def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
 
     spec, best = data.optimum_for(["space=codesign"], "codesign-jump")
     fixed_spec, fixed = data.optimum_for(["space=narrow"], "codesign-jump")
-    model, command = spec.space.apply(spec.model, spec.command, list(best.design.values()))
+    # Stored designs are read by name: JSONB (PostgreSQL) reorders a mapping's keys.
+    model, command = spec.space.apply(spec.model, spec.command, best.values(spec.space.names))
     codesigned = Simulator(model, command).simulate(Design(model.spring_k, model.zeta))
     f_model, f_command = fixed_spec.space.apply(fixed_spec.model, fixed_spec.command,
-                                                list(fixed.design.values()))
+                                                fixed.values(fixed_spec.space.names))
     paper = Simulator(f_model, f_command).simulate(Design(f_model.spring_k, f_model.zeta))
     return [("codesign-jump", figures.codesign_jump(
         codesigned, paper,
@@ -295,10 +463,15 @@ def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
         cases = data.learner_cases
     except MissingData as exc:  # "learners: why" names this figure instead
         raise MissingData(f"{name}: {str(exc).split(': ', 1)[1]}") from None
+    data.note_left_out(name)
     pairs = []
     for stem, case in cases.items():
         first = case[0]
         title = f"{first.space} space, reward {first.reward}: {len(case)} learners"
+        listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
+        data.described[f"{name}-{stem}"] = (
+            f"{_printable(first.space)} space, reward {first.reward} (optimum {first.optimum:.9g}): "
+            f"experiment{'s' if len(case) > 1 else ''} {listed}")
         if name == "learner-regret":
             bands = {_learner_label(e, case): learners.regret_bands(e) for e in case}
             pairs.append((f"{name}-{stem}", figures.learner_regret(bands, title)))
@@ -310,8 +483,21 @@ def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
     return pairs
 
 
+def _named(name: str, exc: MissingData) -> MissingData:
+    """The same MissingData, its message naming ``name`` (the table or figure) rather than the data it lacked."""
+    what, sep, why = str(exc).partition(": ")
+    return exc if what == name or not sep else MissingData(f"{name}: {why}")
+
+
 def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
-    """(file stem, Figure) pairs for one named figure; raises MissingData if it cannot be drawn."""
+    """(file stem, Figure) pairs for one named figure; raises MissingData, naming it, if it cannot be drawn."""
+    try:
+        return _draw(name, data)
+    except MissingData as exc:
+        raise _named(name, exc) from None
+
+
+def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
     from pogo_cli.physics.params import Design
     from pogo_cli.physics.simulator import Simulator
     from pogo_cli.reports import figures
@@ -338,12 +524,14 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
     if name in CURVE_FIGURES:
         curves = data.curves
         if curves.empty:
-            raise MissingData(f"{name}: no finished runs in the database; run `{RUN_ALL}`")
+            raise MissingData(f"{name}: {NO_PAPER_CASES}")
         quantity = name.split("-")[0]
         return [(f"{name}-{space}", figures.learning_curve(curves[curves.space == space], quantity, space))
                 for space in sorted(curves.space.unique(), key=lambda s: (s not in SPACES, s))]
     if name == "height-vs-time":
         learned = data.require_learned(name)
+        if data.representative.empty:  # TD3 runs, but none of the paper's cases
+            raise MissingData(f"{name}: {NO_PAPER_CASES}")
         jumps = {}
         for _, exp in data.representative.iterrows():
             rows = learned[learned.experiment_id == exp.id]
@@ -360,6 +548,14 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
 
 
 def table(name: str, data: ReportData) -> pd.DataFrame:
+    """One named table; raises MissingData, naming it, if the database lacks what it needs."""
+    try:
+        return _table(name, data)
+    except MissingData as exc:
+        raise _named(name, exc) from None
+
+
+def _table(name: str, data: ReportData) -> pd.DataFrame:
     from pogo_cli.reports import tables
 
     if name == "learned-params":
@@ -386,7 +582,9 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
     if name == "learners":
         from pogo_cli.reports.learners import learners_table
 
-        return learners_table([e for case in data.learner_cases.values() for e in case])
+        cases = data.learner_cases
+        data.note_left_out(name)
+        return learners_table([e for case in cases.values() for e in case])
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 
@@ -435,6 +633,15 @@ def save_figures(pairs, out: Path) -> list[Path]:
     return written
 
 
+def describe(pairs, data: ReportData) -> list[str]:
+    """One line per per-experiment or per-case figure among ``pairs``: its stem and what it draws.
+
+    ``variables-vs-episode-narrow-height-random-e3: experiment 3 narrow-height-random (agent
+    random, 2 seeds x 6 episodes)``; figures that are one file (or one per space) get none.
+    """
+    return [f"figure {stem}: {data.described[stem]}" for stem, _ in pairs if stem in data.described]
+
+
 def render_table(frame: pd.DataFrame, fmt: str) -> str:
     from pogo_cli.output import render_rows
 
@@ -444,7 +651,8 @@ def render_table(frame: pd.DataFrame, fmt: str) -> str:
 
 
 def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list[Path]:
-    """Every table (csv, markdown, latex) and figure that the data allows; warns for each skipped."""
+    """Every table (csv, markdown, latex) and figure that the data allows; warns for each skipped,
+    and says what each per-experiment or per-case figure draws (:func:`describe`)."""
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     for name in TABLES:
@@ -459,7 +667,11 @@ def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list
             written.append(path)
     for name in FIGURES:
         try:
-            written += save_figures(draw(name, data), out)
+            pairs = draw(name, data)
         except MissingData as exc:
             warn(f"skipped figure {exc}")
+            continue
+        written += save_figures(pairs, out)
+        for line in describe(pairs, data):
+            warn(line)
     return written

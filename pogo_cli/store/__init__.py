@@ -323,15 +323,22 @@ class Store:
 
     # -- ground truth ---------------------------------------------------------
 
-    def find_optimum(self, config_hash: str):
-        """The stored optimum (a truth.Optimum) of this identity, or None."""
+    def find_optimum(self, config_hash: str, names=None):
+        """The stored optimum (a truth.Optimum) of this identity, or None.
+
+        ``names`` (the space's variables in order) orders its design: a stored
+        design is a mapping read by name, since PostgreSQL's JSONB keeps its
+        keys in its own order, not in the order they were written.
+        """
         from pogo_cli.truth import Optimum
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == config_hash)).first()
         if row is None:
             return None
-        return Optimum(dict(row.design), row.height, row.value, row.method, row.evaluations, row.wall_s)
+        design = row.design if isinstance(row.design, dict) else json.loads(row.design)
+        found = Optimum(dict(design), row.height, row.value, row.method, row.evaluations, row.wall_s)
+        return found if names is None else found.ordered(names)
 
     def replace_optimum(self, spec, optimum) -> None:
         """Overwrite the stored optimum of ``spec`` with a better one (``pogo optimum --refresh``)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 from sqlalchemy import func, insert, select, text
 
 from pogo_cli.errors import UsageError
+from pogo_cli.store.db import display_url
 from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
                                    RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
 
@@ -29,7 +30,7 @@ def table_counts(engine) -> dict[str, int]:
 def require_empty(store) -> None:
     """UsageError if ``store`` holds any pogo row (checked before anything writes to it)."""
     if any(table_counts(store.engine).values()):
-        raise UsageError(f"{store.url}: the destination already holds pogo data; "
+        raise UsageError(f"{display_url(store.url)}: the destination already holds pogo data; "
                          "db copy writes only into an empty database")
 
 

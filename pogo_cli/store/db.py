@@ -126,7 +126,63 @@ def make_engine(url: str) -> Engine:
     # checked before use, since a server may drop idle ones.
     # Times are stored and read in UTC whatever the server's zone.
     args = {"options": "-c timezone=UTC"} if make_url(url).get_backend_name() == "postgresql" else {}
-    return create_engine(url, isolation_level="READ COMMITTED", pool_pre_ping=True, connect_args=args)
+    return server_engine(url, isolation_level="READ COMMITTED", pool_pre_ping=True, connect_args=args)
+
+
+def server_engine(url: str, **options) -> Engine:
+    """An engine of a database server whose every connection attempt that fails is one line.
+
+    Every engine pogo makes for a server comes from here, so the first
+    connection of any command (run, sql, report, db ...) fails the same way: a
+    RuntimeFault naming the URL, its password hidden, and the server's problem.
+    """
+    engine = create_engine(url, **options)
+
+    def connect(dialect, _record, cargs, cparams):
+        try:
+            return dialect.connect(*cargs, **cparams)
+        except dialect.loaded_dbapi.Error as exc:
+            raise RuntimeFault(f"{display_url(url)}: cannot connect: {connect_failure(url, exc)}") from None
+
+    event.listen(engine, "do_connect", connect)
+    return engine
+
+
+def display_url(url: str) -> str:
+    """The URL as pogo prints it: the password, if any, as ***."""
+    return make_url(url).render_as_string(hide_password=True)
+
+
+def connect_failure(url: str, exc: Exception) -> str:
+    """What a failed connection to the server at ``url`` says, in a few words (from the driver's message)."""
+    import re
+
+    parsed = make_url(url)
+    host = parsed.host or "localhost"
+    where = f"{host}:{parsed.port or 5432}" if parsed.host else "this machine's socket"
+    text = " ".join(str(exc).split())
+    # libpq: 'connection to server at "H", port P failed: FATAL:  <reason>' (one per address tried).
+    reason = re.split(r"failed: (?:FATAL: )?", text)[-1].strip()
+    lowered = text.lower()
+    if "connection refused" in lowered:
+        return f"connection refused (is the server running on {where}?)"
+    if ("failed to resolve host" in lowered or "could not translate host name" in lowered
+            or "name or service not known" in lowered or "nodename nor servname" in lowered):
+        return f'could not translate host name "{host}" to an address (is the host name right?)'
+    match = re.search(r'password authentication failed for user "[^"]*"', text)
+    if match:
+        return f"{match.group(0)} (check the user and password in the URL)"
+    if "no password supplied" in lowered:
+        return "the server asks for a password and the URL gives none (USER:PASSWORD@HOST)"
+    match = re.search(r'database "([^"]+)" does not exist', text)
+    if match:
+        return f'{match.group(0)} on {where} (create it first, e.g. createdb {match.group(1)})'
+    match = re.search(r'role "([^"]+)" does not exist', text)
+    if match:
+        return f"{match.group(0)} on {where}"
+    if "timeout expired" in lowered or "timed out" in lowered:
+        return f"no answer from {where} (timeout expired)"
+    return reason[:300] or type(exc).__name__
 
 
 def release_sqlite(path: Path | None) -> None:
@@ -163,7 +219,7 @@ def sqlite_header(path: Path) -> bytes:
     return header
 
 
-def readonly_connect(path: Path) -> sqlite3.Connection:
+def readonly_connect(path: Path, detect_types: int = 0) -> sqlite3.Connection:
     """A read-only sqlite3 connection that creates no file beside the database.
 
     Rollback-journal files are read in place. A WAL file whose -wal exists has
@@ -177,7 +233,7 @@ def readonly_connect(path: Path) -> sqlite3.Connection:
     if wal_mode and not Path(f"{path}-wal").exists():
         uri += "&immutable=1"
     try:
-        return sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000)
+        return sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000, detect_types=detect_types)
     except sqlite3.Error as exc:
         raise RuntimeFault(f"{path}: cannot open the database read-only ({exc})") from None
 

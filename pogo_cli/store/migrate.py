@@ -21,7 +21,7 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import readonly_connect, sqlite_path
+from pogo_cli.store.db import display_url, readonly_connect, sqlite_path
 
 VERSION_TABLE = "pogo_schema_version"
 
@@ -90,7 +90,7 @@ def inspect_schema(url: str, engine: Engine | None = None) -> SchemaState:
         revision = None
         if VERSION_TABLE in tables:
             revision = conn.execute(text(f"SELECT version_num FROM {VERSION_TABLE}")).scalar()
-    return _classify(revision, bool(tables - {VERSION_TABLE}), url)
+    return _classify(revision, bool(tables - {VERSION_TABLE}), display_url(url))
 
 
 #: Key of the PostgreSQL advisory lock that serialises schema creation and upgrades.
@@ -148,7 +148,7 @@ def require_current(url: str, engine: Engine | None = None, *, create: bool) -> 
     ``create``: a new (absent or empty) database may be created at head.
     """
     state = inspect_schema(url, engine)
-    where = sqlite_path(url) or url
+    where = sqlite_path(url) or display_url(url)  # never print a password
     if state.status == "old":
         raise RuntimeFault(
             f"{where}: database schema is at revision {state.revision}, this pogo needs "

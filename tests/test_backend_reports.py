@@ -1,0 +1,165 @@
+"""Every table and figure is the same on SQLite and PostgreSQL.
+
+PostgreSQL's JSONB keeps a mapping's keys in its own order (shortest first),
+not in the order they were written, so a stored design or config read by
+position draws the wrong design there (issue 14: the co-design figure said
+"k 0 N/m, pause 11520000 ms"). One database is built on SQLite, copied to a
+real PostgreSQL server with `pogo db copy`, and every table (every format)
+and every figure (its texts and drawn data) is compared between the two.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import fixture_db
+from clihelp import run_cli
+from pogo_cli.reports import build
+from pogo_cli.store import Store
+from pogo_cli.truth import Optimum, truth_spec
+
+CODESIGN = {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008, "stroke_up": 0.008}
+
+
+@pytest.fixture(scope="module")
+def databases(tmp_path_factory, pg_server):
+    """(SQLite path, PostgreSQL URL) holding the same rows."""
+
+    from pogo_cli.store.copy import copy_database
+
+    path = tmp_path_factory.mktemp("backends") / "reports.db"
+    store = fixture_db.build(path)
+    store.write_optimum(truth_spec(["space=narrow"]),
+                        Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
+    store.write_optimum(truth_spec(["space=codesign"]),
+                        Optimum(dict(CODESIGN), 0.1396, 0.1396, "hand", 10, 0.5))
+    store.close()
+    from pogo_cli import sweep as sweeps
+
+    store = Store.open(str(path))
+    for space in ("narrow", "broad"):
+        sweeps.run_sweep(sweeps.sweep_spec([f"space={space}"], 5), store)
+    store.close()
+    url = pg_server.create_database()
+    src, dst = Store.open_existing(str(path)), Store.open(url)
+    try:
+        copy_database(src, dst)
+    finally:
+        src.close()
+        dst.close()
+    return str(path), url
+
+
+def test_jsonb_really_reorders_the_stored_design(databases):
+    from sqlalchemy import text
+
+    _, url = databases
+    store = Store.open_existing(url)
+    try:
+        with store.engine.connect() as conn:
+            raw = conn.execute(text("SELECT design::text FROM optima WHERE space = 'codesign'")).scalar_one()
+    finally:
+        store.close()
+    # The premise of this file: the server hands the keys back in another order.
+    assert list(json.loads(raw)) != list(CODESIGN)
+
+
+@pytest.mark.parametrize("name", build.TABLES)
+@pytest.mark.parametrize("fmt", ["text", "csv", "json", "markdown", "latex"])
+def test_every_table_is_the_same_on_both(databases, capsys, name, fmt):
+    sqlite, postgres = (run_cli(capsys, "report", "--table", name, "--format", fmt, "--db", db)
+                        for db in databases)
+    assert sqlite == postgres
+    assert sqlite[0] == 0, sqlite
+
+
+def _signature(fig) -> list:
+    """What a figure shows: every axes' texts, lines, collections and images."""
+    shown = []
+    for ax in fig.axes:
+        shown.append(("title", ax.get_title(), ax.get_xlabel(), ax.get_ylabel()))
+        legend = ax.get_legend()
+        if legend is not None:
+            shown.append(("legend", [t.get_text() for t in legend.get_texts()]))
+        shown += [("text", t.get_text()) for t in ax.texts]
+        shown += [("line", line.get_label(), np.asarray(line.get_xydata()).round(12).tolist())
+                  for line in ax.lines]
+        for collection in ax.collections:
+            offsets = np.asarray(collection.get_offsets()).round(12).tolist()
+            array = collection.get_array()
+            values = None if array is None else np.asarray(array).round(12).tolist()
+            shown.append(("collection", type(collection).__name__, offsets, values))
+        shown += [("image", np.asarray(im.get_array()).round(12).tolist()) for im in ax.images]
+    return shown
+
+
+@pytest.mark.parametrize("name", build.FIGURES)
+def test_every_figure_draws_the_same_on_both(databases, name):
+    import matplotlib.pyplot as plt
+
+    drawn = []
+    for db in databases:
+        data = build.ReportData([], Store.open_existing(db))
+        try:
+            pairs = build.draw(name, data)
+        except build.MissingData as exc:
+            drawn.append(("missing", str(exc)))
+            continue
+        drawn.append([(stem, _signature(fig)) for stem, fig in pairs])
+        for _, fig in pairs:
+            plt.close(fig)
+    assert drawn[0] == drawn[1]
+    assert drawn[0][0] != "missing" or name in ("learner-ecdf", "learner-regret"), drawn[0]
+
+
+def test_the_codesign_figure_draws_the_stored_design_on_postgresql(databases):
+    import matplotlib.pyplot as plt
+
+    _, url = databases
+    (stem, fig), = build.draw("codesign-jump", build.ReportData([], Store.open_existing(url)))
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[0] == "co-designed: k 11520 N/m, pause 229 ms, strokes 8.0/8.0 mm (0.1396 m)"
+    codesigned = fig.axes[0].lines[0].get_ydata()
+    assert abs(codesigned.max() - 0.1396) < 1e-3  # the drawn jump is the quoted one
+    plt.close(fig)
+
+
+def test_pogo_optimum_prints_the_design_in_the_spaces_order_on_both(databases, capsys):
+    outputs = []
+    for db in databases:
+        code, text_out, err = run_cli(capsys, "optimum", "space=codesign", "--db", db)
+        assert (code, err) == (0, ""), err
+        code, json_out, err = run_cli(capsys, "optimum", "space=codesign", "--format", "json", "--db", db)
+        assert (code, err) == (0, ""), err
+        outputs.append((text_out, json_out))
+    assert outputs[0] == outputs[1]
+    text_out, json_out = outputs[1]
+    assert [line.split()[0] for line in text_out.splitlines()[1:]] == [
+        "spring_k", "zeta", "pause", "stroke_down", "stroke_up", "max_height", "reward"]
+    assert list(json.loads(json_out)["design"]) == list(CODESIGN)
+    assert json.loads(json_out)["design"] == CODESIGN
+
+
+def test_a_stored_design_missing_a_variable_is_a_runtime_fault():
+    from pogo_cli.errors import RuntimeFault
+
+    found = Optimum({"spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0)
+    with pytest.raises(RuntimeFault, match=r"variables \['spring_k'\], not the space's \['spring_k', 'zeta'\]"):
+        found.values(["spring_k", "zeta"])
+    assert Optimum({"zeta": 2.0, "spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0).values(["spring_k", "zeta"]) == [1.0, 2.0]
+
+
+def test_no_message_prints_a_servers_password(pg_server, tmp_path, capsys):
+    from pgserver import PASSWORD
+
+    name = pg_server.create_database().rsplit("/", 1)[1]
+    url = pg_server.password_url(name)
+    assert run_cli(capsys, "run", "agent=random", "seeds.count=1", "episodes=3", "n_jobs=1", "--quiet",
+                   "--db", url)[0] == 0
+    source = str(tmp_path / "src.db")
+    assert run_cli(capsys, "run", "agent=random", "seeds.count=1", "episodes=3", "n_jobs=1", "--quiet",
+                   "--db", source)[0] == 0
+    code, _, err = run_cli(capsys, "db", "copy", source, url)
+    assert code == 2 and PASSWORD not in err and ":***@" in err, err
+    assert err.endswith("the destination already holds pogo data; db copy writes only into an empty database\n")
