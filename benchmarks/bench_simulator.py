@@ -2,9 +2,18 @@
 
 Baseline: the original approach, one solve_ivp call per design with a Python
 right-hand side (RK45, rtol 1e-6, max_step 1 ms), same equations, same run.
+The outcomes' cost (energy, peak power, ... beside the height) is measured
+against the height-only simulator of HEIGHT_ONLY_COMMIT, compiled in the same
+run from git history.
 """
 
 from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -14,6 +23,71 @@ from pogo_cli.config import physics_preset
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged, simulate_naive
 from pogo_cli.physics.simulator import Simulator
+
+
+#: The last commit whose simulator computed the height and sums only (release
+#: 0.4.1): the baseline of the row "outcomes: per-design cost against height-only".
+#: Pinned, so the row keeps measuring the same thing once the outcomes are committed.
+HEIGHT_ONLY_COMMIT = "3068399bcb0e02e3e46fb426f2f708c6726925a4"
+
+
+def _load_height_only(directory: Path):
+    """HEIGHT_ONLY_COMMIT's simulator module, imported from ``directory``; None without git history."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        source = subprocess.run(["git", "show", f"{HEIGHT_ONLY_COMMIT}:pogo_cli/physics/simulator.py"],
+                                cwd=root, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = directory / "height_only_simulator.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("height_only_simulator", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def _outcome_cost(model, command, sim, designs, ks, zs) -> dict:
+    """Per-design time of every outcome against the height-only simulator, both timed here, now."""
+    with tempfile.TemporaryDirectory(prefix="pogo-bench-") as tmp:
+        module = _load_height_only(Path(tmp))
+        if module is None:
+            print(f"outcomes: per-design cost against height-only: skipped (no git history with "
+                  f"{HEIGHT_ONLY_COMMIT[:7]})")
+            return {}
+        old = module.Simulator(model, command)
+        old.simulate(designs[0])
+        old.evaluate(ks[:4], zs[:4])
+        sim.evaluate_outcomes(ks[:4], zs[:4])
+        max_threads = numba.config.NUMBA_NUM_THREADS
+        rows = {}
+        # (label, numba threads, height-only call, every-outcome call, designs per call)
+        single = ([old.simulate(d) for d in designs], [sim.simulate(d) for d in designs])
+        cases = [("single", None, lambda: [old.simulate(d) for d in designs],
+                  lambda: [sim.simulate(d) for d in designs], len(designs)),
+                 ("batch1", 1, lambda: old.evaluate(ks, zs), lambda: sim.evaluate_outcomes(ks, zs),
+                  len(ks)),
+                 ("batch2", min(2, max_threads), lambda: old.evaluate(ks, zs),
+                  lambda: sim.evaluate_outcomes(ks, zs), len(ks))]
+        # Same designs, same heights: the baseline simulates the same jumps.
+        assert all(a.max_height == b.max_height for a, b in zip(*single))
+        for label, threads, height_only, every, count in cases:
+            if threads is not None:
+                numba.set_num_threads(threads)
+            # Alternate the two so a change in the machine's load hits both alike.
+            t_old = t_new = float("inf")
+            for _ in range(2):
+                t_old = min(t_old, best_of(height_only))
+                t_new = min(t_new, best_of(every))
+            rows[label] = (t_new / count, t_old / count)
+        numba.set_num_threads(max_threads)
+    results = {}
+    for label, (new, old_t) in rows.items():
+        print(f"outcomes: per-design cost against height-only ({HEIGHT_ONLY_COMMIT[:7]}), {label:6s} "
+              f"{new * 1e6:7.1f} us vs {old_t * 1e6:7.1f} us: {new / old_t:5.2f}x")
+        results[f"outcomes_{label}_ratio"] = new / old_t
+    return results
 
 
 def run() -> dict:
@@ -69,6 +143,7 @@ def run() -> dict:
         print(f"edge of the range, {label + ':':26s}{seconds * 1e6:9.0f} us/design "
               f"({seconds / single:.0f}x a paper design)")
         results[f"edge {label}"] = seconds * 1e6
+    results.update(_outcome_cost(model, command, sim, designs[:1000], ks, zs))
     return results
 
 

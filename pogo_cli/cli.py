@@ -19,6 +19,7 @@ import typer
 
 from pogo_cli import signals
 from pogo_cli.errors import PogoError, UsageError
+from pogo_cli.output import Format
 
 app = typer.Typer(
     name="pogo",
@@ -71,10 +72,14 @@ def _root(
     """
 
 
-class SimulateFormat(str, Enum):
-    text = "text"
-    json = "json"
-    csv = "csv"
+def _format_option(allowed: tuple[str, ...], what: str = "Output format"):
+    """``--format`` of a command: the one Format type, limited to what the command prints."""
+    def only(value: str) -> Format:
+        if value not in allowed:
+            raise typer.BadParameter(f"{value!r} is not one of {', '.join(map(repr, allowed))}")
+        return Format(value)
+
+    return typer.Option("--format", help=f"{what}.", callback=only, metavar=f"[{'|'.join(allowed)}]")
 
 
 @app.command()
@@ -82,13 +87,16 @@ def simulate(
     spring_k: Annotated[Optional[float], typer.Option("--spring-k", help="Spring constant alpha in N/m (>= 0).")] = None,
     zeta: Annotated[Optional[float], typer.Option("--zeta", help="Damping ratio zeta (>= 0).")] = None,
     designs: Annotated[Optional[Path], typer.Option("--designs", help="CSV file with columns spring_k,zeta; one output row per design.")] = None,
-    fmt: Annotated[SimulateFormat, typer.Option("--format", help="Output format.")] = SimulateFormat.text,
+    fmt: Annotated[str, _format_option(("text", "json", "csv"))] = "text",
     overrides: OverridesArg = None,
 ) -> None:
     """Simulate the stutter jump of one design, or of every design in a CSV file.
 
-    Prints the max height (m) over the 1 ms samples and the four sums of the
-    paper's eq. 4 (x, xdot, x_a, xdot_a).
+    Prints the max height (m) over the 1 ms samples, the four sums of the
+    paper's eq. 4 (x, xdot, x_a, xdot_a), and every other outcome: the apex
+    time (s), the actuator energy (J, the integral of |F_a xdot_a|), its peak
+    power (W), the max spring compression (m) and the command's own energy
+    (J, the authors' integral of |m_a xddot_a xdot_a|).
 
     Examples:
 
@@ -111,16 +119,16 @@ def simulate(
     if spring_k is None or zeta is None:
         raise UsageError("give --spring-k and --zeta, or --designs FILE.csv")
     result = evaluate.evaluate_design(spring_k, zeta, overrides)
-    if fmt is SimulateFormat.json:
+    if fmt is Format.json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
         return
-    row = (result["spring_k"], result["zeta"], result["max_height"], *result["sums"])
-    if fmt is SimulateFormat.csv:
+    row = evaluate.design_row(result)
+    if fmt is Format.csv:
         sys.stdout.write(render_rows(evaluate.COLUMNS, [row], "csv"))
         return
-    units = ("N/m", "", "m", "m", "m/s", "m", "m/s")
     width = max(map(len, evaluate.COLUMNS))
-    for name, value, unit in zip(evaluate.COLUMNS, row, units):
+    for name, value in zip(evaluate.COLUMNS, row):
+        unit = "" if evaluate.UNITS[name] in ("", "-") else evaluate.UNITS[name]
         sys.stdout.write(f"{name.ljust(width)}  {value:.9g} {unit}".rstrip() + "\n")
 
 
@@ -156,6 +164,7 @@ def run(
     import pandas as pd
 
     from pogo_cli import config, launchers, orchestrate
+    from pogo_cli.agents import learns_last_episode
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
     from pogo_cli.store.db import display_url
@@ -176,11 +185,12 @@ def run(
         for spec in specs:
             outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
         signals.check()  # a Stop that a library swallowed still stops pogo here
-        # TD3's learned design is its last episode (the paper's); a sampler's last
-        # episode is only its last trial, so its recommendation stands for it.
-        td3 = [o.experiment_id for o, s in zip(outcomes, specs) if s.agent_name == "td3"]
-        others = [o.experiment_id for o, s in zip(outcomes, specs) if s.agent_name != "td3"]
-        frame = pd.concat([store.learned_designs(td3), store.recommended_designs(others)])
+        # A learner's registered rule says which design it learned: TD3's last
+        # episode (the paper's); a sampler's last episode is only its last trial,
+        # so its recommendation stands for it.
+        last = [o.experiment_id for o, s in zip(outcomes, specs) if learns_last_episode(s.agent_name)]
+        others = [o.experiment_id for o, s in zip(outcomes, specs) if not learns_last_episode(s.agent_name)]
+        frame = pd.concat([store.learned_designs(last), store.recommended_designs(others)])
         summary = render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text")
         orchestrate.shutdown_workers()
         store.close()
@@ -225,17 +235,12 @@ def _late_signals() -> None:
         signal.signal(getattr(signal, sig), handler)
 
 
-class SweepFormat(str, Enum):
-    text = "text"
-    json = "json"
-
-
 @app.command()
 def sweep(
     overrides: OverridesArg = None,
     resolution: Annotated[int, typer.Option("--resolution", help="Grid points per axis (N x N designs).")] = 201,
     db: DbOption = None,
-    fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
+    fmt: Annotated[str, _format_option(("text", "json"))] = "text",
 ) -> None:
     """Evaluate every design of an N x N grid over a design space and store the heights.
 
@@ -259,7 +264,7 @@ def sweep(
         store.close()
     grid_best = result.best()
     refined = sweeps.refine(spec, grid_best[0], grid_best[1])
-    if fmt is SweepFormat.json:
+    if fmt is Format.json:
         keys = ("spring_k", "zeta", "max_height")
         sys.stdout.write(json.dumps({
             "sweep_id": result.sweep_id, "space": spec.space.name, "resolution": resolution,
@@ -281,7 +286,7 @@ def sweep(
 def optimum(
     overrides: OverridesArg = None,
     db: DbOption = None,
-    fmt: Annotated[SweepFormat, typer.Option("--format", help="Output format.")] = SweepFormat.text,
+    fmt: Annotated[str, _format_option(("text", "json"))] = "text",
     refresh: Annotated[bool, typer.Option("--refresh", help="Search again; keep whichever optimum is better.")] = False,
     multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Every problem of the Cartesian product of comma lists (space=narrow,broad).")] = False,
 ) -> None:
@@ -315,7 +320,7 @@ def optimum(
     try:
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
             found, stored, reused = truth.stored_or_found(spec, store, refresh=refresh)
-            if fmt is SweepFormat.json:
+            if fmt is Format.json:
                 result = {
                     "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
                     "max_height": found.height, "reward_value": found.value, "method": found.method,
@@ -330,7 +335,7 @@ def optimum(
             sys.stdout.flush()
     finally:
         store.close()
-    if fmt is SweepFormat.json:
+    if fmt is Format.json:
         sys.stdout.write(json.dumps(results if multirun else results[0], allow_nan=False) + "\n")
 
 
@@ -352,21 +357,13 @@ def _optimum_text(spec, found, stored, reused: bool, refresh: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
-class ReportFormat(str, Enum):
-    text = "text"
-    markdown = "markdown"
-    csv = "csv"
-    latex = "latex"
-    json = "json"
-
-
 @app.command()
 def report(
     overrides: OverridesArg = None,
     table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs or learners.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
-    fmt: Annotated[ReportFormat, typer.Option("--format", help="Table output format.")] = ReportFormat.text,
+    fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
     out: Annotated[Path, typer.Option("--out", help="Directory for figures and --all output.")] = Path("results/figures"),
     db: DbOption = None,
 ) -> None:
@@ -431,17 +428,11 @@ def report(
             sys.stdout.write(f"{path}\n")
 
 
-class SqlFormat(str, Enum):
-    text = "text"
-    csv = "csv"
-    json = "json"
-
-
 @app.command()
 def sql(
     query: Annotated[str, typer.Argument(help="One SELECT (or WITH ... SELECT) query.")],
     db: DbOption = None,
-    fmt: Annotated[SqlFormat, typer.Option("--format", help="Output format.")] = SqlFormat.text,
+    fmt: Annotated[str, _format_option(("text", "csv", "json"))] = "text",
     timeout: Annotated[float, typer.Option("--timeout", help="Stop the query after this many seconds.")] = 10.0,
 ) -> None:
     """Run one read-only SQL query over the results database.

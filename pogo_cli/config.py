@@ -198,9 +198,8 @@ def show(overrides: Sequence[str] = ()) -> str:
         return dumper.represent_scalar("tag:yaml.org,2002:float", text)
 
     Dumper.add_representer(float, exact_float)
-    valid = validate(compose(overrides))
+    valid = load(overrides)
     check_learner(valid.agent)  # what `pogo run` refuses, show refuses too
-    refuse_shadowed(overrides, valid)
     dumped = valid.model_dump(mode="json")
     dumped["name"] = valid.experiment_name
     return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
@@ -244,13 +243,28 @@ def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
     return [prefix.rstrip(".")]
 
 
+def load(overrides: Sequence[str] = ()):
+    """The validated config of these overrides (``schema.PogoConfig``), with the checks every
+    command makes: the one object an entry point composes and passes down."""
+    cfg = validate(compose(overrides))
+    refuse_shadowed(overrides, cfg)
+    return cfg
+
+
+def load_problem(overrides: Sequence[str] = ()):
+    """The design problem (``problem.DesignProblem``) of these overrides."""
+    from pogo_cli.problem import DesignProblem
+
+    return DesignProblem.from_config(load(overrides))
+
+
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
     """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
-    cfg = compose(overrides)
-    spec = spec_from_config(cfg)
-    refuse_shadowed(overrides, validate(cfg))
-    check_learner(spec.agent)
-    return spec
+    from pogo_cli.spec import RunSpec
+
+    cfg = load(overrides)
+    check_learner(cfg.agent)
+    return RunSpec.from_config(cfg)
 
 
 def refuse_shadowed(overrides: Sequence[str], valid) -> None:

@@ -5,14 +5,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from pogo_cli.design import DesignSpace
-from pogo_cli.physics.params import Design
-from pogo_cli.physics.simulator import Simulator
-from pogo_cli.rewards import Reward
+from pogo_cli.problem import DesignProblem
 
 
 class DesignEnv(gym.Env):
-    """Action: the design space's variables, normalised to [-1, 1]^d.
+    """Action: the problem's design variables, normalised to [-1, 1]^d.
 
     ``reset`` returns the zero observation. ``step`` simulates the design for
     1 s, ends the episode (terminated=True, truncated=False) and returns as
@@ -20,29 +17,24 @@ class DesignEnv(gym.Env):
     4 x n_samples series of x, xdot, x_a, xdot_a (``"series"``, as the
     original code did). ``info`` carries the design (d values in the
     variables' units), the spring constant (N/m) and damping ratio it used,
-    the height (m) and the sums.
+    the height (m), the reward, the sums and every outcome (``outcomes``).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, simulator: Simulator, space: DesignSpace, reward: Reward,
-                 observation: str = "sums"):
+    def __init__(self, problem: DesignProblem, observation: str = "sums"):
         super().__init__()
         if observation not in ("sums", "series"):
             raise ValueError(f"observation must be 'sums' or 'series', got {observation!r}")
-        self.simulator = simulator
-        self.space = space
-        self.reward_fn = reward
+        self.problem = problem
+        self.space = problem.space
         self.observation = observation
-        shape = (4,) if observation == "sums" else (4, simulator.params.n_samples)
+        shape = (4,) if observation == "sums" else (4, problem.model.n_samples)
         # Unbounded in principle; finite limits keep the env checkers quiet.
         big = np.finfo(np.float32).max
         self.observation_space = gym.spaces.Box(-big, big, shape=shape, dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(space.dim,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(problem.space.dim,), dtype=np.float32)
         self._zero = np.zeros(shape, dtype=np.float32)
-        targets = [v.target for v in space.variables]
-        self._rod_index = tuple(targets.index(t) if t in targets else None
-                                for t in ("model.spring_k", "model.zeta"))
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -59,30 +51,21 @@ class DesignEnv(gym.Env):
     def evaluate(self, design) -> dict:
         """Simulate one design (d values in the variables' units): the ``info`` dict ``step`` gives.
 
-        The one evaluation every learner uses, so all see the same simulator,
-        bounds and reward.
+        The one evaluation every learner uses, so all see the same problem.
         """
         return self._simulate(np.asarray(design, dtype=float))[0]
 
     def _simulate(self, design: np.ndarray):
-        if self.space.rod_only:
-            # One command for every design, built once; only alpha and zeta change.
-            simulator = self.simulator
-            k, z = self._rod_index
-            spring_k = float(design[k]) if k is not None else simulator.params.spring_k
-            zeta = float(design[z]) if z is not None else simulator.params.zeta
-        else:
-            model, command = self.space.apply(self.simulator.params, self.simulator.command_params, design)
-            spring_k, zeta = model.spring_k, model.zeta
-            simulator = Simulator(model, command, self.simulator.min_substeps)
-        jump = simulator.simulate(Design(spring_k, zeta))
-        height = jump.max_height
+        jump = self.problem.simulate(design)
+        outcomes = jump.outcomes
+        rod = jump.design
         # The reward goes into info too: SB3's vector env keeps only a float32 copy.
-        info = {"design": design, "spring_k": spring_k, "zeta": zeta, "height": height,
-                "reward": float(self.reward_fn(height)), "sums": jump.sums}
+        info = {"design": design, "spring_k": rod.spring_k, "zeta": rod.zeta,
+                "height": outcomes["max_height"], "reward": self.problem.reward.value(outcomes),
+                "sums": jump.sums, "outcomes": outcomes}
         return info, jump
 
 
 def make_env(spec) -> DesignEnv:
     """The environment of a RunSpec."""
-    return DesignEnv(Simulator(spec.model, spec.command), spec.space, spec.reward, spec.observation)
+    return DesignEnv(spec.problem, spec.observation)

@@ -9,28 +9,40 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, validate
 from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.outcomes import NAMES, UNITS as UNITS_OF
 
-#: Output columns of a design evaluation (DESIGN.md section 3).
-COLUMNS = ("spring_k", "zeta", "max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot")
+#: The design columns of `pogo simulate`; every outcome follows them.
 DESIGN_COLUMNS = ("spring_k", "zeta")
+#: Outcome columns: DESIGN.md's contract first (max height, the four sums), then the others
+#: in physics.outcomes' order.
+OUTCOME_COLUMNS = ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
+                   *(n for n in NAMES if n not in ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot")))
+#: Output columns of a design evaluation (DESIGN.md section 3, outcomes added).
+COLUMNS = (*DESIGN_COLUMNS, *OUTCOME_COLUMNS)
+#: Unit of each output column ("" for dimensionless).
+UNITS = {"spring_k": "N/m", "zeta": "", **{n: UNITS_OF[n] for n in OUTCOME_COLUMNS}}
 #: Largest designs file read (bytes); a sweep belongs in `pogo sweep`.
 MAX_DESIGNS_BYTES = 64 * 2**20
 
 
-def _validated(overrides: Sequence[str]):
-    # The whole config is validated (n_jobs, agent, ...), not only the physics:
-    # every command accepts exactly what `pogo run` accepts.
-    return validate(compose(overrides))
+def _problem(overrides: Sequence[str]):
+    """The design problem over (spring_k, zeta) with the overrides' model and command.
 
+    The whole config is validated (n_jobs, agent, ...), not only the physics:
+    every command accepts exactly what `pogo run` accepts.
+    """
+    from dataclasses import replace
 
-def _simulator(cfg):
-    from pogo_cli.physics.simulator import Simulator
+    from pogo_cli.config import load
+    from pogo_cli.design import DesignSpace, DesignVariable
+    from pogo_cli.problem import DesignProblem
+    from pogo_cli.schema import SPRING_K_MAX, ZETA_MAX
 
-    return Simulator(ModelParams(**cfg.model.model_dump()), CommandParams(**cfg.command.model_dump()))
+    cfg = load(overrides)
+    rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
+                                  DesignVariable("zeta", "model.zeta", 0.0, ZETA_MAX, "-")))
+    return cfg, replace(DesignProblem.from_config(cfg), space=rod)
 
 
 def _finite_or_fail(values, what: str) -> None:
@@ -42,17 +54,28 @@ def _finite_or_fail(values, what: str) -> None:
 
 
 def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ()) -> dict:
-    """Simulate one design (spring_k in N/m, zeta dimensionless); heights in m."""
+    """Simulate one design (spring_k in N/m, zeta dimensionless): every outcome by name.
+
+    Keys: ``spring_k``, ``zeta``, ``max_height`` (m), ``sums`` (eq. 4's four,
+    DESIGN.md's JSON contract), then every other outcome (physics.outcomes).
+    """
     from pogo_cli.schema import validate_design
 
-    cfg = _validated(overrides)
+    cfg, problem = _problem(overrides)
     design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
-    design = Design(design_input.spring_k, design_input.zeta)
-    jump = _simulator(cfg).simulate(design)
-    sums = [float(s) for s in jump.sums]
-    _finite_or_fail([jump.max_height, *sums], "simulate")
-    return {"spring_k": design.spring_k, "zeta": design.zeta,
-            "max_height": jump.max_height, "sums": sums}
+    outcomes = problem.evaluate([design_input.spring_k, design_input.zeta]).row(0)
+    _finite_or_fail(list(outcomes.values()), "simulate")
+    result = {"spring_k": design_input.spring_k, "zeta": design_input.zeta,
+              "max_height": outcomes["max_height"],
+              "sums": [outcomes[n] for n in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]}
+    result.update((n, outcomes[n]) for n in OUTCOME_COLUMNS if n not in result and not n.startswith("sum_"))
+    return result
+
+
+def design_row(result: dict) -> tuple:
+    """One evaluated design (``evaluate_design``'s dict) as a row of COLUMNS."""
+    sums = dict(zip(("sum_x", "sum_xdot", "sum_xa", "sum_xadot"), result["sums"]))
+    return tuple(result[c] if c in result else sums[c] for c in COLUMNS)
 
 
 def _decode(path: Path, raw: bytes) -> str:
@@ -130,10 +153,9 @@ def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
 
 def evaluate_designs_file(path: Path, overrides: Sequence[str] = ()) -> list[tuple]:
     """One output row (COLUMNS) per input design, in input order, evaluated in parallel."""
-    cfg = _validated(overrides)
+    cfg, problem = _problem(overrides)
     ks, zs = read_designs(path, cfg.model)
-    heights, sums = _simulator(cfg).evaluate(ks, zs)
-    _finite_or_fail(np.concatenate([heights, sums.ravel()]), str(path))
-    return [(float(k), float(z), float(h), *map(float, s))
-            for k, z, h, s in zip(ks, zs, heights, sums)]
-
+    outcomes = problem.evaluate(np.column_stack([ks, zs]))
+    table = np.column_stack([ks, zs, *(outcomes[n] for n in OUTCOME_COLUMNS)])
+    _finite_or_fail(table[:, 2:].ravel(), str(path))
+    return [tuple(row) for row in table.tolist()]

@@ -13,9 +13,20 @@ import decimal
 import io
 import json
 import math
+from enum import Enum
 from typing import Any, Sequence
 
 FORMATS = ("text", "csv", "json", "markdown", "latex")
+
+
+class Format(str, Enum):
+    """The one output-format type of every command (each accepts the subset it can print)."""
+
+    text = "text"
+    csv = "csv"
+    json = "json"
+    markdown = "markdown"
+    latex = "latex"
 
 _NONFINITE_JSON = {math.inf: "Infinity", -math.inf: "-Infinity"}
 

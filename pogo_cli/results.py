@@ -41,6 +41,7 @@ class SeedResult:
     variables: tuple[str, ...] = ("spring_k", "zeta")
     design: np.ndarray | None = None  # (n, d); None: the columns spring_k, zeta
     recommendation: Recommendation | None = None
+    outcomes: np.ndarray | None = None  # (n, len(physics.outcomes.NAMES)): every outcome per episode
 
     def design_matrix(self) -> np.ndarray:
         """(n, d) values of ``variables``."""

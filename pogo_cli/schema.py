@@ -19,7 +19,7 @@ normalised config: ``episodes=3.0`` and ``episodes=3``, or ``11520`` and
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal, Mapping, Optional, Union
+from typing import Annotated, Any, Literal, Mapping, Optional, Union, get_args
 
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError,
                       model_validator)
@@ -209,7 +209,13 @@ class TargetReward(_Section):
     target_height: Real = Field(gt=0.0, le=100.0)
 
 
-RewardConfig = Annotated[Union[HeightReward, TargetReward], Field(discriminator="name")]
+class EfficiencyReward(_Section):
+    """Max height per joule of actuator energy (m/J), from the simulation's outcomes."""
+
+    name: Literal["efficiency"]
+
+
+RewardConfig = Annotated[Union[HeightReward, TargetReward, EfficiencyReward], Field(discriminator="name")]
 
 
 def _as_tuple(value: Any) -> Any:
@@ -323,9 +329,9 @@ class GPConfig(_Section):
 #: Learners behind one ``agent`` group, told apart by ``name``.
 AgentConfig = Annotated[Union[TD3Config, RandomConfig, SobolConfig, GridConfig, CmaEsConfig,
                               TPEConfig, GPConfig], Field(discriminator="name")]
-#: The learners driven by an Optuna sampler through ask-and-tell.
-SAMPLER_AGENTS = ("random", "sobol", "grid", "cmaes", "tpe", "gp")
-AGENT_NAMES = ("td3", *SAMPLER_AGENTS)
+#: The agent names the union accepts (pogo_cli.agents registers what each one is).
+AGENT_NAMES = tuple(get_args(model.model_fields["name"].annotation)[0]
+                    for model in get_args(get_args(AgentConfig)[0]))
 
 
 class LocalLauncher(_Section):
@@ -607,6 +613,14 @@ def validate(config: Mapping[str, Any]) -> PogoConfig:
         return PogoConfig.model_validate(dict(config))
     except ValidationError as exc:
         raise UsageError(format_error(exc, config)) from None
+
+
+def validate_reward(values: Any):
+    """Validate a (stored) ``reward`` section; errors name ``reward.key``."""
+    try:
+        return TypeAdapter(RewardConfig).validate_python(values, strict=True)
+    except ValidationError as exc:
+        raise UsageError(format_error(exc, {"reward": values}, prefix="reward.")) from None
 
 
 def validate_section(model: type[BaseModel], values: Any, prefix: str):

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from pogo_cli.design import DesignSpace
+from pogo_cli.problem import DesignProblem
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.rewards import Reward
@@ -85,6 +86,7 @@ class RunSpec:
     n_jobs: int
     launcher: Any = field(repr=False)  # schema.LocalLauncher or DaskLauncher
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
+    problem: Any = field(repr=False, compare=False, default=None)  # problem.DesignProblem
 
     @classmethod
     def from_config(cls, cfg) -> "RunSpec":
@@ -102,6 +104,7 @@ class RunSpec:
             observation=cfg.env.observation, episodes=cfg.budget,
             seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs, launcher=cfg.launcher,
             config_json=json.dumps(normalised, sort_keys=True),
+            problem=DesignProblem.from_config(cfg),
         )
 
     @property

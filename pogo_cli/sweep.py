@@ -5,16 +5,17 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, refuse_shadowed, validate
+from pogo_cli.config import load
 from pogo_cli.design import DesignSpace
+from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.problem import DesignProblem
 
 DEFAULT_RESOLUTION = 201
 
@@ -28,6 +29,7 @@ class SweepSpec:
     command: CommandParams
     resolution: int
     identity: dict  # normalised space, model, command and resolution
+    problem: DesignProblem  # the problem over (spring_k, zeta), in the grid's order
 
     @property
     def config_hash(self) -> str:
@@ -67,9 +69,9 @@ def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
         raise UsageError(f"--resolution: must be an integer >= 2, got {resolution!r}")
     if resolution > 2001:
         raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
-    cfg = validate(compose(overrides))  # the whole config, as for every command
-    refuse_shadowed(overrides, cfg)
-    full = DesignSpace.from_config(cfg.space)
+    cfg = load(overrides)  # the whole config, as for every command
+    problem = DesignProblem.from_config(cfg)
+    full = problem.space
     k, z = full.variable("model.spring_k"), full.variable("model.zeta")
     if full.dim != 2 or k is None or z is None:
         raise UsageError(
@@ -79,8 +81,8 @@ def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
     space = DesignSpace(full.name, (k, z))  # grid order: spring_k, then zeta
     dump = cfg.model_dump(mode="json")
     identity = sweep_identity(dump["space"], dump["model"], dump["command"], resolution)
-    return SweepSpec(space, ModelParams(**cfg.model.model_dump()),
-                     CommandParams(**cfg.command.model_dump()), resolution, identity)
+    return SweepSpec(space, problem.model, problem.command, resolution, identity,
+                     replace(problem, space=space))
 
 
 def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
@@ -91,12 +93,10 @@ def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    from pogo_cli.physics.simulator import Simulator
-
-    sim = Simulator(spec.model, spec.command)
+    """The grid's spring constants (N/m), damping ratios, heights (m) and the time it took (s)."""
     ks, zs = grid(spec.space, spec.resolution)
     start = time.perf_counter()
-    heights, _ = sim.evaluate(ks, zs)
+    heights = spec.problem.evaluate(np.column_stack([ks, zs])).heights
     if not np.isfinite(heights).all():
         # Inside the validated range this is a simulator bug: say so, store nothing.
         i = int(np.argmax(~np.isfinite(heights)))
@@ -109,15 +109,10 @@ def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float,
     """Nelder-Mead on the max height from a grid design, inside the space's bounds."""
     from scipy.optimize import minimize
 
-    from pogo_cli.physics.params import Design
-    from pogo_cli.physics.simulator import Simulator
-
-    sim = Simulator(spec.model, spec.command)
     space = spec.space
 
     def negative_height(a):
-        k, z = space.to_design(a)
-        return -sim.simulate(Design(k, z)).max_height
+        return -float(spec.problem.evaluate(space.to_design(a)).heights[0])
 
     start = space.to_action(np.array([spring_k, zeta]))
     # A simplex about one grid cell wide around the grid optimum.

@@ -8,56 +8,36 @@ determines the reward of a design: space, model, command and reward.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import compose, refuse_shadowed, validate
-from pogo_cli.design import DesignSpace
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import ModelParams
-from pogo_cli.rewards import Reward
+from pogo_cli.problem import DesignProblem, canonical_hash
 
 METHOD = "differential_evolution+nelder-mead x4"
 
 
-@dataclass(frozen=True)
-class TruthSpec:
-    """What an optimum depends on, validated."""
-
-    space: DesignSpace
-    model: ModelParams
-    command: CommandParams
-    reward: Reward
-    identity: dict  # normalised space, model, command, reward
-
-    @property
-    def config_hash(self) -> str:
-        return truth_hash(self.identity)
+#: What an optimum depends on: the design problem (variables, model, command, reward).
+TruthSpec = DesignProblem
 
 
 def truth_hash(identity: dict) -> str:
-    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+    """The hash an optimum of a problem's identity is stored under."""
+    return canonical_hash(identity)
 
 
 def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dict:
     return {"space": space, "model": model, "command": command, "reward": reward}
 
 
-def truth_spec(overrides: Sequence[str]) -> TruthSpec:
-    """Validate the config (all of it, as every command does) and keep what the optimum depends on."""
-    cfg = validate(compose(overrides))
-    refuse_shadowed(overrides, cfg)
-    dump = cfg.model_dump(mode="json")
-    return TruthSpec(DesignSpace.from_config(cfg.space), ModelParams(**cfg.model.model_dump()),
-                     CommandParams(**cfg.command.model_dump()),
-                     Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)),
-                     truth_identity(dump["space"], dump["model"], dump["command"], dump["reward"]))
+def truth_spec(overrides: Sequence[str]) -> DesignProblem:
+    """The design problem of these overrides, the whole config validated (as every command does)."""
+    from pogo_cli.config import load
+
+    return DesignProblem.from_config(load(overrides))
 
 
 @dataclass(frozen=True)
@@ -90,25 +70,21 @@ class Optimum:
 class _Objective:
     """Negative reward of normalised designs, batched, counting evaluations."""
 
-    def __init__(self, spec: TruthSpec):
-        self.spec = spec
+    def __init__(self, problem: DesignProblem):
+        self.problem = problem
         self.evaluations = 0
 
-    def heights(self, actions: np.ndarray) -> np.ndarray:
-        from pogo_cli.physics.simulator import simulate_designs
-
-        designs = self.spec.space.to_designs(actions)
-        pairs = [self.spec.space.apply(self.spec.model, self.spec.command, d) for d in designs]
-        heights, _ = simulate_designs([m for m, _ in pairs], [c for _, c in pairs])
-        self.evaluations += len(designs)
-        if not np.isfinite(heights).all():
-            raise RuntimeFault("optimum: a design gave a non-finite height (please report it)")
-        return heights
+    def outcomes(self, actions: np.ndarray):
+        found = self.problem.evaluate(self.problem.space.to_designs(actions))
+        self.evaluations += len(found)
+        if not np.isfinite(found.values).all():
+            raise RuntimeFault("optimum: a design gave a non-finite outcome (please report it)")
+        return found
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         # differential_evolution (vectorized) passes (d, S); Nelder-Mead passes (d,).
         actions = np.atleast_2d(np.asarray(x).T) if np.ndim(x) == 2 else np.asarray(x)[None, :]
-        values = np.array([self.spec.reward(h) for h in self.heights(actions)])
+        values = self.problem.rewards(self.outcomes(actions))
         return -values if np.ndim(x) == 2 else -float(values[0])
 
 
@@ -143,10 +119,10 @@ def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int
             best_x, best_f = x, f
     wall = time.perf_counter() - start
     design = spec.space.to_design(best_x)
-    height = float(objective.heights(best_x[None, :])[0])
+    found = objective.outcomes(best_x[None, :])
     objective.evaluations -= 1  # the check above is not part of the search
-    return Optimum(dict(zip(spec.space.names, map(float, design))), height, float(spec.reward(height)),
-                   METHOD, objective.evaluations, wall)
+    return Optimum(dict(zip(spec.space.names, map(float, design))), float(found.heights[0]),
+                   float(spec.rewards(found)[0]), METHOD, objective.evaluations, wall)
 
 
 def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):

@@ -10,17 +10,24 @@ from pogo_cli.physics.simulator import Simulator
 
 from clihelp import assert_usage_error, run_cli
 
+#: The outcomes after DESIGN.md's columns, in physics.outcomes' order.
+OTHERS = "apex_time,energy,peak_power,max_compression,command_energy"
+
 
 def test_json_output_matches_the_library(capsys):
     code, out, err = run_cli(capsys, "simulate", "--spring-k", "3600", "--zeta", "0.0075",
                              "--format", "json")
     assert code == 0 and err == ""
     data = json.loads(out)
-    assert list(data) == ["spring_k", "zeta", "max_height", "sums"]
+    # DESIGN.md's keys first, then every other outcome (issue 15).
+    assert list(data) == ["spring_k", "zeta", "max_height", "sums", "apex_time", "energy", "peak_power",
+                          "max_compression", "command_energy"]
     jump = Simulator(MODEL, COMMAND).simulate(Design(3600.0, 0.0075))
     assert data["spring_k"] == 3600.0 and data["zeta"] == 0.0075
     assert data["max_height"] == jump.max_height
     assert data["sums"] == [float(s) for s in jump.sums]
+    for name in ("apex_time", "energy", "peak_power", "max_compression", "command_energy"):
+        assert data[name] == jump.outcomes[name]
     assert data["max_height"] == pytest.approx(0.11348221, abs=1e-8)
 
 
@@ -28,20 +35,25 @@ def test_text_output_is_exact(capsys):
     code, out, _ = run_cli(capsys, "simulate", "--spring-k", "3600", "--zeta", "0.0075")
     assert code == 0
     assert out == (
-        "spring_k    3600 N/m\n"
-        "zeta        0.0075\n"
-        "max_height  0.113482206 m\n"
-        "sum_x       55.0476455 m\n"
-        "sum_xdot    52.8293898 m/s\n"
-        "sum_xa      -0.719097669 m\n"
-        "sum_xadot   0.00712878541 m/s\n"
+        "spring_k         3600 N/m\n"
+        "zeta             0.0075\n"
+        "max_height       0.113482206 m\n"
+        "sum_x            55.0476455 m\n"
+        "sum_xdot         52.8293898 m/s\n"
+        "sum_xa           -0.719097669 m\n"
+        "sum_xadot        0.00712878541 m/s\n"
+        "apex_time        0.409 s\n"
+        "energy           0.44472729 J\n"
+        "peak_power       42.9299951 W\n"
+        "max_compression  0.008 m\n"
+        "command_energy   1.0142336 J\n"
     )
 
 
 def test_csv_single_design(capsys):
     code, out, _ = run_cli(capsys, "simulate", "--spring-k", "3600", "--zeta", "0.0075", "--format", "csv")
     header, row, end = out.split("\n")
-    assert header == "spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot" and end == ""
+    assert header == (f"spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot,{OTHERS}") and end == ""
     assert row.startswith("3600.0,0.0075,0.1134822")
 
 
@@ -65,18 +77,20 @@ def test_designs_file_round_trip(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "simulate", "--designs", str(path), "--format", "csv")
     assert code == 0
     lines = out.splitlines()
-    assert lines[0] == "spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot"
+    assert lines[0] == f"spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot,{OTHERS}"
     assert len(lines) == 4
     sim = Simulator(MODEL, COMMAND)
     for line, (k, z) in zip(lines[1:], [(3600.0, 0.0075), (5760.0, 0.01), (0.0, 0.0)]):
         values = [float(v) for v in line.split(",")]
         jump = sim.simulate(Design(k, z))
         assert values[:3] == [k, z, jump.max_height]
-        assert values[3:] == [float(s) for s in jump.sums]
+        assert values[3:7] == [float(s) for s in jump.sums]
+        assert values[7:] == [jump.outcomes[n] for n in OTHERS.split(",")]  # batch == single, bit for bit
     code, out, _ = run_cli(capsys, "simulate", "--designs", str(path), "--format", "json")
     rows = json.loads(out)
     assert [r["spring_k"] for r in rows] == [3600.0, 5760.0, 0.0]
-    assert set(rows[0]) == {"spring_k", "zeta", "max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot"}
+    assert list(rows[0]) == ["spring_k", "zeta", "max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
+                             *OTHERS.split(",")]
 
 
 @pytest.mark.parametrize("args,contains", [

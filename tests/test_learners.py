@@ -141,3 +141,31 @@ def test_cmaes_without_restarts_fails_the_seed_when_its_state_overflows():
     spec = _spec("cmaes", "reward=target", "agent.restart_strategy=none", episodes=1000)
     with pytest.raises(RuntimeError, match="non-finite after 937 evaluations; use agent.restart_strategy=ipop"):
         train_seed(spec, 906)
+
+
+def test_every_learner_is_registered_once_and_the_schema_names_the_same():
+    from pogo_cli.agents import LEARNERS, learner, learns_last_episode
+
+    assert tuple(LEARNERS) == AGENT_NAMES
+    assert [name for name in LEARNERS if learns_last_episode(name)] == ["td3"]
+    assert not learns_last_episode("no-such-learner")
+    with pytest.raises(KeyError, match="unknown learner 'sac'"):
+        learner("sac")
+
+
+def test_no_learner_name_appears_outside_the_agents_package():
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent / "pogo_cli"
+    names = "|".join(AGENT_NAMES)
+    # The same words meaning something else: scipy's Sobol initialisation, the cmaes package's version.
+    other_meaning = ('init="sobol"', '"cmaes")')
+    offenders = []
+    for path in root.rglob("*.py"):
+        if "agents" in path.relative_to(root).parts or path.name == "schema.py":
+            continue  # the registry, and the config models it registers
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            if re.search(rf"""["']({names})["']""", line) and not any(o in line for o in other_meaning):
+                offenders.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
+    assert offenders == []

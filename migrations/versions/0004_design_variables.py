@@ -14,7 +14,8 @@
 
 Stored configs move to 0.3.0's format (spaces as named variables with a
 target and unit; the model's nominal spring_k and zeta), and every hash is
-recomputed, so experiments made before stay resumable.
+recomputed, so experiments made before stay resumable. The format upgrade
+and the hashes are migrations/frozen/identity_0004.py (frozen: never edited).
 
 Revision ID: 0004_design_variables
 Revises: 0003_identity
@@ -44,11 +45,24 @@ LEFT JOIN episode_designs d ON d.run_id = e.run_id AND d.episode = e.episode AND
 """
 
 
-def upgrade() -> None:
-    from pogo_cli.spec import stored_identity_hash, upgrade_stored_config
-    from pogo_cli.store.rehash import load_json, rehash
-    from pogo_cli.sweep import stored_sweep_hash
+def _frozen(name: str):
+    """A module of migrations/frozen/: code this revision needs, frozen when it was written.
 
+    Loaded by path (migrations/ is no package), so a revision never runs pogo's
+    current application code and never changes when the application does.
+    """
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "frozen" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"pogo_migrations_frozen_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def upgrade() -> None:
+    identity = _frozen("identity_0004")
     op.create_table(
         "experiment_variables",
         sa.Column("experiment_id", sa.Integer, sa.ForeignKey("experiments.id", ondelete="CASCADE"),
@@ -89,7 +103,7 @@ def upgrade() -> None:
     conn = op.get_bind()
     for table in ("experiments", "sweeps"):
         for row_id, config in conn.execute(sa.text(f"SELECT id, config FROM {table}")).all():
-            upgraded = upgrade_stored_config(load_json(config))
+            upgraded = identity.upgrade_stored_config(identity.load_json(config))
             conn.execute(sa.text(f"UPDATE {table} SET config = :c WHERE id = :i"),
                          {"c": json.dumps(upgraded), "i": row_id})
             if table != "experiments":
@@ -102,8 +116,8 @@ def upgrade() -> None:
                     "VALUES (:e, :p, :n, :t, :lo, :hi, :u)"),
                     {"e": row_id, "p": position, "n": name, "t": variable["target"],
                      "lo": variable["low"], "hi": variable["high"], "u": variable["unit"]})
-    rehash(conn, "experiments", stored_identity_hash)
-    rehash(conn, "sweeps", stored_sweep_hash)
+    identity.rehash(conn, "experiments", identity.stored_identity_hash)
+    identity.rehash(conn, "sweeps", identity.stored_sweep_hash)
     op.execute(V_DESIGN_VALUES)
 
 

@@ -1,16 +1,56 @@
-"""Learners behind one signature: ``train_seed(spec, seed) -> SeedResult``.
+"""Learners behind one protocol, each registered once, here.
 
-Each agent's settings are validated by the config schema (pogo_cli.schema);
-each agent module provides ``train_seed``. Agent-specific code stays in its module.
+A learner is a config model (its section of ``pogo_cli.schema``'s agent
+union, told apart by ``name``), a module with ``train_seed(spec, seed) ->
+SeedResult`` (and optionally ``check_settings(settings)``, run at
+validation), and the rule for which design counts as what it learned:
+
+- ``last-episode``: the design of its last episode (TD3, as in the paper);
+- ``recommendation``: the design it recommends after its budget (a
+  sampler's last episode is only its last trial).
+
+No learner name appears outside this package: reports and the CLI ask
+:func:`learner` (a test checks that the registry and the schema's agent
+union name the same learners).
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 
-AGENTS = {"td3": "pogo_cli.agents.td3",
-          **{name: "pogo_cli.agents.samplers"
-             for name in ("random", "sobol", "grid", "cmaes", "tpe", "gp")}}
+
+@dataclass(frozen=True)
+class Learner:
+    """One registered learner: its ``name`` (the agent config's), the module that trains it,
+    which design counts as learned, and whether the paper's Table I describes its settings."""
+
+    name: str
+    module: str
+    learned: str  # "last-episode" or "recommendation"
+    paper_hyperparameters: bool = False
+
+
+LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
+    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True),
+    *(Learner(name, "pogo_cli.agents.samplers", "recommendation")
+      for name in ("random", "sobol", "grid", "cmaes", "tpe", "gp")),
+)}
+#: Module per learner name (kept for callers of 0.4).
+AGENTS = {name: learner.module for name, learner in LEARNERS.items()}
+
+
+def learner(name: str) -> Learner:
+    """The registered learner ``name`` (a stored experiment's agent, or a config's)."""
+    try:
+        return LEARNERS[name]
+    except KeyError:
+        raise KeyError(f"unknown learner {name!r} (registered: {', '.join(LEARNERS)})") from None
+
+
+def learns_last_episode(name: str) -> bool:
+    """Whether ``name``'s learned design is its last episode (else its recommendation)."""
+    return name in LEARNERS and LEARNERS[name].learned == "last-episode"
 
 
 def train_seed(spec, seed: int):

@@ -6,6 +6,7 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.results import Recommendation, SeedResult
 
 
@@ -24,6 +25,7 @@ class EpisodeLog:
         self.height = np.empty(episodes)
         self.reward = np.empty(episodes)
         self.sums = np.empty((episodes, 4))
+        self.outcomes = np.empty((episodes, len(OUTCOME_NAMES)))  # physics.outcomes' order
         self.started_at = datetime.now(timezone.utc)
 
     @property
@@ -40,6 +42,8 @@ class EpisodeLog:
         self.height[i] = info["height"]
         self.reward[i] = info["reward"]
         self.sums[i] = info["sums"]
+        outcomes = info["outcomes"]
+        self.outcomes[i] = [outcomes[name] for name in OUTCOME_NAMES]
         self.n += 1
 
     def best(self) -> int:
@@ -52,7 +56,8 @@ class EpisodeLog:
             raise RuntimeError(f"seed {seed}: recorded {self.n} of {self.budget} episodes")
         return SeedResult(seed, self.spring_k, self.zeta, self.height, self.reward, self.sums,
                           self.started_at, datetime.now(timezone.utc), wall_s,
-                          variables=variables, design=self.design, recommendation=recommendation)
+                          variables=variables, design=self.design, recommendation=recommendation,
+                          outcomes=self.outcomes)
 
 
 def recommend(env, design) -> Recommendation:

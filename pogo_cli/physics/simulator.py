@@ -18,19 +18,37 @@ no step ever straddles a discontinuity of the right-hand side. That is what
 makes the result converge at the method's full order (tests compare it with
 scipy's ``solve_ivp`` at rtol 1e-12).
 
+Every simulation also yields the named outcomes of physics.outcomes (energy,
+peak power, compression, ...). They are accumulated alongside the rod's
+motion without touching it: the rod's samples, heights and sums are bit for
+bit what the height-only kernel gave (commit 3068399, release 0.4.1; the
+benchmark and tests/test_outcomes.py compare with it). The
+actuator force on its mass is ``F_a = m_a (xddot + xddot_a + g)`` and its
+power ``P = F_a xdot_a``; per regime:
+
+* flight: F_a = m_a (m_l / m_t) xddot_a is constant per segment and xdot_a
+  linear, so |P| integrates in closed form (split where P changes sign);
+* contact: the energy is one more RK4 state, E' = |P|, evaluated from the
+  accepted step's own stages (a step in which P changes sign integrates a
+  quadratic through the step's power instead, so the kink costs no order);
+* stop: xddot = max(a, 0) decays as an exact exponential, and |P| is
+  integrated by Gauss-Legendre on pieces no longer than the contact step,
+  split where F_a or xdot_a changes sign.
+
 The kernels are compiled with numba and cached on disk, so only the very first
 call after installation pays for compilation.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit, prange
 
 from pogo_cli.physics import stepping
 from pogo_cli.physics.command import CommandParams, JumpCommand
+from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 
@@ -121,16 +139,215 @@ def _classify(x, v, force, alpha, beta, c, inv_m, limit):
     return CONTACT
 
 
-@njit(cache=True)
-def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
-                 seg_starts, seg_accels, dt, n_sub, out_x, out_v):
-    """Fill ``out_x`` (m) and ``out_v`` (m/s) with the rod's state at t = k dt.
+@njit(cache=True, inline="always")
+def _abs_linear_integral(p0, p1, length):
+    """Integral of |p| over ``length`` where p runs linearly from p0 to p1 (exact)."""
+    if p0 * p1 >= 0.0:
+        return 0.5 * length * abs(p0 + p1)
+    # One sign change inside: two triangles.
+    return 0.5 * length * (p0 * p0 + p1 * p1) / (abs(p0) + abs(p1))
 
-    alpha in N/m, c in N s/m, masses in kg, gravity in m/s^2, beta in N/m^3,
-    limit (compression limit) in m, segment starts in s, accelerations in m/s^2,
-    dt in s. The simulation ends at the last sample, (len(out_x) - 1) dt.
-    Returns the number of samples written (len(out_x) on success; fewer if
-    the event loop stopped making progress, which callers treat as failure).
+
+@njit(cache=True)
+def _abs_quadratic_integral(p0, pm, p1):
+    """Integral over u in [0, 1] of |q(u)|, q the quadratic with q(0), q(1/2), q(1) = p0, pm, p1.
+
+    Exact for the quadratic: it splits at q's roots inside (0, 1). Used only on
+    the few contact steps in which the power changes sign, where RK4's own
+    weights would integrate a kink and lose their order.
+    """
+    b = 4.0 * pm - 3.0 * p0 - p1
+    c2 = 2.0 * (p0 + p1) - 4.0 * pm
+    r_a = 2.0  # 2.0: no root in (0, 1)
+    r_b = 2.0
+    if c2 == 0.0:
+        if b != 0.0:
+            r_a = -p0 / b
+    else:
+        disc = b * b - 4.0 * c2 * p0
+        if disc > 0.0:
+            # The cancellation-free pair of roots.
+            s = np.sqrt(disc)
+            qq = -0.5 * (b + s) if b >= 0.0 else -0.5 * (b - s)
+            r_a = qq / c2
+            if qq != 0.0:
+                r_b = p0 / qq
+    u_lo = min(r_a, r_b)
+    u_hi = max(r_a, r_b)
+    total = 0.0
+    g_prev = 0.0
+    if 0.0 < u_lo < 1.0:
+        g_prev = u_lo * (p0 + u_lo * (0.5 * b + u_lo * c2 / 3.0))
+        total += abs(g_prev)
+    if 0.0 < u_hi < 1.0:
+        g = u_hi * (p0 + u_hi * (0.5 * b + u_hi * c2 / 3.0))
+        total += abs(g - g_prev)
+        g_prev = g
+    return total + abs(p0 + 0.5 * b + c2 / 3.0 - g_prev)
+
+
+@njit(cache=True, inline="always")
+def _rk4_carried(x, v, a1, h, alpha, beta, c, inv_m, force):
+    """The RK4 step of ``_rk4`` (same arithmetic, so the same bits) with a1 given.
+
+    ``a1`` is the acceleration at (x, v), carried from the previous step's end,
+    so an accepted step still costs four evaluations. Returns the new state,
+    the acceleration there and the stage accelerations a2, a3, a4 (m/s^2).
+    """
+    x2 = x + 0.5 * h * v
+    v2 = v + 0.5 * h * a1
+    a2 = _contact_accel(x2, v2, alpha, beta, c, inv_m, force)
+    x3 = x + 0.5 * h * v2
+    v3 = v + 0.5 * h * a2
+    a3 = _contact_accel(x3, v3, alpha, beta, c, inv_m, force)
+    x4 = x + h * v3
+    v4 = v + h * a3
+    a4 = _contact_accel(x4, v4, alpha, beta, c, inv_m, force)
+    x_new = x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+    v_new = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return x_new, v_new, _contact_accel(x_new, v_new, alpha, beta, c, inv_m, force), a2, a3, a4
+
+
+@njit(cache=True, inline="always")
+def _step_power(a1, a2, a3, a4, a_end, va, h, acc, lift):
+    """The actuator's power over one RK4 step, per kg of actuator.
+
+    E' = |P| is one more RK4 state whose stages are the rod's: with P_i =
+    (a_i + lift) xdot_a(t_i), the step's integral is |sum w_i P_i| h / 6 while
+    P keeps its sign. xdot_a is linear (va at the start, slope acc), which
+    folds the weighted sum into the rod's own sum a1 + 2 a2 + 2 a3 + a4.
+    Returns that integral (J/kg) and P at the start, middle and end (W/kg);
+    (a2 + a3) / 2 is the midpoint acceleration to O(h^3).
+    """
+    d = 0.5 * h * acc
+    va_mid = va + d
+    work = abs(va_mid * (a1 + 2.0 * a2 + 2.0 * a3 + a4 + 6.0 * lift) + d * (a4 - a1)) * (h / 6.0)
+    p_start = (a1 + lift) * va
+    p_mid = (0.5 * (a2 + a3) + lift) * va_mid
+    p_end = (a_end + lift) * (va + h * acc)
+    return work, p_start, p_mid, p_end
+
+
+#: Below this power (W/kg) a sign change is not worth integrating exactly: the
+#: error left is at most this times the step (1e-13 J/kg at the paper's 0.1 ms).
+#: It keeps the round-off residue of xdot_a after a move (~1e-16 m/s, so ~1e-14
+#: W/kg) off the exact path.
+_NEGLIGIBLE_POWER = 1e-9
+
+
+@njit(cache=True)
+def _kink_work(p_start, p_mid, p_end, h, work):
+    """Integral (J/kg) of |P| over a step of ``h`` s in which P changes sign.
+
+    RK4's weights would integrate the kink in |P| with an O(h^2) error; the
+    quadratic through the step's power is exact to O(h^4) there. ``work`` is
+    the RK4 value, kept when the power is negligible.
+    """
+    if max(abs(p_start), abs(p_end)) < _NEGLIGIBLE_POWER:
+        return work
+    return _abs_quadratic_integral(p_start, p_mid, p_end) * h
+
+
+@njit(cache=True, inline="always")
+def _vertex(p0, pm, p1):
+    """Largest |q| inside (0, 1), q the quadratic through (0, p0), (1/2, pm), (1, p1); 0 if none."""
+    b = 4.0 * pm - 3.0 * p0 - p1
+    c2 = 2.0 * (p0 + p1) - 4.0 * pm
+    # q' = b + 2 c2 u changes sign inside exactly when q has an extremum there.
+    if b * (b + 2.0 * c2) < 0.0:
+        return abs(p0 - 0.25 * b * b / c2)
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _dip(x0, v0, a0, x1, v1, a1):
+    """Lowest x (m) of a step in which v turns from negative to non-negative.
+
+    Taylor from the end with the smaller |v|: the minimum is within |v| / a of
+    it, and the jerk there is small (v ~ 0), so the error is O(h^3 * c a / m).
+    """
+    if -v0 <= v1:
+        return x0 - v0 * v0 / (2.0 * a0) if a0 > 0.0 else x0
+    return x1 - v1 * v1 / (2.0 * a1) if a1 > 0.0 else x1
+
+
+# Gauss-Legendre, 3 points on [0, 1]: exact to degree 5.
+_GL_U0 = 0.5 - 0.5 * np.sqrt(0.6)
+_GL_U2 = 0.5 + 0.5 * np.sqrt(0.6)
+_GL_W_OUTER = 5.0 / 18.0
+_GL_W_INNER = 8.0 / 18.0
+
+
+@njit(cache=True)
+def _stop_power_piece(u0, u1, a0, rate, lift, va0, acc, h):
+    """Integral (J/kg) and largest node value (W/kg) of P/m_a = (a0 e^(-rate u) + lift)(va0 + acc u).
+
+    Over [u0, u1] (s), on which P keeps its sign, by 3-point Gauss-Legendre on
+    pieces no longer than ``h``.
+    """
+    length = u1 - u0
+    if length <= 0.0:
+        return 0.0, 0.0
+    n = max(1, int(np.ceil(length / h)))
+    width = length / n
+    total = 0.0
+    top = 0.0
+    for i in range(n):
+        base = u0 + i * width
+        s = 0.0
+        for node, weight in ((_GL_U0, _GL_W_OUTER), (0.5, _GL_W_INNER), (_GL_U2, _GL_W_OUTER)):
+            u = base + node * width
+            p = (a0 * np.exp(-rate * u) + lift) * (va0 + acc * u)
+            s += weight * p
+            top = max(top, abs(p))
+        total += s * width
+    return abs(total), top
+
+
+@njit(cache=True)
+def _stop_power(a0, rate, lift, va0, acc, length, h):
+    """Integral (J/kg) and max (W/kg) of |P|/m_a over ``length`` s at the stop.
+
+    There xddot = a0 e^(-rate u) (m/s^2; rate = c / m_t in 1/s, 0 for an
+    undamped or resting rod), so F_a / m_a = xddot + lift and P / m_a =
+    (xddot + lift) (va0 + acc u). Pieces are split where either factor changes sign.
+    """
+    end_p0 = (a0 + lift) * va0
+    if rate == 0.0:
+        # F_a is constant: P is linear in u.
+        end_p1 = (a0 + lift) * (va0 + acc * length)
+        return _abs_linear_integral(end_p0, end_p1, length), max(abs(end_p0), abs(end_p1))
+    end_p1 = (a0 * np.exp(-rate * length) + lift) * (va0 + acc * length)
+    s1 = length
+    s2 = length
+    if acc != 0.0:
+        root = -va0 / acc
+        if 0.0 < root < length:
+            s1 = root
+    if lift < 0.0 and a0 > -lift:
+        root = np.log(a0 / -lift) / rate
+        if 0.0 < root < length:
+            s2 = root
+    lo = min(s1, s2)
+    hi = max(s1, s2)
+    w1, t1 = _stop_power_piece(0.0, lo, a0, rate, lift, va0, acc, h)
+    w2, t2 = _stop_power_piece(lo, hi, a0, rate, lift, va0, acc, h)
+    w3, t3 = _stop_power_piece(hi, length, a0, rate, lift, va0, acc, h)
+    top = max(max(abs(end_p0), abs(end_p1)), max(t1, max(t2, t3)))
+    return w1 + w2 + w3, top
+
+
+@njit(cache=True)
+def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                          seg_starts, seg_accels, dt, n_sub, out_x, out_v):
+    """Fill ``out_x`` (m) and ``out_v`` (m/s) with the rod's state at t = k dt; return outcomes.
+
+    Arguments as :func:`simulate_rod`, plus ``actuator_mass`` (m_a, kg; the
+    caller's mass_ratio is m_a / m_t). Returns (written, energy in J, peak
+    power in W, max compression in m, command energy in J): ``written`` is the
+    number of samples written (len(out_x) on success; fewer if the event loop
+    stopped making progress, which callers treat as failure, the rest then
+    meaningless). See the module docstring for how each outcome is integrated.
     """
     n_samples = out_x.shape[0]
     # Every loop pass advances to a grid point, a command switch or an event;
@@ -147,6 +364,21 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
     out_v[0] = 0.0
     k_next = 1
     written = 1
+    # Outcome accumulators, per kg of actuator where marked (m_a applied at the end).
+    work = 0.0       # integral of |P| / m_a, J/kg
+    peak = 0.0       # max |P| / m_a, W/kg
+    low = 0.0        # min x, m
+    cmd_work = 0.0   # integral of |xddot_a xdot_a|, J/kg
+    va_seg = 0.0     # xdot_a at the segment's start, m/s
+    a_cur = 0.0      # contact acceleration at (x, v), valid while a_known
+    # P / m_a at the start, middle and end of the contact step that set the
+    # running peak, then of the step after it (zeros: none).
+    around = np.zeros(6)
+    armed = False
+    # Grid point of t (quotient and remainder by n_sub), valid while on_index.
+    on_index = False
+    g_q = 0
+    g_r = 0
     for j in range(n_seg):
         if seg_starts[j] >= t_final:
             break
@@ -154,11 +386,17 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
         if j + 1 < n_seg and seg_starts[j + 1] < t_final:
             te = seg_starts[j + 1]
         force = -mass_ratio * seg_accels[j] - gravity
+        seg_start = seg_starts[j]
+        acc = seg_accels[j]
+        lift = acc + gravity
+        cmd_work += _abs_linear_integral(acc * va_seg, acc * (va_seg + acc * (te - seg_start)),
+                                         te - seg_start)
+        a_known = False
         regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
         while t < te:
             passes_left -= 1
             if passes_left < 0:
-                return written
+                return written, np.nan, np.nan, np.nan, np.nan
             if regime == FLIGHT:
                 a = force
                 tau = np.inf
@@ -180,6 +418,11 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
                     k_next += 1
                     written += 1
                 te_tau = t_end - t
+                # F_a / m_a = a + lift is constant and xdot_a linear: P is linear.
+                p0 = (a + lift) * (va_seg + acc * (t - seg_start))
+                p1 = (a + lift) * (va_seg + acc * (t_end - seg_start))
+                work += _abs_linear_integral(p0, p1, te_tau)
+                peak = max(peak, max(abs(p0), abs(p1)))
                 if landing:
                     x = 0.0
                 else:
@@ -212,6 +455,17 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
                     k_next += 1
                     written += 1
                 te_tau = t_end - t
+                # xddot = max(a, 0): a0 e^(-c t / m_t) while moving (exact), else 0.
+                xdd0 = 0.0
+                rate = 0.0
+                if moving:
+                    xdd0 = (drive - c * v) * inv_m
+                    rate = c * inv_m
+                w, top = _stop_power(xdd0, rate, lift, va_seg + acc * (t - seg_start), acc,
+                                     te_tau, h)
+                work += w
+                peak = max(peak, top)
+                low = -limit
                 if leaving:
                     v = 0.0
                 elif moving:
@@ -223,33 +477,82 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
                 x = -limit
                 t = t_end
             else:
-                i_next = np.int64(np.floor(t / h)) + 1
-                target = (i_next // n_sub) * dt + (i_next % n_sub) * h
-                if target <= t:
-                    i_next += 1
+                if not a_known:
+                    # A contact piece starts (after an event or a switch): the
+                    # right-hand limit of the power is a candidate for the peak.
+                    a_cur = _contact_accel(x, v, alpha, beta, c, inv_m, force)
+                    peak = max(peak, abs((a_cur + lift) * (va_seg + acc * (t - seg_start))))
+                    a_known = True
+                if on_index:
+                    # t is grid point (g_q, g_r) after a plain step: the next one
+                    # is the one the floor below would find, without a division.
+                    g_r += 1
+                    if g_r == n_sub:
+                        g_r = 0
+                        g_q += 1
+                else:
+                    i_next = np.int64(np.floor(t / h)) + 1
                     target = (i_next // n_sub) * dt + (i_next % n_sub) * h
+                    if target <= t:
+                        i_next += 1
+                    g_q = i_next // n_sub
+                    g_r = i_next % n_sub
+                target = g_q * dt + g_r * h
                 on_grid = True
                 if target >= te:
                     on_grid = target == te
                     target = te
                 step = target - t
-                x1, v1 = _rk4(x, v, step, alpha, beta, c, inv_m, force)
-                if x1 > 0.0:
-                    tau = _locate_crossing(x, v, step, 0.0, alpha, beta, c, inv_m, force)
-                    _, v = _rk4(x, v, tau, alpha, beta, c, inv_m, force)
-                    x = 0.0
-                    t = t + tau
-                elif x1 <= -limit:
-                    tau = _locate_crossing(x, v, step, -limit, alpha, beta, c, inv_m, force)
-                    _, v = _rk4(x, v, tau, alpha, beta, c, inv_m, force)
-                    x = -limit
+                va_t = va_seg + acc * (t - seg_start)
+                x1, v1, a1, a2, a3, a4 = _rk4_carried(x, v, a_cur, step, alpha, beta, c, inv_m, force)
+                if x1 > 0.0 or x1 <= -limit:
+                    level = 0.0 if x1 > 0.0 else -limit
+                    tau = _locate_crossing(x, v, step, level, alpha, beta, c, inv_m, force)
+                    x1, v1, a1, a2, a3, a4 = _rk4_carried(x, v, a_cur, tau, alpha, beta, c, inv_m,
+                                                          force)
+                    w, p_start, p_mid, p_end = _step_power(a_cur, a2, a3, a4, a1, va_t, tau, acc, lift)
+                    if (p_start < 0.0) != (p_end < 0.0):
+                        w = _kink_work(p_start, p_mid, p_end, tau, w)
+                    work += w
+                    peak = max(peak, max(abs(p_end), _vertex(p_start, p_mid, p_end)))
+                    if level == 0.0 and v < 0.0 <= v1:
+                        low = min(low, _dip(x, v, a_cur, x1, v1, a1))
+                    low = min(low, level)
+                    v = v1
+                    x = level
                     t = t + tau
                 else:
+                    w, p_start, p_mid, p_end = _step_power(a_cur, a2, a3, a4, a1, va_t, step, acc,
+                                                           lift)
+                    if (p_start < 0.0) != (p_end < 0.0):
+                        w = _kink_work(p_start, p_mid, p_end, step, w)
+                    work += w
+                    # The peak over step ends; the steps around the last new
+                    # maximum are kept so the interior maximum can be refined.
+                    if abs(p_end) > peak:
+                        peak = abs(p_end)
+                        around[0] = p_start
+                        around[1] = p_mid
+                        around[2] = p_end
+                        around[3] = 0.0
+                        around[4] = 0.0
+                        around[5] = 0.0
+                        armed = True
+                    elif armed:
+                        around[3] = p_start
+                        around[4] = p_mid
+                        around[5] = p_end
+                        armed = False
+                    low = min(low, x1)
+                    if v < 0.0 <= v1:
+                        low = min(low, _dip(x, v, a_cur, x1, v1, a1))
                     x = x1
                     v = v1
+                    a_cur = a1
                     t = target
-                    if on_grid and i_next % n_sub == 0:
-                        k = i_next // n_sub
+                    on_index = on_grid
+                    if on_grid and g_r == 0:
+                        k = g_q
                         if k < n_samples:
                             out_x[k] = x
                             out_v[k] = v
@@ -257,8 +560,37 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
                                 written += k - k_next + 1
                                 k_next = k + 1
                     continue
+            # The next step belongs to another piece: nothing to refine there.
+            armed = False
+            on_index = False
+            a_known = False
             regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
-    return written
+        if j + 1 < n_seg:
+            # As JumpCommand's segment_velocities: xdot_a is continuous across switches.
+            va_seg = va_seg + acc * (seg_starts[j + 1] - seg_starts[j])
+    peak = max(peak, max(_vertex(around[0], around[1], around[2]),
+                         _vertex(around[3], around[4], around[5])))
+    # max(low, -limit): the dip estimate never goes below the stop, which caps x.
+    return (written, actuator_mass * work, actuator_mass * peak, 0.0 - max(low, -limit),
+            actuator_mass * cmd_work)
+
+
+@njit(cache=True)
+def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
+                 seg_starts, seg_accels, dt, n_sub, out_x, out_v):
+    """Fill ``out_x`` (m) and ``out_v`` (m/s) with the rod's state at t = k dt.
+
+    alpha in N/m, c in N s/m, masses in kg, gravity in m/s^2, beta in N/m^3,
+    limit (compression limit) in m, segment starts in s, accelerations in m/s^2,
+    dt in s. The simulation ends at the last sample, (len(out_x) - 1) dt.
+    Returns the number of samples written (len(out_x) on success; fewer if
+    the event loop stopped making progress, which callers treat as failure).
+    The samples are :func:`simulate_rod_outcomes`' (one integrator).
+    """
+    result = simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, mass_ratio * total_mass,
+                                   gravity, beta, limit, seg_starts, seg_accels, dt, n_sub,
+                                   out_x, out_v)
+    return result[0]
 
 
 @njit(cache=True)
@@ -270,13 +602,70 @@ def sequential_sum(values):
     return total
 
 
+@njit(cache=True)
+def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                    seg_starts, seg_accels, dt, n_sub, actuator_sums, out_x, out_v, row):
+    """Simulate one design into ``out_x``/``out_v`` and write its outcomes (physics.outcomes) to ``row``.
+
+    Units as :func:`simulate_rod_outcomes`; ``actuator_sums`` holds eq. 4's sums
+    of the sampled x_a (m) and xdot_a (m/s), which do not depend on the design.
+    A design whose simulation does not finish, or whose state became NaN,
+    gets a row of NaN. Both the single and the batch path call this, so they
+    agree to the last bit.
+    Returns the number of samples written.
+    """
+    written, energy, peak, compression, cmd_energy = simulate_rod_outcomes(
+        alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit, seg_starts, seg_accels,
+        dt, n_sub, out_x, out_v)
+    if written != out_x.shape[0]:
+        row[:] = np.nan
+        return written
+    apex = np.argmax(out_x)  # the first of tied maxima
+    row[0] = out_x[apex]
+    row[1] = apex * dt
+    row[2] = energy
+    row[3] = peak
+    row[4] = compression
+    row[5] = cmd_energy
+    row[6] = sequential_sum(out_x)
+    row[7] = sequential_sum(out_v)
+    row[8] = actuator_sums[0]
+    row[9] = actuator_sums[1]
+    # A state that became NaN (a NaN design) ran to the end without a result:
+    # no outcome of it means anything.
+    for i in range(row.shape[0]):
+        if np.isnan(row[i]):
+            row[:] = np.nan
+            break
+    return written
+
+
+@njit(cache=True, parallel=True)
+def evaluate_outcomes_batch(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                            seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
+    """Every outcome (rows of ``out``, columns in physics.outcomes' order) for many designs, in parallel.
+
+    alphas in N/m, zetas dimensionless; other units as :func:`simulate_design`.
+    Each design gets its own contact step (physics.stepping); a design whose
+    simulation does not complete gets a row of NaN.
+    """
+    for i in prange(alphas.shape[0]):
+        xs = np.empty(n_samples)
+        vs = np.empty(n_samples)
+        c = 2.0 * zetas[i] * np.sqrt(alphas[i] * total_mass)
+        n_sub = _substeps(alphas[i], c, total_mass, beta, limit, dt, min_sub)
+        simulate_design(alphas[i], c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                        seg_starts, seg_accels, dt, n_sub, actuator_sums, xs, vs, out[i])
+
+
 @njit(cache=True, parallel=True)
 def evaluate_batch(alphas, zetas, total_mass, mass_ratio, gravity, beta, limit,
                    seg_starts, seg_accels, dt, min_sub, n_samples, heights, sums_x, sums_v):
     """Max height (m) and the rod's sums of x (m) and xdot (m/s) for many designs, in parallel.
 
     Each design gets its own contact step (physics.stepping); a design whose
-    simulation does not complete gets NaN.
+    simulation does not complete gets NaN. (pogo itself uses
+    :func:`evaluate_outcomes_batch`; this keeps the older interface.)
     """
     for i in prange(alphas.shape[0]):
         xs = np.empty(n_samples)
@@ -302,6 +691,9 @@ class Jump:
     ``t`` in s; ``x`` rod height in m; ``xdot`` in m/s; ``x_a`` actuator position
     in m; ``xdot_a`` in m/s. ``max_height`` (m) is the max of x over the samples;
     ``sums`` are eq. 4's sums over the samples in the order (x, xdot, x_a, xdot_a).
+    ``outcome_values`` is the design's row of outcomes (physics.outcomes, in
+    NAMES' order), the same bits as the batch evaluation gives; ``outcomes``
+    names them.
     """
 
     design: Design
@@ -310,6 +702,7 @@ class Jump:
     xdot: np.ndarray
     x_a: np.ndarray
     xdot_a: np.ndarray
+    outcome_values: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def max_height(self) -> float:
@@ -318,6 +711,13 @@ class Jump:
     @property
     def sums(self) -> np.ndarray:
         return np.array([sequential_sum(a) for a in (self.x, self.xdot, self.x_a, self.xdot_a)])
+
+    @property
+    def outcomes(self) -> dict[str, float]:
+        """Every outcome of this jump, name -> value in its unit (physics.outcomes.UNITS)."""
+        if self.outcome_values is None:
+            raise ValueError("this Jump was built without outcomes (Simulator.simulate adds them)")
+        return {name: float(value) for name, value in zip(NAMES, self.outcome_values)}
 
 
 class Simulator:
@@ -338,6 +738,7 @@ class Simulator:
         self.x_a = self.command.position(self.t)
         self.xdot_a = self.command.velocity(self.t)
         self.actuator_sums = (sequential_sum(self.x_a), sequential_sum(self.xdot_a))
+        self._actuator_sums = np.array(self.actuator_sums, dtype=np.float64)
         self._seg_starts = np.ascontiguousarray(self.command.segment_starts, dtype=np.float64)
         self._seg_accels = np.ascontiguousarray(self.command.segment_accels, dtype=np.float64)
 
@@ -354,64 +755,100 @@ class Simulator:
                                  self.min_substeps)
 
     def simulate(self, design: Design) -> Jump:
-        """Simulate one design for ``params.duration`` seconds; SimulationError if it cannot finish."""
+        """Simulate one design for ``params.duration`` seconds; SimulationError if it cannot finish.
+
+        The Jump carries the time series and every outcome (``Jump.outcomes``).
+        """
         p = self.params
-        xs = np.full(p.n_samples, np.nan)
-        vs = np.full(p.n_samples, np.nan)
+        # One allocation for both series (this call's cost is mostly allocation
+        # and dispatch); the kernel fills every entry of ``row``.
+        xs, vs = np.full((2, p.n_samples), np.nan)
+        row = np.empty(len(NAMES))
         m_t, ratio, g, beta, limit = self._physics_args()
-        written = simulate_rod(float(design.spring_k), design.damping_coefficient(p), m_t, ratio, g,
-                               beta, limit, self._seg_starts, self._seg_accels, p.sample_interval,
-                               self.substeps(design), xs, vs)
+        written = simulate_design(float(design.spring_k), design.damping_coefficient(p), m_t, ratio,
+                                  float(p.actuator_mass), g, beta, limit, self._seg_starts,
+                                  self._seg_accels, p.sample_interval, self.substeps(design),
+                                  self._actuator_sums, xs, vs, row)
         if written != p.n_samples:
             raise SimulationError(f"spring_k {design.spring_k!r} N/m, zeta {design.zeta!r}: the "
                                   f"simulation stopped at sample {written} of {p.n_samples}")
-        return Jump(design, self.t, xs, vs, self.x_a, self.xdot_a)
+        return Jump(design, self.t, xs, vs, self.x_a, self.xdot_a, row)
 
-    def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
-        """Max heights (m) and sums (n x 4) for arrays of spring constants (N/m) and damping ratios.
+    def evaluate_outcomes(self, spring_k, zeta) -> Outcomes:
+        """Every outcome for arrays of spring constants (N/m) and damping ratios, one row each.
 
         Runs on all numba threads; validates nothing beyond shape, so callers
-        check the designs first (``validate_designs``).
+        check the designs first (``validate_designs``). A design whose
+        simulation does not finish gets a row of NaN.
         """
         alphas = np.ascontiguousarray(spring_k, dtype=np.float64).ravel()
         zetas = np.ascontiguousarray(zeta, dtype=np.float64).ravel()
         if alphas.shape != zetas.shape:
             raise ValueError("spring_k and zeta must have the same length")
-        n = alphas.shape[0]
-        heights = np.empty(n)
-        sums_x = np.empty(n)
-        sums_v = np.empty(n)
+        values = np.empty((alphas.shape[0], len(NAMES)))
         m_t, ratio, g, beta, limit = self._physics_args()
         p = self.params
-        evaluate_batch(alphas, zetas, m_t, ratio, g, beta, limit, self._seg_starts,
-                       self._seg_accels, p.sample_interval, self.min_substeps, p.n_samples,
-                       heights, sums_x, sums_v)
-        sums = np.empty((n, 4))
-        sums[:, 0] = sums_x
-        sums[:, 1] = sums_v
-        sums[:, 2] = self.actuator_sums[0]
-        sums[:, 3] = self.actuator_sums[1]
-        return heights, sums
+        evaluate_outcomes_batch(alphas, zetas, m_t, ratio, float(p.actuator_mass), g, beta, limit,
+                                self._seg_starts, self._seg_accels, p.sample_interval,
+                                self.min_substeps, p.n_samples, self._actuator_sums, values)
+        return Outcomes(values)
+
+    def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
+        """Max heights (m) and sums (n x 4) for arrays of spring constants (N/m) and damping ratios.
+
+        The height and sum columns of :meth:`evaluate_outcomes`. As before, a
+        design whose simulation does not finish has NaN height and rod sums but
+        keeps the actuator's sums (they do not depend on the design).
+        """
+        return _heights_and_sums(self.evaluate_outcomes(spring_k, zeta), self.actuator_sums)
+
+
+def _heights_and_sums(outcomes: Outcomes, actuator_sums) -> tuple[np.ndarray, np.ndarray]:
+    sums = outcomes.sums
+    sums[:, 2] = actuator_sums[0]
+    sums[:, 3] = actuator_sums[1]
+    return outcomes.heights.copy(), sums
+
+
+def _design_groups(models, commands) -> dict[tuple, list[int]]:
+    """Rows of the designs that share everything but the spring constant and damping ratio."""
+    if len(commands) != len(models):
+        raise ValueError("one command per model")
+    groups: dict[tuple, list[int]] = {}
+    for i, (model, command) in enumerate(zip(models, commands)):
+        key = (replace(model, spring_k=0.0, zeta=0.0), command)
+        groups.setdefault(key, []).append(i)
+    return groups
+
+
+def simulate_outcomes(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> Outcomes:
+    """Every outcome of designs that may differ in any model or command parameter, one row each.
+
+    ``models`` and ``commands`` are sequences of ModelParams and CommandParams,
+    one pair per design. Designs that share everything but the spring constant
+    and damping ratio share one command and one parallel batch call; the
+    others get a command each. A row of NaN marks a design whose simulation did not finish.
+    """
+    values = np.empty((len(models), len(NAMES)))
+    for (model, command), rows in _design_groups(models, commands).items():
+        index = np.array(rows)
+        sim = Simulator(model, command, min_substeps)
+        ks = np.array([models[i].spring_k for i in rows], dtype=np.float64)
+        zs = np.array([models[i].zeta for i in rows], dtype=np.float64)
+        values[index] = sim.evaluate_outcomes(ks, zs).values
+    return Outcomes(values)
 
 
 def simulate_designs(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> tuple[np.ndarray, np.ndarray]:
     """Max heights (m) and sums (n x 4) of designs that may differ in any model or command parameter.
 
-    ``models`` and ``commands`` are sequences of ModelParams and CommandParams,
-    one pair per design. Designs that share everything but the spring constant
-    and damping ratio share one command and one parallel batch call; the
-    others get a command each. NaN marks a design whose simulation did not finish.
+    The height and sum columns of :func:`simulate_outcomes` (same grouping).
+    NaN marks a design whose simulation did not finish (its actuator sums stay, as before).
     """
     n = len(models)
-    if len(commands) != n:
-        raise ValueError("one command per model")
     heights = np.empty(n)
     sums = np.empty((n, 4))
-    groups: dict[tuple, list[int]] = {}
-    for i, (model, command) in enumerate(zip(models, commands)):
-        key = (replace(model, spring_k=0.0, zeta=0.0), command)
-        groups.setdefault(key, []).append(i)
-    for (model, command), rows in groups.items():
+    for (model, command), rows in _design_groups(models, commands).items():
         index = np.array(rows)
         sim = Simulator(model, command, min_substeps)
         ks = np.array([models[i].spring_k for i in rows])

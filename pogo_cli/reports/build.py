@@ -17,6 +17,7 @@ from typing import Callable, Sequence
 
 import pandas as pd
 
+from pogo_cli.agents import LEARNERS, learns_last_episode
 from pogo_cli.errors import RuntimeFault, UsageError
 
 SPACES = ("narrow", "broad")
@@ -62,16 +63,21 @@ class ReportData:
 
     @cached_property
     def physics(self):
-        from pogo_cli.config import physics_preset
+        return self.problem.model, self.problem.command
 
-        return physics_preset(self.overrides)
+    @cached_property
+    def problem(self):
+        """The design problem of the report's overrides (its model and command draw the command figures)."""
+        from pogo_cli.config import load_problem
+
+        return load_problem(self.overrides)
 
     def normalised(self, section: str) -> dict:
         """A section of the validated config of these overrides, as stored configs hold it."""
-        from pogo_cli.config import compose, validate
+        from pogo_cli.config import load
 
         if "_normalised" not in self.__dict__:
-            self.__dict__["_normalised"] = validate(compose(self.overrides)).model_dump(mode="json")
+            self.__dict__["_normalised"] = load(self.overrides).model_dump(mode="json")
         return self.__dict__["_normalised"][section]
 
     @cached_property
@@ -101,13 +107,13 @@ class ReportData:
         Only these get the paper's published values and appear in its figures,
         so other models, spaces or learners are never mixed in.
         """
-        from pogo_cli.config import compose, validate
+        from pogo_cli.config import load
 
         keys = ("space", "reward", "model", "command", "agent", "env")
         presets = {}
         for space in SPACES:
             for reward in ("height", "target"):
-                dump = validate(compose([f"space={space}", f"reward={reward}"])).model_dump(mode="json")
+                dump = load([f"space={space}", f"reward={reward}"]).model_dump(mode="json")
                 presets[(space, reward)] = {k: dump[k] for k in keys}
         cases = {}
         for _, exp in self.experiments.iterrows():
@@ -137,7 +143,7 @@ class ReportData:
         """
         store = self._require_store("learned designs")
         frame = store.learned_designs()
-        return frame[frame.agent == "td3"].reset_index(drop=True)
+        return frame[frame.agent.map(learns_last_episode).astype(bool)].reset_index(drop=True)
 
     def require_learned(self, what: str) -> pd.DataFrame:
         learned = self.learned
@@ -275,11 +281,11 @@ class ReportData:
 
     def _preset_overrides(self, group: str, section) -> list[str]:
         """Overrides that give a config group this stored section: its preset, then keys that differ."""
-        from pogo_cli.config import compose, default_choice, group_options, validate
+        from pogo_cli.config import default_choice, group_options, load
 
         cache = self.__dict__.setdefault("_presets", {})
         if group not in cache:
-            cache[group] = {o: validate(compose([f"{group}={o}"])).model_dump(mode="json")[group]
+            cache[group] = {o: load([f"{group}={o}"]).model_dump(mode="json")[group]
                             for o in group_options(group)}
         presets = cache[group]
         default = default_choice(group)
@@ -313,15 +319,10 @@ class ReportData:
 
 
 def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
-    from pogo_cli import schema
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.physics.params import Design, ModelParams
-    from pogo_cli.physics.simulator import Simulator
+    """The jump of a stored experiment's problem at one spring constant (N/m) and damping ratio."""
+    from pogo_cli.problem import DesignProblem
 
-    model = schema.validate_section(schema.ModelConfig, config["model"], "model")
-    command = schema.validate_section(schema.CommandConfig, config["command"], "command")
-    sim = Simulator(ModelParams(**model.model_dump()), CommandParams(**command.model_dump()))
-    return sim.simulate(Design(spring_k, zeta))
+    return DesignProblem.from_stored(config).simulate_rod(spring_k, zeta)
 
 
 def _config(experiment) -> dict:
@@ -423,18 +424,15 @@ def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
 
 
 def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
-    from pogo_cli.physics.params import Design
-    from pogo_cli.physics.simulator import Simulator
     from pogo_cli.reports import figures
 
     spec, best = data.optimum_for(["space=codesign"], "codesign-jump")
     fixed_spec, fixed = data.optimum_for(["space=narrow"], "codesign-jump")
     # Stored designs are read by name: JSONB (PostgreSQL) reorders a mapping's keys.
-    model, command = spec.space.apply(spec.model, spec.command, best.values(spec.space.names))
-    codesigned = Simulator(model, command).simulate(Design(model.spring_k, model.zeta))
-    f_model, f_command = fixed_spec.space.apply(fixed_spec.model, fixed_spec.command,
-                                                fixed.values(fixed_spec.space.names))
-    paper = Simulator(f_model, f_command).simulate(Design(f_model.spring_k, f_model.zeta))
+    design, f_design = best.values(spec.space.names), fixed.values(fixed_spec.space.names)
+    model, command = spec.parameters(design)
+    f_model, f_command = fixed_spec.parameters(f_design)
+    codesigned, paper = spec.simulate(design), fixed_spec.simulate(f_design)
     return [("codesign-jump", figures.codesign_jump(
         codesigned, paper,
         f"co-designed: k {model.spring_k:.0f} N/m, pause {command.pause * 1e3:.0f} ms, strokes "
@@ -509,8 +507,7 @@ def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
     if name == "impulse-decomposition":
         return [(name, figures.impulse_decomposition(data.command))]
     if name == "stutter-jump":
-        model, command = data.physics
-        return [(name, figures.stutter_jump(Simulator(model, command).simulate(Design(5760.0, 0.01))))]
+        return [(name, figures.stutter_jump(data.problem.simulate_rod(5760.0, 0.01)))]
     if name.startswith("design-space-"):
         space = name.removeprefix("design-space-")
         sweep = data.sweep(space)
@@ -562,7 +559,8 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         return tables.learned_params(data.require_learned(name), data.paper_cases)
     if name == "hyperparameters":
         exps = data.experiments
-        exps = exps[exps.agent == "td3"]  # Table I is TD3's; conf/agent/*.yaml hold the samplers'
+        # Table I describes one learner's settings; conf/agent/*.yaml hold the others'.
+        exps = exps[exps.agent.map(lambda a: a in LEARNERS and LEARNERS[a].paper_hyperparameters).astype(bool)]
         if exps.empty:
             raise MissingData(f"{name}: no finished TD3 runs in the database; run `{RUN_ALL}`")
         return tables.hyperparameters(exps)

@@ -13,14 +13,13 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 from sqlalchemy import func, insert, select
-from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 
 from pogo_cli import __version__
 from pogo_cli.results import SeedResult
 from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
-                               resolve_url, session_scope, sqlite_path)
+                               resolve_url, session_scope, sqlite_path, writing)
 from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
                                    RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
 
@@ -129,32 +128,33 @@ class Store:
 
     def open_experiment(self, spec) -> ExperimentRecord:
         """Get or create the experiment of ``spec`` (by config hash) and its finished seeds."""
-        created = False
-        with session_scope(self.engine) as session:
-            exp = session.scalar(select(Experiment).where(Experiment.config_hash == spec.config_hash))
-            if exp is None:
-                exp = Experiment(
-                    name=spec.name, space=spec.space.name, reward=spec.reward.name,
-                    agent=spec.agent_name, config_hash=spec.config_hash, config=spec.identity,
-                    created_at=datetime.now(timezone.utc), pogo_version=__version__,
-                    versions=library_versions(),
-                )
-                session.add(exp)
-                try:
-                    session.flush()
+        with writing(self.engine, f"experiment {spec.name}") as conn:
+            created = False
+            row = self._experiment_row(conn, spec.config_hash)
+            if row is None:
+                exp_id = conn.execute(
+                    _insert_or_ignore(conn, Experiment, ("config_hash",)).values(
+                        name=spec.name, space=spec.space.name, reward=spec.reward.name,
+                        agent=spec.agent_name, config_hash=spec.config_hash, config=spec.identity,
+                        created_at=datetime.now(timezone.utc), pogo_version=__version__,
+                        versions=library_versions(),
+                    ).returning(Experiment.id)).scalar_one_or_none()
+                if exp_id is not None:
                     created = True
-                    session.add_all([
-                        ExperimentVariable(experiment_id=exp.id, position=i, name=v.name, target=v.target,
-                                           low=v.low, high=v.high, unit=v.unit)
+                    conn.execute(insert(ExperimentVariable), [
+                        {"experiment_id": exp_id, "position": i, "name": v.name, "target": v.target,
+                         "low": v.low, "high": v.high, "unit": v.unit}
                         for i, v in enumerate(spec.space.variables)])
-                    session.flush()
-                except IntegrityError:  # created concurrently by another pogo
-                    session.rollback()
-                    exp = session.scalar(
-                        select(Experiment).where(Experiment.config_hash == spec.config_hash))
-            seeds = session.scalars(
-                select(Run.seed).where(Run.experiment_id == exp.id, Run.status == "finished")).all()
-            return ExperimentRecord(exp.id, exp.name, exp.config_hash, frozenset(seeds), created)
+                # None: created concurrently by another pogo, whose row is read here.
+                row = self._experiment_row(conn, spec.config_hash)
+            seeds = conn.scalars(
+                select(Run.seed).where(Run.experiment_id == row.id, Run.status == "finished")).all()
+        return ExperimentRecord(row.id, row.name, row.config_hash, frozenset(seeds), created)
+
+    @staticmethod
+    def _experiment_row(conn, config_hash: str):
+        return conn.execute(select(Experiment.id, Experiment.name, Experiment.config_hash)
+                            .where(Experiment.config_hash == config_hash)).first()
 
     def write_seed(self, experiment_id: int, result: SeedResult) -> bool:
         """Store one seed's run row and all its episodes in ONE transaction.
@@ -164,48 +164,43 @@ class Store:
         RuntimeFault: it is never mistaken for a duplicate.
         """
         _require_finite(result)
-        try:
-            return self._insert_seed(experiment_id, result)
-        except SQLAlchemyError as exc:
-            raise RuntimeFault(f"seed {result.seed}: could not be stored ({type(exc).__name__}: "
-                               f"{' '.join(str(getattr(exc, 'orig', None) or exc).split())[:200]}); nothing of this "
-                               "seed was stored") from None
+        with writing(self.engine, f"seed {result.seed}", "nothing of this seed was stored") as conn:
+            return self._insert_seed(conn, experiment_id, result)
 
-    def _insert_seed(self, experiment_id: int, result: SeedResult) -> bool:
-        with self.engine.begin() as conn:
-            run_id = conn.execute(
-                _insert_or_ignore(conn, Run, ("experiment_id", "seed")).values(
-                    experiment_id=experiment_id, seed=int(result.seed), status="finished",
-                    started_at=result.started_at, finished_at=result.finished_at,
-                    wall_s=float(result.wall_s), pogo_version=__version__,
-                ).returning(Run.id)
-            ).scalar_one_or_none()
-            if run_id is None:  # the seed is stored already (another pogo, or a rerun worker)
-                return False
-            sums = result.sums
-            rows = [
-                {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
-                 "zeta": float(result.zeta[i]), "height": float(result.height[i]),
-                 "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
-                 "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
-                 "sum_xadot": float(sums[i, 3])}
-                for i in range(result.episodes)
-            ]
-            conn.execute(insert(Episode), rows)
-            extra = [(j, name) for j, name in enumerate(result.variables)
-                     if name not in self._rod_variables(conn, experiment_id)]
-            if extra:
-                design = result.design_matrix()
-                conn.execute(insert(EpisodeDesign), [
-                    {"run_id": run_id, "episode": i, "variable": name, "value": float(design[i, j])}
-                    for i in range(result.episodes) for j, name in extra])
-            chosen = result.recommendation
-            if chosen is not None:
-                conn.execute(insert(RecommendationRow).values(
-                    run_id=run_id, height=float(chosen.height), reward=float(chosen.reward)))
-                conn.execute(insert(RecommendationDesign), [
-                    {"run_id": run_id, "variable": name, "value": float(chosen.design[j])}
-                    for j, name in enumerate(result.variables)])
+    def _insert_seed(self, conn, experiment_id: int, result: SeedResult) -> bool:
+        run_id = conn.execute(
+            _insert_or_ignore(conn, Run, ("experiment_id", "seed")).values(
+                experiment_id=experiment_id, seed=int(result.seed), status="finished",
+                started_at=result.started_at, finished_at=result.finished_at,
+                wall_s=float(result.wall_s), pogo_version=__version__,
+            ).returning(Run.id)
+        ).scalar_one_or_none()
+        if run_id is None:  # the seed is stored already (another pogo, or a rerun worker)
+            return False
+        sums = result.sums
+        rows = [
+            {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
+             "zeta": float(result.zeta[i]), "height": float(result.height[i]),
+             "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
+             "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
+             "sum_xadot": float(sums[i, 3])}
+            for i in range(result.episodes)
+        ]
+        conn.execute(insert(Episode), rows)
+        extra = [(j, name) for j, name in enumerate(result.variables)
+                 if name not in self._rod_variables(conn, experiment_id)]
+        if extra:
+            design = result.design_matrix()
+            conn.execute(insert(EpisodeDesign), [
+                {"run_id": run_id, "episode": i, "variable": name, "value": float(design[i, j])}
+                for i in range(result.episodes) for j, name in extra])
+        chosen = result.recommendation
+        if chosen is not None:
+            conn.execute(insert(RecommendationRow).values(
+                run_id=run_id, height=float(chosen.height), reward=float(chosen.reward)))
+            conn.execute(insert(RecommendationDesign), [
+                {"run_id": run_id, "variable": name, "value": float(chosen.design[j])}
+                for j, name in enumerate(result.variables)])
         return True
 
     def _rod_variables(self, conn, experiment_id: int) -> set[str]:
@@ -284,14 +279,20 @@ class Store:
         return row.id, arr[:, 0], arr[:, 1], arr[:, 2], row.wall_s
 
     def write_sweep(self, spec, spring_k, zeta, height, wall_s: float) -> int:
-        """Store a sweep and all its points in one transaction; returns its id."""
-        with self.engine.begin() as conn:
+        """Store a sweep and all its points in one transaction; returns its id.
+
+        An identical sweep stored meanwhile (another pogo) is kept, and its id returned.
+        """
+        what = f"sweep of space {spec.space.name} at resolution {spec.resolution}"
+        with writing(self.engine, what) as conn:
             sweep_id = conn.execute(
-                insert(Sweep).values(
+                _insert_or_ignore(conn, Sweep, ("config_hash",)).values(
                     space=spec.space.name, resolution=spec.resolution, config_hash=spec.config_hash,
                     config=spec.identity, created_at=datetime.now(timezone.utc),
                     pogo_version=__version__, wall_s=float(wall_s),
-                ).returning(Sweep.id)).scalar_one()
+                ).returning(Sweep.id)).scalar_one_or_none()
+            if sweep_id is None:
+                return conn.execute(select(Sweep.id).where(Sweep.config_hash == spec.config_hash)).scalar_one()
             conn.execute(insert(SweepPoint), [
                 {"sweep_id": sweep_id, "point": i, "spring_k": float(k), "zeta": float(z), "height": float(h)}
                 for i, (k, z, h) in enumerate(zip(spring_k, zeta, height))])
@@ -344,7 +345,8 @@ class Store:
         """Overwrite the stored optimum of ``spec`` with a better one (``pogo optimum --refresh``)."""
         from sqlalchemy import update
 
-        with self.engine.begin() as conn:
+        with writing(self.engine, f"better optimum of space {spec.space.name} (reward {spec.reward.name})",
+                     "nothing of it was stored; the stored optimum is kept") as conn:
             conn.execute(update(OptimumRow).where(OptimumRow.config_hash == spec.config_hash).values(
                 design=optimum.design, height=optimum.height, value=optimum.value, method=optimum.method,
                 evaluations=optimum.evaluations, wall_s=optimum.wall_s,
@@ -352,7 +354,7 @@ class Store:
 
     def write_optimum(self, spec, optimum) -> None:
         """Store an optimum (one row); an identical one stored concurrently is kept."""
-        with self.engine.begin() as conn:
+        with writing(self.engine, f"optimum of space {spec.space.name} (reward {spec.reward.name})") as conn:
             conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(
                 space=spec.space.name, reward=spec.reward.name, config_hash=spec.config_hash,
                 config=spec.identity, design=optimum.design, height=optimum.height,

@@ -11,7 +11,7 @@ from __future__ import annotations
 from sqlalchemy import func, insert, select, text
 
 from pogo_cli.errors import UsageError
-from pogo_cli.store.db import display_url
+from pogo_cli.store.db import display_url, writing
 from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
                                    RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
 
@@ -38,7 +38,7 @@ def copy_database(source, target) -> dict[str, int]:
     """Copy every row of ``source`` (a Store) into ``target`` (an empty Store); returns rows per table."""
     require_empty(target)
     copied = {}
-    with source.engine.connect() as src, target.engine.begin() as dst:
+    with source.engine.connect() as src, writing(target.engine, f"db copy into {display_url(target.url)}") as dst:
         for model in TABLES:
             table = model.__table__
             ordered = select(table).order_by(*table.primary_key.columns)

@@ -16,8 +16,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
@@ -255,3 +256,36 @@ def session_scope(engine: Engine) -> Iterator[Session]:
         raise
     finally:
         session.close()
+
+
+#: What a failed write says happened to the data it was writing.
+NOTHING_STORED = "nothing of it was stored"
+
+
+def write_failure(what: str, exc: BaseException, stored: str = NOTHING_STORED) -> RuntimeFault:
+    """The one line a database error on a write becomes: what, the driver's words, what was kept.
+
+    ``<what>: could not be stored (<error type>: <the first line of the driver's message,
+    at most 200 characters>); <stored>``. PostgreSQL's further lines (DETAIL, HINT,
+    CONTEXT) are left out; SQLite's messages are one line.
+    """
+    message = str(getattr(exc, "orig", None) or exc)
+    lines = [" ".join(line.split()) for line in message.splitlines()]
+    detail = next((line for line in lines if line), type(exc).__name__)[:200]
+    return RuntimeFault(f"{what}: could not be stored ({type(exc).__name__}: {detail}); {stored}")
+
+
+@contextmanager
+def writing(engine: Engine, what: str, stored: str = NOTHING_STORED) -> Iterator[Connection]:
+    """One write transaction on ``engine``: every write of pogo goes through here.
+
+    Commits when the block ends, rolls back on any error (so nothing of the
+    write is stored and nothing stored before changes), and turns a database
+    error (SQLAlchemy's, or the driver's own: sqlite3, psycopg) into
+    :func:`write_failure`'s RuntimeFault. Other errors pass through unchanged.
+    """
+    try:
+        with engine.begin() as conn:
+            yield conn
+    except (SQLAlchemyError, engine.dialect.loaded_dbapi.Error) as exc:
+        raise write_failure(what, exc, stored) from None

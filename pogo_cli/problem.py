@@ -1,0 +1,167 @@
+"""The design problem: one object for what a design is and how it is judged.
+
+A :class:`DesignProblem` holds the variables (a design space over model and
+command keys), the model and command they apply to, and the reward (a
+function of the outcomes). It is built once from the validated config, and
+``problem.evaluate(designs) -> Outcomes`` is the one evaluation path: the
+design environment, every sampler, the sweep, the ground truth, ``pogo
+simulate`` and the reports all simulate through it, so all of them see the
+same simulator, bounds and outcomes (Ax's ``BenchmarkProblem`` is the model).
+
+No torch, SQL or Hydra here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pogo_cli.design import DesignSpace
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.outcomes import Outcomes
+from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
+from pogo_cli.rewards import Reward
+
+
+def canonical_hash(identity: Any) -> str:
+    """sha256 of ``identity`` as canonical JSON (sorted keys): what identifies a problem's optimum."""
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class DesignProblem:
+    """Variables, model, command and reward; ``identity`` is their normalised config sections."""
+
+    space: DesignSpace
+    model: ModelParams
+    command: CommandParams
+    reward: Reward
+    identity: dict = field(repr=False, compare=False)  # {space, model, command, reward}, normalised
+    min_substeps: int = DEFAULT_SUBSTEPS
+
+    @classmethod
+    def from_config(cls, cfg) -> "DesignProblem":
+        """From a validated ``schema.PogoConfig``."""
+        dump = cfg.model_dump(mode="json")
+        return cls(DesignSpace.from_config(cfg.space), ModelParams(**cfg.model.model_dump()),
+                   CommandParams(**cfg.command.model_dump()), Reward.from_config(cfg.reward),
+                   {key: dump[key] for key in ("space", "model", "command", "reward")})
+
+    @classmethod
+    def from_stored(cls, config: dict) -> "DesignProblem":
+        """From a stored experiment's (normalised) config: its space, model, command and reward."""
+        from pogo_cli import schema
+        from pogo_cli.spec import upgrade_stored_config
+
+        config = upgrade_stored_config(config)
+        sections = {"space": schema.SpaceConfig, "model": schema.ModelConfig,
+                    "command": schema.CommandConfig}
+        valid = {key: schema.validate_section(model, config[key], key) for key, model in sections.items()}
+        reward = schema.validate_reward(config["reward"])
+        return cls(DesignSpace.from_config(valid["space"]), ModelParams(**valid["model"].model_dump()),
+                   CommandParams(**valid["command"].model_dump()), Reward.from_config(reward),
+                   {**{k: v.model_dump(mode="json") for k, v in valid.items()},
+                    "reward": reward.model_dump(mode="json")})
+
+    @property
+    def config_hash(self) -> str:
+        """The problem's identity hash: its optimum is stored under it."""
+        return canonical_hash(self.identity)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The variables' names, in the order of a design's components."""
+        return self.space.names
+
+    # -- evaluation ---------------------------------------------------------
+
+    def parameters(self, design) -> tuple[ModelParams, CommandParams]:
+        """The model and command one design (d values in the variables' units) simulates."""
+        return self.space.apply(self.model, self.command, design)
+
+    def evaluate(self, designs) -> Outcomes:
+        """Outcomes of ``designs`` ((n, d) or (d,), the variables' units), in parallel.
+
+        Designs that differ only in the spring constant and damping ratio share
+        one command and one batch call. NaN rows mark a design whose simulation
+        did not finish (inside the validated range that is a simulator bug).
+        """
+        from pogo_cli.physics.simulator import simulate_outcomes
+
+        designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.space.dim)
+        if designs.shape[0] == 1:  # one design: the serial kernel, no thread start-up
+            return Outcomes(self.simulate(designs[0]).outcome_values[None, :])
+        if self.space.rod_only:  # one command: one batch call over (alpha, zeta)
+            k, z = self._rod_index()
+            ks = designs[:, k] if k is not None else np.full(len(designs), self.model.spring_k)
+            zs = designs[:, z] if z is not None else np.full(len(designs), self.model.zeta)
+            return self._simulator(self.model, self.command).evaluate_outcomes(ks, zs)
+        pairs = [self.parameters(d) for d in designs]
+        return simulate_outcomes([m for m, _ in pairs], [c for _, c in pairs], self.min_substeps)
+
+    def rod_design(self, design) -> Design:
+        """The spring constant (N/m) and damping ratio one design simulates (a variable's value,
+        else the model's nominal one)."""
+        design = np.asarray(design, dtype=np.float64).ravel()
+        k, z = self._rod_index()
+        return Design(float(design[k]) if k is not None else self.model.spring_k,
+                      float(design[z]) if z is not None else self.model.zeta)
+
+    def _rod_index(self) -> tuple[int | None, int | None]:
+        """Positions of the spring-constant and damping-ratio variables (None: not designed)."""
+        index = self.__dict__.get("_rod_positions")
+        if index is None:
+            targets = [v.target for v in self.space.variables]
+            index = self.__dict__["_rod_positions"] = tuple(
+                targets.index(t) if t in targets else None for t in ("model.spring_k", "model.zeta"))
+        return index
+
+    def simulate_rod(self, spring_k: float, zeta: float):
+        """The jump of the problem's model and command at a spring constant (N/m) and damping ratio."""
+        return self._simulator(self.model, self.command).simulate(Design(float(spring_k), float(zeta)))
+
+    def simulate(self, design):
+        """The whole simulated jump of one design (a ``Jump``: time series and outcomes)."""
+        if self.space.rod_only:  # one command for every design: only alpha and zeta change
+            return self._simulator(self.model, self.command).simulate(self.rod_design(design))
+        model, command = self.parameters(design)
+        return self._simulator(model, command).simulate(Design(model.spring_k, model.zeta))
+
+    def _simulator(self, model: ModelParams, command: CommandParams):
+        # The command (and the actuator's sampled motion) depends only on the
+        # model's actuator limits and the command: rebuilt only when a design changes them.
+        from dataclasses import replace
+
+        from pogo_cli.physics.simulator import Simulator
+
+        cache = self.__dict__.setdefault("_simulators", {})
+        if model is self.model and command is self.command and "base" in cache:
+            return cache["base"]
+        key = (replace(model, spring_k=0.0, zeta=0.0), command)
+        sim = cache.get(key)
+        if sim is None:
+            if len(cache) > 64:  # a co-design search: each design its own command
+                cache.clear()
+            sim = cache[key] = Simulator(model, command, self.min_substeps)
+        if model is self.model and command is self.command:
+            cache["base"] = sim
+        return sim  # it simulates any spring constant and damping ratio it is given
+
+    def rewards(self, outcomes: Outcomes) -> np.ndarray:
+        """The reward of each evaluated design (the reward's unit)."""
+        return self.reward.of(outcomes)
+
+    def __getstate__(self):
+        # Simulators hold compiled-kernel state: a worker builds its own.
+        state = dict(self.__dict__)
+        state.pop("_simulators", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
