@@ -259,17 +259,17 @@ def sweep(
     spec = sweeps.sweep_spec(overrides or [], resolution)
     store = Store.open(db)
     try:
-        result = sweeps.run_sweep(spec, store)
+        done = sweeps.sweep_and_refine(spec, store)
     finally:
         store.close()
-    grid_best = result.best()
-    refined = sweeps.refine(spec, grid_best[0], grid_best[1])
+    result, grid_best, refined = done.result, done.grid_best, done.refined
     if fmt is Format.json:
         keys = ("spring_k", "zeta", "max_height")
         sys.stdout.write(json.dumps({
             "sweep_id": result.sweep_id, "space": spec.space.name, "resolution": resolution,
             "reused": result.reused, "wall_s": result.wall_s,
             "best_on_grid": dict(zip(keys, grid_best)), "refined": dict(zip(keys, refined)),
+            "ground_truth": done.truth,
         }, allow_nan=False) + "\n")
         return
     how = "reused stored sweep" if result.reused else "stored as sweep"
@@ -280,6 +280,11 @@ def sweep(
         f"max_height {grid_best[2]:.6f} m\n"
         f"refined:      spring_k {refined[0]:.6g} N/m, zeta {refined[1]:.6g}, "
         f"max_height {refined[2]:.6f} m\n")
+    truth = {"stored": "stored as the optimum of this problem (reward height)",
+             "replaced": "replaced a worse stored optimum of this problem (reward height)",
+             "kept": "the stored optimum of this problem is as good or better; kept"}.get(done.truth)
+    if truth:
+        sys.stdout.write(f"ground truth: {truth}\n")
 
 
 @app.command()
@@ -498,26 +503,12 @@ def db_upgrade(db: DbOption = None) -> None:
     Example: pogo db upgrade --db results/pogo.db
     """
     from pogo_cli.store import migrate
-    from pogo_cli.store.db import is_sqlite_memory, make_engine, release_sqlite, resolve_url, sqlite_path
 
-    url = resolve_url(db)
-    if is_sqlite_memory(url):
-        raise UsageError(f"--db {url}: an in-memory database vanishes when pogo exits; give a file path")
-    engine = None if sqlite_path(url) is not None else make_engine(url)
-    head = migrate.head_revision()
-    # Two `pogo db upgrade` at once: the second waits, then finds the schema current.
-    with migrate.schema_lock(url, engine):
-        state = migrate.inspect_schema(url, engine)
-        if state.status == "newer":
-            migrate.require_current(url, engine, create=True)  # raises with the message
-        if state.status == "current":
-            sys.stdout.write(f"already at {head} (head)\n")
-            return
-        engine = engine or make_engine(url)
-        migrate.upgrade(engine)
-        engine.dispose()
-        release_sqlite(sqlite_path(url))
-    sys.stdout.write(f"upgraded {state.revision or 'empty database'} -> {head} (head)\n")
+    before, head = migrate.upgrade_database(db)
+    if before == head:
+        sys.stdout.write(f"already at {head} (head)\n")
+    else:
+        sys.stdout.write(f"upgraded {before or 'empty database'} -> {head} (head)\n")
 
 
 @db_app.command("copy")

@@ -139,6 +139,38 @@ def run_sweep(spec: SweepSpec, store) -> SweepResult:
     return SweepResult(sweep_id, False, spec.space, spec.resolution, ks, zs, hs, wall)
 
 
+@dataclass(frozen=True)
+class SweepOutcome:
+    """A sweep, its best grid design and that design refined, each (spring_k N/m, zeta, height m);
+    ``truth``: what became of the refined design as a candidate ground truth ("stored",
+    "replaced", "kept": the stored optimum is as good or better; None: the problem's reward
+    is not the max height, which the grid ranks by)."""
+
+    result: SweepResult
+    grid_best: tuple[float, float, float]
+    refined: tuple[float, float, float]
+    truth: str | None
+
+
+def sweep_and_refine(spec: SweepSpec, store) -> SweepOutcome:
+    """``pogo sweep``: the stored (or evaluated) grid, its best design refined by Nelder-Mead,
+    and that design offered as the ground truth of the max-height problem: the optima
+    table keeps one optimum per problem, the best candidate found by any method."""
+    from pogo_cli.truth import Optimum, offer_optimum
+
+    result = run_sweep(spec, store)
+    grid_best = result.best()
+    refined = refine(spec, grid_best[0], grid_best[1])
+    truth = None
+    if spec.problem.reward.name == "height":
+        k_name, z_name = spec.space.names
+        candidate = Optimum({k_name: float(refined[0]), z_name: float(refined[1])}, float(refined[2]),
+                            float(refined[2]), f"grid {spec.resolution}x{spec.resolution}+nelder-mead",
+                            spec.resolution ** 2, float(result.wall_s))
+        truth = offer_optimum(spec.problem, store, candidate)
+    return SweepOutcome(result, grid_best, refined, truth)
+
+
 def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
     from pogo_cli import schema

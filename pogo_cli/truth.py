@@ -141,6 +141,22 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
     return stored, stored, True
 
 
+def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:
+    """Keep the better of ``candidate`` and the problem's stored optimum (one per problem).
+
+    Returns "stored" (there was none), "replaced" (the candidate is better) or "kept".
+    """
+    stored = store.find_optimum(problem.config_hash, problem.names)
+    candidate = candidate.ordered(problem.names)
+    if stored is None:
+        store.write_optimum(problem, candidate)
+        return "stored"
+    if candidate.value > stored.value:
+        store.replace_optimum(problem, candidate)
+        return "replaced"
+    return "kept"
+
+
 def _simplex(x: np.ndarray, step: float) -> np.ndarray:
     """A small simplex around x inside [-1, 1]^d (steps point inwards at a bound)."""
     points = [x.copy()]

@@ -47,7 +47,9 @@ def test_identical_sweep_is_reused_and_a_different_one_is_not(capsys, tmp_path):
     assert first.splitlines()[0].endswith("(stored as sweep 1)")
     code, second, _ = run_cli(capsys, *args)
     assert second.splitlines()[0].endswith("(reused stored sweep 1)")
-    assert first.splitlines()[1:] == second.splitlines()[1:]
+    assert first.splitlines()[1:3] == second.splitlines()[1:3]
+    assert first.splitlines()[3] == "ground truth: stored as the optimum of this problem (reward height)"
+    assert second.splitlines()[3] == "ground truth: the stored optimum of this problem is as good or better; kept"
     _, third, _ = run_cli(capsys, *args, "model=paper_table")
     assert third.splitlines()[0].endswith("(stored as sweep 2)")
     lines = second.splitlines()
@@ -64,3 +66,41 @@ def test_identical_sweep_is_reused_and_a_different_one_is_not(capsys, tmp_path):
 def test_sweep_usage_errors(capsys, tmp_path, args, contains):
     assert_usage_error(capsys, "sweep", *args, "--db", str(tmp_path / "x.db"), contains=contains)
     assert not (tmp_path / "x.db").exists()
+
+
+def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
+    import json
+
+    from pogo_cli.store import Store
+    from pogo_cli.truth import Optimum, offer_optimum, truth_spec
+
+    db = str(tmp_path / "t.db")
+    code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "21", "--format", "json",
+                             "--db", db)
+    assert code == 0, err
+    swept = json.loads(out)
+    assert swept["ground_truth"] == "stored"
+    # The learners table is judged against it without `pogo optimum`.
+    assert run_cli(capsys, "run", "agent=random", "seeds.count=2", "episodes=5", "n_jobs=1", "--quiet",
+                   "--db", db)[0] == 0
+    code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "json", "--db", db)
+    assert code == 0, err
+    assert json.loads(out)[0]["optimum"] == swept["refined"]["max_height"]
+    problem = truth_spec(["space=narrow"])
+    store = Store.open(db)
+    try:
+        stored = store.find_optimum(problem.config_hash, problem.names)
+        assert (stored.design, stored.method) == (
+            {"spring_k": swept["refined"]["spring_k"], "zeta": swept["refined"]["zeta"]},
+            "grid 21x21+nelder-mead")
+        # One optimum per problem: a worse candidate is refused, a better one replaces it.
+        worse = Optimum({"zeta": 0.0, "spring_k": 5000.0}, 0.1, 0.1, "hand", 1, 0.0)
+        assert offer_optimum(problem, store, worse) == "kept"
+        better = Optimum({"zeta": 0.0, "spring_k": 3605.0}, 0.2, 0.2, "hand", 1, 0.0)
+        assert offer_optimum(problem, store, better) == "replaced"
+        assert store.find_optimum(problem.config_hash, problem.names).value == 0.2
+    finally:
+        store.close()
+    # A sweep of a problem whose reward the grid does not rank by offers nothing.
+    code, out, _ = run_cli(capsys, "sweep", "space=narrow", "reward=target", "--resolution", "5", "--db", db)
+    assert code == 0 and "ground truth" not in out

@@ -160,3 +160,33 @@ def require_current(url: str, engine: Engine | None = None, *, create: bool) -> 
     if state.status == "new" and not create:
         raise UsageError(f"{where}: no pogo database here yet (run `pogo run` or `pogo db upgrade`)")
     return state
+
+
+def upgrade_database(db=None) -> tuple[str | None, str]:
+    """``pogo db upgrade``: create the database or upgrade it to head, under the schema lock.
+
+    Returns (the revision it was at, None for a new database; the head). A
+    database from a newer pogo, or a foreign one, is refused untouched. Two
+    upgrades at once are safe: the second waits, then finds it at head.
+    """
+    from pogo_cli.errors import UsageError
+    from pogo_cli.store.db import is_sqlite_memory, make_engine, release_sqlite, resolve_url
+
+    url = resolve_url(db)
+    if is_sqlite_memory(url):
+        raise UsageError(f"--db {url}: an in-memory database vanishes when pogo exits; give a file path")
+    engine = None if sqlite_path(url) is not None else make_engine(url)
+    head = head_revision()
+    with schema_lock(url, engine):
+        state = inspect_schema(url, engine)
+        if state.status == "newer":
+            require_current(url, engine, create=True)  # raises with the message
+        if state.status == "current":
+            if engine is not None:
+                engine.dispose()
+            return head, head
+        engine = engine or make_engine(url)
+        upgrade(engine)
+        engine.dispose()
+        release_sqlite(sqlite_path(url))
+    return state.revision, head
