@@ -106,10 +106,10 @@ def simulate(
 
       pogo simulate --designs designs.csv --format csv
     """
-    from pogo_cli import evaluate
+    from pogo_cli import config, evaluate
     from pogo_cli.output import render_rows
 
-    overrides = overrides or []
+    overrides = config.load(overrides or [])  # composed and validated once, passed down
     if designs is not None:
         if spring_k is not None or zeta is not None:
             raise UsageError("--designs cannot be combined with --spring-k/--zeta")
@@ -253,10 +253,11 @@ def sweep(
 
       pogo sweep space=broad --resolution 101 model=paper_table
     """
+    from pogo_cli import config
     from pogo_cli import sweep as sweeps
     from pogo_cli.store import Store
 
-    spec = sweeps.sweep_spec(overrides or [], resolution)
+    spec = sweeps.sweep_spec(config.load(overrides or []), resolution)
     store = Store.open(db)
     try:
         done = sweeps.sweep_and_refine(spec, store)
@@ -319,7 +320,7 @@ def optimum(
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
-    specs = [truth.truth_spec(o) for o in override_sets]  # validate all before any work
+    specs = [truth.truth_spec(config.load(o)) for o in override_sets]  # validate all before any work
     store = Store.open(db)
     results = []
     try:

@@ -251,11 +251,21 @@ def load(overrides: Sequence[str] = ()):
     return cfg
 
 
+def resolved(config_or_overrides):
+    """A validated config as is; override strings loaded (:func:`load`). Library functions take
+    either, so the CLI composes once at its entry and passes the config down."""
+    from pogo_cli.schema import PogoConfig
+
+    if isinstance(config_or_overrides, PogoConfig):
+        return config_or_overrides
+    return load(config_or_overrides or [])
+
+
 def load_problem(overrides: Sequence[str] = ()):
-    """The design problem (``problem.DesignProblem``) of these overrides."""
+    """The design problem (``problem.DesignProblem``) of these overrides (or of a validated config)."""
     from pogo_cli.problem import DesignProblem
 
-    return DesignProblem.from_config(load(overrides))
+    return DesignProblem.from_config(resolved(overrides))
 
 
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":

@@ -34,12 +34,12 @@ def _problem(overrides: Sequence[str]):
     """
     from dataclasses import replace
 
-    from pogo_cli.config import load
+    from pogo_cli.config import resolved
     from pogo_cli.design import DesignSpace, DesignVariable
     from pogo_cli.problem import DesignProblem
     from pogo_cli.schema import SPRING_K_MAX, ZETA_MAX
 
-    cfg = load(overrides)
+    cfg = resolved(overrides)
     rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
                                   DesignVariable("zeta", "model.zeta", 0.0, ZETA_MAX, "-")))
     return cfg, replace(DesignProblem.from_config(cfg), space=rod)

@@ -10,7 +10,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import load
+from pogo_cli.config import resolved
 from pogo_cli.design import DesignSpace
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
@@ -64,12 +64,13 @@ class SweepResult:
         return float(self.spring_k[i]), float(self.zeta[i]), float(self.height[i])
 
 
-def sweep_spec(overrides: Sequence[str], resolution: int) -> SweepSpec:
+def sweep_spec(overrides, resolution: int) -> SweepSpec:
+    """A validated sweep of a config (or of override strings) at ``resolution`` points per axis."""
     if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 2:
         raise UsageError(f"--resolution: must be an integer >= 2, got {resolution!r}")
     if resolution > 2001:
         raise UsageError(f"--resolution: at most 2001 per axis, got {resolution}")
-    cfg = load(overrides)  # the whole config, as for every command
+    cfg = resolved(overrides)  # the whole config, as for every command
     problem = DesignProblem.from_config(cfg)
     full = problem.space
     k, z = full.variable("model.spring_k"), full.variable("model.zeta")

@@ -33,11 +33,12 @@ def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dic
     return {"space": space, "model": model, "command": command, "reward": reward}
 
 
-def truth_spec(overrides: Sequence[str]) -> DesignProblem:
-    """The design problem of these overrides, the whole config validated (as every command does)."""
-    from pogo_cli.config import load
+def truth_spec(config) -> DesignProblem:
+    """The design problem of a validated config (or of override strings, loaded whole as every
+    command does)."""
+    from pogo_cli.config import resolved
 
-    return DesignProblem.from_config(load(overrides))
+    return DesignProblem.from_config(resolved(config))
 
 
 @dataclass(frozen=True)

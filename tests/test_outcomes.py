@@ -194,7 +194,8 @@ def test_max_compression_is_zero_without_contact_and_the_stop_at_most():
 def test_apex_time_is_the_first_sample_of_the_max_height():
     for cmd, k, z in CASES.values():
         jump = _simulator(cmd).simulate(Design(k, z))
-        assert jump.outcomes["apex_time"] == jump.t[np.argmax(jump.x)]
+        assert jump.outcomes["apex_time"] == np.argmax(jump.x) / 1000  # 0.413 s, not 0.41300000000000003
+        assert jump.outcomes["apex_time"] == pytest.approx(jump.t[np.argmax(jump.x)], abs=1e-15)
         assert jump.outcomes["max_height"] == jump.max_height
 
 

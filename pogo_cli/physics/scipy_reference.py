@@ -30,6 +30,13 @@ def _rod_accel(x, v, a_act, alpha, c, p: ModelParams):
     return -spring / m_t - p.actuator_mass / m_t * a_act - p.gravity
 
 
+def _sample_time(index: int, dt: float) -> float:
+    """Time of sample ``index`` (s), as the kernel writes it: index / samples-per-second
+    when ``dt`` divides a second, else index * dt."""
+    per_second = round(1.0 / dt)
+    return index / per_second if abs(per_second * dt - 1.0) < 1e-12 else index * dt
+
+
 def simulate_naive(design: Design, params: ModelParams, command: CommandParams, rtol: float = 1e-6,
                    max_step: float = 1e-3):
     """Rod height samples x (m) and velocity (m/s), one solve_ivp call, original style."""
@@ -327,7 +334,7 @@ def simulate_converged_outcomes(design: Design, params: ModelParams, command: Co
             t = t_stop
     apex = int(np.argmax(out_x))
     result = {"x": out_x, "xdot": out_v}
-    result.update(max_height=float(out_x[apex]), apex_time=apex * p.sample_interval,
+    result.update(max_height=float(out_x[apex]), apex_time=_sample_time(apex, p.sample_interval),
                   energy=float(energy), peak_power=float(peak), max_compression=float(0.0 - low),
                   command_energy=command_energy_closed_form(p, command))
     x_a, xdot_a = cmd.position(t_eval), cmd.velocity(t_eval)
