@@ -283,9 +283,10 @@ def sweep(
         f"max_height {refined[2]:.6f} m\n")
     truth = {"stored": "stored as the optimum of this problem (reward height)",
              "replaced": "replaced a worse stored optimum of this problem (reward height)",
-             "kept": "the stored optimum of this problem is as good or better; kept"}.get(done.truth)
-    if truth:
-        sys.stdout.write(f"ground truth: {truth}\n")
+             "kept": "the stored optimum of this problem is as good or better; kept",
+             None: f"not stored (the grid ranks by height, not reward {spec.problem.reward.name}; "
+                   f"use `pogo optimum`)"}[done.truth]
+    sys.stdout.write(f"ground truth: {truth}\n")
 
 
 @app.command()
@@ -325,16 +326,18 @@ def optimum(
     results = []
     try:
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
-            found, stored, reused = truth.stored_or_found(spec, store, refresh=refresh)
+            found, stored, status = truth.stored_or_found(spec, store, refresh=refresh)
+            reused = status in ("reused", "kept")
             if fmt is Format.json:
                 result = {
                     "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
                     "max_height": found.height, "reward_value": found.value, "method": found.method,
                     "evaluations": found.evaluations, "wall_s": found.wall_s, "reused": reused,
+                    "status": status,
                 }
                 results.append({"overrides": problem, **result} if multirun else result)
                 continue
-            block = _optimum_text(spec, found, stored, reused, refresh)
+            block = _optimum_text(spec, found, status)
             if multirun:  # each block says which problem it is, and they stream as they are solved
                 block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
             sys.stdout.write(block)
@@ -345,13 +348,12 @@ def optimum(
         sys.stdout.write(json.dumps(results if multirun else results[0], allow_nan=False) + "\n")
 
 
-def _optimum_text(spec, found, stored, reused: bool, refresh: bool) -> str:
+def _optimum_text(spec, found, status: str) -> str:
     """`pogo optimum`'s text block for one problem."""
     units = {v.name: v.unit for v in spec.space.variables}
-    how = "reused stored optimum" if reused else "stored"
-    if refresh:
-        how = ("the stored optimum is as good or better; kept" if reused
-               else "replaced the stored optimum" if stored is not None else "stored")
+    how = {"reused": "reused stored optimum", "stored": "stored",
+           "replaced": "replaced the stored optimum",
+           "kept": "the stored optimum is as good or better; kept"}[status]
     lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
              f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
     width = max(map(len, [*found.design, "max_height", "reward"]))
@@ -558,9 +560,11 @@ def db_current(db: DbOption = None) -> None:
     Example: pogo db current --db results/pogo.db
     """
     from pogo_cli.store import migrate
-    from pogo_cli.store.db import make_engine, resolve_url, sqlite_path
+    from pogo_cli.store.db import is_sqlite_memory, make_engine, resolve_url, sqlite_path
 
     url = resolve_url(db)
+    if is_sqlite_memory(url):
+        raise UsageError(f"--db {url}: an in-memory database holds no pogo schema; give a file path")
     path = sqlite_path(url)
     engine = None if path is not None else make_engine(url)
     state = migrate.inspect_schema(url, engine)

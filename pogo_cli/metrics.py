@@ -60,8 +60,11 @@ def inference_regret(recommended_value: float, optimum: float) -> float:
 
 
 def relative(regret, optimum: float):
-    """Regret relative to the optimum's magnitude."""
-    return np.asarray(regret, dtype=float) / abs(optimum)
+    """Regret relative to the optimum's magnitude; NaN (undefined) where the optimum is 0."""
+    regret = np.asarray(regret, dtype=float)
+    if optimum == 0.0:  # e.g. the efficiency of a command that moves nothing
+        return np.full_like(regret, np.nan)
+    return regret / abs(optimum)
 
 
 def regret_at(values: Sequence[float], optimum: float, evaluations: Sequence[int]) -> list[float | None]:

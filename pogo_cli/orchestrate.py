@@ -25,8 +25,10 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
 
 def shutdown_workers() -> None:
     """Stop the local launcher's idle worker pool (a no-op if it never started)."""
-    from pogo_cli.launchers.local import shutdown_workers as stop
-
+    try:
+        from pogo_cli.launchers.local import shutdown_workers as stop
+    except ImportError:  # an interrupt cut the launcher's own import short: it started nothing
+        return
     stop()
 
 

@@ -127,19 +127,20 @@ def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int
 
 
 def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
-    """The optimum of ``spec``: the stored one, or found and stored (``refresh``: search again
-    and keep whichever is better). Returns (optimum, previously stored or None, reused)."""
+    """The optimum of ``spec`` and what happened: (optimum, previously stored or None, status).
+
+    status: "reused" (the search's own stored result), "stored" (none was stored),
+    "replaced" (the search beat the stored one) or "kept" (the search ran, ``refresh``
+    or a candidate another method offered, and the stored one is as good or better).
+    """
     stored = store.find_optimum(spec.config_hash, spec.space.names)
-    if stored is not None and not refresh:
-        return stored, stored, True
+    # A candidate another method offered (a sweep's refined grid design) is reused as is
+    # only once this search has run and not beaten it.
+    if stored is not None and not refresh and stored.method == METHOD:
+        return stored, stored, "reused"
     fresh = find_optimum(spec)
-    if stored is None:
-        store.write_optimum(spec, fresh)
-        return fresh, None, False
-    if fresh.value > stored.value:  # a better ground truth replaces the stored one
-        store.replace_optimum(spec, fresh)
-        return fresh, stored, False
-    return stored, stored, True
+    status = offer_optimum(spec, store, fresh)
+    return (stored if status == "kept" else fresh), stored, status
 
 
 def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:

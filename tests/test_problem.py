@@ -88,3 +88,21 @@ def test_a_problem_crosses_to_a_worker_without_its_simulators():
 def test_a_stored_config_gives_back_its_problem():
     spec = build_run_spec(["space=broad", "reward=target"])
     assert DesignProblem.from_stored(spec.identity) == spec.problem
+
+
+def test_a_problem_whose_optimum_is_zero_is_reported_without_relative_regret(capsys, tmp_path):
+    # Both strokes 0: the command moves nothing, every design's efficiency (and the optimum) is 0.
+    db = str(tmp_path / "zero.db")
+    still = ["reward=efficiency", "command.stroke_down=0", "command.stroke_up=0"]
+    assert run_cli(capsys, "run", *still, "agent=random", "seeds.count=2", "episodes=4", "n_jobs=1",
+                   "--quiet", "--db", db)[0] == 0
+    assert run_cli(capsys, "optimum", *still, "--db", db)[0] == 0
+    code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "json", "--db", db)
+    assert (code, err) == (0, "")
+    row, = json.loads(out)
+    assert row["optimum"] == 0.0 and row["inference_regret_median"] == 0.0
+    code, out, err = run_cli(capsys, "report", "--figure", "learner-regret", "--out", str(tmp_path / "f"),
+                             "--db", db)
+    assert (code, out) == (0, "")
+    assert err == ("skipped figure learner-regret-narrow-efficiency: the optimum of this problem is 0, "
+                   "so relative regret is undefined\n")

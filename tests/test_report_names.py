@@ -132,6 +132,7 @@ def test_optimum_multirun_one_block_per_problem(capsys, tmp_path, monkeypatch):
     from pogo_cli import truth
 
     monkeypatch.setattr(truth, "find_optimum", _fake_find_optimum)
+    monkeypatch.setattr(truth, "METHOD", "fake")  # the fake is the search whose results are reused
     db = str(tmp_path / "o.db")
     code, out, err = run_cli(capsys, "optimum", "-m", "space=narrow,spring", "reward=height,target", "--db", db)
     assert (code, err) == (0, "")

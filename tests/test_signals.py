@@ -150,3 +150,19 @@ def test_workers_are_spawned_with_sigint_blocked(tmp_path):
     """))
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert done.stdout == "[True, True, True, True] False\n", done.stderr
+
+
+def test_stopping_workers_after_an_interrupted_import_imports_nothing(tmp_path):
+    # A SIGTERM that lands while joblib's loky is being imported leaves it partly
+    # initialised; the interrupt's clean-up must not import it again (CI saw
+    # "ImportError: cannot import name ... from partially initialized module").
+    script = tmp_path / "stop.py"
+    script.write_text(textwrap.dedent("""
+        import sys
+        from pogo_cli import orchestrate
+
+        orchestrate.shutdown_workers()
+        print("joblib.externals.loky.reusable_executor" in sys.modules)
+    """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (0, "False\n", "")

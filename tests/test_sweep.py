@@ -103,4 +103,25 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
         store.close()
     # A sweep of a problem whose reward the grid does not rank by offers nothing.
     code, out, _ = run_cli(capsys, "sweep", "space=narrow", "reward=target", "--resolution", "5", "--db", db)
-    assert code == 0 and "ground truth" not in out
+    assert code == 0 and out.splitlines()[-1] == (
+        "ground truth: not stored (the grid ranks by height, not reward target; use `pogo optimum`)")
+
+
+def test_pogo_optimum_searches_past_a_coarse_sweeps_candidate(capsys, tmp_path):
+    import json
+
+    db = str(tmp_path / "c.db")
+    code, out, _ = run_cli(capsys, "sweep", "space=broad", "--resolution", "2", "--db", db)
+    assert code == 0 and out.splitlines()[-1] == (
+        "ground truth: stored as the optimum of this problem (reward height)")
+    # A 2 x 2 grid's corner is no ground truth: the search runs and replaces it.
+    code, out, err = run_cli(capsys, "optimum", "space=broad", "--format", "json", "--db", db)
+    assert code == 0, err
+    found = json.loads(out)
+    assert (found["status"], found["reused"]) == ("replaced", False)
+    assert found["max_height"] == pytest.approx(0.11383875, abs=1e-8)
+    # Now the search's own result is reused; a sweep offering a worse one keeps it.
+    code, out, _ = run_cli(capsys, "optimum", "space=broad", "--db", db)
+    assert out.splitlines()[0].endswith("(reused stored optimum)")
+    code, out, _ = run_cli(capsys, "sweep", "space=broad", "--resolution", "3", "--db", db)
+    assert out.splitlines()[-1] == "ground truth: the stored optimum of this problem is as good or better; kept"

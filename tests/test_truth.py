@@ -65,7 +65,7 @@ def test_optimum_is_stored_keyed_by_the_full_config_and_reused(capsys, tmp_path)
     assert first["method"] == "differential_evolution+nelder-mead x4" and first["reused"] is False
     assert first["evaluations"] > 100 and first["wall_s"] > 0
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--format", "json", "--db", str(db))
-    assert json.loads(out) == dict(first, reused=True)
+    assert json.loads(out) == dict(first, reused=True, status="reused")
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "model=paper_table", "--format", "json",
                            "--db", str(db))
     assert json.loads(out)["reused"] is False

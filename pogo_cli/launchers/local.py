@@ -77,8 +77,12 @@ def shutdown_workers() -> None:
     Left running, its management thread is joined at exit, where a Ctrl-C
     surfaces as "Exception ignored in threading" instead of pogo's message.
     """
-    from joblib.externals.loky import reusable_executor
+    import sys
 
-    executor = reusable_executor._executor
+    # Looked up, never imported: a Ctrl-C may have cut loky's import short, and
+    # importing it again here would fail on the partly initialised module. If
+    # it was never imported, no worker was started.
+    module = sys.modules.get("joblib.externals.loky.reusable_executor")
+    executor = getattr(module, "_executor", None)
     if executor is not None:
         executor.shutdown(wait=True, kill_workers=True)

@@ -31,10 +31,8 @@ def _rod_accel(x, v, a_act, alpha, c, p: ModelParams):
 
 
 def _sample_time(index: int, dt: float) -> float:
-    """Time of sample ``index`` (s), as the kernel writes it: index / samples-per-second
-    when ``dt`` divides a second, else index * dt."""
-    per_second = round(1.0 / dt)
-    return index / per_second if abs(per_second * dt - 1.0) < 1e-12 else index * dt
+    """Time of sample ``index`` (s), as the kernel writes it: index * dt to 12 decimals."""
+    return float(np.round(index * dt, 12))
 
 
 def simulate_naive(design: Design, params: ModelParams, command: CommandParams, rtol: float = 1e-6,

@@ -622,10 +622,9 @@ def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, be
         return written
     apex = np.argmax(out_x)  # the first of tied maxima
     row[0] = out_x[apex]
-    # The sample's time as a person writes it (0.413 s, not 413 * 0.001 = 0.41300000000000003)
-    # when the interval divides a second into whole samples.
-    per_second = np.round(1.0 / dt)
-    row[1] = apex / per_second if abs(per_second * dt - 1.0) < 1e-12 else apex * dt
+    # The sample's time as a person writes it: 0.413 s, not 413 * 0.001 = 0.41300000000000003
+    # (12 decimals: far below any sample interval the schema accepts, 1e-5 s).
+    row[1] = np.round(apex * dt, 12)
     row[2] = energy
     row[3] = peak
     row[4] = compression

@@ -465,6 +465,11 @@ def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
     pairs = []
     for stem, case in cases.items():
         first = case[0]
+        if first.optimum == 0.0:  # relative regret is undefined: nothing to draw on log axes
+            data.note(("zero-optimum", name, stem),
+                      f"skipped figure {name}-{stem}: the optimum of this problem is 0, so relative "
+                      "regret is undefined")
+            continue
         title = f"{first.space} space, reward {first.reward}: {len(case)} learners"
         listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
         data.described[f"{name}-{stem}"] = (
