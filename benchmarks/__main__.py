@@ -10,7 +10,7 @@ import importlib
 import sys
 
 BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports", "bench_samplers",
-              "bench_launchers"]
+              "bench_launchers", "bench_storage"]
 
 
 def main(argv: list[str]) -> None:

@@ -199,7 +199,7 @@ def show(overrides: Sequence[str] = ()) -> str:
 
     Dumper.add_representer(float, exact_float)
     valid = load(overrides)
-    check_learner(valid.agent)  # what `pogo run` refuses, show refuses too
+    check_learner(valid)  # what `pogo run` refuses, show refuses too
     dumped = valid.model_dump(mode="json")
     dumped["name"] = valid.experiment_name
     return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
@@ -273,7 +273,7 @@ def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
     from pogo_cli.spec import RunSpec
 
     cfg = load(overrides)
-    check_learner(cfg.agent)
+    check_learner(cfg)
     return RunSpec.from_config(cfg)
 
 
@@ -304,11 +304,13 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
                              f"value would never be used; drop it, or drop the variable (~space.{name})")
 
 
-def check_learner(settings) -> None:
-    """The agent's learner constructed once from validated settings (pogo_cli.agents.check_learner)."""
+def check_learner(cfg) -> None:
+    """The validated config's learner constructed once (pogo_cli.agents.check_learner), and
+    able to learn its reward's objectives."""
     from pogo_cli.agents import check_learner as check
 
-    check(settings)
+    cfg.check_learner_objectives()
+    check(cfg.agent)
 
 
 def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list[list[str]]:

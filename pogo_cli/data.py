@@ -13,9 +13,11 @@ import pandas as pd
 
 from pogo_cli.errors import UsageError
 
+#: v_episodes' columns: the experiment and seed, the design, height and reward, and every outcome.
 EPISODE_COLUMNS = ["experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
                    "episode", "spring_k", "zeta", "height", "reward", "sum_x", "sum_xdot",
-                   "sum_xa", "sum_xadot"]
+                   "sum_xa", "sum_xadot", "apex_time", "energy", "peak_power", "max_compression",
+                   "command_energy"]
 
 
 def _store(db):
@@ -32,25 +34,21 @@ def load_episodes(db: str | None = None, experiment: str | None = None) -> pd.Da
 
     Columns: experiment_id, experiment (name), space, reward_name, agent,
     run_id, seed, episode (0-based), spring_k (N/m), zeta, height (m), reward,
-    and the four sums sum_x (m), sum_xdot (m/s), sum_xa (m), sum_xadot (m/s).
+    the four sums sum_x (m), sum_xdot (m/s), sum_xa (m), sum_xadot (m/s), and the
+    outcomes apex_time (s), energy (J), peak_power (W), max_compression (m) and
+    command_energy (J) (NaN for episodes stored before 0.5, which recorded none).
+    Every variable of every episode, long form: ``Store.episode_values``.
     ``db``: path or URL (default: $POGO_DB, else results/pogo.db);
     ``experiment``: only that experiment's name.
     """
-    from sqlalchemy import text
-
     store = _store(db)
-    query = ("SELECT v.*, e.sum_x, e.sum_xdot, e.sum_xa, e.sum_xadot FROM v_episodes v "
-             "JOIN episodes e ON e.run_id = v.run_id AND e.episode = v.episode")
-    params = {}
-    if experiment is not None:
-        query += " WHERE v.experiment = :name"
-        params["name"] = experiment
-    query += " ORDER BY v.experiment_id, v.seed, v.episode"
     try:
-        with store.engine.connect() as conn:
-            return pd.read_sql_query(text(query), conn, params=params)[EPISODE_COLUMNS]
+        frame = store.episodes()
     finally:
         store.close()
+    if experiment is not None:
+        frame = frame[frame.experiment == experiment]
+    return frame.sort_values(["experiment_id", "seed", "episode"])[EPISODE_COLUMNS].reset_index(drop=True)
 
 
 def load_learned_designs(db: str | None = None) -> pd.DataFrame:

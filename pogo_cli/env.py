@@ -17,7 +17,8 @@ class DesignEnv(gym.Env):
     4 x n_samples series of x, xdot, x_a, xdot_a (``"series"``, as the
     original code did). ``info`` carries the design (d values in the
     variables' units), the spring constant (N/m) and damping ratio it used,
-    the height (m), the reward, the sums and every outcome (``outcomes``).
+    the height (m), the reward, the sums and every outcome (``outcomes``); under a
+    multi-objective reward the reward is NaN and ``objectives`` holds each objective's value.
     """
 
     metadata = {"render_modes": []}
@@ -60,9 +61,12 @@ class DesignEnv(gym.Env):
         outcomes = jump.outcomes
         rod = jump.design
         # The reward goes into info too: SB3's vector env keeps only a float32 copy.
+        reward = self.problem.reward
         info = {"design": design, "spring_k": rod.spring_k, "zeta": rod.zeta,
-                "height": outcomes["max_height"], "reward": self.problem.reward.value(outcomes),
+                "height": outcomes["max_height"], "reward": reward.value(outcomes),
                 "sums": jump.sums, "outcomes": outcomes}
+        if reward.multi_objective:  # no single reward (NaN): one value per objective
+            info["objectives"] = [outcomes[o.outcome] for o in reward.objectives]
         return info, jump
 
 

@@ -16,6 +16,16 @@ class Recommendation:
     design: np.ndarray
     height: float
     reward: float
+    outcomes: dict[str, float] | None = None  # every outcome of the design (physics.outcomes.UNITS)
+
+    def stored_values(self, result: "SeedResult") -> list[tuple[str, str, float]]:
+        """(kind, name, value) rows of recommendation_values: its variables (named as
+        ``result``'s), outcomes (its height alone where none were recorded) and reward."""
+        rows = [("variable", name, float(v)) for name, v in zip(result.variables, self.design)]
+        outcomes = self.outcomes if self.outcomes is not None else {"max_height": self.height}
+        rows += [("outcome", name, float(v)) for name, v in outcomes.items()]
+        rows.append(("objective", "reward", float(self.reward)))
+        return rows
 
 
 @dataclass(frozen=True)
@@ -42,6 +52,26 @@ class SeedResult:
     design: np.ndarray | None = None  # (n, d); None: the columns spring_k, zeta
     recommendation: Recommendation | None = None
     outcomes: np.ndarray | None = None  # (n, len(physics.outcomes.NAMES)): every outcome per episode
+    #: A multi-objective reward's objectives, (name, values) each; None: one objective, ``reward``.
+    objectives: tuple[tuple[str, np.ndarray], ...] | None = None
+
+    def stored_values(self) -> list[tuple[str, str, np.ndarray]]:
+        """(kind, name, values per episode) of everything stored of its episodes: every
+        variable, every outcome (only the height and the sums where none were recorded)
+        and every objective."""
+        from pogo_cli.physics.outcomes import NAMES
+
+        design = self.design_matrix()
+        rows = [("variable", name, design[:, j]) for j, name in enumerate(self.variables)]
+        if self.outcomes is not None:
+            rows += [("outcome", name, self.outcomes[:, j]) for j, name in enumerate(NAMES)]
+        else:
+            rows.append(("outcome", "max_height", self.height))
+            rows += [("outcome", name, self.sums[:, j])
+                     for j, name in enumerate(("sum_x", "sum_xdot", "sum_xa", "sum_xadot"))]
+        objectives = self.objectives if self.objectives is not None else (("reward", self.reward),)
+        rows += [("objective", name, values) for name, values in objectives]
+        return rows
 
     def design_matrix(self) -> np.ndarray:
         """(n, d) values of ``variables``."""

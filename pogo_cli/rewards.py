@@ -15,33 +15,81 @@ REWARDS = ("height", "target", "efficiency")
 
 
 @dataclass(frozen=True)
+class Objective:
+    """One objective of a multi-objective reward: an outcome (its unit), its direction, and the
+    coordinate of the hypervolume's reference point on it (a worst acceptable value)."""
+
+    name: str
+    outcome: str
+    direction: str  # "maximize" or "minimize"
+    reference: float
+
+
+@dataclass(frozen=True)
 class Reward:
     """``height``: R1, the max height in m. ``target``: R2 = 1 / (|R1 - x_s| / x_s + 1), x_s in m.
-    ``efficiency``: the max height per joule of actuator energy, m/J."""
+    ``efficiency``: the max height per joule of actuator energy, m/J. A multi-objective reward
+    (``objectives`` given, e.g. ``height-energy``) has no single value: each design has one
+    value per objective, and learners look for the Pareto front."""
 
     name: str
     target_height: float | None = None
+    objectives: tuple[Objective, ...] = ()
 
     @classmethod
     def from_config(cls, reward) -> "Reward":
         """From a validated ``schema`` reward section."""
-        return cls(reward.name, getattr(reward, "target_height", None))
+        objectives = tuple(Objective(o.name, o.outcome, o.direction, float(o.reference))
+                           for o in getattr(reward, "objectives", ()))
+        return cls(reward.name, getattr(reward, "target_height", None), objectives)
+
+    @property
+    def multi_objective(self) -> bool:
+        return bool(self.objectives)
+
+    @property
+    def directions(self) -> tuple[str, ...]:
+        """Optuna's study directions: one per objective (``maximize`` for a single reward)."""
+        return tuple(o.direction for o in self.objectives) or ("maximize",)
+
+    @property
+    def objective_names(self) -> tuple[str, ...]:
+        """Names of the stored objectives (``reward`` for a single reward)."""
+        return tuple(o.name for o in self.objectives) or ("reward",)
 
     #: Outcomes each reward reads.
     @property
     def outcomes(self) -> tuple[str, ...]:
+        if self.objectives:
+            return tuple(o.outcome for o in self.objectives)
         return ("max_height", "energy") if self.name == "efficiency" else ("max_height",)
+
+    def objective_values(self, outcomes) -> np.ndarray:
+        """(n, m) values of the objectives for every row of ``outcomes`` (their outcomes' units);
+        a single reward is one column, its value."""
+        if not self.objectives:
+            return self.of(outcomes)[:, None]
+        return np.column_stack([np.asarray(outcomes[o.outcome], dtype=np.float64) for o in self.objectives])
 
     def of(self, outcomes) -> np.ndarray:
         """The reward of every row of ``outcomes`` (an Outcomes, or a mapping of name -> array)."""
+        self._require_single()
         height = np.asarray(outcomes["max_height"], dtype=np.float64)
         energy = np.asarray(outcomes["energy"], dtype=np.float64) if self.name == "efficiency" else None
         return np.asarray(self._score(height, energy), dtype=np.float64)
 
     def value(self, outcomes) -> float:
-        """The reward of one design's outcomes (a mapping of name -> value); the same bits as :meth:`of`."""
+        """The reward of one design's outcomes (a mapping of name -> value); the same bits as
+        :meth:`of`. NaN for a multi-objective reward, which has no single value."""
+        if self.objectives:
+            return float("nan")
         energy = float(outcomes["energy"]) if self.name == "efficiency" else None
         return float(self._score(float(outcomes["max_height"]), energy))
+
+    def _require_single(self) -> None:
+        if self.objectives:
+            raise ValueError(f"reward {self.name} has {len(self.objectives)} objectives "
+                             f"({', '.join(self.objective_names)}), not one value")
 
     def _score(self, height, energy):
         # One formula for a float (an env step, where numpy's overhead would

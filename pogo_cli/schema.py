@@ -26,6 +26,7 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
 from pydantic_core import PydanticCustomError
 
 from pogo_cli.errors import UsageError
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
 
 
@@ -215,7 +216,37 @@ class EfficiencyReward(_Section):
     name: Literal["efficiency"]
 
 
-RewardConfig = Annotated[Union[HeightReward, TargetReward, EfficiencyReward], Field(discriminator="name")]
+class ObjectiveConfig(_Section):
+    """One objective of a multi-objective reward: an outcome, its direction, and the hypervolume
+    reference point's coordinate on it, in the outcome's unit (a worst acceptable value:
+    below every point of interest for a maximised outcome, above it for a minimised one)."""
+
+    name: Annotated[str, Field(min_length=1, max_length=50, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+    outcome: Literal[OUTCOME_NAMES]
+    direction: Literal["maximize", "minimize"]
+    reference: Real
+
+
+class ParetoReward(_Section):
+    """Several objectives at once (e.g. height maximised, energy minimised): learners look
+    for the Pareto front, and the report measures it by hypervolume and IGD+."""
+
+    name: Literal["height-energy"]
+    objectives: Annotated[tuple[ObjectiveConfig, ...], BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v),
+                          Field(min_length=2, max_length=8)]
+
+    @model_validator(mode="after")
+    def _distinct(self) -> "ParetoReward":
+        for key in ("name", "outcome"):
+            values = [getattr(o, key) for o in self.objectives]
+            repeated = sorted({v for v in values if values.count(v) > 1})
+            if repeated:
+                raise _keyed("objectives", f"each objective needs its own {key}; {repeated[0]!r} is repeated")
+        return self
+
+
+RewardConfig = Annotated[Union[HeightReward, TargetReward, EfficiencyReward, ParetoReward],
+                         Field(discriminator="name")]
 
 
 def _as_tuple(value: Any) -> Any:
@@ -326,9 +357,28 @@ class GPConfig(_Section):
     max_evaluations: Optional[Int] = Field(ge=1, le=100_000)
 
 
+class NSGA2Config(_Section):
+    """Optuna's NSGAIISampler: a genetic algorithm with non-dominated sorting (Deb et al. 2002)."""
+
+    name: Literal["nsga2"]
+    population_size: Int = Field(ge=2, le=100_000)
+    mutation_prob: Optional[Real] = Field(ge=0.0, le=1.0)  # None: 1 / number of variables
+    crossover_prob: Real = Field(ge=0.0, le=1.0)
+    swapping_prob: Real = Field(ge=0.0, le=1.0)
+
+
+class MOTPEConfig(_Section):
+    """Optuna's TPESampler on several objectives (MOTPE, Ozaki et al. 2020)."""
+
+    name: Literal["motpe"]
+    n_startup_trials: Int = Field(ge=0, le=1_000_000)
+    n_ei_candidates: Int = Field(ge=1, le=100_000)
+    multivariate: bool
+
+
 #: Learners behind one ``agent`` group, told apart by ``name``.
 AgentConfig = Annotated[Union[TD3Config, RandomConfig, SobolConfig, GridConfig, CmaEsConfig,
-                              TPEConfig, GPConfig], Field(discriminator="name")]
+                              TPEConfig, GPConfig, NSGA2Config, MOTPEConfig], Field(discriminator="name")]
 #: The agent names the union accepts (pogo_cli.agents registers what each one is).
 AGENT_NAMES = tuple(get_args(model.model_fields["name"].annotation)[0]
                     for model in get_args(get_args(AgentConfig)[0]))
@@ -460,6 +510,18 @@ class PogoConfig(_Section):
         if isinstance(self.agent, TD3Config):
             self._check_replay()
         return self
+
+    def check_learner_objectives(self) -> None:
+        """A reward of several objectives needs a learner that takes them (checked where a run
+        or a config is shown, not by the commands that only evaluate designs)."""
+        from pogo_cli.agents import learner
+
+        several = isinstance(self.reward, ParetoReward)
+        if several and not learner(self.agent.name).multi_objective:
+            names = ", ".join(o.name for o in self.reward.objectives)
+            able = ", ".join(n for n in AGENT_NAMES if learner(n).multi_objective)
+            raise UsageError(f"agent: {self.agent.name} learns one reward, and reward={self.reward.name} has "
+                             f"{len(self.reward.objectives)} objectives ({names}); use agent={able}")
 
     @property
     def budget(self) -> int:

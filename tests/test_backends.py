@@ -10,6 +10,8 @@ import sys
 from datetime import datetime, timezone
 
 import numpy as np
+
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 import pytest
 from sqlalchemy import inspect, select, text
 
@@ -60,10 +62,10 @@ def test_seed_inserts_are_idempotent_and_a_bad_seed_stores_nothing(db_url):
         record = store.open_experiment(spec)
         assert store.write_seed(record.id, results[0]) is True
         assert store.write_seed(record.id, results[0]) is False  # the same seed again: stored once
-        height = results[1].height.copy()
-        height[4] = np.nan
-        broken = SeedResult(**{**results[1].__dict__, "height": height})
-        with pytest.raises(RuntimeFault, match="episode 4 has a non-finite height; nothing of this seed"):
+        outcomes = results[1].outcomes.copy()
+        outcomes[4, OUTCOME_NAMES.index("energy")] = np.nan
+        broken = SeedResult(**{**results[1].__dict__, "outcomes": outcomes})
+        with pytest.raises(RuntimeFault, match="episode 4 has a non-finite energy; nothing of this seed"):
             store.write_seed(record.id, broken)
         assert store.seed_counts(spec) == (1, 3)
         assert store.write_seed(record.id, results[1]) is True
@@ -167,6 +169,15 @@ def _all_rows(url):
         store.close()
 
 
+def _view_rows(url, view, key):
+    store = Store.open_existing(url)
+    try:
+        with store.engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(f"SELECT * FROM {view} ORDER BY {key}"))]
+    finally:
+        store.close()
+
+
 def _normal(row):
     # SQLite hands back naive UTC datetimes, PostgreSQL aware ones: compare as UTC.
     for key, value in row.items():
@@ -184,13 +195,22 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
     assert run_cli(capsys, "optimum", "--db", source)[0] == 0
     code, out, err = run_cli(capsys, "db", "copy", source, pg_url)
     assert code == 0, err
-    assert out == ("copied 3 experiments, 9 experiment_variables, 6 runs, 48 episodes, 48 episode_designs, "
-                   "6 recommendations, 18 recommendation_designs, 1 sweeps, 25 sweep_points, 1 optima\n")
+    # 6 runs x (variables + 10 outcomes + reward), each run's 8 episodes one chunk.
+    assert out == ("copied 3 experiments, 9 experiment_variables, 6 runs, 84 episode_values, "
+                   "84 recommendation_values, 1 sweeps, 25 sweep_points, 1 optima\n")
     back = str(tmp_path / "back.db")
     assert run_cli(capsys, "db", "copy", pg_url, back)[0] == 0
     original = _all_rows(source)
     assert _all_rows(pg_url) == original
     assert _all_rows(back) == original
+    # Every view decodes the stored bytes alike on both servers, bit for bit.
+    for view, key in (("v_episodes", "run_id, episode"), ("v_episode_values", "run_id, episode, kind, name"),
+                      ("v_design_values", "run_id, episode, position"), ("episode_designs", "run_id, episode, variable"),
+                      ("v_learned_designs", "run_id"), ("v_recommendations", "run_id"),
+                      ("recommendation_designs", "run_id, variable")):
+        assert _view_rows(pg_url, view, key) == _view_rows(source, view, key), view
+    # 4 narrow runs x 8 episodes x (2 variables + 10 outcomes + reward), 2 codesign runs x 8 x (5 + 11).
+    assert len(_view_rows(source, "v_episode_values", "run_id")) == 4 * 8 * 13 + 2 * 8 * 16
     # New rows on the server get new ids after the copied ones.
     assert run_cli(capsys, "run", "agent=random", "seeds.count=3", "episodes=8", "n_jobs=1", "--quiet",
                    "--db", pg_url)[0] == 0

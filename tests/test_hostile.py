@@ -55,7 +55,7 @@ def test_a_non_finite_result_is_a_runtime_fault_and_keeps_stored_seeds(tmp_path)
         yield _result(seeds[1], height=float("nan"))
         yield _result(seeds[2])
 
-    with pytest.raises(RuntimeFault, match=r"seed 7671: episode 0 has a non-finite height; nothing "
+    with pytest.raises(RuntimeFault, match=r"seed 7671: episode 0 has a non-finite max_height; nothing "
                                            r"of this seed was stored \(1 of 3 seeds are stored\)"):
         orchestrate.run_experiment(spec, store, progress=False, runner=runner)
     assert store.seed_counts(spec) == (1, 3)

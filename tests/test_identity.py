@@ -48,9 +48,12 @@ def upgraded(tmp_path, capsys):
     before = _table_counts(db)
     episodes = _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode")
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0006_postgresql (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0007_episode_values (head)\n", "")
     assert _table_counts(db) == before  # every row kept
-    assert _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode") == episodes
+    # 0.1.0's columns, bit for bit (the view adds the outcomes 0.1.0 did not record, NULL).
+    columns = "run_id, episode, spring_k, zeta, height, reward, sum_x, sum_xdot, sum_xa, sum_xadot"
+    assert _rows(db, f"SELECT {columns} FROM episodes ORDER BY run_id, episode") == episodes
+    assert _rows(db, "SELECT DISTINCT energy, apex_time FROM episodes") == [(None, None)]
     return db
 
 

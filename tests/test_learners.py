@@ -23,7 +23,8 @@ def _spec(agent, *extra, episodes=BUDGET):
 
 
 def test_every_agent_of_the_schema_has_a_learner():
-    assert set(AGENT_NAMES) == set(AGENTS) == {"td3", "random", "sobol", "grid", "cmaes", "tpe", "gp"}
+    assert set(AGENT_NAMES) == set(AGENTS) == {"td3", "random", "sobol", "grid", "cmaes", "tpe", "gp", "nsga2",
+                                               "motpe"}
 
 
 @pytest.mark.parametrize("budget, dim, counts", [

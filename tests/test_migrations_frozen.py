@@ -32,8 +32,8 @@ from pogo_cli.sweep import stored_sweep_hash
 HEAD = migrate.head_revision()
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
 ASSETS = Path(__file__).parent / "assets"
-#: Release databases older than head (pogo-0.4.0.db is at 0006, which rehashes nothing).
-RELEASES = ("pogo-0.1.0.db", "pogo-0.2.0.db", "pogo-0.2.0-four.db", "pogo-0.3.0.db")
+#: Release databases older than head.
+RELEASES = ("pogo-0.1.0.db", "pogo-0.2.0.db", "pogo-0.2.0-four.db", "pogo-0.3.0.db", "pogo-0.4.0.db")
 #: Columns the migrations rewrite (checked on their own); every other stored value stays.
 REWRITTEN = {"experiments": {"config", "config_hash"}, "sweeps": {"config", "config_hash"}}
 
@@ -85,6 +85,12 @@ def _columns(conn, table: str) -> list[str]:
     return [row[1] for row in conn.execute(f"PRAGMA table_info({table})")]
 
 
+def _rows(conn, table: str, columns: list[str]) -> list[tuple]:
+    """The rows of a table, or of the view that keeps its name and columns since 0.5 (episodes,
+    recommendations, ...), in one order for both: a view has no rowid."""
+    return sorted(conn.execute(f"SELECT {', '.join(columns)} FROM {table}").fetchall(), key=repr)
+
+
 def _snapshot(db: Path) -> dict:
     """Every table's rows (columns as of now), and each experiment's / sweep's config and hash."""
     with sqlite3.connect(db) as conn:
@@ -93,8 +99,7 @@ def _snapshot(db: Path) -> dict:
         snap = {"columns": {t: _columns(conn, t) for t in tables}, "rows": {}, "stored": {}}
         for table in tables:
             keep = [c for c in snap["columns"][table] if c not in REWRITTEN.get(table, ())]
-            snap["rows"][table] = conn.execute(
-                f"SELECT {', '.join(keep)} FROM {table} ORDER BY rowid").fetchall()
+            snap["rows"][table] = _rows(conn, table, keep)
         for table in ("experiments", "sweeps", "optima"):
             if table in tables:
                 snap["stored"][table] = {row_id: (json.loads(config), config_hash) for row_id, config, config_hash
@@ -113,8 +118,7 @@ def _upgrade(db: Path) -> None:
 def _rows_as_before(db: Path, before: dict) -> dict:
     """The rows of the tables that existed before, in the columns they had then."""
     with sqlite3.connect(db) as conn:
-        return {t: conn.execute(f"SELECT {', '.join(c for c in cols if c not in REWRITTEN.get(t, ()))} "
-                                f"FROM {t} ORDER BY rowid").fetchall()
+        return {t: _rows(conn, t, [c for c in cols if c not in REWRITTEN.get(t, ())])
                 for t, cols in before["columns"].items()}
 
 
@@ -182,7 +186,7 @@ def test_release_database_upgrades_with_every_row_and_todays_hashes(tmp_path, as
     from pogo_cli import truth
 
     optima = after["stored"]["optima"]
-    assert len(optima) == (2 if asset == "pogo-0.3.0.db" else 0)
+    assert len(optima) == {"pogo-0.3.0.db": 2, "pogo-0.4.0.db": 1}.get(asset, 0)
     for config, config_hash in optima.values():
         assert config_hash == _optimum_hash(config)
         assert config_hash == truth.truth_spec([f"space={config['space']['name']}"]).config_hash

@@ -83,11 +83,11 @@ def test_a_refusal_names_the_statement_refused(db, capsys, tmp_path, query, refu
 
 
 def test_table_valued_pragma_functions_read(db, capsys):
-    code, out, err = run_cli(capsys, "sql", "SELECT name, type FROM pragma_table_info('episodes') "
-                             "WHERE name LIKE 'sum_x%' ORDER BY cid", "--db", str(db))
+    code, out, err = run_cli(capsys, "sql", "SELECT name, type FROM pragma_table_info('episode_values') "
+                             "ORDER BY cid", "--db", str(db))
     assert (code, err) == (0, "")
-    assert out == ("name       type\nsum_x      FLOAT\nsum_xdot   FLOAT\nsum_xa     FLOAT\n"
-                   "sum_xadot  FLOAT\n")
+    assert out == ("name           type\nrun_id         INTEGER\nkind           VARCHAR(20)\n"
+                   "name           VARCHAR(100)\nfirst_episode  INTEGER\ndata           BLOB\n")
     code, out, _ = run_cli(capsys, "sql", "SELECT count(*) AS n FROM pragma_index_list('runs')", "--db", str(db))
     assert (code, out) == (0, "n\n1\n")
 

@@ -95,13 +95,15 @@ def test_other_commands_keep_non_finite_values_blank():
 # -- the result-size bound ---------------------------------------------------
 
 def test_a_result_past_the_bound_stops_with_one_line(db, capsys, monkeypatch):
-    monkeypatch.setattr(readonly, "MAX_RESULT_BYTES", 1000)
-    code, out, err = run_cli(capsys, "sql", "SELECT * FROM episodes", "--db", db)
+    # 40,000 bytes: SQLite's length limit also bounds the schema's rows it reads, and the
+    # episodes view's definition is about 19 kB.
+    monkeypatch.setattr(readonly, "MAX_RESULT_BYTES", 40_000)
+    code, out, err = run_cli(capsys, "sql", "SELECT * FROM episodes a, episodes b", "--db", db)
     assert (code, out) == (1, "")
-    assert err == "pogo: error: result is larger than 1000 bytes; add a LIMIT or select fewer columns\n"
-    code, out, err = run_cli(capsys, "sql", "SELECT zeroblob(2000)", "--db", db)
+    assert err == "pogo: error: result is larger than 40000 bytes; add a LIMIT or select fewer columns\n"
+    code, out, err = run_cli(capsys, "sql", "SELECT zeroblob(80000)", "--db", db)
     assert (code, out) == (1, "")
-    assert err == ("pogo: error: a value is larger than 1000 bytes, the most a result may hold; "
+    assert err == ("pogo: error: a value is larger than 40000 bytes, the most a result may hold; "
                    "select a part of it, e.g. with substr()\n")
     assert _sql(capsys, db, "SELECT count(*) AS n FROM episodes") == " n\n45\n"  # small results still come
     monkeypatch.setattr(readonly, "MAX_RESULT_BYTES", 2 * 2**20)

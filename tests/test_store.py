@@ -27,9 +27,12 @@ def test_new_database_is_created_at_head_with_views_and_wal(tmp_path):
     # WAL while pogo writes; a closed store hands the file back in rollback-journal
     # mode, so that it can be read from a read-only folder.
     assert conn.execute("PRAGMA journal_mode").fetchone() == ("delete",)
-    for table in ("experiments", "runs", "episodes", "sweeps", "sweep_points"):
+    for table in ("experiments", "runs", "episode_values", "recommendation_values", "sweeps", "sweep_points"):
         assert names[table] == "table"
-    assert names["v_episodes"] == "view" and names["v_learned_designs"] == "view"
+    # 0.4's tables are views of episode_values / recommendation_values since 0.5.
+    for view in ("episodes", "episode_designs", "recommendations", "recommendation_designs", "v_episodes",
+                 "v_learned_designs", "v_design_values", "v_recommendations", "v_episode_values"):
+        assert names[view] == "view", view
     assert "alembic_version" not in names
 
 
@@ -48,7 +51,8 @@ def test_view_columns(tmp_path):
     conn = sqlite3.connect(_fresh(tmp_path / "v.db"))
     cols = [r[1] for r in conn.execute("PRAGMA table_info(v_episodes)")]
     assert cols == ["experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
-                    "episode", "spring_k", "zeta", "height", "reward"]
+                    "episode", "spring_k", "zeta", "height", "reward", "sum_x", "sum_xdot", "sum_xa",
+                    "sum_xadot", "apex_time", "energy", "peak_power", "max_compression", "command_energy"]
     assert [r[1] for r in conn.execute("PRAGMA table_info(v_learned_designs)")] == cols
 
 

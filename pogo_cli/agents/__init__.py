@@ -9,6 +9,9 @@ validation), and the rule for which design counts as what it learned:
 - ``recommendation``: the design it recommends after its budget (a
   sampler's last episode is only its last trial).
 
+Under a reward of several objectives (``multi_objective`` learners only)
+what a learner learned is its front: the non-dominated set of its evaluations.
+
 No learner name appears outside this package: reports and the CLI ask
 :func:`learner` (a test checks that the registry and the schema's agent
 union name the same learners).
@@ -27,14 +30,17 @@ class Learner:
 
     name: str
     module: str
-    learned: str  # "last-episode" or "recommendation"
+    learned: str  # "last-episode", "recommendation" or "front" (its non-dominated evaluations)
     paper_hyperparameters: bool = False
+    multi_objective: bool = False  # whether it can learn a reward of several objectives
 
 
 LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
     Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True),
-    *(Learner(name, "pogo_cli.agents.samplers", "recommendation")
-      for name in ("random", "sobol", "grid", "cmaes", "tpe", "gp")),
+    *(Learner(name, "pogo_cli.agents.samplers", "recommendation") for name in ("cmaes", "tpe", "gp")),
+    # Learners that also take several objectives; what they learn is then their front.
+    *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=True)
+      for name in ("random", "sobol", "grid", "nsga2", "motpe")),
 )}
 #: Module per learner name (kept for callers of 0.4).
 AGENTS = {name: learner.module for name, learner in LEARNERS.items()}

@@ -17,8 +17,10 @@ class EpisodeLog:
     (or of ``step``); ``result`` checks that exactly the budget was spent.
     """
 
-    def __init__(self, episodes: int, dim: int):
+    def __init__(self, episodes: int, dim: int, objectives: tuple[str, ...] = ()):
         self.n = 0
+        self.objective_names = objectives  # a multi-objective reward's; () for one reward
+        self.objectives = np.empty((episodes, len(objectives)))
         self.design = np.empty((episodes, dim))
         self.spring_k = np.empty(episodes)
         self.zeta = np.empty(episodes)
@@ -44,6 +46,8 @@ class EpisodeLog:
         self.sums[i] = info["sums"]
         outcomes = info["outcomes"]
         self.outcomes[i] = [outcomes[name] for name in OUTCOME_NAMES]
+        if self.objective_names:
+            self.objectives[i] = info["objectives"]
         self.n += 1
 
     def best(self) -> int:
@@ -57,11 +61,15 @@ class EpisodeLog:
         return SeedResult(seed, self.spring_k, self.zeta, self.height, self.reward, self.sums,
                           self.started_at, datetime.now(timezone.utc), wall_s,
                           variables=variables, design=self.design, recommendation=recommendation,
-                          outcomes=self.outcomes)
+                          outcomes=self.outcomes,
+                          objectives=tuple((name, self.objectives[:, j].copy())
+                                           for j, name in enumerate(self.objective_names)) or None)
 
 
 def recommend(env, design) -> Recommendation:
-    """Evaluate a learner's recommended design (not part of its budget) and keep design, height, reward."""
+    """Evaluate a learner's recommended design (not part of its budget): its design, height,
+    reward and every outcome."""
     info = env.evaluate(design)
+    outcomes = {name: float(info["outcomes"][name]) for name in OUTCOME_NAMES}
     return Recommendation(np.asarray(info["design"], dtype=float), float(info["height"]),
-                          float(info["reward"]))
+                          float(info["reward"]), outcomes)

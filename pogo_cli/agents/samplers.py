@@ -12,7 +12,10 @@ seed is reproducible. Designs are sampled in the variables' own units, each
 variable a ``FloatDistribution(low, high)``.
 
 Recommendation at the end of the budget: the best design seen, except
-CMA-ES, which recommends the mean of its search distribution.
+CMA-ES, which recommends the mean of its search distribution. Under a reward
+of several objectives (random, Sobol, grid, NSGA-II, MOTPE) the study has one
+direction per objective and a seed recommends nothing: what it learned is
+the non-dominated set of its evaluations.
 """
 
 from __future__ import annotations
@@ -80,6 +83,14 @@ def make_sampler(settings, space, budget: int, seed: int, popsize: int | None = 
             n_startup_trials=settings.n_startup_trials, n_ei_candidates=settings.n_ei_candidates,
             multivariate=settings.multivariate, group=settings.group,
             constant_liar=settings.constant_liar, seed=seed)
+    if name == "nsga2":
+        return optuna.samplers.NSGAIISampler(
+            population_size=settings.population_size, mutation_prob=settings.mutation_prob,
+            crossover_prob=settings.crossover_prob, swapping_prob=settings.swapping_prob, seed=seed)
+    if name == "motpe":
+        return optuna.samplers.TPESampler(
+            n_startup_trials=settings.n_startup_trials, n_ei_candidates=settings.n_ei_candidates,
+            multivariate=settings.multivariate, seed=seed)
     if name == "gp":
         return optuna.samplers.GPSampler(
             n_startup_trials=settings.n_startup_trials,
@@ -132,7 +143,7 @@ def grid_designs(space, budget: int, seed: int) -> np.ndarray:
 
 def run_grid(spec, seed: int, env):
     """The grid learner: every budget-matched grid point once, then random designs to the budget."""
-    log = EpisodeLog(spec.episodes, spec.space.dim)
+    log = EpisodeLog(spec.episodes, spec.space.dim, tuple(o.name for o in spec.problem.reward.objectives))
     for design in grid_designs(spec.space, spec.episodes, seed):
         log.add(env.evaluate(design))
     return log
@@ -169,27 +180,27 @@ def check_settings(settings) -> None:
                              f"({type(exc).__name__}: {' '.join(str(exc).split())[:300]})") from None
 
 
-def _new_study(sampler):
+def _new_study(sampler, directions=("maximize",)):
     import optuna
 
-    return optuna.create_study(direction="maximize", sampler=sampler,
+    return optuna.create_study(directions=list(directions), sampler=sampler,
                                storage=optuna.storages.InMemoryStorage())
 
 
 def run_study(spec, seed: int, env):
     """Ask-and-tell ``spec.episodes`` trials; returns (EpisodeLog, study, sampler)."""
-    space, budget = spec.space, spec.episodes
+    space, budget, reward = spec.space, spec.episodes, spec.problem.reward
     distributions = _distributions(space)
-    log = EpisodeLog(budget, space.dim)
+    log = EpisodeLog(budget, space.dim, tuple(o.name for o in reward.objectives))
     with warnings.catch_warnings():
         _quiet_optuna()
         sampler = make_sampler(spec.agent, space, budget, seed)
-        study = _new_study(sampler)
+        study = _new_study(sampler, reward.directions)
         for _ in range(budget):
             trial = study.ask(distributions)
             info = env.evaluate([trial.params[name] for name in space.names])
             log.add(info)
-            study.tell(trial, info["reward"])
+            study.tell(trial, info["objectives"] if reward.multi_objective else info["reward"])
     return log, study, sampler
 
 
@@ -296,6 +307,8 @@ def train_seed(spec, seed: int) -> SeedResult:
         design = cmaes_recommendation(runs)
     else:
         log, _, _ = run_study(spec, seed, env)
+    if spec.problem.reward.multi_objective:  # what it learned is its front: no one design
+        return log.result(seed, spec.space.names, time.perf_counter() - t0, None)
     if design is None:
         design = log.design[log.best()]
     return log.result(seed, spec.space.names, time.perf_counter() - t0, recommend(env, design))

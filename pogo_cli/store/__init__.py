@@ -20,8 +20,8 @@ from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path, writing)
-from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
-                                   RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
+from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable,
+                                   OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -36,16 +36,50 @@ def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
 
 
 def _require_finite(result: SeedResult) -> None:
-    for name in ("spring_k", "zeta", "height", "reward", "sums"):
-        values = np.asarray(getattr(result, name), dtype=float)
+    for kind, name, values in result.stored_values():
+        values = np.asarray(values, dtype=float)
         if not np.isfinite(values).all():
             episode = int(np.argwhere(~np.isfinite(values))[0][0])
             raise RuntimeFault(f"seed {result.seed}: episode {episode} has a non-finite {name}; "
                                "nothing of this seed was stored")
     chosen = result.recommendation
-    if chosen is not None and not np.isfinite([chosen.height, chosen.reward, *chosen.design]).all():
+    if chosen is not None and not np.isfinite([value for _, _, value in chosen.stored_values(result)]).all():
         raise RuntimeFault(f"seed {result.seed}: its recommended design has a non-finite value; "
                            "nothing of this seed was stored")
+
+
+def _chunk_rows(run_id: int, kind: str, name: str, values: np.ndarray) -> list[dict]:
+    """episode_values rows of one quantity of a run: EPISODES_PER_CHUNK episodes per row."""
+    packed = np.asarray(values, dtype=">f8")
+    return [{"run_id": run_id, "kind": kind, "name": name, "first_episode": first,
+             "data": packed[first:first + EPISODES_PER_CHUNK].tobytes()}
+            for first in range(0, len(packed), EPISODES_PER_CHUNK)]
+
+
+def _unpack(chunks: pd.DataFrame) -> pd.DataFrame:
+    """episode_values rows (run_id, kind, name, first_episode, data) -> long form
+    (run_id, kind, name, episode, value), decoded with numpy."""
+    if chunks.empty:
+        return pd.DataFrame({"run_id": pd.Series(dtype=np.int64), "kind": pd.Series(dtype=object),
+                             "name": pd.Series(dtype=object), "episode": pd.Series(dtype=np.int64),
+                             "value": pd.Series(dtype=float)})
+    data = [bytes(d) for d in chunks["data"]]
+    lengths = np.fromiter((len(d) // 8 for d in data), dtype=np.int64, count=len(data))
+    values = np.frombuffer(b"".join(data), dtype=">f8").astype(np.float64)
+    starts = np.repeat(chunks["first_episode"].to_numpy(np.int64), lengths)
+    within = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return pd.DataFrame({"run_id": np.repeat(chunks["run_id"].to_numpy(np.int64), lengths),
+                         "kind": np.repeat(chunks["kind"].to_numpy(object), lengths),
+                         "name": np.repeat(chunks["name"].to_numpy(object), lengths),
+                         "episode": starts + within, "value": values})
+
+
+#: Outcome columns of the ``episodes`` view (beyond height), as migration 0007 made them.
+EPISODE_OUTCOME_COLUMNS = ("sum_x", "sum_xdot", "sum_xa", "sum_xadot", "apex_time", "energy", "peak_power",
+                           "max_compression", "command_energy")
+#: v_episodes' columns, in order.
+V_EPISODES_COLUMNS = ("experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
+                      "episode", "spring_k", "zeta", "height", "reward", *EPISODE_OUTCOME_COLUMNS)
 
 
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy", "optuna",
@@ -79,7 +113,6 @@ class Store:
         self.url = url
         self.engine = engine
         self.writer = writer
-        self._rod_cache: dict[int, set[str]] = {}  # experiment id -> variables stored as columns
 
     @classmethod
     def open(cls, db=None, *, create: bool = True) -> "Store":
@@ -177,42 +210,17 @@ class Store:
         ).scalar_one_or_none()
         if run_id is None:  # the seed is stored already (another pogo, or a rerun worker)
             return False
-        sums = result.sums
-        rows = [
-            {"run_id": run_id, "episode": i, "spring_k": float(result.spring_k[i]),
-             "zeta": float(result.zeta[i]), "height": float(result.height[i]),
-             "reward": float(result.reward[i]), "sum_x": float(sums[i, 0]),
-             "sum_xdot": float(sums[i, 1]), "sum_xa": float(sums[i, 2]),
-             "sum_xadot": float(sums[i, 3])}
-            for i in range(result.episodes)
-        ]
-        conn.execute(insert(Episode), rows)
-        extra = [(j, name) for j, name in enumerate(result.variables)
-                 if name not in self._rod_variables(conn, experiment_id)]
-        if extra:
-            design = result.design_matrix()
-            conn.execute(insert(EpisodeDesign), [
-                {"run_id": run_id, "episode": i, "variable": name, "value": float(design[i, j])}
-                for i in range(result.episodes) for j, name in extra])
+        # In key order: rows inserted out of order leave SQLite's pages half full (22 % of
+        # the file, measured on 400,000 episodes).
+        rows = [row for kind, name, values in sorted(result.stored_values(), key=lambda q: q[:2])
+                for row in _chunk_rows(run_id, kind, name, values)]
+        conn.execute(insert(EpisodeValues), rows)
         chosen = result.recommendation
         if chosen is not None:
-            conn.execute(insert(RecommendationRow).values(
-                run_id=run_id, height=float(chosen.height), reward=float(chosen.reward)))
-            conn.execute(insert(RecommendationDesign), [
-                {"run_id": run_id, "variable": name, "value": float(chosen.design[j])}
-                for j, name in enumerate(result.variables)])
+            conn.execute(insert(RecommendationValue), [
+                {"run_id": run_id, "kind": kind, "name": name, "value": float(value)}
+                for kind, name, value in chosen.stored_values(result)])
         return True
-
-    def _rod_variables(self, conn, experiment_id: int) -> set[str]:
-        """Names of the experiment's variables stored as the episodes' spring_k / zeta columns."""
-        cache = self._rod_cache
-        if experiment_id not in cache:
-            rows = conn.execute(select(ExperimentVariable.name, ExperimentVariable.target)
-                                .where(ExperimentVariable.experiment_id == experiment_id)).all()
-            names = {name for name, target in rows if target in ("model.spring_k", "model.zeta")}
-            # Experiments without variable rows (tests that write by hand) use the paper's two.
-            cache[experiment_id] = names if rows else {"spring_k", "zeta"}
-        return cache[experiment_id]
 
     def count_runs(self, experiment_id: int) -> int:
         with self.engine.connect() as conn:
@@ -230,13 +238,124 @@ class Store:
         return stored, len(spec.seeds)
 
     def learned_designs(self, experiment_ids=None) -> pd.DataFrame:
-        """v_learned_designs as a DataFrame (optionally only some experiments)."""
-        query = "SELECT * FROM v_learned_designs"
-        with self.engine.connect() as conn:
-            frame = pd.read_sql_query(query, conn)
+        """v_learned_designs as a DataFrame: each finished run's last episode (optionally only
+        some experiments); only each run's last chunk is read and decoded."""
+        frame = self.episodes(experiment_ids, finished_only=True, last_only=True)
+        return frame.sort_values(["experiment_id", "run_id"]).reset_index(drop=True)
+
+    def _chunks(self, experiment_ids=None, kinds=None, names=None, finished_only: bool = False,
+                last_only: bool = False) -> pd.DataFrame:
+        """episode_values rows (run_id, kind, name, first_episode, data) with the run's
+        experiment_id and seed. ``last_only``: only each run's last chunk."""
+        from sqlalchemy import text
+
+        where = ["1 = 1"]
+        params: dict = {}
         if experiment_ids is not None:
-            frame = frame[frame["experiment_id"].isin(list(experiment_ids))]
-        return frame.reset_index(drop=True)
+            ids = [int(i) for i in experiment_ids]
+            where.append(f"r.experiment_id IN ({','.join(map(str, ids)) or 'NULL'})")
+        if finished_only:
+            where.append("r.status = 'finished'")
+        if last_only:
+            where.append("v.first_episode = (SELECT MAX(l.first_episode) FROM episode_values l "
+                         "WHERE l.run_id = v.run_id AND l.kind = v.kind AND l.name = v.name)")
+        for column, wanted in (("kind", kinds), ("name", names)):
+            if wanted is not None:
+                keys = [f"{column}{i}" for i in range(len(wanted))]
+                where.append(f"v.{column} IN ({','.join(':' + k for k in keys) or 'NULL'})")
+                params.update(zip(keys, wanted))
+        query = ("SELECT v.run_id, v.kind, v.name, v.first_episode, v.data, r.experiment_id, r.seed "
+                 "FROM episode_values v JOIN runs r ON r.id = v.run_id WHERE " + " AND ".join(where) +
+                 " ORDER BY r.experiment_id, v.run_id, v.kind, v.name, v.first_episode")
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(text(query), conn, params=params)
+
+    def episode_values(self, experiment_ids=None, kinds=None, names=None,
+                       finished_only: bool = False) -> pd.DataFrame:
+        """v_episode_values as a DataFrame (experiment_id, run_id, seed, episode, kind, name,
+        value): every stored variable, outcome and objective of each episode, long form.
+
+        ``kinds`` / ``names`` keep only those; ``finished_only``: runs marked finished.
+        """
+        chunks = self._chunks(experiment_ids, kinds, names, finished_only)
+        long = _unpack(chunks)
+        runs = chunks.drop_duplicates("run_id").set_index("run_id")
+        long.insert(0, "experiment_id", runs.experiment_id.reindex(long.run_id).to_numpy(np.int64))
+        long.insert(2, "seed", runs.seed.reindex(long.run_id).to_numpy(np.int64))
+        return long
+
+    def episodes(self, experiment_ids=None, columns: str = "*", finished_only: bool = False,
+                 last_only: bool = False) -> pd.DataFrame:
+        """v_episodes as a DataFrame, one row per episode in (experiment, run, episode) order:
+        experiment_id, experiment, space, reward_name, agent, run_id, seed, episode, spring_k
+        (N/m; the model's where it is not a variable), zeta, height (m), reward, and the
+        outcomes (EPISODE_OUTCOME_COLUMNS; NaN where not recorded). ``columns``: a comma-separated
+        subset; ``last_only``: each run's last episode. Decoded with numpy, one quantity at a
+        time (the view's SQL decodes each value on its own)."""
+        exps = self.experiments()
+        if experiment_ids is not None:
+            exps = exps[exps.id.isin([int(i) for i in experiment_ids])]
+        wanted = list(V_EPISODES_COLUMNS) if columns.strip() == "*" else [c.strip() for c in columns.split(",")]
+        variables = self.experiment_variables()
+        # Which variable (by name) sets the model's spring_k and zeta in each experiment;
+        # experiments stored without variable rows (tests, by hand) have the paper's two.
+        rod = {(int(e), t.removeprefix("model.")): n
+               for e, t, n in variables[["experiment_id", "target", "name"]].itertuples(index=False)}
+        with_rows = set(variables.experiment_id.astype(int))
+        for exp_id in set(exps.id.astype(int)) - with_rows:
+            rod[(exp_id, "spring_k")], rod[(exp_id, "zeta")] = "spring_k", "zeta"
+        chunks = self._chunks(exps.id.tolist(), finished_only=finished_only, last_only=last_only)
+        groups = {key: part for key, part in chunks.groupby(["kind", "name"], sort=False)}
+        base = groups.get(("outcome", "max_height"))
+        if base is None:
+            return pd.DataFrame({c: [] for c in wanted})
+        height = _unpack(base)
+        runs = base.drop_duplicates("run_id").set_index("run_id")
+        frame = pd.DataFrame({
+            "experiment_id": runs.experiment_id.reindex(height.run_id).to_numpy(np.int64),
+            "run_id": height.run_id.to_numpy(), "seed": runs.seed.reindex(height.run_id).to_numpy(np.int64),
+            "episode": height.episode.to_numpy(), "height": height.value.to_numpy()})
+        # One integer per (run, episode): each quantity's values are placed by it.
+        keys = frame.run_id.to_numpy(np.int64) * 2**32 + frame.episode.to_numpy(np.int64)
+        order = np.argsort(keys, kind="stable")
+
+        def placed(part: pd.DataFrame | None) -> np.ndarray:
+            values = np.full(len(frame), np.nan)
+            if part is None or part.empty:
+                return values
+            long = _unpack(part)
+            theirs = long.run_id.to_numpy(np.int64) * 2**32 + long.episode.to_numpy(np.int64)
+            at = np.searchsorted(keys, theirs, sorter=order)
+            at = np.clip(at, 0, len(keys) - 1)
+            found = keys[order[at]] == theirs
+            values[order[at[found]]] = long.value.to_numpy()[found]
+            return values
+
+        frame["reward"] = placed(groups.get(("objective", "reward")))
+        for name in EPISODE_OUTCOME_COLUMNS:
+            frame[name] = placed(groups.get(("outcome", name)))
+        by_exp = exps.set_index("id")
+        exp_of_row = frame.experiment_id.to_numpy(np.int64)
+        for param in ("spring_k", "zeta"):
+            values = np.full(len(frame), np.nan)
+            for exp_id in np.unique(exp_of_row):
+                rows = exp_of_row == exp_id
+                name = rod.get((int(exp_id), param))
+                part = groups.get(("variable", name)) if name is not None else None
+                if part is not None:
+                    part = part[part.experiment_id == exp_id]
+                if part is not None and not part.empty:
+                    values[rows] = placed(part)[rows]
+                else:  # not a variable: the model's nominal value
+                    nominal = (by_exp.loc[exp_id, "config"] or {}).get("model", {}).get(param)
+                    values[rows] = np.nan if nominal is None else float(nominal)
+            frame[param] = values
+        for source, target in (("name", "experiment"), ("space", "space"), ("reward", "reward_name"),
+                               ("agent", "agent")):
+            frame[target] = by_exp[source].reindex(frame.experiment_id).to_numpy()
+        if last_only:
+            frame = frame[frame.groupby("run_id").episode.transform("max") == frame.episode]
+        return frame[list(V_EPISODES_COLUMNS)][wanted].reset_index(drop=True)
 
     def recommended_designs(self, experiment_ids) -> pd.DataFrame:
         """Per run with a recommendation: experiment_id, experiment, seed, spring_k (N/m), zeta
@@ -384,19 +503,16 @@ class Store:
                 ExperimentVariable.experiment_id, ExperimentVariable.position), conn)
 
     def design_values(self, experiment_ids=None, last_only: bool = False) -> pd.DataFrame:
-        """v_design_values (experiment_id, run_id, seed, episode, variable, target, position, value).
-
-        ``last_only``: only each finished run's last episode (its learned design).
-        """
-        query = "SELECT v.* FROM v_design_values v JOIN runs r ON r.id = v.run_id WHERE r.status = 'finished'"
-        if last_only:
-            query += (" AND v.episode = (SELECT MAX(e2.episode) FROM episodes e2 "
-                      "WHERE e2.run_id = v.run_id)")
-        if experiment_ids is not None:
-            ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
-            query += f" AND v.experiment_id IN ({ids})"
-        with self.engine.connect() as conn:
-            return pd.read_sql_query(query, conn)
+        """v_design_values of finished runs (experiment_id, run_id, seed, episode, variable,
+        target, position, value). ``last_only``: only each run's last episode (its learned design)."""
+        long = self.episode_values(experiment_ids, kinds=["variable"], finished_only=True)
+        if last_only and not long.empty:
+            long = long[long.groupby("run_id").episode.transform("max") == long.episode]
+        variables = self.experiment_variables().rename(columns={"name": "variable"})
+        frame = long.rename(columns={"name": "variable"}).merge(
+            variables[["experiment_id", "variable", "target", "position"]], on=["experiment_id", "variable"])
+        return frame[["experiment_id", "run_id", "seed", "episode", "variable", "target", "position", "value"]
+                     ].sort_values(["experiment_id", "run_id", "episode", "position"]).reset_index(drop=True)
 
     def finished_runs(self) -> pd.DataFrame:
         """Finished runs (run_id, experiment_id, seed, wall_s) with their recommendation's
@@ -410,17 +526,6 @@ class Store:
 
     def reward_traces(self, experiment_ids) -> pd.DataFrame:
         """(run_id, episode, reward) of these experiments' finished runs, in episode order."""
-        ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
-        query = ("SELECT e.run_id, e.episode, e.reward FROM episodes e JOIN runs r ON r.id = e.run_id "
-                 f"WHERE r.status = 'finished' AND r.experiment_id IN ({ids}) ORDER BY e.run_id, e.episode")
-        with self.engine.connect() as conn:
-            return pd.read_sql_query(query, conn)
-
-    def episodes(self, experiment_ids=None, columns: str = "*") -> pd.DataFrame:
-        """v_episodes (experiment, space, reward_name, agent, seed, episode, design, height, reward)."""
-        query = f"SELECT {columns} FROM v_episodes"
-        if experiment_ids is not None:
-            ids = ",".join(str(int(i)) for i in experiment_ids) or "NULL"
-            query += f" WHERE experiment_id IN ({ids})"
-        with self.engine.connect() as conn:
-            return pd.read_sql_query(query, conn)
+        long = self.episode_values(experiment_ids, kinds=["objective"], names=["reward"], finished_only=True)
+        return long[["run_id", "episode", "value"]].rename(columns={"value": "reward"}).sort_values(
+            ["run_id", "episode"]).reset_index(drop=True)

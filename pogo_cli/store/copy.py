@@ -12,13 +12,14 @@ from sqlalchemy import func, insert, select, text
 
 from pogo_cli.errors import UsageError
 from pogo_cli.store.db import display_url, writing
-from pogo_cli.store.models import (Episode, EpisodeDesign, Experiment, ExperimentVariable, OptimumRow,
-                                   RecommendationDesign, RecommendationRow, Run, Sweep, SweepPoint)
+from pogo_cli.store.models import (EpisodeValues, Experiment, ExperimentVariable, OptimumRow,
+                                   RecommendationValue, Run, Sweep, SweepPoint)
 
-#: Tables in an order in which every row's references exist before it.
-TABLES = (Experiment, ExperimentVariable, Run, Episode, EpisodeDesign, RecommendationRow,
-          RecommendationDesign, Sweep, SweepPoint, OptimumRow)
-CHUNK_ROWS = 20_000
+#: Tables in an order in which every row's references exist before it (chunk_positions is
+#: the schema's own, filled by its migration on both sides).
+TABLES = (Experiment, ExperimentVariable, Run, EpisodeValues, RecommendationValue, Sweep, SweepPoint,
+          OptimumRow)
+CHUNK_ROWS = 2_000
 
 
 def table_counts(engine) -> dict[str, int]:

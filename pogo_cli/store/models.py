@@ -10,8 +10,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import (JSON, DateTime, Float, ForeignKey, ForeignKeyConstraint, Integer, String,
-                        UniqueConstraint)
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, String, UniqueConstraint
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -52,19 +51,36 @@ class Run(Base):
     pogo_version: Mapped[str | None] = mapped_column(String(50), nullable=True)  # the pogo that trained it
 
 
-class Episode(Base):
-    __tablename__ = "episodes"
+#: Episodes per ``episode_values`` row (migration 0007_episode_values; its views read up to this many).
+EPISODES_PER_CHUNK = 64
+
+
+class EpisodeValues(Base):
+    """Up to EPISODES_PER_CHUNK consecutive episodes' values of one quantity of a run.
+
+    ``kind``: ``variable`` (a design variable, its unit), ``outcome`` (a
+    simulation outcome, pogo_cli.physics.outcomes.UNITS) or ``objective``
+    (the reward ``reward``, or a multi-objective reward's objectives);
+    ``data``: big-endian float64, one per episode from ``first_episode`` on.
+    """
+
+    __tablename__ = "episode_values"
+    __table_args__ = {"sqlite_with_rowid": False}
 
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
-    episode: Mapped[int] = mapped_column(Integer, primary_key=True)
-    spring_k: Mapped[float] = mapped_column(Float)
-    zeta: Mapped[float] = mapped_column(Float)
-    height: Mapped[float] = mapped_column(Float)
-    reward: Mapped[float] = mapped_column(Float)
-    sum_x: Mapped[float] = mapped_column(Float)
-    sum_xdot: Mapped[float] = mapped_column(Float)
-    sum_xa: Mapped[float] = mapped_column(Float)
-    sum_xadot: Mapped[float] = mapped_column(Float)
+    kind: Mapped[str] = mapped_column(String(20), primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), primary_key=True)
+    first_episode: Mapped[int] = mapped_column(Integer, primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class ChunkPosition(Base):
+    """0 .. EPISODES_PER_CHUNK - 1: the positions within a chunk, which the views join on (filled
+    by the migration, never written by pogo)."""
+
+    __tablename__ = "chunk_positions"
+
+    position: Mapped[int] = mapped_column(Integer, primary_key=True)
 
 
 class Sweep(Base):
@@ -106,19 +122,6 @@ class ExperimentVariable(Base):
     unit: Mapped[str] = mapped_column(String(20))
 
 
-class EpisodeDesign(Base):
-    """Per episode, each variable other than spring_k and zeta (those are episodes' columns)."""
-
-    __tablename__ = "episode_designs"
-    __table_args__ = (ForeignKeyConstraint(["run_id", "episode"], ["episodes.run_id", "episodes.episode"],
-                                           ondelete="CASCADE"),)
-
-    run_id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    episode: Mapped[int] = mapped_column(Integer, primary_key=True)
-    variable: Mapped[str] = mapped_column(String(100), primary_key=True)
-    value: Mapped[float] = mapped_column(Float)
-
-
 class OptimumRow(Base):
     """Ground truth of one (space, model, command, reward), keyed by their normalised config."""
 
@@ -139,22 +142,13 @@ class OptimumRow(Base):
     pogo_version: Mapped[str] = mapped_column(String(50))
 
 
-class RecommendationRow(Base):
-    """The design a run recommends at the end of its budget: its height (m) and reward."""
+class RecommendationValue(Base):
+    """One variable, outcome or objective of the design a run recommends at the end of its budget
+    (kinds and units as in EpisodeValues)."""
 
-    __tablename__ = "recommendations"
+    __tablename__ = "recommendation_values"
 
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
-    height: Mapped[float] = mapped_column(Float)
-    reward: Mapped[float] = mapped_column(Float)
-
-
-class RecommendationDesign(Base):
-    """One variable's value of a run's recommended design (the variable's unit)."""
-
-    __tablename__ = "recommendation_designs"
-
-    run_id: Mapped[int] = mapped_column(ForeignKey("recommendations.run_id", ondelete="CASCADE"),
-                                        primary_key=True)
-    variable: Mapped[str] = mapped_column(String(100), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(20), primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), primary_key=True)
     value: Mapped[float] = mapped_column(Float)

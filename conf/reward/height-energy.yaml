@@ -1,0 +1,9 @@
+# Two objectives: the max height (m), maximised, and the actuator energy (J),
+# E = integral |F_a xdot_a| dt over the simulated second, minimised. Learners
+# look for the Pareto front; `reference` is the hypervolume's reference point:
+# no jump (0 m), and more energy than any design of narrow, broad or codesign
+# spends (at most 0.495 J over 20,000 random designs of each).
+name: height-energy
+objectives:
+  - {name: height, outcome: max_height, direction: maximize, reference: 0.0}
+  - {name: energy, outcome: energy, direction: minimize, reference: 0.5}
