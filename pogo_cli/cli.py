@@ -326,8 +326,13 @@ def optimum(
     results = []
     try:
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
-            found, stored, status = truth.stored_or_found(spec, store, refresh=refresh)
+            found, status = truth.ground_truth(spec, store, refresh=refresh)
             reused = status in ("reused", "kept")
+            if spec.reward.multi_objective:
+                result, block = _front_json(spec, found, status), _front_text(spec, found, status)
+            if spec.reward.multi_objective and fmt is Format.json:
+                results.append({"overrides": problem, **result} if multirun else result)
+                continue
             if fmt is Format.json:
                 result = {
                     "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
@@ -337,7 +342,8 @@ def optimum(
                 }
                 results.append({"overrides": problem, **result} if multirun else result)
                 continue
-            block = _optimum_text(spec, found, status)
+            if not spec.reward.multi_objective:
+                block = _optimum_text(spec, found, status)
             if multirun:  # each block says which problem it is, and they stream as they are solved
                 block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
             sys.stdout.write(block)
@@ -346,6 +352,45 @@ def optimum(
         store.close()
     if fmt is Format.json:
         sys.stdout.write(json.dumps(results if multirun else results[0], allow_nan=False) + "\n")
+
+
+_STATUS = {"reused": "reused stored {what}", "stored": "stored", "replaced": "replaced the stored {what}",
+           "kept": "the stored {what} is as good or better; kept"}
+
+
+def _front_json(spec, front, status: str) -> dict:
+    """`pogo optimum --format json` of a multi-objective problem: its whole reference front."""
+    return {"space": spec.space.name, "reward": spec.reward.name, "method": front.method,
+            "evaluations": front.evaluations, "wall_s": front.wall_s, "status": status,
+            "reused": status in ("reused", "kept"), "hypervolume": front.hypervolume,
+            "reference_point": dict(zip(front.objective_names, front.reference)),
+            "front": [{"design": dict(zip(front.names, map(float, d))),
+                       "objectives": dict(zip(front.objective_names, map(float, o)))}
+                      for d, o in zip(front.designs, front.objectives)]}
+
+
+def _front_text(spec, front, status: str, shown: int = 9) -> str:
+    """`pogo optimum`'s text block for a multi-objective problem: the front's size, hypervolume
+    and ``shown`` of its points, evenly spread along it (all of them: --format json)."""
+    import numpy as np
+
+    from pogo_cli.physics.outcomes import UNITS
+
+    units = {o.name: UNITS[o.outcome] for o in spec.reward.objectives}
+    units.update({v.name: v.unit for v in spec.space.variables})
+    reference = ", ".join(f"{n} {v:g} {units[n]}" for n, v in zip(front.objective_names, front.reference))
+    lines = [f"reference front of {spec.space.name}, reward {spec.reward.name}: {front.method}, "
+             f"{front.evaluations} evaluations, {front.wall_s:.1f} s ({_STATUS[status].format(what='front')})",
+             f"{front.size} non-dominated points; hypervolume {front.hypervolume:.6g} against the reference "
+             f"point ({reference})"]
+    picks = np.unique(np.linspace(0, front.size - 1, min(shown, front.size)).round().astype(int))
+    names = [*front.objective_names, *front.names]
+    header = [f"{n} ({units[n]})" if units.get(n) not in ("-", "", None) else n for n in names]
+    rows = [[f"{v:.6g}" for v in (*front.objectives[i], *front.designs[i])] for i in picks]
+    widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
+    lines.append("  ".join(h.rjust(w) for h, w in zip(header, widths)))
+    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines) + "\n"
 
 
 def _optimum_text(spec, found, status: str) -> str:

@@ -143,6 +143,17 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
     return (stored if status == "kept" else fresh), stored, status
 
 
+def ground_truth(problem: DesignProblem, store, *, refresh: bool = False):
+    """The ground truth of ``problem`` and its status (see :func:`stored_or_found`): an Optimum
+    for one reward, a front.ReferenceFront for several objectives."""
+    if problem.reward.multi_objective:
+        from pogo_cli import front
+
+        return front.stored_or_found(problem, store, refresh=refresh)
+    found, _, status = stored_or_found(problem, store, refresh=refresh)
+    return found, status
+
+
 def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:
     """Keep the better of ``candidate`` and the problem's stored optimum (one per problem).
 

@@ -32,6 +32,12 @@ PostgreSQL one. A non-finite value (pogo never stores one) reads as NULL.
 Recommendations move to ``recommendation_values`` (run_id, kind, name,
 value): one row per variable, outcome and objective of the recommended design.
 
+A multi-objective problem's ground truth is a front, not one design: its
+``optima`` row (design ``{}``; ``height``: the first objective's best value on
+the front; ``value``: the front's hypervolume) owns ``optimum_points``
+(optimum_id, point, kind, name, value), one row per variable (``kind``
+``variable``) and objective (``objective``) of each point of the front.
+
 The upgrade keeps every row: 0.4's heights become the outcome ``max_height``,
 its sums the outcomes ``sum_*``, its rewards the objective ``reward``; the
 outcomes 0.4 did not record (energy, ...) are absent for those episodes
@@ -280,6 +286,14 @@ def upgrade() -> None:
     op.create_table(
         "recommendation_values",
         sa.Column("run_id", sa.Integer, sa.ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True),
+        sa.Column("kind", sa.String(20), primary_key=True),
+        sa.Column("name", sa.String(100), primary_key=True),
+        sa.Column("value", sa.Float, nullable=False),
+    )
+    op.create_table(
+        "optimum_points",
+        sa.Column("optimum_id", sa.Integer, sa.ForeignKey("optima.id", ondelete="CASCADE"), primary_key=True),
+        sa.Column("point", sa.Integer, primary_key=True),
         sa.Column("kind", sa.String(20), primary_key=True),
         sa.Column("name", sa.String(100), primary_key=True),
         sa.Column("value", sa.Float, nullable=False),

@@ -21,7 +21,7 @@ from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path, writing)
 from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable,
-                                   OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
+                                   OptimumPoint, OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -479,6 +479,57 @@ class Store:
                 config=spec.identity, design=optimum.design, height=optimum.height,
                 value=optimum.value, method=optimum.method, evaluations=optimum.evaluations,
                 wall_s=optimum.wall_s, created_at=datetime.now(timezone.utc), pogo_version=__version__))
+
+    def find_front(self, problem):
+        """The stored reference front (a front.ReferenceFront) of a multi-objective problem, or None."""
+        from pogo_cli.front import ReferenceFront
+
+        with self.engine.connect() as conn:
+            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()
+            if row is None:
+                return None
+            points = conn.execute(select(OptimumPoint.point, OptimumPoint.kind, OptimumPoint.name,
+                                         OptimumPoint.value).where(OptimumPoint.optimum_id == row.id)).all()
+        reward = problem.reward
+        n = 1 + max((p.point for p in points), default=-1)
+        designs, objectives = np.full((n, len(problem.names)), np.nan), np.full((n, len(reward.objectives)), np.nan)
+        columns = {("variable", name): (designs, j) for j, name in enumerate(problem.names)}
+        columns.update({("objective", name): (objectives, j) for j, name in enumerate(reward.objective_names)})
+        for point, kind, name, value in points:
+            if (kind, name) not in columns:
+                raise RuntimeFault(f"the stored reference front has {kind} {name!r}, which this problem "
+                                   "does not; run `pogo optimum --refresh`")
+            target, j = columns[(kind, name)]
+            target[point, j] = value
+        if n == 0 or np.isnan(designs).any() or np.isnan(objectives).any():
+            raise RuntimeFault("the stored reference front is incomplete; run `pogo optimum --refresh`")
+        return ReferenceFront(problem.names, reward.objective_names, reward.directions,
+                              tuple(o.reference for o in reward.objectives), designs, objectives,
+                              row.method, row.evaluations, row.wall_s)
+
+    def write_front(self, problem, front, *, replace: bool = False) -> None:
+        """Store a reference front (its optima row and points) in one transaction; ``replace``:
+        instead of the stored one."""
+        from sqlalchemy import delete
+
+        what = f"reference front of space {problem.space.name} (reward {problem.reward.name})"
+        best_first = (np.max if front.directions[0] == "maximize" else np.min)(front.objectives[:, 0])
+        values = dict(space=problem.space.name, reward=problem.reward.name, config_hash=problem.config_hash,
+                      config=problem.identity, design={}, height=float(best_first),
+                      value=float(front.hypervolume), method=front.method, evaluations=int(front.evaluations),
+                      wall_s=float(front.wall_s), created_at=datetime.now(timezone.utc), pogo_version=__version__)
+        with writing(self.engine, what, "nothing of it was stored" + ("; the stored front is kept" if replace else "")) as conn:
+            if replace:
+                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
+            optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
+                                      .returning(OptimumRow.id)).scalar_one_or_none()
+            if optimum_id is None:  # stored meanwhile by another pogo: that one is kept
+                return
+            rows = [{"optimum_id": optimum_id, "point": i, "kind": "variable", "name": name, "value": float(v)}
+                    for i, design in enumerate(front.designs) for name, v in zip(front.names, design)]
+            rows += [{"optimum_id": optimum_id, "point": i, "kind": "objective", "name": name, "value": float(v)}
+                     for i, values_ in enumerate(front.objectives) for name, v in zip(front.objective_names, values_)]
+            conn.execute(insert(OptimumPoint), rows)
 
     # -- frames for reports and notebooks ----------------------------------
 

@@ -152,3 +152,16 @@ class RecommendationValue(Base):
     kind: Mapped[str] = mapped_column(String(20), primary_key=True)
     name: Mapped[str] = mapped_column(String(100), primary_key=True)
     value: Mapped[float] = mapped_column(Float)
+
+
+class OptimumPoint(Base):
+    """One variable or objective of one point of a multi-objective problem's reference front
+    (its ``optima`` row; units: the variable's, the objective's outcome's)."""
+
+    __tablename__ = "optimum_points"
+
+    optimum_id: Mapped[int] = mapped_column(ForeignKey("optima.id", ondelete="CASCADE"), primary_key=True)
+    point: Mapped[int] = mapped_column(Integer, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(20), primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), primary_key=True)
+    value: Mapped[float] = mapped_column(Float)
