@@ -161,10 +161,7 @@ def run(
 
       pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
     """
-    import pandas as pd
-
     from pogo_cli import config, launchers, orchestrate
-    from pogo_cli.agents import learns_last_episode
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
     from pogo_cli.store.db import display_url
@@ -185,13 +182,8 @@ def run(
         for spec in specs:
             outcomes.append(orchestrate.run_experiment(spec, store, progress=not quiet))
         signals.check()  # a Stop that a library swallowed still stops pogo here
-        # A learner's registered rule says which design it learned: TD3's last
-        # episode (the paper's); a sampler's last episode is only its last trial,
-        # so its recommendation stands for it.
-        last = [o.experiment_id for o, s in zip(outcomes, specs) if learns_last_episode(s.agent_name)]
-        others = [o.experiment_id for o, s in zip(outcomes, specs) if not learns_last_episode(s.agent_name)]
-        frame = pd.concat([store.learned_designs(last), store.recommended_designs(others)])
-        summary = render_rows(orchestrate.SUMMARY_COLUMNS, orchestrate.summarize(frame), "text")
+        summary = "".join(render_rows(columns, rows, "text")
+                          for columns, rows in orchestrate.summaries(store, specs, outcomes))
         orchestrate.shutdown_workers()
         store.close()
         signals.check()

@@ -31,6 +31,8 @@ from pogo_cli.problem import DesignProblem
 GRID_RESOLUTION = 401
 #: ε-levels of the ε-constraint series.
 EPSILON_POINTS = 12
+#: Each differential-evolution run's population (per variable) and generations.
+DE_POPSIZE, DE_MAXITER = 15, 150
 
 
 @dataclass(frozen=True)
@@ -105,14 +107,20 @@ def _search(archive: _Archive, score, seed: int, popsize: int, maxiter: int) -> 
                            polish=False, init="sobol")
 
 
-def find_reference_front(problem: DesignProblem, points: int = EPSILON_POINTS, seed: int = 0,
-                         popsize: int = 15, maxiter: int = 150,
-                         grid: int | None = GRID_RESOLUTION) -> ReferenceFront:
+def find_reference_front(problem: DesignProblem, points: int | None = None, seed: int = 0,
+                         popsize: int | None = None, maxiter: int | None = None,
+                         grid: int | None = -1) -> ReferenceFront:
     """The reference front of a multi-objective ``problem`` (module docstring).
 
-    ``points``: ε-levels per objective after the first; ``grid``: resolution of the dense grid,
-    used in 2-D spaces (None: none). Deterministic for a given ``seed``.
+    ``points``: ε-levels per objective after the first (default EPSILON_POINTS); ``popsize``,
+    ``maxiter``: each differential-evolution run's (DE_POPSIZE, DE_MAXITER); ``grid``:
+    resolution of the dense grid in 2-D spaces (default GRID_RESOLUTION; None: no grid).
+    Deterministic for a given ``seed``.
     """
+    points = EPSILON_POINTS if points is None else points
+    popsize = DE_POPSIZE if popsize is None else popsize
+    maxiter = DE_MAXITER if maxiter is None else maxiter
+    grid = GRID_RESOLUTION if grid == -1 else grid
     reward = problem.reward
     if not reward.multi_objective:
         raise ValueError(f"reward {reward.name} has one objective: its ground truth is `pogo optimum`'s design")

@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
+import numpy as np
 import pandas as pd
 
 from pogo_cli import signals
@@ -149,3 +150,48 @@ def summarize(frame: pd.DataFrame) -> list[tuple]:
                      float(group.zeta.mean()), float(group.zeta.std(ddof=0)),
                      float(group.height.mean()), float(group.height.std(ddof=0))))
     return rows
+
+
+FRONT_SUMMARY_COLUMNS = ("experiment", "seeds", "front_points_median", "hypervolume_median", "hypervolume_std")
+
+
+def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]]]:
+    """What `pogo run` prints after its experiments: (columns, rows) per kind of experiment.
+
+    One reward: each learner's registered rule says which design it learned
+    (TD3's last episode, as in the paper; a sampler's recommendation, since its
+    last episode is only its last trial), summarised by :func:`summarize`.
+    Several objectives: per experiment, each seed's non-dominated evaluations
+    (their number, and their hypervolume against the reward's reference point).
+    """
+    from pogo_cli.agents import learns_last_episode
+
+    single = [(o, s) for o, s in zip(outcomes, specs) if not s.problem.reward.multi_objective]
+    several = [(o, s) for o, s in zip(outcomes, specs) if s.problem.reward.multi_objective]
+    blocks = []
+    if single or not several:
+        last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name)]
+        others = [o.experiment_id for o, s in single if not learns_last_episode(s.agent_name)]
+        frame = pd.concat([store.learned_designs(last), store.recommended_designs(others)])
+        blocks.append((SUMMARY_COLUMNS, summarize(frame)))
+    if several:
+        blocks.append((FRONT_SUMMARY_COLUMNS, [_front_summary(store, o, s) for o, s in several]))
+    return blocks
+
+
+def _front_summary(store, outcome, spec) -> tuple:
+    from pogo_cli import pareto
+
+    reward = spec.problem.reward
+    long = store.episode_values([outcome.experiment_id], kinds=["objective"], finished_only=True)
+    sizes, volumes = [], []
+    for _, run in long.groupby("run_id"):
+        values = run.pivot(index="episode", columns="name", values="value")[list(reward.objective_names)]
+        points = values.to_numpy()
+        sizes.append(int(pareto.non_dominated(points, reward.directions).sum()))
+        volumes.append(pareto.hypervolume(points, np.array([o.reference for o in reward.objectives]),
+                                          reward.directions))
+    if not volumes:
+        return (outcome.name, 0, float("nan"), float("nan"), float("nan"))
+    return (outcome.name, len(volumes), float(np.median(sizes)), float(np.median(volumes)),
+            float(np.std(volumes)))

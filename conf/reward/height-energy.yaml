@@ -2,8 +2,9 @@
 # E = integral |F_a xdot_a| dt over the simulated second, minimised. Learners
 # look for the Pareto front; `reference` is the hypervolume's reference point:
 # no jump (0 m), and more energy than any design of narrow, broad or codesign
-# spends (at most 0.495 J over 20,000 random designs of each).
+# spends (the highest jump of codesign spends 0.52 J, random designs of each at
+# most 0.495 J), so every point of their fronts counts.
 name: height-energy
 objectives:
   - {name: height, outcome: max_height, direction: maximize, reference: 0.0}
-  - {name: energy, outcome: energy, direction: minimize, reference: 0.5}
+  - {name: energy, outcome: energy, direction: minimize, reference: 0.6}

@@ -27,6 +27,8 @@ FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-
            "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf")
 TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
+#: The command that makes a multi-objective experiment (the pareto table and figures).
+RUN_PARETO = "pogo run reward=height-energy agent=nsga2"
 #: Why the paper's figures of learned designs are empty, and the command that fills them.
 NO_PAPER_CASES = ("no finished TD3 runs of the paper's cases (narrow or broad space, height or target "
                   f"reward, preset model, command and TD3 settings); run `{RUN_ALL}`")
@@ -38,18 +40,24 @@ class MissingData(RuntimeFault):
 
 @dataclass
 class ReportData:
-    """Lazily loaded report inputs: the model preset from overrides, and a store (may be None).
+    """Lazily loaded report inputs: the validated config of the report's overrides, and a store
+    (may be None).
 
-    ``warn`` gets each note (one line: what a report left out and the command
-    that includes it) as it is made; ``notes`` keeps them all. ``described``
-    maps the stem of each per-experiment or per-case figure to what it draws.
+    ``config`` is a ``schema.PogoConfig`` (:func:`pogo_cli.config.load`, composed once by the
+    caller): its model and command draw the command figures and pick the sweep.
+    ``overrides`` are the words it was composed from, used only to write the commands that
+    hints name (``pogo optimum space=codesign model=paper_table``). ``warn`` gets each note
+    (one line: what a report left out and the command that includes it) as it is made;
+    ``notes`` keeps them all. ``described`` maps the stem of each per-experiment or per-case
+    figure to what it draws.
     """
 
-    overrides: Sequence[str]
+    config: object
     store: object | None
     warn: Callable[[str], None] | None = None
     notes: list[str] = field(default_factory=list)
     described: dict[str, str] = field(default_factory=dict)
+    overrides: Sequence[str] = ()
 
     def note(self, key, message: str) -> None:
         """Record (and warn) one note, once per key however many tables and figures make it."""
@@ -67,17 +75,15 @@ class ReportData:
 
     @cached_property
     def problem(self):
-        """The design problem of the report's overrides (its model and command draw the command figures)."""
-        from pogo_cli.config import load_problem
+        """The design problem of the report's config (its model and command draw the command figures)."""
+        from pogo_cli.problem import DesignProblem
 
-        return load_problem(self.overrides)
+        return DesignProblem.from_config(self.config)
 
     def normalised(self, section: str) -> dict:
-        """A section of the validated config of these overrides, as stored configs hold it."""
-        from pogo_cli.config import load
-
+        """A section of the report's validated config, as stored configs hold it."""
         if "_normalised" not in self.__dict__:
-            self.__dict__["_normalised"] = load(self.overrides).model_dump(mode="json")
+            self.__dict__["_normalised"] = self.config.model_dump(mode="json")
         return self.__dict__["_normalised"][section]
 
     @cached_property
@@ -199,7 +205,8 @@ class ReportData:
         :meth:`note_left_out` names the experiments left out for lack of one.
         A (space, reward) stem that several cases share, or that differs only in
         letter case or characters a file name cannot hold, gets the first 8
-        digits of each case's hash (``narrow-height-1a2b3c4d``).
+        digits of each case's hash (``narrow-height-1a2b3c4d``). Multi-objective
+        experiments have no single optimum: they are judged by ``--table pareto``.
         """
         from pogo_cli.reports.learners import LearnerExperiment, SeedTrace
         from pogo_cli.truth import truth_hash, truth_identity
@@ -207,6 +214,10 @@ class ReportData:
         exps = self.experiments
         if exps.empty:
             raise MissingData(f"learners: no finished runs in the database; run `{RUN_ALL}`")
+        exps = exps[~exps.config.map(lambda c: _multi_objective(_as_dict(c))).astype(bool)]
+        if exps.empty:
+            raise MissingData("learners: no finished single-objective runs in the database (multi-objective "
+                              f"ones are in --table pareto); run `{RUN_ALL}`")
         store = self._require_store("learners")
         judged, missing = [], {}
         for _, exp in exps.iterrows():
@@ -230,10 +241,7 @@ class ReportData:
         slugs: dict[str, str] = {}
         for exp, _, key in judged:
             slugs.setdefault(key, f"{_slug(exp.space)}-{_slug(exp.reward)}")
-        shared = Counter(slug.casefold() for slug in slugs.values())
-        # The same names, another model or command: every such case carries its hash.
-        stems = {key: slug if shared[slug.casefold()] == 1 else f"{slug}-{key[:8]}"
-                 for key, slug in slugs.items()}
+        stems = _case_stems(slugs)
         cases: dict[str, list] = {}
         for exp, found, key in judged:
             mine = runs[runs.experiment_id == exp.id]
@@ -244,6 +252,120 @@ class ReportData:
             cases.setdefault(stems[key], []).append(LearnerExperiment(
                 int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, float(found.value), seeds))
         return cases
+
+    @cached_property
+    def pareto_cases(self) -> dict[str, list]:
+        """Multi-objective experiments with a stored reference front, as ParetoExperiments grouped
+        by the problem the front belongs to (space, model, command, reward); keys are the stems of
+        their ``pareto-regret`` figures, made as :attr:`learner_cases` makes its stems.
+
+        Raises MissingData when there is no multi-objective experiment, or none with a reference
+        front (naming the `pogo optimum` command that stores it); :meth:`note_pareto` names the
+        experiments left out for lack of one. :attr:`pareto_stems` names each experiment's
+        ``pareto`` figure.
+        """
+        import numpy as np
+
+        from pogo_cli.physics.outcomes import UNITS
+        from pogo_cli.problem import DesignProblem
+        from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed
+
+        exps = self.experiments
+        exps = exps[exps.config.map(lambda c: _multi_objective(_as_dict(c))).astype(bool)]
+        if exps.empty:
+            raise MissingData(f"pareto: no finished multi-objective runs in the database; run `{RUN_PARETO}`")
+        store = self._require_store("pareto")
+        judged, missing, fronts = [], {}, {}
+        for _, exp in exps.iterrows():
+            problem = DesignProblem.from_stored(_config(exp))
+            key = problem.config_hash
+            if key not in fronts:
+                fronts[key] = store.find_front(problem)
+            if fronts[key] is None:
+                missing.setdefault(key, []).append(exp)
+            else:
+                judged.append((exp, problem, key))
+        if not judged:
+            exp = next(iter(missing.values()))[0]
+            raise MissingData(f"pareto: no stored reference front for {_printable(exp['name'])}; run "
+                              f"{self._optimum_hint(exp)}")
+        self.__dict__["_pareto_left_out"] = list(missing.values())
+        runs = store.finished_runs()
+        values = store.episode_values([int(exp.id) for exp, _, _ in judged], kinds=["objective"],
+                                      finished_only=True)
+        by_run = {int(run_id): g.pivot(index="episode", columns="name", values="value").sort_index()
+                  for run_id, g in values.groupby("run_id", sort=False)}
+        made = []
+        for exp, problem, key in judged:
+            reward = problem.reward
+            seeds = []
+            for r in runs[runs.experiment_id == exp.id].itertuples():
+                table = by_run.get(int(r.run_id))
+                if table is None or table.empty:  # a finished run with no evaluations stored
+                    continue
+                points = table.reindex(columns=list(reward.objective_names)).to_numpy(dtype=float)
+                seeds.append(ParetoSeed(int(r.seed), points, None if pd.isna(r.wall_s) else float(r.wall_s)))
+            if not seeds:
+                continue
+            front = fronts[key]
+            made.append((key, ParetoExperiment(
+                int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, tuple(reward.objective_names),
+                tuple(reward.directions), tuple(UNITS.get(o.outcome, "") for o in reward.objectives),
+                tuple(float(o.reference) for o in reward.objectives), np.asarray(front.objectives), tuple(seeds))))
+        slugs: dict[str, str] = {}
+        for key, e in made:
+            slugs.setdefault(key, f"{_slug(e.space)}-{_slug(e.reward)}")
+        stems = _case_stems(slugs)
+        cases: dict[str, list] = {}
+        for key, e in made:
+            cases.setdefault(stems[key], []).append(e)
+        # An experiment named like a regret figure ("regret-narrow-height-energy") gets its id.
+        taken = {f"regret-{stem}".casefold() for stem in cases}
+        named = _unique_stems([(e.experiment_id, e.name) for _, e in made])
+        self.__dict__["pareto_stems"] = {i: f"{s}-e{i}" if s.casefold() in taken else s for i, s in named.items()}
+        return cases
+
+    @property
+    def pareto_stems(self) -> dict[int, str]:
+        """Experiment id -> the stem of its ``pareto`` figure (after ``pareto-``)."""
+        self.pareto_cases  # noqa: B018 (sets it)
+        return self.__dict__["pareto_stems"]
+
+    def _optimum_hint(self, exp) -> str:
+        """The `pogo optimum` command that stores the ground truth of a stored experiment, in backticks."""
+        command = self.optimum_command(_config(exp))
+        return (f"`{command}`" if command else
+                f"`pogo optimum space={exp.space} reward={exp.reward}` with its model and command overrides")
+
+    def note_pareto(self, what: str) -> None:
+        """One note per multi-objective problem without a reference front (the experiments ``what``
+        leaves out, and the command that adds them), and one per experiment some seed of which beat
+        its reference front (the front is not the true one: the command that searches again)."""
+        from pogo_cli.reports.pareto import beaten
+
+        cases = self.pareto_cases
+        for exps in self.__dict__.get("_pareto_left_out", []):
+            listed = ", ".join(f"{int(e.id)} {_printable(e['name'])}" for e in exps)
+            one = len(exps) == 1
+            which = (f"experiment {listed}, which has" if one else f"experiments {listed}, which have")
+            self.note(("pareto left out", int(exps[0].id)),
+                      f"{what}: left out {which} no stored reference front; run {self._optimum_hint(exps[0])} "
+                      f"to include {'it' if one else 'them'}")
+        for case in cases.values():
+            for e in case:
+                if ("pareto beaten", e.experiment_id) in self.__dict__.get("_noted", set()):
+                    continue
+                seeds = beaten(e)
+                if seeds:
+                    row = self.experiments[self.experiments.id == e.experiment_id].iloc[0]
+                    command = self.optimum_command(_config(row))
+                    again = (f"`{command} --refresh`" if command else
+                             f"`pogo optimum --refresh space={e.space} reward={e.reward}` with its model and "
+                             "command overrides")
+                    self.note(("pareto beaten", e.experiment_id),
+                              f"{what}: experiment {e.experiment_id} {_printable(e.name)}: seed"
+                              f"{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))} beat the stored "
+                              f"reference front (negative hypervolume regret); run {again} to search again")
 
     def note_left_out(self, what: str) -> None:
         """One note per missing optimum: the experiments ``what`` leaves out, and the command that adds them."""
@@ -326,7 +448,24 @@ def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
 
 
 def _config(experiment) -> dict:
-    return experiment.config if isinstance(experiment.config, dict) else json.loads(experiment.config)
+    return _as_dict(experiment.config)
+
+
+def _as_dict(config) -> dict:
+    return config if isinstance(config, dict) else json.loads(config)
+
+
+def _multi_objective(config: dict) -> bool:
+    """Whether a stored experiment's reward has several objectives (its ground truth is a front)."""
+    reward = config.get("reward")
+    return isinstance(reward, dict) and bool(reward.get("objectives"))
+
+
+def _case_stems(slugs: dict[str, str]) -> dict[str, str]:
+    """Case key (a problem's hash) -> its (space, reward) slug, or ``<slug>-<first 8 digits of the
+    hash>`` where cases share a slug (ignoring letter case): another model or command."""
+    shared = Counter(slug.casefold() for slug in slugs.values())
+    return {key: slug if shared[slug.casefold()] == 1 else f"{slug}-{key[:8]}" for key, slug in slugs.items()}
 
 
 def _slug(name: str) -> str:
@@ -390,6 +529,10 @@ def _hydra_value(value) -> str:
         return repr(value)
     if isinstance(value, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", value):
         return value
+    if isinstance(value, dict):  # Hydra's dict grammar: unquoted keys (JSON's are refused)
+        return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list) and any(isinstance(v, dict) for v in value):  # a reward's objectives
+        return "[" + ",".join(_hydra_value(v) for v in value) + "]"
     return json.dumps(value) if isinstance(value, (str, list)) else str(value)
 
 
@@ -577,7 +720,10 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         store = data._require_store(name)
         optima = {}
         for _, exp in data.experiments.iterrows():
-            found = data.optimum_of(exp.config if isinstance(exp.config, dict) else json.loads(exp.config))
+            config = _config(exp)
+            if _multi_objective(config):  # a reference front, not one optimal design
+                continue
+            found = data.optimum_of(config)
             if found is not None:
                 optima[exp.id] = found
         return tables.learned_designs(store.design_values(last_only=True), learned,

@@ -221,3 +221,51 @@ def learner_ecdf(grid: np.ndarray, curves: dict[str, np.ndarray], targets: tuple
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
+
+
+def pareto_front(front: np.ndarray, seeds: list[np.ndarray], combined: np.ndarray,
+                 axes: tuple[str, str], learner: str, reference: str, title: str) -> Figure:
+    """A learner's fronts against the reference front, in the plane of the first two objectives.
+
+    Every array is (n, m) objective values, first objective first; x is the second objective
+    and y the first (energy against height). ``front``: the reference front (a black line for
+    two objectives, black dots for the projection of more); ``seeds``: each seed's
+    non-dominated set (faint markers); ``combined``: the non-dominated set of all seeds'
+    evaluations (a coloured line, markers alone when projected; labelled with ``learner``). ``axes`` is (x label, y label);
+    the legend's title gives the hypervolume's reference point (``reference``, as text).
+    """
+    fig, ax = _figure(6.4, 4.6)
+    projected = front.shape[1] > 2
+    ax.plot(front[:, 1], front[:, 0], color="k", lw=0 if projected else 1.2,
+            marker="." if projected else None, ms=2,
+            label=f"reference front ({len(front)} points{', projected' if projected else ''})")
+    for i, points in enumerate(seeds):
+        ax.plot(points[:, 1], points[:, 0], ls="none", marker="o", ms=3.5, color="C0", alpha=0.25,
+                label=f"each seed's front ({len(seeds)} seeds)" if i == 0 else "_nolegend_")
+    ax.plot(combined[:, 1], combined[:, 0], color="C1", lw=0 if projected else 1.5, marker="o", ms=3.5,
+            label=f"{learner}: front of all seeds ({len(combined)} points)")
+    ax.set(xlabel=axes[0], ylabel=axes[1], title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small", loc="best", title=f"reference point: {reference}", title_fontsize="small")
+    return fig
+
+
+def pareto_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
+    """Median relative hypervolume regret (HV(reference front) - HV) / HV(reference front) against
+    evaluations, with the 25-75 % band over seeds, one line per learner; log-log axes."""
+    from pogo_cli.reports.pareto import REGRET_FLOOR
+
+    fig, ax = _figure(8.4, 4.4)
+    for i, (label, frame) in enumerate(bands.items()):
+        color = f"C{i % 10}"
+        ax.plot(frame.evaluations, frame["median"], color=color, lw=1.5, label=label)
+        ax.fill_between(frame.evaluations, frame.q25, frame.q75, color=color, alpha=0.2, lw=0)
+    ax.set(xscale="log", yscale="log", xlabel="Evaluations (designs simulated)",
+           ylabel="Relative hypervolume regret\n(median, 25-75 %)", title=title)
+    ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
+    ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
+    ax.annotate(f"reference front reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
+                textcoords="offset points", fontsize=7, color="0.4")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
