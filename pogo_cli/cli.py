@@ -405,7 +405,7 @@ def _optimum_text(spec, found, status: str) -> str:
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs or learners.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners or pareto.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
@@ -419,20 +419,28 @@ def report(
     learned-designs (every variable of every experiment, the optimum beside it),
     learners (per experiment: inference and simple regret against the stored
     optimum, seeds within 1/0.1/0.01 % of it, evaluations to get there, aRT,
-    seconds per seed; needs `pogo optimum` of each space and reward).
+    seconds per seed; needs `pogo optimum` of each space and reward), pareto
+    (per multi-objective experiment: hypervolume, relative hypervolume regret
+    and IGD+ against the stored reference front, front points, seconds per
+    seed; needs `pogo optimum` of each space and multi-objective reward).
     Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
     stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
     reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
     height-vs-time, variables-vs-episode (one file per experiment), codesign-jump,
     learner-regret and learner-ecdf (one file per space and reward: median
-    simple regret with 25-75 % bands, and COCO's runtime ECDF, per learner).
+    simple regret with 25-75 % bands, and COCO's runtime ECDF, per learner),
+    pareto (one file per multi-objective experiment: its seeds' fronts and
+    their union against the reference front) and pareto-regret (one file per
+    space and multi-objective reward: median relative hypervolume regret with
+    25-75 % bands, per learner).
 
-    Files are named after the experiment (variables-vs-episode-NAME) or the
-    space and reward; where names collide, the experiment id (NAME-e3) or the
-    case's hash follows. Written paths go to stdout, one per line; stderr says
-    what each per-experiment or per-case file draws ("figure STEM: experiment
-    3 NAME (agent random, 2 seeds x 6 episodes)"), what was skipped, and which
-    experiments the learners table leaves out for lack of an optimum.
+    Files are named after the experiment (variables-vs-episode-NAME,
+    pareto-NAME) or the space and reward; where names collide, the experiment
+    id (NAME-e3) or the case's hash follows. Written paths go to stdout, one
+    per line; stderr says what each per-experiment or per-case file draws
+    ("figure STEM: experiment 3 NAME (agent random, 2 seeds x 6 episodes)"),
+    what was skipped, and which experiments the learners and pareto tables
+    leave out for lack of an optimum or a reference front.
 
     Examples:
 
@@ -458,7 +466,11 @@ def report(
     def warn(message: str) -> None:
         sys.stderr.write(message + "\n")
 
-    data = build.ReportData(overrides or [], Store.open_existing(db), warn=warn)
+    from pogo_cli.config import load
+
+    store = Store.open_existing(db)
+    words = list(overrides or [])
+    data = build.ReportData(load(words), store, warn=warn, overrides=words)  # composed once, here
     data.physics  # validate overrides before any drawing
     if table:
         sys.stdout.write(build.render_table(build.table(table, data), fmt.value))

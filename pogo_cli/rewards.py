@@ -1,8 +1,10 @@
 """Named rewards: functions of a simulation's outcomes (pogo_cli.physics.outcomes).
 
 Built from the validated ``reward`` config (pogo_cli.schema); no validation here.
-Adding a reward on a new outcome: a branch in :meth:`Reward.of`, a model in
-``schema.RewardConfig`` and a preset in ``conf/reward/``.
+A reward of one outcome, maximised or minimised, or of several (a Pareto
+front), is only a preset in ``conf/reward/``; a reward with a formula of its
+own (like ``target``) is a branch in :meth:`Reward._score` and a model in
+``schema.RewardConfig``.
 """
 
 from __future__ import annotations
@@ -35,13 +37,16 @@ class Reward:
     name: str
     target_height: float | None = None
     objectives: tuple[Objective, ...] = ()
+    outcome: str | None = None  # one outcome as the reward (``direction``: maximised or minimised)
+    direction: str = "maximize"
 
     @classmethod
     def from_config(cls, reward) -> "Reward":
         """From a validated ``schema`` reward section."""
         objectives = tuple(Objective(o.name, o.outcome, o.direction, float(o.reference))
                            for o in getattr(reward, "objectives", ()))
-        return cls(reward.name, getattr(reward, "target_height", None), objectives)
+        return cls(reward.name, getattr(reward, "target_height", None), objectives,
+                   getattr(reward, "outcome", None), getattr(reward, "direction", "maximize"))
 
     @property
     def multi_objective(self) -> bool:
@@ -62,6 +67,8 @@ class Reward:
     def outcomes(self) -> tuple[str, ...]:
         if self.objectives:
             return tuple(o.outcome for o in self.objectives)
+        if self.outcome is not None:
+            return (self.outcome,)
         return ("max_height", "energy") if self.name == "efficiency" else ("max_height",)
 
     def objective_values(self, outcomes) -> np.ndarray:
@@ -74,6 +81,8 @@ class Reward:
     def of(self, outcomes) -> np.ndarray:
         """The reward of every row of ``outcomes`` (an Outcomes, or a mapping of name -> array)."""
         self._require_single()
+        if self.outcome is not None:
+            return self._signed(np.asarray(outcomes[self.outcome], dtype=np.float64))
         height = np.asarray(outcomes["max_height"], dtype=np.float64)
         energy = np.asarray(outcomes["energy"], dtype=np.float64) if self.name == "efficiency" else None
         return np.asarray(self._score(height, energy), dtype=np.float64)
@@ -83,8 +92,14 @@ class Reward:
         :meth:`of`. NaN for a multi-objective reward, which has no single value."""
         if self.objectives:
             return float("nan")
+        if self.outcome is not None:
+            return float(self._signed(float(outcomes[self.outcome])))
         energy = float(outcomes["energy"]) if self.name == "efficiency" else None
         return float(self._score(float(outcomes["max_height"]), energy))
+
+    def _signed(self, value):
+        # Every learner maximises: a minimised outcome's reward is its negative.
+        return value + 0.0 if self.direction == "maximize" else -value
 
     def _require_single(self) -> None:
         if self.objectives:

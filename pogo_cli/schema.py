@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Mapping, Optional, Union, get_args
 
-from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError,
-                      model_validator)
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, TypeAdapter,
+                      ValidationError, model_validator)
 from pydantic_core import PydanticCustomError
 
 from pogo_cli.errors import UsageError
@@ -227,11 +227,24 @@ class ObjectiveConfig(_Section):
     reference: Real
 
 
+#: A preset's own reward name: it names experiments and figure files.
+RewardName = Annotated[str, Field(min_length=1, max_length=50, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")]
+
+
+class OutcomeReward(_Section):
+    """One outcome as the reward, maximised or minimised (a minimised outcome's reward is its
+    negative, since every learner maximises). A new reward on an outcome is only a preset."""
+
+    name: RewardName
+    outcome: Literal[OUTCOME_NAMES]
+    direction: Literal["maximize", "minimize"]
+
+
 class ParetoReward(_Section):
     """Several objectives at once (e.g. height maximised, energy minimised): learners look
     for the Pareto front, and the report measures it by hypervolume and IGD+."""
 
-    name: Literal["height-energy"]
+    name: RewardName
     objectives: Annotated[tuple[ObjectiveConfig, ...], BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v),
                           Field(min_length=2, max_length=8)]
 
@@ -245,8 +258,29 @@ class ParetoReward(_Section):
         return self
 
 
-RewardConfig = Annotated[Union[HeightReward, TargetReward, EfficiencyReward, ParetoReward],
-                         Field(discriminator="name")]
+#: The paper's rewards and efficiency, by name; any other reward is told by its keys.
+_NAMED_REWARDS = ("height", "target", "efficiency")
+
+
+def reward_kind(section: Any) -> str | None:
+    """Which reward model a ``reward`` section is: a named one (its name), ``objectives``
+    (several) or ``outcome`` (one outcome, maximised or minimised)."""
+    if isinstance(section, BaseModel):
+        section = section.model_dump()
+    if not isinstance(section, Mapping):
+        return None
+    if "objectives" in section:
+        return "objectives"
+    if "outcome" in section:
+        return "outcome"
+    name = section.get("name")
+    return name if isinstance(name, str) else None
+
+
+RewardConfig = Annotated[Union[Annotated[HeightReward, Tag("height")], Annotated[TargetReward, Tag("target")],
+                               Annotated[EfficiencyReward, Tag("efficiency")], Annotated[OutcomeReward, Tag("outcome")],
+                               Annotated[ParetoReward, Tag("objectives")]],
+                         Discriminator(reward_kind)]
 
 
 def _as_tuple(value: Any) -> Any:
@@ -599,7 +633,9 @@ def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:
     parts = [str(p) for p in loc]
     if len(parts) > 1 and parts[0] in _TAGGED and isinstance(config, Mapping):
         section = config.get(parts[0])
-        if isinstance(section, Mapping) and parts[1] == str(section.get("name")):
+        tag = reward_kind(section) if parts[0] == "reward" else (
+            section.get("name") if isinstance(section, Mapping) else None)
+        if isinstance(section, Mapping) and parts[1] == str(tag):
             del parts[1]
     if parts and parts[-1] in ("function-after", "function-before"):
         parts.pop()

@@ -166,3 +166,21 @@ def test_pogo_optimum_stores_the_front_once_and_reuses_it(tmp_path, capsys, monk
     finally:
         store.close()
     np.testing.assert_array_equal(stored.objectives, points)
+
+
+def test_a_reward_of_one_outcome_is_only_a_preset(tmp_path, capsys):
+    """conf/reward/power.yaml: peak power minimised; the stored reward is its negative."""
+    reward = load_problem(["reward=power"]).reward
+    assert (reward.outcome, reward.direction, reward.outcomes) == ("peak_power", "minimize", ("peak_power",))
+    assert reward.value({"peak_power": 40.25}) == -40.25
+    db = str(tmp_path / "p.db")
+    code, _, err = run_cli(capsys, "run", "reward=power", "agent=random", "seeds.count=1", "episodes=5",
+                           "n_jobs=1", "--quiet", "--db", db)
+    assert code == 0, err
+    store = Store.open_existing(db)
+    try:
+        frame = store.episodes()
+    finally:
+        store.close()
+    np.testing.assert_array_equal(frame.reward, -frame.peak_power)
+    assert (frame.reward_name == "power").all()

@@ -24,8 +24,8 @@ SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
            "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
-           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf")
-TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners")
+           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret")
+TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The command that makes a multi-objective experiment (the pareto table and figures).
 RUN_PARETO = "pogo run reward=height-energy agent=nsga2"
@@ -312,6 +312,8 @@ class ReportData:
                 int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, tuple(reward.objective_names),
                 tuple(reward.directions), tuple(UNITS.get(o.outcome, "") for o in reward.objectives),
                 tuple(float(o.reference) for o in reward.objectives), np.asarray(front.objectives), tuple(seeds))))
+        if not made:
+            raise MissingData("pareto: the finished multi-objective runs have no evaluations stored")
         slugs: dict[str, str] = {}
         for key, e in made:
             slugs.setdefault(key, f"{_slug(e.space)}-{_slug(e.reward)}")
@@ -322,14 +324,14 @@ class ReportData:
         # An experiment named like a regret figure ("regret-narrow-height-energy") gets its id.
         taken = {f"regret-{stem}".casefold() for stem in cases}
         named = _unique_stems([(e.experiment_id, e.name) for _, e in made])
-        self.__dict__["pareto_stems"] = {i: f"{s}-e{i}" if s.casefold() in taken else s for i, s in named.items()}
+        self.__dict__["_pareto_stems"] = {i: f"{s}-e{i}" if s.casefold() in taken else s for i, s in named.items()}
         return cases
 
     @property
     def pareto_stems(self) -> dict[int, str]:
         """Experiment id -> the stem of its ``pareto`` figure (after ``pareto-``)."""
         self.pareto_cases  # noqa: B018 (sets it)
-        return self.__dict__["pareto_stems"]
+        return self.__dict__["_pareto_stems"]
 
     def _optimum_hint(self, exp) -> str:
         """The `pogo optimum` command that stores the ground truth of a stored experiment, in backticks."""
@@ -360,7 +362,7 @@ class ReportData:
                     row = self.experiments[self.experiments.id == e.experiment_id].iloc[0]
                     command = self.optimum_command(_config(row))
                     again = (f"`{command} --refresh`" if command else
-                             f"`pogo optimum --refresh space={e.space} reward={e.reward}` with its model and "
+                             f"`pogo optimum space={e.space} reward={e.reward} --refresh` with its model and "
                              "command overrides")
                     self.note(("pareto beaten", e.experiment_id),
                               f"{what}: experiment {e.experiment_id} {_printable(e.name)}: seed"
@@ -629,6 +631,62 @@ def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
     return pairs
 
 
+def _axis_label(name: str, unit: str) -> str:
+    return f"{name} ({unit})" if unit not in ("", "-", None) else name
+
+
+def _draw_pareto(data: ReportData) -> list[tuple[str, object]]:
+    """One figure per multi-objective experiment: its fronts against the reference front."""
+    from pogo_cli.reports import figures, pareto
+
+    cases = data.pareto_cases
+    data.note_pareto("pareto")
+    stems = data.pareto_stems
+    pairs = []
+    for exp in sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id):
+        names, units = exp.objective_names, exp.units
+        stem = f"pareto-{stems[exp.experiment_id]}"
+        title = f"{exp.name} ({len(exp.seeds)} seeds x {exp.budget} evaluations)"
+        if stems[exp.experiment_id] != _slug(exp.name):
+            title = f"{exp.name}, experiment {exp.experiment_id} ({len(exp.seeds)} seeds x {exp.budget} evaluations)"
+        if len(names) > 2:
+            title += f"\nprojection on {names[0]} and {names[1]} of {len(names)} objectives"
+        reference = pareto.reference_text(names, exp.reference, units)
+        data.described[stem] = (
+            f"experiment {exp.experiment_id} {_printable(exp.name)} (agent {exp.agent}, {len(exp.seeds)} seeds x "
+            f"{exp.budget} evaluations) against the reference front of {_printable(exp.space)} space, reward "
+            f"{exp.reward} ({len(exp.front)} points; reference point {reference})")
+        pairs.append((stem, figures.pareto_front(
+            exp.front, pareto.seed_fronts(exp), pareto.combined_front(exp),
+            (_axis_label(names[1], units[1]), _axis_label(names[0], units[0])), exp.agent, reference, title)))
+    return pairs
+
+
+def _draw_pareto_regret(data: ReportData) -> list[tuple[str, object]]:
+    """One figure per multi-objective problem: each learner's relative hypervolume regret."""
+    from pogo_cli.reports import figures, pareto
+
+    cases = data.pareto_cases
+    data.note_pareto("pareto-regret")
+    pairs = []
+    for stem, case in cases.items():
+        first = case[0]
+        attainable = first.reference_hypervolume
+        if not attainable > 0:  # relative regret is undefined
+            data.note(("zero-front", stem),
+                      f"skipped figure pareto-regret-{stem}: the reference front's hypervolume is 0, so relative "
+                      "regret is undefined")
+            continue
+        title = f"{first.space} space, reward {first.reward}: {len(case)} learners"
+        listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
+        data.described[f"pareto-regret-{stem}"] = (
+            f"{_printable(first.space)} space, reward {first.reward} (reference front hypervolume "
+            f"{attainable:.9g}): experiment{'s' if len(case) > 1 else ''} {listed}")
+        bands = {_learner_label(e, case): pareto.regret_bands(e) for e in case}
+        pairs.append((f"pareto-regret-{stem}", figures.pareto_regret(bands, title)))
+    return pairs
+
+
 def _named(name: str, exc: MissingData) -> MissingData:
     """The same MissingData, its message naming ``name`` (the table or figure) rather than the data it lacked."""
     what, sep, why = str(exc).partition(": ")
@@ -689,6 +747,10 @@ def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
         return _draw_codesign_jump(data)
     if name in ("learner-regret", "learner-ecdf"):
         return _draw_learners(name, data)
+    if name == "pareto":
+        return _draw_pareto(data)
+    if name == "pareto-regret":
+        return _draw_pareto_regret(data)
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
@@ -734,6 +796,12 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         cases = data.learner_cases
         data.note_left_out(name)
         return learners_table([e for case in cases.values() for e in case])
+    if name == "pareto":
+        from pogo_cli.reports.pareto import pareto_table
+
+        cases = data.pareto_cases
+        data.note_pareto(name)
+        return pareto_table(sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id))
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 
