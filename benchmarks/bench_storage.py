@@ -184,6 +184,28 @@ def _report(module: str, tree: Path, db: str, out: str, cwd: str, what: str) -> 
     return elapsed, len(os.listdir(out))
 
 
+#: SQL a user runs on the views (sqlite3, plain): one seed's heights, each run's learned
+#: design, the mean height per episode over every run.
+VIEW_QUERIES = (
+    "SELECT episode, spring_k, zeta, height FROM v_episodes WHERE run_id = 7 ORDER BY episode",
+    "SELECT experiment, seed, spring_k, height FROM v_learned_designs",
+    "SELECT experiment_id, episode, avg(height) FROM v_episodes GROUP BY experiment_id, episode",
+)
+VIEW_LABELS = ("one seed's episodes", "v_learned_designs", "mean height per episode")
+
+
+def _time_query(db: str, sql: str) -> float:
+    import sqlite3
+
+    conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        start = time.perf_counter()
+        conn.execute(sql).fetchall()
+        return time.perf_counter() - start
+    finally:
+        conn.close()
+
+
 def run() -> dict:
     total_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench-storage-") as tmp:
@@ -220,6 +242,12 @@ def run() -> dict:
                           flush=True)
                     reports[key].append(elapsed)
                     files[key].add(count)
+            # SQL through the views with the standard library's sqlite3 (no pogo code): 0.4.0
+            # reads table columns, today the views decode each value in SQL.
+            queries = {"old": [], "new": []}
+            for key, db in (("old", old_db), ("new", new_db)):
+                for sql in VIEW_QUERIES:
+                    queries[key].append(_time_query(db, sql))
         finally:
             _remove_worktree(old_tree)
     total_s = time.perf_counter() - total_start
@@ -230,6 +258,8 @@ def run() -> dict:
         ("write_seed, mean (ms)", old["write_mean_ms"], new["write_mean_ms"], "{:10.1f}"),
         ("report --all, best of 2 (s)", min(reports["old"]), min(reports["new"]), "{:10.2f}"),
     ]
+    rows += [(f"sql: {label} (s)", before, now, "{:10.2f}")
+             for label, before, now in zip(VIEW_LABELS, queries["old"], queries["new"])]
     limited = {"file size (MB)", "write_seed, median (ms)", "report --all, best of 2 (s)"}
     print(f"database: {old['experiments']} experiments x {SEEDS} seeds x {EPISODES} episodes "
           f"+ two 201 x 201 sweeps; today's seeds also store 10 outcomes per episode")
@@ -257,6 +287,7 @@ def run() -> dict:
         "report_tries_s": reports,
         "report_ratio": min(reports["new"]) / min(reports["old"]),
         "report_files": {k: sorted(v) for k, v in files.items()},
+        "view_queries_s": queries,
         "within_limit": all(within.values()),
         "limit": LIMIT,
         "builds": {"old": old, "new": new},

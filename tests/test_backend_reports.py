@@ -15,6 +15,7 @@ import pytest
 
 import fixture_db
 from clihelp import run_cli
+from pogo_cli.config import load
 from pogo_cli.reports import build
 from pogo_cli.store import Store
 from pogo_cli.truth import Optimum, truth_spec
@@ -37,10 +38,21 @@ def databases(tmp_path_factory, pg_server):
     store.close()
     from pogo_cli import sweep as sweeps
 
+    from pogo_cli import front, orchestrate
+    from pogo_cli.config import build_run_spec
+
     store = Store.open(str(path))
     for space in ("narrow", "broad"):
         sweeps.run_sweep(sweeps.sweep_spec([f"space={space}"], 5), store)
-    store.close()
+    try:  # a multi-objective experiment and a coarse reference front: the pareto table and figures
+        mo = ["space=narrow", "reward=height-energy"]
+        orchestrate.run_experiment(build_run_spec([*mo, "agent=random", "seeds.count=2", "episodes=10",
+                                                   "n_jobs=1"]), store, progress=False)
+        problem = truth_spec(mo)
+        store.write_front(problem, front.find_reference_front(problem, points=2, grid=21, popsize=5, maxiter=5))
+    finally:
+        orchestrate.shutdown_workers()
+        store.close()
     url = pg_server.create_database()
     src, dst = Store.open_existing(str(path)), Store.open(url)
     try:
@@ -100,7 +112,7 @@ def test_every_figure_draws_the_same_on_both(databases, name):
 
     drawn = []
     for db in databases:
-        data = build.ReportData([], Store.open_existing(db))
+        data = build.ReportData(load([]), Store.open_existing(db))
         try:
             pairs = build.draw(name, data)
         except build.MissingData as exc:
@@ -117,7 +129,7 @@ def test_the_codesign_figure_draws_the_stored_design_on_postgresql(databases):
     import matplotlib.pyplot as plt
 
     _, url = databases
-    (stem, fig), = build.draw("codesign-jump", build.ReportData([], Store.open_existing(url)))
+    (stem, fig), = build.draw("codesign-jump", build.ReportData(load([]), Store.open_existing(url)))
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert legend[0] == "co-designed: k 11520 N/m, pause 229 ms, strokes 8.0/8.0 mm (0.1396 m)"
     codesigned = fig.axes[0].lines[0].get_ydata()

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from clihelp import assert_usage_error, run_cli
+from pogo_cli.config import load
 from pogo_cli.reports import build
 from pogo_cli.truth import Optimum, truth_spec
 
@@ -290,7 +291,7 @@ def test_td3_runs_that_are_no_paper_case_draw_no_empty_height_vs_time(capsys, tm
             config = json.loads(config)
             config["model"]["gravity"] = 9.81
             conn.execute("UPDATE experiments SET config = ? WHERE id = ?", (json.dumps(config), exp_id))
-    data = build.ReportData([], Store.open_existing(str(tmp_path / "f.db")))
+    data = build.ReportData(load([]), Store.open_existing(str(tmp_path / "f.db")))
     with pytest.raises(build.MissingData) as info:
         build.draw("height-vs-time", data)
     assert str(info.value) == f"height-vs-time: {NO_PAPER_CASES}"
@@ -306,14 +307,15 @@ def test_all_on_a_missing_database_names_each_skipped_table_and_figure(capsys, t
     why = f"no pogo database yet; run `{RUN_ALL}` first"
     assert err == "".join(
         [f"skipped table {t}: {why}\n" for t in ("learned-params", "hyperparameters", "learned-designs",
-                                                 "learners")]
+                                                 "learners", "pareto")]
         + [f"skipped figure {f}: {why}\n" for f in ("design-space-narrow", "design-space-broad",
                                                     *build.CURVE_FIGURES, "height-vs-time",
                                                     "variables-vs-episode", "codesign-jump",
-                                                    "learner-regret", "learner-ecdf")])
+                                                    "learner-regret", "learner-ecdf", "pareto",
+                                                    "pareto-regret")])
 
 
-@pytest.mark.parametrize("table", ["learned-params", "hyperparameters", "learned-designs", "learners"])
+@pytest.mark.parametrize("table", ["learned-params", "hyperparameters", "learned-designs", "learners", "pareto"])
 def test_each_table_on_a_missing_database_names_itself(capsys, tmp_path, table):
     code, out, err = run_cli(capsys, "report", "--table", table, "--db", str(tmp_path / "missing.db"))
     assert (code, out) == (1, "")
@@ -384,7 +386,7 @@ def test_the_optimum_command_of_a_stored_config_composes_its_problem(overrides):
     from pogo_cli.config import compose, validate
 
     config = validate(compose(overrides)).model_dump(mode="json")
-    command = build.ReportData([], None).optimum_command(config)
+    command = build.ReportData(load([]), None).optimum_command(config)
     words = shlex.split(command)
     assert words[:2] == ["pogo", "optimum"]
     assert truth_spec(words[2:]).config_hash == truth_spec(overrides).config_hash

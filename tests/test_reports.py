@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
+from pogo_cli.config import load
 from pogo_cli.reports import build as reports
 from pogo_cli.reports import tables
 
@@ -108,7 +109,8 @@ EXPECTED_AXES = {
 
 
 @pytest.mark.parametrize("name", [f for f in reports.FIGURES  # these need optima (test_truth, test_learners_report)
-                                  if f not in ("codesign-jump", "learner-regret", "learner-ecdf")])
+                                  if f not in ("codesign-jump", "learner-regret", "learner-ecdf",  # or fronts
+                                               "pareto", "pareto-regret")])  # (test_report_pareto)
 def test_every_figure_renders_from_fixtures(db, capsys, tmp_path, name):
     code, out, err = run_cli(capsys, "report", "--figure", name, "--out", str(tmp_path), "--db", str(db))
     assert code == 0, err
@@ -129,7 +131,7 @@ def test_every_figure_renders_from_fixtures(db, capsys, tmp_path, name):
 def test_figure_axes_labels_and_titles(db, name):
     from pogo_cli.store import Store
 
-    data = reports.ReportData([], Store.open_existing(str(db)))
+    data = reports.ReportData(load([]), Store.open_existing(str(db)))
     ((stem, fig),) = reports.draw(name, data)
     ax = fig.axes[0]
     xlabel, ylabel, title = EXPECTED_AXES[name]
@@ -142,7 +144,7 @@ def test_figure_axes_labels_and_titles(db, name):
 def test_learning_curve_is_mean_and_std_over_seeds(db):
     from pogo_cli.store import Store
 
-    data = reports.ReportData([], Store.open_existing(str(db)))
+    data = reports.ReportData(load([]), Store.open_existing(str(db)))
     curves = data.curves
     last = curves[(curves.space == "narrow") & (curves.reward_name == "height") & (curves.episode == 4)]
     assert last.spring_k_mean.item() == pytest.approx(3620.0)
@@ -177,7 +179,9 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     assert code == 0
     no_optimum = ("no stored optimum for narrow-height-td3; run `pogo optimum space=narrow reward=height` "
                   "with its model and command overrides")
+    no_front = f"no finished multi-objective runs in the database; run `{reports.RUN_PARETO}`"
     assert err == (f"skipped table learners: {no_optimum}\n"
+                   f"skipped table pareto: {no_front}\n"
                    "skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
                    "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
                    "figure variables-vs-episode-narrow-height-td3: experiment 1 narrow-height-td3 (agent td3, "
@@ -189,7 +193,9 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
                    "skipped figure codesign-jump: no stored optimum of space=codesign; run "
                    "`pogo optimum space=codesign`\n"
                    f"skipped figure learner-regret: {no_optimum}\n"
-                   f"skipped figure learner-ecdf: {no_optimum}\n")
+                   f"skipped figure learner-ecdf: {no_optimum}\n"
+                   f"skipped figure pareto: {no_front}\n"
+                   f"skipped figure pareto-regret: {no_front}\n")
     written = {Path(p).name for p in out.splitlines()}
     assert {"learned-params.csv", "learned-params.md", "learned-params.tex", "model-params.csv",
             "jump-command.png", "height-vs-time.pdf", "zeta-vs-episode-broad.png"} <= written
@@ -201,7 +207,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
 @pytest.mark.parametrize("args,contains", [
     ((), "give exactly one of --table NAME, --figure NAME or --all"),
     (("--table", "learned-params", "--all"), "give exactly one"),
-    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners)"),
+    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners, pareto)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

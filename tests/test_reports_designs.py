@@ -6,6 +6,7 @@ import pytest
 
 import fixture_db
 from clihelp import run_cli
+from pogo_cli.config import load
 from pogo_cli.truth import Optimum, truth_spec
 
 
@@ -97,6 +98,6 @@ def test_nothing_is_mixed_across_models(capsys, tmp_path):
     rows = [line.split(",") for line in out.splitlines()[1:]]
     assert [r[0] for r in rows] == ["narrow-height-td3", "narrow-height-td3"]
     assert rows[0][6] == "3620.0" and rows[1][6] == ""  # the paper's values only for the paper's case
-    reference = ReportData([], Store.open_existing(str(path))).sweep("narrow")
-    paper_table = ReportData(["model=paper_table"], Store.open_existing(str(path))).sweep("narrow")
+    reference = ReportData(load([]), Store.open_existing(str(path))).sweep("narrow")
+    paper_table = ReportData(load(["model=paper_table"]), Store.open_existing(str(path))).sweep("narrow")
     assert reference.height.max() > 0.1 > paper_table.height.max()

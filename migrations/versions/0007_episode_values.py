@@ -122,14 +122,18 @@ def _views(dialect: str) -> list[str]:
         f"AND o{j}.name = '{name}'" for j, name in enumerate(OUTCOME_COLUMNS))
     outcome_columns = "".join(f",\n       {d(f'o{j}')} AS {name}" for j, name in enumerate(OUTCOME_COLUMNS))
     outcome_names = "".join(f", e.{name}" for name in OUTCOME_COLUMNS)
-    episodes = f"""
-CREATE VIEW episodes AS
+    def episode_rows(last_only: bool) -> str:
+        # Every episode; or (last_only) each run's last, read from its last chunk alone.
+        position = "p.position = length(h.data) / 8 - 1" if last_only else "8 * p.position < length(h.data)"
+        last_chunk = ("\n  AND h.first_episode = (SELECT MAX(l.first_episode) FROM episode_values l WHERE "
+                      "l.run_id = h.run_id AND l.kind = 'outcome' AND l.name = 'max_height')") if last_only else ""
+        return f"""
 SELECT h.run_id AS run_id, h.first_episode + p.position AS episode,
        COALESCE({d('k')}, {_nominal(dialect, 'spring_k')}) AS spring_k,
        COALESCE({d('z')}, {_nominal(dialect, 'zeta')}) AS zeta,
        {d('h')} AS height, {d('w')} AS reward{outcome_columns}
 FROM episode_values h
-JOIN chunk_positions p ON 8 * p.position < length(h.data)
+JOIN chunk_positions p ON {position}
 JOIN runs r ON r.id = h.run_id
 JOIN experiments x ON x.id = r.experiment_id
 {_octets(dialect)}
@@ -139,8 +143,9 @@ LEFT JOIN experiment_variables zv ON zv.experiment_id = r.experiment_id AND zv.t
 LEFT JOIN episode_values z ON {same_chunk.format(t='z')} AND z.kind = 'variable' AND z.name = COALESCE(zv.name, 'zeta')
 LEFT JOIN episode_values w ON {same_chunk.format(t='w')} AND w.kind = 'objective' AND w.name = 'reward'
 {outcome_joins}
-WHERE h.kind = 'outcome' AND h.name = 'max_height'
-"""
+WHERE h.kind = 'outcome' AND h.name = 'max_height'{last_chunk}"""
+
+    episodes = "CREATE VIEW episodes AS" + episode_rows(False)
     columns = ("x.id AS experiment_id, x.name AS experiment, x.space AS space, x.reward AS reward_name, "
                "x.agent AS agent, r.id AS run_id, r.seed AS seed, e.episode AS episode, e.spring_k AS spring_k, "
                f"e.zeta AS zeta, e.height AS height, e.reward AS reward{outcome_names}")
@@ -154,12 +159,10 @@ JOIN experiments x ON x.id = r.experiment_id
     v_learned_designs = f"""
 CREATE VIEW v_learned_designs AS
 SELECT {columns}
-FROM runs r
+FROM ({episode_rows(True)}) e
+JOIN runs r ON r.id = e.run_id
 JOIN experiments x ON x.id = r.experiment_id
-JOIN episodes e ON e.run_id = r.id
 WHERE r.status = 'finished'
-  AND e.episode = (SELECT MAX(l.first_episode + length(l.data) / 8) - 1 FROM episode_values l
-                   WHERE l.run_id = r.id AND l.kind = 'outcome' AND l.name = 'max_height')
 """
     long_form = f"""
 SELECT r.experiment_id AS experiment_id, h.run_id AS run_id, r.seed AS seed,

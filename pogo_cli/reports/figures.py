@@ -236,13 +236,13 @@ def pareto_front(front: np.ndarray, seeds: list[np.ndarray], combined: np.ndarra
     """
     fig, ax = _figure(6.4, 4.6)
     projected = front.shape[1] > 2
-    ax.plot(front[:, 1], front[:, 0], color="k", lw=0 if projected else 1.2,
+    ax.plot(front[:, 1], front[:, 0], color="k", lw=1.2, ls="none" if projected else "-",
             marker="." if projected else None, ms=2,
             label=f"reference front ({len(front)} points{', projected' if projected else ''})")
     for i, points in enumerate(seeds):
         ax.plot(points[:, 1], points[:, 0], ls="none", marker="o", ms=3.5, color="C0", alpha=0.25,
                 label=f"each seed's front ({len(seeds)} seeds)" if i == 0 else "_nolegend_")
-    ax.plot(combined[:, 1], combined[:, 0], color="C1", lw=0 if projected else 1.5, marker="o", ms=3.5,
+    ax.plot(combined[:, 1], combined[:, 0], color="C1", lw=1.5, ls="none" if projected else "-", marker="o", ms=3.5,
             label=f"{learner}: front of all seeds ({len(combined)} points)")
     ax.set(xlabel=axes[0], ylabel=axes[1], title=title)
     ax.grid(alpha=0.3)
