@@ -261,7 +261,8 @@ def test_the_regret_figure_ends_at_the_tables_regret(dbs, capsys, tmp_path):
 
 def test_a_missing_front_names_the_command(dbs, capsys, tmp_path):
     db = str(dbs["nofront"])
-    why = "no stored reference front for narrow-height-energy-random; run `pogo optimum space=narrow reward=height-energy`"
+    why = ("no stored reference front for narrow-height-energy-random; run "
+           "`pogo optimum space=narrow reward=height-energy`")
     code, out, err = run_cli(capsys, "report", "--table", "pareto", "--db", db)
     assert (code, out, err) == (1, "", f"pogo: error: pareto: {why}\n")
     code, out, err = run_cli(capsys, "report", "--figure", "pareto-regret", "--out", str(tmp_path), "--db", db)
@@ -291,3 +292,22 @@ def test_all_on_a_mixed_database(dbs, capsys, tmp_path):
             "pareto-regret-narrow-height-energy.png"} <= written
     assert not any(name.startswith("pareto-broad") or name.startswith("pareto-regret-broad") for name in written)
     assert err.count("pareto: left out experiment 4") == 1  # one note however many reports make it
+
+
+def test_seeds_that_beat_the_reference_front_are_named(dbs, capsys, tmp_path):
+    from pogo_cli.reports.pareto import beaten
+
+    assert beaten(_hand_experiment([[0.5, 0.5]], [[1.0, -0.5]])) == [2]  # HV 1.5 > 1
+    db = tmp_path / "poor.db"
+    shutil.copy(dbs["front"], db)
+    with closing(sqlite3.connect(db)) as conn, conn:  # a front of one point: every seed beats it
+        conn.execute("DELETE FROM optimum_points WHERE point > 0")
+        seeds = [s for (s,) in conn.execute("SELECT seed FROM runs WHERE experiment_id = 1 ORDER BY id")]
+    code, out, err = run_cli(capsys, "report", "--table", "pareto", "--format", "json", "--db", str(db))
+    assert code == 0
+    rows = json.loads(out)
+    assert all(row["relative_regret_q75"] < 0 for row in rows)
+    assert err.splitlines()[0] == (
+        f"pareto: experiment 1 narrow-height-energy-random: seeds {', '.join(map(str, seeds))} beat the stored "
+        "reference front (negative hypervolume regret); run `pogo optimum space=narrow reward=height-energy "
+        "--refresh` to search again")

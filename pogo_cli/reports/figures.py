@@ -231,8 +231,9 @@ def pareto_front(front: np.ndarray, seeds: list[np.ndarray], combined: np.ndarra
     and y the first (energy against height). ``front``: the reference front (a black line for
     two objectives, black dots for the projection of more); ``seeds``: each seed's
     non-dominated set (faint markers); ``combined``: the non-dominated set of all seeds'
-    evaluations (a coloured line, markers alone when projected; labelled with ``learner``). ``axes`` is (x label, y label);
-    the legend's title gives the hypervolume's reference point (``reference``, as text).
+    evaluations (a coloured line, markers alone when projected; labelled with ``learner``).
+    ``axes`` is (x label, y label); the legend's title gives the hypervolume's reference
+    point (``reference``, as text).
     """
     fig, ax = _figure(6.4, 4.6)
     projected = front.shape[1] > 2
