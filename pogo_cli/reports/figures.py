@@ -263,10 +263,14 @@ def pareto_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
         ax.fill_between(frame.evaluations, frame.q25, frame.q75, color=color, alpha=0.2, lw=0)
     ax.set(xscale="log", yscale="log", xlabel="Evaluations (designs simulated)",
            ylabel="Relative hypervolume regret\n(median, 25-75 %)", title=title)
-    ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
-    ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
-    ax.annotate(f"reference front reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
-                textcoords="offset points", fontsize=7, color="0.4")
+    lowest = min((float(np.nanmin(f.q25)) for f in bands.values() if len(f)), default=REGRET_FLOOR)
+    if lowest <= REGRET_FLOOR:  # some seeds reach the front: show where that is drawn
+        ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
+        ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
+        ax.annotate(f"reference front reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
+                    textcoords="offset points", fontsize=7, color="0.4")
+    else:  # the regret's own range: a floor decades below would flatten every curve
+        ax.set_ylim(bottom=lowest * 0.5)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
