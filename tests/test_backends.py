@@ -197,7 +197,7 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
     assert code == 0, err
     # 6 runs x (variables + 10 outcomes + reward), each run's 8 episodes one chunk.
     assert out == ("copied 3 experiments, 9 experiment_variables, 6 runs, 84 episode_values, "
-                   "84 recommendation_values, 1 sweeps, 25 sweep_points, 1 optima\n")
+                   "84 recommendation_values, 1 sweeps, 25 sweep_points, 1 optima, 0 optimum_points\n")
     back = str(tmp_path / "back.db")
     assert run_cli(capsys, "db", "copy", pg_url, back)[0] == 0
     original = _all_rows(source)

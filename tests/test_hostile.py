@@ -178,7 +178,7 @@ def test_an_unwritable_out_exits_2_and_draws_nothing(capsys, tmp_path, make_out,
 
 
 def test_glob_sweeps_choose_group_options():
-    assert expand_multirun(["space=glob(*)", "reward=glob(*,exclude=[target,efficiency])"]) == [
+    assert expand_multirun(["space=glob(*)", "reward=glob(*,exclude=[target,efficiency,height-energy,power])"]) == [
         ["space=broad", "reward=height"], ["space=codesign", "reward=height"],
         ["space=narrow", "reward=height"], ["space=spring", "reward=height"]]
     assert expand_multirun(["space=glob(n*)", "episodes=range(1,3)"]) == [

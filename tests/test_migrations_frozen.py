@@ -258,9 +258,12 @@ def _field(config: dict, path: tuple):
 
     from pogo_cli import schema
 
-    def options(union):  # Annotated[Union[...], Field(discriminator="name")]
-        members = typing.get_args(typing.get_args(union)[0])
-        return {typing.get_args(m.model_fields["name"].annotation)[0]: m for m in members}
+    def options(union):  # Annotated[Union[...], discriminator]; a member may be Annotated[model, Tag]
+        members = [typing.get_args(m)[0] if typing.get_origin(m) is typing.Annotated else m
+                   for m in typing.get_args(typing.get_args(union)[0])]
+        # Rewards told by their keys (one outcome, several objectives) have free names: not here.
+        return {typing.get_args(m.model_fields["name"].annotation)[0]: m for m in members
+                if typing.get_args(m.model_fields["name"].annotation)}
 
     sections = {"model": schema.ModelConfig, "command": schema.CommandConfig, "seeds": schema.SeedsConfig}
     tagged = {"agent": schema.AgentConfig, "reward": schema.RewardConfig, "launcher": schema.LauncherConfig}

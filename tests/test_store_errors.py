@@ -46,7 +46,7 @@ def _tables(path) -> dict[str, list]:
     """Every row of every table (the whole stored content)."""
     with sqlite3.connect(path) as conn:
         names = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]
-        return {n: conn.execute(f"SELECT * FROM {n} ORDER BY rowid").fetchall() for n in names}
+        return {n: sorted(conn.execute(f"SELECT * FROM {n}").fetchall(), key=repr) for n in names}
 
 
 @pytest.fixture
@@ -98,8 +98,8 @@ def test_every_write_is_one_line_naming_it_and_stores_nothing(stored):
     ("experiment_variables", lambda store, record: store.open_experiment(build_run_spec(["space=broad"])),
      "experiment broad-height-td3: could not be stored (OperationalError: no such table: "
      "experiment_variables); nothing of it was stored"),
-    ("episodes", lambda store, record: store.write_seed(record.id, _result(7671)),
-     "seed 7671: could not be stored (OperationalError: no such table: episodes); "
+    ("episode_values", lambda store, record: store.write_seed(record.id, _result(7671)),
+     "seed 7671: could not be stored (OperationalError: no such table: episode_values); "
      "nothing of this seed was stored"),
     ("sweep_points", lambda store, record: store.write_sweep(sweep_spec(["space=narrow"], 3), [0.0] * 9,
                                                              [0.0] * 9, [0.1] * 9, 0.1),

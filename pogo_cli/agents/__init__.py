@@ -37,10 +37,11 @@ class Learner:
 
 LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
     Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True),
-    *(Learner(name, "pogo_cli.agents.samplers", "recommendation") for name in ("cmaes", "tpe", "gp")),
-    # Learners that also take several objectives; what they learn is then their front.
-    *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=True)
-      for name in ("random", "sobol", "grid", "nsga2", "motpe")),
+    # Samplers; those marked multi_objective also take several objectives, and what they
+    # learn is then their front.
+    *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=several)
+      for name, several in (("random", True), ("sobol", True), ("grid", True), ("cmaes", False),
+                            ("tpe", False), ("gp", False), ("nsga2", True), ("motpe", True))),
 )}
 #: Module per learner name (kept for callers of 0.4).
 AGENTS = {name: learner.module for name, learner in LEARNERS.items()}
