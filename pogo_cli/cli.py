@@ -320,11 +320,12 @@ def optimum(
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
             found, status = truth.ground_truth(spec, store, refresh=refresh)
             reused = status in ("reused", "kept")
-            if spec.reward.multi_objective:
-                result, block = _front_json(spec, found, status), _front_text(spec, found, status)
             if spec.reward.multi_objective and fmt is Format.json:
+                result = _front_json(spec, found, status)
                 results.append({"overrides": problem, **result} if multirun else result)
                 continue
+            if spec.reward.multi_objective:
+                block = _front_text(spec, found, status)
             if fmt is Format.json:
                 result = {
                     "space": spec.space.name, "reward": spec.reward.name, "design": found.design,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -51,9 +52,10 @@ class ReferenceFront:
     evaluations: int
     wall_s: float
 
-    @property
+    @cached_property
     def hypervolume(self) -> float:
-        """Hypervolume of the front against ``reference`` (the objectives' units multiplied)."""
+        """Hypervolume of the front against ``reference`` (the objectives' units multiplied);
+        computed once (in 3-D and more it can take a minute for a large front)."""
         return pareto.hypervolume(self.objectives, np.asarray(self.reference), self.directions)
 
     @property
@@ -170,8 +172,9 @@ def stored_or_found(problem: DesignProblem, store, *, refresh: bool = False, **s
         return stored, "reused"
     fresh = find_reference_front(problem, **search)
     if stored is None:
-        store.write_front(problem, fresh)
-        return fresh, "stored"
+        if store.write_front(problem, fresh):
+            return fresh, "stored"
+        return store.find_front(problem), "reused"  # another pogo stored one meanwhile: that one stands
     if fresh.hypervolume > stored.hypervolume:
         store.write_front(problem, fresh, replace=True)
         return fresh, "replaced"

@@ -227,6 +227,13 @@ class ObjectiveConfig(_Section):
     reference: Real
 
 
+def _refuse_named_reward(name: str) -> None:
+    # height, target and efficiency are the rewards of those names: another reward taking
+    # one would look like it in every table and experiment name.
+    if name in ("height", "target", "efficiency"):
+        raise _keyed("name", f"{name!r} is the name of pogo's own {name} reward; give this reward a name of its own")
+
+
 #: A preset's own reward name: it names experiments and figure files.
 RewardName = Annotated[str, Field(min_length=1, max_length=50, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")]
 
@@ -239,6 +246,11 @@ class OutcomeReward(_Section):
     outcome: Literal[OUTCOME_NAMES]
     direction: Literal["maximize", "minimize"]
 
+    @model_validator(mode="after")
+    def _own_name(self) -> "OutcomeReward":
+        _refuse_named_reward(self.name)
+        return self
+
 
 class ParetoReward(_Section):
     """Several objectives at once (e.g. height maximised, energy minimised): learners look
@@ -250,6 +262,7 @@ class ParetoReward(_Section):
 
     @model_validator(mode="after")
     def _distinct(self) -> "ParetoReward":
+        _refuse_named_reward(self.name)
         for key in ("name", "outcome"):
             values = [getattr(o, key) for o in self.objectives]
             repeated = sorted({v for v in values if values.count(v) > 1})
@@ -667,6 +680,9 @@ _MESSAGES = {
     "too_long": "must have at most {max_length} item(s), got {got}",
     "string_too_short": "expected a non-empty string, got {got}",
     "string_too_long": "at most {max_length} characters, got {length}",
+    "string_pattern_mismatch": "must match {pattern}, got {got}",
+    "bool_type": "expected true or false, got {got}",
+    "bool_parsing": "expected true or false, got {got}",
     "literal_error": "must be one of {expected}, got {got}",
     "union_tag_invalid": "unknown option {tag!r} (valid: {expected_tags})",
     "union_tag_not_found": "missing (the group's option name; see conf/)",

@@ -18,7 +18,7 @@ from clihelp import run_cli
 from pogo_cli.config import load
 from pogo_cli.reports import build
 from pogo_cli.store import Store
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.truth import METHOD, Optimum, truth_spec
 
 CODESIGN = {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008, "stroke_up": 0.008}
 
@@ -33,8 +33,9 @@ def databases(tmp_path_factory, pg_server):
     store = fixture_db.build(path)
     store.write_optimum(truth_spec(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
+    # Under the search's own method name, so that `pogo optimum` reuses it (no 30 s search).
     store.write_optimum(truth_spec(["space=codesign"]),
-                        Optimum(dict(CODESIGN), 0.1396, 0.1396, "hand", 10, 0.5))
+                        Optimum(dict(CODESIGN), 0.1396, 0.1396, METHOD, 10, 0.5))
     store.close()
     from pogo_cli import sweep as sweeps
 

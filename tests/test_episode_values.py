@@ -152,3 +152,48 @@ def test_non_finite_values_are_refused(tmp_path, values):
 
     with pytest.raises(RuntimeFault, match="non-finite"):
         _store_seed(str(tmp_path / "x.db"), np.array(values * 3))
+
+
+def test_an_upgrade_that_fails_leaves_the_database_as_it_was(tmp_path, capsys):
+    """SQLite DDL runs inside the upgrade's one transaction: nothing of a failed 0007 remains."""
+    import shutil
+    from pathlib import Path
+
+    from clihelp import run_cli
+
+    db = tmp_path / "old.db"
+    shutil.copy(Path(__file__).parent / "assets" / "pogo-0.4.0.db", db)
+    with sqlite3.connect(db) as conn:  # a value no migration can read (edited by hand)
+        conn.execute("UPDATE episodes SET sum_x = 'n/a' WHERE run_id = 5 AND episode = 5")
+    schema = lambda: sorted(sqlite3.connect(db).execute("SELECT type, name, sql FROM sqlite_master").fetchall())  # noqa: E731
+    before = schema()
+    code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
+    assert (code, out) == (1, "")
+    assert err == (f"pogo: error: sqlite:///{db}: the upgrade failed (ValueError: could not convert string "
+                   "to float: 'n/a'); the database was left as it was\n")
+    assert schema() == before
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT version_num FROM pogo_schema_version").fetchone() == ("0006_postgresql",)
+        conn.execute("UPDATE episodes SET sum_x = 1.5 WHERE run_id = 5 AND episode = 5")
+    assert run_cli(capsys, "db", "upgrade", "--db", str(db))[:2] == (0, "upgraded 0006_postgresql -> "
+                                                                         "0007_episode_values (head)\n")
+
+
+def test_a_variable_named_spring_k_that_sets_another_key_is_not_the_spring(tmp_path, capsys):
+    from clihelp import run_cli
+
+    db = str(tmp_path / "rod.db")
+    code, _, err = run_cli(capsys, "run", "space=spring", "space.spring_k.target=model.rod_mass",
+                           "space.spring_k.low=0.1", "space.spring_k.high=0.3", "space.spring_k.unit=kg",
+                           "agent=random", "seeds.count=1", "episodes=3", "n_jobs=1", "--quiet", "--db", db)
+    assert code == 0, err
+    with sqlite3.connect(db) as conn:
+        view = [r[0] for r in conn.execute("SELECT spring_k FROM v_episodes ORDER BY episode")]
+        learned = conn.execute("SELECT spring_k FROM v_learned_designs").fetchall()
+    store = Store.open_existing(db)
+    try:
+        frame = store.episodes()
+    finally:
+        store.close()
+    assert view == [5760.0] * 3 == frame.spring_k.tolist()  # the model's nominal spring constant
+    assert learned == [(5760.0,)]

@@ -184,3 +184,11 @@ def test_a_reward_of_one_outcome_is_only_a_preset(tmp_path, capsys):
         store.close()
     np.testing.assert_array_equal(frame.reward, -frame.peak_power)
     assert (frame.reward_name == "power").all()
+
+
+@pytest.mark.parametrize("overrides", [["reward=power", "reward.name=height"],
+                                       ["reward=height-energy", "reward.name=efficiency"]])
+def test_a_preset_reward_cannot_take_the_name_of_pogos_own(capsys, overrides):
+    name = overrides[1].partition("=")[2]
+    assert_usage_error(capsys, "config", "show", *overrides, "agent=random",
+                       contains=f"reward.name: {name!r} is the name of pogo's own {name} reward")

@@ -122,6 +122,11 @@ def _views(dialect: str) -> list[str]:
         f"AND o{j}.name = '{name}'" for j, name in enumerate(OUTCOME_COLUMNS))
     outcome_columns = "".join(f",\n       {d(f'o{j}')} AS {name}" for j, name in enumerate(OUTCOME_COLUMNS))
     outcome_names = "".join(f", e.{name}" for name in OUTCOME_COLUMNS)
+    def paper_name(name: str) -> str:
+        # Experiments stored without variable rows (by hand) had the paper's two variables.
+        return (f"CASE WHEN EXISTS (SELECT 1 FROM experiment_variables ev WHERE ev.experiment_id = "
+                f"r.experiment_id) THEN NULL ELSE '{name}' END")
+
     def episode_rows(last_only: bool) -> str:
         # Every episode; or (last_only) each run's last, read from its last chunk alone.
         position = "p.position = length(h.data) / 8 - 1" if last_only else "8 * p.position < length(h.data)"
@@ -138,9 +143,9 @@ JOIN runs r ON r.id = h.run_id
 JOIN experiments x ON x.id = r.experiment_id
 {_octets(dialect)}
 LEFT JOIN experiment_variables kv ON kv.experiment_id = r.experiment_id AND kv.target = 'model.spring_k'
-LEFT JOIN episode_values k ON {same_chunk.format(t='k')} AND k.kind = 'variable' AND k.name = COALESCE(kv.name, 'spring_k')
+LEFT JOIN episode_values k ON {same_chunk.format(t='k')} AND k.kind = 'variable' AND k.name = COALESCE(kv.name, {paper_name('spring_k')})
 LEFT JOIN experiment_variables zv ON zv.experiment_id = r.experiment_id AND zv.target = 'model.zeta'
-LEFT JOIN episode_values z ON {same_chunk.format(t='z')} AND z.kind = 'variable' AND z.name = COALESCE(zv.name, 'zeta')
+LEFT JOIN episode_values z ON {same_chunk.format(t='z')} AND z.kind = 'variable' AND z.name = COALESCE(zv.name, {paper_name('zeta')})
 LEFT JOIN episode_values w ON {same_chunk.format(t='w')} AND w.kind = 'objective' AND w.name = 'reward'
 {outcome_joins}
 WHERE h.kind = 'outcome' AND h.name = 'max_height'{last_chunk}"""

@@ -507,9 +507,9 @@ class Store:
                               tuple(o.reference for o in reward.objectives), designs, objectives,
                               row.method, row.evaluations, row.wall_s)
 
-    def write_front(self, problem, front, *, replace: bool = False) -> None:
+    def write_front(self, problem, front, *, replace: bool = False) -> bool:
         """Store a reference front (its optima row and points) in one transaction; ``replace``:
-        instead of the stored one."""
+        instead of the stored one. False: another pogo stored one meanwhile (kept)."""
         from sqlalchemy import delete
 
         what = f"reference front of space {problem.space.name} (reward {problem.reward.name})"
@@ -524,12 +524,13 @@ class Store:
             optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
                                       .returning(OptimumRow.id)).scalar_one_or_none()
             if optimum_id is None:  # stored meanwhile by another pogo: that one is kept
-                return
+                return False
             rows = [{"optimum_id": optimum_id, "point": i, "kind": "variable", "name": name, "value": float(v)}
                     for i, design in enumerate(front.designs) for name, v in zip(front.names, design)]
             rows += [{"optimum_id": optimum_id, "point": i, "kind": "objective", "name": name, "value": float(v)}
                      for i, values_ in enumerate(front.objectives) for name, v in zip(front.objective_names, values_)]
             conn.execute(insert(OptimumPoint), rows)
+        return True
 
     # -- frames for reports and notebooks ----------------------------------
 

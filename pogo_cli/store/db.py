@@ -100,6 +100,11 @@ def is_sqlite_memory(url: str) -> bool:
 
 
 def _sqlite_pragmas(dbapi_connection, _record) -> None:
+    # The driver's own transaction handling commits before every CREATE, DROP or
+    # ALTER, so a schema change could not be rolled back (an interrupted `pogo db
+    # upgrade` left half a migration). pysqlite opens no transactions here, and
+    # _sqlite_begin opens each one explicitly (SQLAlchemy's pysqlite recipe).
+    dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA journal_mode=WAL")
     cursor.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
@@ -107,6 +112,18 @@ def _sqlite_pragmas(dbapi_connection, _record) -> None:
     # FULL: a committed seed survives even a power cut, not only a killed process.
     cursor.execute("PRAGMA synchronous=FULL")
     cursor.close()
+
+
+def _sqlite_begin(conn) -> None:
+    """Every SQLAlchemy transaction is one SQLite transaction, DDL included.
+
+    IMMEDIATE: it takes the write lock at once (waiting up to the busy timeout for
+    another writer), so a transaction that reads and then writes never finds its
+    snapshot outdated by another pogo's commit, which SQLite reports at once as
+    busy, without waiting. Only writers use this engine; readers open the file
+    read-only (make_readonly_engine).
+    """
+    conn.exec_driver_sql("BEGIN IMMEDIATE")
 
 
 def make_engine(url: str) -> Engine:
@@ -121,6 +138,7 @@ def make_engine(url: str) -> Engine:
             raise RuntimeFault(f"{path.parent}: cannot create the database directory ({exc.strerror})") from None
         engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
         event.listen(engine, "connect", _sqlite_pragmas)
+        event.listen(engine, "begin", _sqlite_begin)
         return engine
     # A server: READ COMMITTED (each seed is one short transaction, and a
     # seed another pogo stored meanwhile is seen at once), and a connection

@@ -137,9 +137,16 @@ def schema_lock(url: str, engine: Engine | None = None) -> Iterator[None]:
 def upgrade(engine: Engine, revision: str = "head") -> None:
     """Run migrations up to ``revision`` in one transaction."""
     config = alembic_config()
-    with engine.begin() as conn:
-        config.attributes["connection"] = conn
-        command.upgrade(config, revision)
+    try:
+        with engine.begin() as conn:
+            config.attributes["connection"] = conn
+            command.upgrade(config, revision)
+    except (RuntimeFault, UsageError):
+        raise
+    except Exception as exc:  # a database whose rows a migration cannot read (edited by hand)
+        detail = " ".join(str(exc).split())[:200]
+        raise RuntimeFault(f"{display_url(str(engine.url))}: the upgrade failed ({type(exc).__name__}: "
+                           f"{detail}); the database was left as it was") from None
 
 
 def require_current(url: str, engine: Engine | None = None, *, create: bool) -> SchemaState:
