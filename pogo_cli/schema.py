@@ -307,6 +307,9 @@ class TD3Config(_Section):
     """stable-baselines3 TD3 with every setting explicit (SB3 2.3+ changed several defaults)."""
 
     name: Literal["td3"]
+    # How the gradient step is computed: SB3's own TD3.train ("sb3", the reference) or the
+    # same update fused (pogo_cli/agents/fused_td3.py). Part of the experiment's identity.
+    backend: Literal["sb3", "fused"]
     learning_rate: Real = Field(gt=0.0, le=1.0)
     learning_starts: Int = Field(ge=0, le=10_000_000)
     batch_size: Int = Field(ge=1, le=65_536)

@@ -22,6 +22,9 @@ OBSERVATIONS = ("sums", "series")
 #: experiment's identity: rerunning with more seeds or workers, or on a Dask
 #: cluster instead of this machine, resumes it.
 NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"), ("launcher",))
+#: Keys left out of the identity when they hold this value: what every experiment stored before
+#: the key existed computed, so their hashes stay and they resume (migration 0008_td3_backend).
+IMPLIED_IDENTITY_VALUES = ((("agent", "backend"), "sb3"),)
 
 
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
@@ -59,7 +62,14 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def hash_identity(identity: dict[str, Any]) -> str:
-    """sha256 of an identity config as canonical JSON."""
+    """sha256 of an identity config as canonical JSON, keys holding their implied value left out."""
+    identity = json.loads(json.dumps(identity))
+    for path, implied in IMPLIED_IDENTITY_VALUES:
+        node = identity
+        for key in path[:-1]:
+            node = node.get(key, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict) and path[-1] in node and node[path[-1]] == implied:
+            del node[path[-1]]
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -151,6 +161,9 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
     if isinstance(model, dict):
         for key, value in _LEGACY_NOMINAL.items():
             model.setdefault(key, value)
+    agent = config.get("agent")
+    if isinstance(agent, dict) and agent.get("name") == "td3":  # before 0.6 TD3 always ran SB3's update
+        agent.setdefault("backend", "sb3")
     return config
 
 

@@ -171,6 +171,10 @@ def test_missing_data_names_the_command(capsys, tmp_path):
                    "`pogo sweep space=broad`\n")
 
 
+NO_TWIN = ("no TD3 experiment has an agent.backend=sb3 twin (the same config with another backend); run "
+           "e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
+
+
 def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     store = fixture_db.build(tmp_path / "partial.db")
     store.close()
@@ -182,6 +186,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     no_front = f"no finished multi-objective runs in the database; run `{reports.RUN_PARETO}`"
     assert err == (f"skipped table learners: {no_optimum}\n"
                    f"skipped table pareto: {no_front}\n"
+                   f"skipped table backends: {NO_TWIN}\n"
                    "skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
                    "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
                    "figure variables-vs-episode-narrow-height-td3: experiment 1 narrow-height-td3 (agent td3, "

@@ -6,23 +6,40 @@ torch and SB3 are imported only when a seed is trained, inside the worker.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+
 import numpy as np
 
 from pogo_cli.agents.recording import EpisodeLog, recommend
 from pogo_cli.results import SeedResult
 
+def model_class(backend: str):
+    """The TD3 class of ``agent.backend``: SB3's own (``sb3``) or its fused-update subclass (``fused``)."""
+    if backend == "sb3":
+        from stable_baselines3 import TD3
+
+        return TD3
+    if backend == "fused":
+        from pogo_cli.agents.fused_td3 import FusedTD3
+
+        return FusedTD3
+    raise ValueError(f"unknown TD3 backend {backend!r} (known: sb3, fused)")
+
+
 def build_model(settings, env, seed: int, episodes: int):
-    """An SB3 TD3 model on ``env`` with these settings (a TD3Config), first layers re-initialised if asked.
+    """A TD3 model of ``settings.backend`` on ``env`` with these settings (a TD3Config), first
+    layers re-initialised if asked (the same rule for every backend).
 
     The model gets a logger with no outputs: without one, every ``learn()``
     configures SB3's default logger, which creates an empty SB3-<timestamp>
     folder in the temp directory per seed.
     """
-    from stable_baselines3 import TD3
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
+
+    TD3 = model_class(settings.backend)
 
     noise = None
     action_dim = env.action_space.shape[0]
@@ -107,6 +124,29 @@ def recommended_action(model, env) -> np.ndarray:
     return np.asarray(action, dtype=float)
 
 
+@contextlib.contextmanager
+def denormals_flushed(flush: bool):
+    """Flush subnormal floats to zero in torch's CPU kernels while training (the fused backend).
+
+    Adam's moment estimates of dead ReLU units decay by beta each step into the
+    subnormal range (below 1.2e-38), where this CPU's float arithmetic is many
+    times slower: after a few hundred updates they made one fused update 40 %
+    slower. Flushed, they are zero, which changes no update by more than 1e-38.
+    The flag is per process; it is set back afterwards, so that an SB3-backend
+    seed trained later in the same process computes exactly as SB3 does.
+    """
+    import torch
+
+    if not flush:
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
 def train_seed(spec, seed: int) -> SeedResult:
     """Train one TD3 agent for ``spec.episodes`` episodes (learning_starts included); one torch thread.
 
@@ -122,7 +162,8 @@ def train_seed(spec, seed: int) -> SeedResult:
     env = make_env(spec)
     model = build_model(spec.agent, env, seed, spec.episodes)
     log = EpisodeLog(spec.episodes, spec.space.dim)
-    model.learn(total_timesteps=spec.episodes, callback=_recorder_class()(log))
+    with denormals_flushed(spec.agent.backend == "fused"):
+        model.learn(total_timesteps=spec.episodes, callback=_recorder_class()(log))
     design = spec.space.to_design(recommended_action(model, env))
     recommendation = recommend(env, design)
     return log.result(seed, spec.space.names, time.perf_counter() - t0, recommendation)

@@ -25,7 +25,8 @@ CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", 
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
            "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
            "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret")
-TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto")
+TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto",
+          "backends")
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The command that makes a multi-objective experiment (the pareto table and figures).
 RUN_PARETO = "pogo run reward=height-energy agent=nsga2"
@@ -802,6 +803,14 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         cases = data.pareto_cases
         data.note_pareto(name)
         return pareto_table(sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id))
+    if name == "backends":
+        from pogo_cli.reports.backends import backends_table
+
+        frame = backends_table(data.experiments, data.learned, data._require_store(name).finished_runs())
+        if frame.empty:
+            raise MissingData(f"{name}: no TD3 experiment has an agent.backend=sb3 twin (the same config "
+                              "with another backend); run e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
+        return frame
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 
