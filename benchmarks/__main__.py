@@ -9,8 +9,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = ["bench_simulator", "bench_designs", "bench_training", "bench_reports", "bench_samplers",
-              "bench_launchers", "bench_storage"]
+BENCHMARKS = ["bench_simulator", "bench_designs", "bench_kernel", "bench_td3", "bench_training", "bench_reports",
+              "bench_samplers", "bench_launchers", "bench_storage", "bench_startup"]
 
 
 def main(argv: list[str]) -> None:

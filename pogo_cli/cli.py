@@ -113,8 +113,8 @@ def simulate(
     if designs is not None:
         if spring_k is not None or zeta is not None:
             raise UsageError("--designs cannot be combined with --spring-k/--zeta")
-        rows = evaluate.evaluate_designs_file(designs, overrides)
-        sys.stdout.write(render_rows(evaluate.COLUMNS, rows, fmt.value))
+        table = evaluate.evaluate_designs_table(designs, overrides)
+        sys.stdout.write(render_rows(evaluate.COLUMNS, table, fmt.value))
         return
     if spring_k is None or zeta is None:
         raise UsageError("give --spring-k and --zeta, or --designs FILE.csv")

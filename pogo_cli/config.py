@@ -8,6 +8,7 @@ with one line naming the key (for a group, the valid options).
 
 from __future__ import annotations
 
+import os
 import re
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -29,14 +30,31 @@ def group_options(group: str) -> list[str]:
 
 
 def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
-    """Compose conf/config.yaml with Hydra overrides; returns a plain resolved dict."""
+    """Compose conf/config.yaml with Hydra overrides; returns a plain resolved dict.
+
+    A composition that succeeded is kept in pogo's cache (:func:`_cache_key`) and
+    read back next time without importing Hydra (a third of a second). Errors
+    are never cached: a bad override always reaches Hydra, and its message.
+    """
+    overrides = list(overrides)
+    _check_groups(overrides)
+    key = _cache_key(overrides)
+    if key is not None:
+        cached = _cache_read(key)
+        if cached is not None:
+            return cached
+    cfg = _hydra_compose(overrides)
+    if key is not None:
+        _cache_write(key, cfg)
+    return cfg
+
+
+def _hydra_compose(overrides: list[str]) -> dict[str, Any]:
     from hydra import compose as hydra_compose, initialize_config_dir
     from hydra.errors import HydraException, MissingConfigException, OverrideParseException
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    overrides = list(overrides)
-    _check_groups(overrides)
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
             cfg = hydra_compose(config_name="config", overrides=overrides)
@@ -51,6 +69,146 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
         raise UsageError(f"cannot compose the config from these overrides ({exc.strerror})") from None
     except (ValueError, TypeError) as exc:  # Hydra's own checks of override values
         raise UsageError(f"cannot compose the config from these overrides: {_one_line(str(exc))}") from None
+
+
+# -- the composed-config cache ----------------------------------------------------
+# What Hydra composes is a function of conf/'s files, the overrides and Hydra
+# itself, so that is the key. Resolvers (${oc.env:...}, ${now:...}) read the
+# environment or the clock: a config or an override with one is never cached,
+# nor is an override of Hydra's own config (hydra.searchpath reads other files)
+# or of a group by its path (a/b=c).
+# The cache is an optimisation only: any failure to read or write it means Hydra.
+
+#: Bumped when what a cache entry holds, or how compose() builds a config, changes.
+CACHE_FORMAT = 1
+#: Entries kept; past this the oldest half goes (an entry is a few kB).
+CACHE_ENTRIES = 512
+_RESOLVER = re.compile(r"\$\{[^}]*:")
+
+
+def _cache_key(overrides: list[str]) -> str | None:
+    """sha256 of everything the composition depends on; None: not cacheable (or no cache)."""
+    try:
+        from pogo_cli.resources import cache_dir
+
+        if cache_dir() is None:
+            return None
+        if any(_uncacheable(item) for item in overrides):
+            return None
+        import hashlib
+        import json
+
+        from pogo_cli import __version__
+
+        root = config_dir()
+        files = []
+        for path in sorted(root.rglob("*")):
+            if path.is_file():
+                data = path.read_bytes()
+                if _RESOLVER.search(data.decode("utf-8", "replace")):
+                    return None
+                files.append([path.relative_to(root).as_posix(), hashlib.sha256(data).hexdigest()])
+        identity = {"format": CACHE_FORMAT, "pogo": __version__, "conf": str(root), "files": files,
+                    "hydra": _hydra_fingerprint(), "overrides": overrides}
+        return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+    except Exception:  # the cache must never be why a command fails
+        return None
+
+
+def _uncacheable(item: str) -> bool:
+    """An override whose composition may read more than conf/ and the overrides: a resolver, Hydra's
+    own config, or a config group path (``a/b=c`` could point Hydra outside conf/)."""
+    key = item.partition("=")[0].lstrip("+~")
+    return bool(_RESOLVER.search(item)) or key.startswith("hydra") or "/" in key or "\\" in key
+
+
+def _hydra_fingerprint() -> list:
+    """Hydra's and OmegaConf's version files and the Hydra plugins installed, found without importing them."""
+    import importlib.util
+
+    found = []
+    for name, version_file in (("hydra", "__init__.py"), ("omegaconf", "version.py")):
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            raise ImportError(name)
+        location = list(spec.submodule_search_locations)[0]
+        with open(os.path.join(location, version_file), "rb") as handle:
+            found.append([location, handle.read().decode("utf-8", "replace")])
+    plugins = importlib.util.find_spec("hydra_plugins")  # a namespace package: searchpath plugins
+    if plugins is not None:
+        for location in sorted(plugins.submodule_search_locations or ()):
+            found.append([location, sorted(os.listdir(location))])
+    return found
+
+
+def _cache_path(key: str):
+    from pogo_cli.resources import cache_dir
+
+    return cache_dir() / "config" / f"{key}.json"
+
+
+def _cache_read(key: str) -> dict[str, Any] | None:
+    import json
+
+    try:
+        with open(_cache_path(key), encoding="utf-8") as handle:
+            entry = json.load(handle)
+        if entry.get("format") == CACHE_FORMAT and entry.get("key") == key and isinstance(entry.get("config"), dict):
+            return entry["config"]
+    except Exception:  # missing, unreadable, corrupt: compose with Hydra
+        pass
+    return None
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal and of the same types all the way down (1 and 1.0 differ; NaN equals nothing)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def _cache_write(key: str, cfg: dict[str, Any]) -> None:
+    """Store a composed config, atomically, if JSON gives it back exactly; errors are ignored."""
+    import json
+    import tempfile
+
+    temp = None
+    try:
+        text = json.dumps({"format": CACHE_FORMAT, "key": key, "config": cfg}, allow_nan=False)
+        if not _same(json.loads(text)["config"], cfg):
+            return  # e.g. a non-string key: JSON would not give this config back
+        path = _cache_path(key)
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        _cache_prune(path.parent)
+        fd, temp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(temp, path)  # readers see the old entry or the whole new one
+        temp = None
+    except Exception:
+        pass
+    finally:
+        if temp is not None:
+            try:
+                os.unlink(temp)
+            except OSError:
+                pass
+
+
+def _cache_prune(folder) -> None:
+    entries = [e for e in os.scandir(folder) if e.name.endswith(".json")]
+    if len(entries) < CACHE_ENTRIES:
+        return
+    entries.sort(key=lambda e: e.stat().st_mtime_ns)
+    for entry in entries[: len(entries) // 2]:
+        try:
+            os.unlink(entry.path)
+        except OSError:
+            pass
 
 
 #: Longest override key pogo looks up: Hydra turns keys into file names, and

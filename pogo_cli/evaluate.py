@@ -95,8 +95,6 @@ def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
     ``model`` (a validated ``schema.ModelConfig``) adds the simulator's step
     budget to the per-design range checks.
     """
-    from pogo_cli.schema import validate_design
-
     try:
         if path.is_dir():
             raise UsageError(f"{path}: is a directory, not a designs file")
@@ -112,6 +110,60 @@ def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
         raise UsageError(f"{path}: the designs file is empty (need a header spring_k,zeta and rows)")
     if "\x00" in text:
         raise UsageError(f"{path}: contains NUL bytes; not a CSV text file")
+    designs = _read_valid_designs(text, model)
+    if designs is not None:
+        return designs
+    return _read_designs_by_row(path, text, model)  # finds the first bad row and says what is wrong
+
+
+def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | None:
+    """A valid designs file read whole-array (numpy, C loops); None if anything in it is not
+    plainly valid, left to :func:`_read_designs_by_row` to accept or to name the line.
+
+    What it accepts, _read_designs_by_row accepts with the same values: every row has the
+    header's fields, the same ``float(cell.strip())``, the same range, and the step budget
+    checked at the stiffest spring and highest damping of the file, which bounds every
+    design's steps (they only grow with either).
+    """
+    from itertools import chain
+    from operator import itemgetter
+
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error:
+        return None
+    if not rows:
+        return None
+    header = [h.strip() for h in rows[0]]
+    if len(set(header)) != len(header) or any(c not in header for c in DESIGN_COLUMNS):
+        return None
+    body = [row for row in rows[1:] if row]  # csv gives [] for an empty line
+    if not body or set(map(len, body)) != {len(header)}:
+        return None
+    cells = chain.from_iterable(map(itemgetter(*(header.index(c) for c in DESIGN_COLUMNS)), body))
+    try:
+        values = np.fromiter(map(float, map(str.strip, cells)), dtype=np.float64, count=2 * len(body))
+    except ValueError:  # an empty cell (a blank row), or not a number
+        return None
+    ks, zs = values[0::2].copy(), values[1::2].copy()
+    if model is not None:
+        from pogo_cli.schema import SPRING_K_MAX, ZETA_MAX, check_cost
+
+        # NaN fails every comparison, inf the upper bounds: as schema.DesignInput refuses them.
+        if not ((ks >= 0.0) & (ks <= SPRING_K_MAX) & (zs >= 0.0) & (zs <= ZETA_MAX)).all():
+            return None
+        try:
+            check_cost(model, float(ks.max()), float(zs.max()), keys=DESIGN_COLUMNS)
+        except UsageError:
+            return None
+        ks, zs = ks + 0.0, zs + 0.0  # -0.0 becomes 0.0, as schema.Real makes it
+    return ks, zs
+
+
+def _read_designs_by_row(path: Path, text: str, model) -> tuple[np.ndarray, np.ndarray]:
+    """The designs file checked row by row: the first bad row's line number and what is wrong."""
+    from pogo_cli.schema import validate_design
+
     reader = csv.reader(io.StringIO(text, newline=""))
     try:
         header = [h.strip() for h in next(reader)]
@@ -151,11 +203,17 @@ def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
     return np.array(ks), np.array(zs)
 
 
-def evaluate_designs_file(path: Path, overrides: Sequence[str] = ()) -> list[tuple]:
-    """One output row (COLUMNS) per input design, in input order, evaluated in parallel."""
+def evaluate_designs_table(path: Path, overrides: Sequence[str] = ()) -> np.ndarray:
+    """One row (COLUMNS; N/m, -, then each outcome's unit) per input design, in input order,
+    evaluated in parallel: an (n, len(COLUMNS)) float array."""
     cfg, problem = _problem(overrides)
     ks, zs = read_designs(path, cfg.model)
     outcomes = problem.evaluate(np.column_stack([ks, zs]))
     table = np.column_stack([ks, zs, *(outcomes[n] for n in OUTCOME_COLUMNS)])
     _finite_or_fail(table[:, 2:].ravel(), str(path))
-    return [tuple(row) for row in table.tolist()]
+    return table
+
+
+def evaluate_designs_file(path: Path, overrides: Sequence[str] = ()) -> list[tuple]:
+    """One output row (COLUMNS) per input design, in input order, evaluated in parallel."""
+    return [tuple(row) for row in evaluate_designs_table(path, overrides).tolist()]

@@ -13,6 +13,7 @@ import decimal
 import io
 import json
 import math
+import sys
 from enum import Enum
 from typing import Any, Sequence
 
@@ -137,7 +138,16 @@ def render_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str,
     format a BLOB (bytes) is ``<N bytes>`` in text, ``X'0A1B'`` in csv and
     ``{"$base64": true, "encoded": "..."}`` in JSON; a :class:`JsonValue` is
     compact JSON text (keys sorted) in text and csv, nested in JSON.
+
+    ``rows`` may be a 2-D numpy float array (``evaluate.evaluate_designs_table``):
+    csv and json then render it whole-array, to the same bytes.
     """
+    table = _float_table(rows)
+    if table is not None:
+        fast = _render_float_table(columns, table, fmt, keep_nonfinite)
+        if fast is not None:
+            return fast
+        rows = table.tolist()  # Python floats, as _plain makes numpy's
     rows = [tuple(_plain(v, keep_nonfinite) for v in row) for row in rows]
     if fmt == "json":
         return json.dumps([dict(zip(columns, (_json_value(v) for v in row))) for row in rows],
@@ -171,6 +181,67 @@ def render_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str,
                          for v, w, num in zip(values, widths, numeric)).rstrip()
 
     return "\n".join([line(columns)] + [line(r) for r in cells]) + "\n"
+
+
+def _float_table(rows: Any):
+    """``rows`` if it is a 2-D float32/float64 numpy array, else None (numpy is not imported here:
+    the CLI imports this module for ``pogo --help``)."""
+    numpy = sys.modules.get("numpy")
+    if numpy is None or not isinstance(rows, numpy.ndarray) or rows.ndim != 2:
+        return None
+    return rows if rows.dtype in (numpy.float64, numpy.float32) else None
+
+
+def _render_float_table(columns: Sequence[str], table, fmt: str, keep_nonfinite: bool) -> str | None:
+    """csv or json of a float array, byte for byte what the row-by-row path writes (None: use that).
+
+    A finite float's cell is its repr in both (csv.writer quotes nothing in one, json.dumps
+    writes float.__repr__); a non-finite one is blank in csv (inf/nan with ``keep_nonfinite``)
+    and sends json to the row-by-row path.
+    """
+    import numpy as np
+
+    n, width = table.shape
+    finite = np.isfinite(table)
+    if fmt == "csv" and width >= 2:  # csv.writer writes a lone empty field as ""
+        cells = _repr_cells(table)
+        if not keep_nonfinite:
+            for index in np.flatnonzero(~finite).tolist():
+                cells[index] = ""
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(columns)
+        body = "\n".join(map(",".join, zip(*[iter(cells)] * width)))
+        return buf.getvalue() + body + ("\n" if n else "")
+    if (fmt == "json" and width >= 1 and width == len(columns) and len(set(columns)) == width
+            and all(type(c) is str for c in columns) and finite.all()):
+        if n == 0:
+            return "[]\n"
+        fields = ",\n".join("    " + json.dumps(c).replace("%", "%%") + ": %s" for c in columns)
+        record = "  {\n" + fields + "\n  }"
+        return "[\n" + (",\n".join([record] * n) % tuple(_repr_cells(table))) + "\n]\n"
+    return None
+
+
+def _repr_cells(table) -> list[str]:
+    """``repr`` of every float of a 2-D array, row by row.
+
+    repr is most of the cost, so a column with few distinct values (a
+    constant, a time on the 1 ms grid) formats each distinct value once;
+    values are told apart by their bits, so 0.0 and -0.0 stay apart.
+    """
+    import numpy as np
+
+    n, width = table.shape
+    bits = np.ascontiguousarray(table).view(f"i{table.itemsize}")
+    cells = np.empty((n, width), dtype=object)
+    for j in range(width):
+        column = table[:, j]
+        distinct, first, inverse = np.unique(bits[:, j], return_index=True, return_inverse=True)
+        if len(distinct) > n // 2:
+            cells[:, j] = list(map(float.__repr__, column.tolist()))
+        else:
+            cells[:, j] = np.array(list(map(float.__repr__, column[first].tolist())), dtype=object)[inverse]
+    return cells.ravel().tolist()
 
 
 def _is_number(value: Any) -> bool:

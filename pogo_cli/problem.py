@@ -88,21 +88,36 @@ class DesignProblem:
         """Outcomes of ``designs`` ((n, d) or (d,), the variables' units), in parallel.
 
         Designs that differ only in the spring constant and damping ratio share
-        one command and one batch call. NaN rows mark a design whose simulation
-        did not finish (inside the validated range that is a simulator bug).
+        one command; designs that set command (or other model) keys each get
+        their own command, and either way the batch is one kernel call. NaN
+        rows mark a design whose simulation did not finish (inside the
+        validated range that is a simulator bug).
         """
-        from pogo_cli.physics.simulator import simulate_outcomes
-
         designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.space.dim)
+        if not self.space.rod_only:
+            from pogo_cli.physics.simulator import evaluate_varied
+
+            varied = {v.target: designs[:, j] for j, v in enumerate(self.space.variables)}
+            return evaluate_varied(self.model, self.command, varied, self.min_substeps)
         if designs.shape[0] == 1:  # one design: the serial kernel, no thread start-up
             return Outcomes(self.simulate(designs[0]).outcome_values[None, :])
-        if self.space.rod_only:  # one command: one batch call over (alpha, zeta)
-            k, z = self._rod_index()
-            ks = designs[:, k] if k is not None else np.full(len(designs), self.model.spring_k)
-            zs = designs[:, z] if z is not None else np.full(len(designs), self.model.zeta)
-            return self._simulator(self.model, self.command).evaluate_outcomes(ks, zs)
+        k, z = self._rod_index()
+        ks = designs[:, k] if k is not None else np.full(len(designs), self.model.spring_k)
+        zs = designs[:, z] if z is not None else np.full(len(designs), self.model.zeta)
+        return self._simulator(self.model, self.command).evaluate_outcomes(ks, zs)
+
+    def evaluate_per_design(self, designs) -> Outcomes:
+        """:meth:`evaluate` as pogo 0.5 did it for a space that sets command keys: one Simulator
+        (and command) per distinct command. The same rows, bit for bit; the reference of tests
+        and benchmarks."""
+        from pogo_cli.physics.simulator import simulate_outcomes_grouped
+
+        designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.space.dim)
+        if designs.shape[0] == 1:
+            return Outcomes(self.simulate(designs[0]).outcome_values[None, :])
         pairs = [self.parameters(d) for d in designs]
-        return simulate_outcomes([m for m, _ in pairs], [c for _, c in pairs], self.min_substeps)
+        return simulate_outcomes_grouped([m for m, _ in pairs], [c for _, c in pairs],
+                                         self.min_substeps)
 
     def rod_design(self, design) -> Design:
         """The spring constant (N/m) and damping ratio one design simulates (a variable's value,

@@ -26,3 +26,19 @@ def config_dir() -> Path:
 def migrations_dir() -> Path:
     """The Alembic migrations directory (``migrations/``)."""
     return _find("migrations")
+
+
+def cache_dir() -> Path | None:
+    """pogo's cache folder (composed configs): ``$POGO_CACHE_DIR``, else the user's cache
+    folder (``$XDG_CACHE_HOME/pogo``, ``~/.cache/pogo``; ``%LOCALAPPDATA%\\pogo\\cache`` on
+    Windows). ``POGO_CACHE_DIR=`` (empty) turns caching off: None."""
+    import os
+    import sys
+
+    given = os.environ.get("POGO_CACHE_DIR")
+    if given is not None:
+        return Path(given) if given else None
+    if sys.platform == "win32" and os.environ.get("LOCALAPPDATA"):
+        return Path(os.environ["LOCALAPPDATA"]) / "pogo" / "cache"
+    base = os.environ.get("XDG_CACHE_HOME")
+    return (Path(base) if base and os.path.isabs(base) else Path.home() / ".cache") / "pogo"

@@ -293,3 +293,13 @@ def test_backends_table_from_the_cli(tmp_path, capsys):
     assert row["ks_p"] == pytest.approx(ks_2samp(k["fused"], k["sb3"]).pvalue, rel=1e-12)
     # 5 episodes are all uniform start designs, drawn alike by both backends: the same designs.
     assert k["fused"] == k["sb3"] and row["equivalent"] is True
+
+
+def test_fused_td3_with_the_originals_series_observation():
+    """The original's 4 x 1001 observation (flattened by SB3's extractor) through the fused update."""
+    spec = build_run_spec(["episodes=110", "env.observation=series", "agent.init_obs_dim=null"])
+    models = [_trained(spec.agent.model_copy(update={"backend": b}), make_env(spec), 5, 110, 110)[0]
+              for b in ("sb3", "fused")]
+    assert models[1]._actor.weights[0].shape == (400, 4004)
+    worst = max(float((a - b).abs().max()) for a, b in zip(*map(_all_parameters, models)))
+    assert worst < 1e-5

@@ -35,26 +35,91 @@ power ``P = F_a xdot_a``; per regime:
   integrated by Gauss-Legendre on pieces no longer than the contact step,
   split where F_a or xdot_a changes sign.
 
+Designs with commands of their own (a space that sets command keys) are one
+kernel call too: a compiled copy of JumpCommand.build (the same bits) makes
+every design's command, passed to the kernel as ragged segments. The threads
+of a batch take its designs one at a time, so a thread that another process
+starves of CPU holds nobody up.
+
 The kernels are compiled with numba and cached on disk, so only the very first
 call after installation pays for compilation.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import get_num_threads, njit, prange
+from numba.core import types
+from numba.extending import intrinsic
 
+from pogo_cli.physics import command as command_module
 from pogo_cli.physics import stepping
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 
+
+def _load_numba_arraymath_without_scipy() -> None:
+    """Import numba.np.arraymath without its BLAS probe importing scipy.linalg (0.2-0.3 s).
+
+    numba's CPU target imports arraymath before the first kernel runs, even
+    one loaded from the cache, and arraymath's import-time ``_check_blas()``
+    imports scipy.linalg only to set ``_HAVE_BLAS``. pogo's kernels use no
+    BLAS (no np.dot, no linalg in nopython code), so the probe is refused
+    scipy here (on this thread, for this one import), and the flag is then
+    set from whether scipy's cython_blas module is installed: what the probe
+    would have found. The flag is read only when np.convolve / np.correlate
+    are compiled; np.dot and numba's linalg check for BLAS themselves when
+    compiled, so other numba code behaves as before.
+    """
+    import importlib.util
+    import sys
+    import threading
+    from pathlib import Path
+
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return  # loaded already, or the probe costs nothing
+    thread = threading.get_ident()
+    refused = {"scipy", "scipy.linalg", "scipy.linalg.cython_blas"}
+
+    class _RefuseScipy:
+        def find_spec(self, name, path=None, target=None):
+            if name in refused and threading.get_ident() == thread:
+                raise ModuleNotFoundError(f"{name}: not imported while numba loads (pogo)", name=name)
+            return None
+
+    finder = _RefuseScipy()
+    sys.meta_path.insert(0, finder)
+    try:
+        from numba.np import arraymath
+    except ImportError:  # a numba that needs scipy elsewhere on import: let it have it
+        arraymath = None
+    finally:
+        sys.meta_path.remove(finder)
+    if arraymath is None or not hasattr(arraymath, "_HAVE_BLAS"):
+        from numba.np import arraymath  # noqa: F401  (as numba would have, scipy and all)
+        return
+    spec = importlib.util.find_spec("scipy")  # finds the package without importing it
+    locations = (spec.submodule_search_locations or []) if spec is not None else []
+    arraymath._HAVE_BLAS = any(any((Path(p) / "linalg").glob("cython_blas.*")) for p in locations)
+
+
+_load_numba_arraymath_without_scipy()
+
 FLIGHT = 0
 CONTACT = 1
 STOP = 2
+
+#: Batches of at most this many designs run on the calling thread: waking the
+#: other threads costs about a design's simulation when the CPUs are free, and
+#: far more when other processes keep them busy.
+SERIAL_BATCH = 2
 
 #: The contact step rule (physics.stepping), compiled for the batch kernel.
 _substeps = njit(cache=True)(stepping.substeps)
@@ -643,24 +708,6 @@ def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, be
 
 
 @njit(cache=True, parallel=True)
-def evaluate_outcomes_batch(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
-                            seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
-    """Every outcome (rows of ``out``, columns in physics.outcomes' order) for many designs, in parallel.
-
-    alphas in N/m, zetas dimensionless; other units as :func:`simulate_design`.
-    Each design gets its own contact step (physics.stepping); a design whose
-    simulation does not complete gets a row of NaN.
-    """
-    for i in prange(alphas.shape[0]):
-        xs = np.empty(n_samples)
-        vs = np.empty(n_samples)
-        c = 2.0 * zetas[i] * np.sqrt(alphas[i] * total_mass)
-        n_sub = _substeps(alphas[i], c, total_mass, beta, limit, dt, min_sub)
-        simulate_design(alphas[i], c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
-                        seg_starts, seg_accels, dt, n_sub, actuator_sums, xs, vs, out[i])
-
-
-@njit(cache=True, parallel=True)
 def evaluate_batch(alphas, zetas, total_mass, mass_ratio, gravity, beta, limit,
                    seg_starts, seg_accels, dt, min_sub, n_samples, heights, sums_x, sums_v):
     """Max height (m) and the rod's sums of x (m) and xdot (m/s) for many designs, in parallel.
@@ -684,6 +731,343 @@ def evaluate_batch(alphas, zetas, total_mass, mass_ratio, gravity, beta, limit,
         heights[i] = xs.max()
         sums_x[i] = sequential_sum(xs)
         sums_v[i] = sequential_sum(vs)
+
+
+# -- dynamic scheduling -----------------------------------------------------
+#
+# prange hands each thread one fixed share of the iterations (omp: a static
+# schedule; numba.set_parallel_chunksize only rebalances on TBB), so a thread
+# the OS starves of CPU (another process on the same cores) holds the whole
+# batch up. Instead, each thread runs one worker that claims designs one at a
+# time from a shared counter: a starved thread simply claims fewer.
+
+
+_threads_started = False
+
+
+def parallel_threads() -> int:
+    """The threads a parallel kernel runs on (numba.get_num_threads()), started on first use.
+
+    numba's OpenMP layer starts GNU OpenMP, whose threads by default spin for a
+    while whenever they wait (for work, or for each other at a kernel's end).
+    Sharing the CPUs with other busy processes, that spinning takes the CPU
+    from the threads with work: a batch of 100 co-designs took 3x as long on
+    two threads as on one. So OpenMP is started with its passive wait policy
+    (sleep at once), unless OMP_WAIT_POLICY is set already; the variable is
+    read once, when numba loads OpenMP here, and is put back at once, so no
+    other library or child process sees it. Other threading layers (tbb,
+    workqueue) ignore it.
+    """
+    global _threads_started
+    if not _threads_started:
+        import os
+
+        set_here = "OMP_WAIT_POLICY" not in os.environ
+        if set_here:
+            os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+        try:
+            get_num_threads()  # launches numba's threading layer (and OpenMP with it)
+        finally:
+            if set_here:
+                os.environ.pop("OMP_WAIT_POLICY", None)
+        _threads_started = True
+    return get_num_threads()
+
+
+@intrinsic
+def _claim(typingctx, counter):
+    """Atomically ``counter[0] += 1``; returns the old value (the index this thread now owns)."""
+    if not (isinstance(counter, types.Array) and counter.ndim == 1 and counter.dtype == types.int64):
+        return None
+    sig = types.int64(counter)
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        one = ir.Constant(ir.IntType(64), 1)
+        # monotonic: the counter only hands out distinct indices; the parallel
+        # region's closing barrier orders the rows' writes.
+        return builder.atomic_rmw("add", array.data, one, "monotonic")
+
+    return sig, codegen
+
+
+@njit(cache=True)
+def _fixed_command_rows(counter, alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta,
+                        limit, seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
+    """One thread's share of :func:`evaluate_outcomes_batch`: designs claimed until none are left."""
+    xs = np.empty(n_samples)
+    vs = np.empty(n_samples)
+    i = _claim(counter)
+    while i < alphas.shape[0]:
+        c = 2.0 * zetas[i] * np.sqrt(alphas[i] * total_mass)
+        n_sub = _substeps(alphas[i], c, total_mass, beta, limit, dt, min_sub)
+        # xs and vs are reused: a finished simulation writes every sample, a
+        # failed one leaves a row of NaN and its samples unread.
+        simulate_design(alphas[i], c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                        seg_starts, seg_accels, dt, n_sub, actuator_sums, xs, vs, out[i])
+        i = _claim(counter)
+
+
+@njit(cache=True, parallel=True)
+def evaluate_outcomes_batch(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                            seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out, workers):
+    """Every outcome (rows of ``out``, columns in physics.outcomes' order) for many designs, in parallel.
+
+    alphas in N/m, zetas dimensionless; other units as :func:`simulate_design`.
+    Each design gets its own contact step (physics.stepping); a design whose
+    simulation does not complete gets a row of NaN. ``workers`` threads
+    (numba.get_num_threads(); it is an argument because a kernel that reads it
+    cannot be cached) take the designs one at a time (see "dynamic scheduling").
+    """
+    counter = np.zeros(1, np.int64)
+    for _ in prange(max(1, min(workers, alphas.shape[0]))):
+        _fixed_command_rows(counter, alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity,
+                            beta, limit, seg_starts, seg_accels, dt, min_sub, n_samples,
+                            actuator_sums, out)
+
+
+@njit(cache=True)
+def evaluate_outcomes_serial(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                             seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out,
+                             workers=1):
+    """:func:`evaluate_outcomes_batch` on the calling thread (same rows, same bits): for a few designs,
+    where starting the other threads would cost more than they save. ``workers`` is ignored."""
+    _fixed_command_rows(np.zeros(1, np.int64), alphas, zetas, total_mass, mass_ratio, actuator_mass,
+                        gravity, beta, limit, seg_starts, seg_accels, dt, min_sub, n_samples,
+                        actuator_sums, out)
+
+
+@njit(cache=True, parallel=True)
+def evaluate_outcomes_static(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                             seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
+    """The fixed-command batch as it was before dynamic scheduling (release 0.5): prange's static
+    split of the designs. Same rows, same bits; kept as the benchmarks' baseline."""
+    for i in prange(alphas.shape[0]):
+        xs = np.empty(n_samples)
+        vs = np.empty(n_samples)
+        c = 2.0 * zetas[i] * np.sqrt(alphas[i] * total_mass)
+        n_sub = _substeps(alphas[i], c, total_mass, beta, limit, dt, min_sub)
+        simulate_design(alphas[i], c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                        seg_starts, seg_accels, dt, n_sub, actuator_sums, xs, vs, out[i])
+
+
+# -- one kernel call for designs with their own commands ------------------
+
+#: Most segments a stutter command has: the start, then at most four impulses
+#: per move (JumpCommand.build).
+COMMAND_MAX_SEGMENTS = 9
+
+#: Columns of the per-design model array of :func:`evaluate_segments_batch`.
+MODEL_COLUMNS = ("spring_k", "zeta", "total_mass", "mass_ratio", "actuator_mass", "gravity",
+                 "spring_cubic", "compression_limit")
+
+#: Columns of the per-design command array of :func:`command_segments_batch`.
+COMMAND_COLUMNS = ("stroke_down", "stroke_up", "pause", "actuator_max_accel", "actuator_max_velocity")
+
+_MERGE_TOLERANCE_S = command_module._MERGE_TOLERANCE_S
+
+
+@njit(cache=True)
+def _move_into(stroke, direction, accel_max, vel_max, start, times, amps, n):
+    """Write one move's impulses at ``times[n:]``/``amps[n:]`` (s from ``start``; units of A).
+
+    command._move_impulses, same arithmetic: returns the new count and the
+    move's length (s).
+    """
+    if stroke == 0.0:
+        return n, 0.0
+    t_acc = np.sqrt(stroke / accel_max)
+    if accel_max * t_acc <= vel_max:
+        times[n] = start + 0.0
+        times[n + 1] = start + t_acc
+        times[n + 2] = start + 2.0 * t_acc
+        amps[n] = direction
+        amps[n + 1] = -2.0 * direction
+        amps[n + 2] = direction
+        return n + 3, 2.0 * t_acc
+    t_acc = vel_max / accel_max
+    t_coast = stroke / vel_max - t_acc
+    times[n] = start + 0.0
+    times[n + 1] = start + t_acc
+    times[n + 2] = start + (t_acc + t_coast)
+    times[n + 3] = start + (2.0 * t_acc + t_coast)
+    amps[n] = direction
+    amps[n + 1] = -direction
+    amps[n + 2] = -direction
+    amps[n + 3] = direction
+    return n + 4, 2.0 * t_acc + t_coast
+
+
+@njit(cache=True)
+def command_segments(stroke_down, stroke_up, pause, accel_max, vel_max, starts, accels, vels, poss):
+    """The stutter command's segments, as ``JumpCommand.build`` makes them, bit for bit.
+
+    Strokes in m, pause in s, actuator limits in m/s^2 and m/s. Writes the
+    segments' start times (s), accelerations (m/s^2) and the actuator's
+    velocity (m/s) and position (m) at each start into the first entries of
+    the four arrays (at least COMMAND_MAX_SEGMENTS long); returns how many.
+    """
+    times = np.empty(8)
+    amps = np.empty(8)
+    n, down_len = _move_into(stroke_down, -1.0, accel_max, vel_max, 0.0, times, amps, 0)
+    n, _ = _move_into(stroke_up, 1.0, accel_max, vel_max, down_len + pause, times, amps, n)
+    # Impulses within the tolerance of the previous kept one are one impulse.
+    m = 0
+    for k in range(n):
+        if m > 0 and abs(times[k] - times[m - 1]) <= _MERGE_TOLERANCE_S:
+            amps[m - 1] += amps[k]
+        else:
+            times[m] = times[k]
+            amps[m] = amps[k]
+            m += 1
+    kept = 0
+    for k in range(m):
+        if amps[k] != 0.0:
+            times[kept] = times[k]
+            amps[kept] = amps[k]
+            kept += 1
+    # Segments start at 0 and at each impulse (np.unique drops a second 0);
+    # the amplitudes are small integers, so the running level is exact, as
+    # JumpCommand's sums are.
+    s = 0
+    if kept == 0 or times[0] != 0.0:
+        starts[0] = 0.0
+        accels[0] = accel_max * 0.0
+        s = 1
+    level = 0.0
+    for k in range(kept):
+        level += amps[k]
+        starts[s] = times[k]
+        accels[s] = accel_max * (level if abs(level) >= 1e-9 else 0.0)
+        s += 1
+    vels[0] = 0.0
+    poss[0] = 0.0
+    for i in range(1, s):
+        dt = starts[i] - starts[i - 1]
+        vels[i] = vels[i - 1] + accels[i - 1] * dt
+        poss[i] = poss[i - 1] + vels[i - 1] * dt + 0.5 * accels[i - 1] * dt * dt
+    return s
+
+
+@njit(cache=True, inline="always")
+def _actuator_at(starts, accels, vels, poss, n_seg, j, t):
+    """(segment, x_a in m, xdot_a in m/s) at t (s) >= the segment ``j`` of an earlier t.
+
+    JumpCommand.position / velocity, the same arithmetic: a sample at a switch
+    time belongs to the segment before it (searchsorted side="left").
+    """
+    while j + 1 < n_seg and starts[j + 1] < t:
+        j += 1
+    tau = t - starts[j]
+    if tau < 0.0:
+        tau = 0.0
+    return j, poss[j] + vels[j] * tau + 0.5 * accels[j] * tau * tau, vels[j] + accels[j] * tau
+
+
+@njit(cache=True)
+def sampled_actuator_sums(starts, accels, vels, poss, n_seg, n_samples, dt):
+    """Eq. 4's sums of the sampled x_a (m) and xdot_a (m/s) at t = k dt (s), k < n_samples.
+
+    The samples of :func:`sample_actuator`, summed left to right as
+    :func:`sequential_sum` does: the same bits.
+    """
+    sum_x = 0.0
+    sum_v = 0.0
+    j = 0
+    for k in range(n_samples):
+        j, x_a, v_a = _actuator_at(starts, accels, vels, poss, n_seg, j, k * dt)
+        sum_x += x_a
+        sum_v += v_a
+    return sum_x, sum_v
+
+
+@njit(cache=True)
+def sample_actuator(starts, accels, vels, poss, n_seg, dt, out_x, out_v):
+    """Fill ``out_x`` (m) and ``out_v`` (m/s) with x_a and xdot_a at t = k dt (s).
+
+    The same bits as JumpCommand.position / velocity at ``np.arange(n) * dt``.
+    """
+    j = 0
+    for k in range(out_x.shape[0]):
+        j, out_x[k], out_v[k] = _actuator_at(starts, accels, vels, poss, n_seg, j, k * dt)
+
+
+@njit(cache=True)
+def command_segments_batch(commands, n_samples, dt):
+    """Every design's command as ragged segments, and its actuator sums.
+
+    ``commands`` is (n, 5), columns COMMAND_COLUMNS (m, m, s, m/s^2, m/s).
+    Returns (offsets (n + 1,), starts (s), accelerations (m/s^2), sums (n, 2)
+    of x_a in m and xdot_a in m/s over n_samples samples dt s apart): design
+    i's segments are ``starts[offsets[i]:offsets[i + 1]]``.
+    """
+    n = commands.shape[0]
+    offsets = np.zeros(n + 1, np.int64)
+    starts = np.empty(n * COMMAND_MAX_SEGMENTS)
+    accels = np.empty(n * COMMAND_MAX_SEGMENTS)
+    sums = np.empty((n, 2))
+    vels = np.empty(COMMAND_MAX_SEGMENTS)
+    poss = np.empty(COMMAND_MAX_SEGMENTS)
+    for i in range(n):
+        o = offsets[i]
+        seg_s = starts[o:o + COMMAND_MAX_SEGMENTS]
+        seg_a = accels[o:o + COMMAND_MAX_SEGMENTS]
+        count = command_segments(commands[i, 0], commands[i, 1], commands[i, 2], commands[i, 3],
+                                 commands[i, 4], seg_s, seg_a, vels, poss)
+        sums[i, 0], sums[i, 1] = sampled_actuator_sums(seg_s, seg_a, vels, poss, count, n_samples, dt)
+        offsets[i + 1] = o + count
+    end = offsets[n]
+    return offsets, starts[:end], accels[:end], sums
+
+
+@njit(cache=True)
+def _segment_rows(counter, models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
+                  n_samples, out):
+    """One thread's share of :func:`evaluate_segments_batch`: designs claimed until none are left."""
+    xs = np.empty(n_samples)
+    vs = np.empty(n_samples)
+    i = _claim(counter)
+    while i < models.shape[0]:
+        alpha = models[i, 0]
+        total_mass = models[i, 2]
+        beta = models[i, 6]
+        limit = models[i, 7]
+        c = 2.0 * models[i, 1] * np.sqrt(alpha * total_mass)
+        n_sub = _substeps(alpha, c, total_mass, beta, limit, dt, min_sub)
+        lo = offsets[i]
+        hi = offsets[i + 1]
+        simulate_design(alpha, c, total_mass, models[i, 3], models[i, 4], models[i, 5], beta, limit,
+                        seg_starts[lo:hi], seg_accels[lo:hi], dt, n_sub, actuator_sums[i], xs, vs,
+                        out[i])
+        i = _claim(counter)
+
+
+@njit(cache=True, parallel=True)
+def evaluate_segments_batch(models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
+                            n_samples, out, workers):
+    """Every outcome for designs that each have their own model and command, in parallel.
+
+    ``models`` is (n, 8), columns MODEL_COLUMNS: alpha (N/m), zeta, m_t (kg),
+    m_a / m_t, m_a (kg), gravity (m/s^2), beta (N/m^3), compression limit (m).
+    Design i's command is ``seg_starts[offsets[i]:offsets[i + 1]]`` (s) with
+    ``seg_accels`` (m/s^2); ``actuator_sums`` (n, 2) its eq. 4 sums of x_a (m)
+    and xdot_a (m/s). dt (s), min_sub and n_samples are shared. Rows of
+    ``out`` as :func:`evaluate_outcomes_batch` (the same bits as one Simulator
+    per design); a design whose simulation does not complete gets NaN.
+    ``workers`` as there.
+    """
+    counter = np.zeros(1, np.int64)
+    for _ in prange(max(1, min(workers, models.shape[0]))):
+        _segment_rows(counter, models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
+                      n_samples, out)
+
+
+@njit(cache=True)
+def evaluate_segments_serial(models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
+                             n_samples, out, workers=1):
+    """:func:`evaluate_segments_batch` on the calling thread (same rows, same bits); ``workers`` is ignored."""
+    _segment_rows(np.zeros(1, np.int64), models, offsets, seg_starts, seg_accels, actuator_sums, dt,
+                  min_sub, n_samples, out)
 
 
 @dataclass(frozen=True)
@@ -733,16 +1117,27 @@ class Simulator:
                  min_substeps: int = DEFAULT_SUBSTEPS):
         self.params = params
         self.command_params = command
-        self.command = JumpCommand.build(self.params, self.command_params)
         self.min_substeps = int(min_substeps)
         p = self.params
+        # The compiled builder: JumpCommand.build's segments and JumpCommand's
+        # samples to the last bit (tests/test_codesign_kernel.py), at a tenth of its cost.
+        starts, accels, vels, poss = np.empty((4, COMMAND_MAX_SEGMENTS))
+        count = command_segments(float(command.stroke_down), float(command.stroke_up),
+                                 float(command.pause), float(p.actuator_max_accel),
+                                 float(p.actuator_max_velocity), starts, accels, vels, poss)
         self.t = np.arange(p.n_samples) * p.sample_interval
-        self.x_a = self.command.position(self.t)
-        self.xdot_a = self.command.velocity(self.t)
+        self.x_a, self.xdot_a = np.empty((2, p.n_samples))
+        sample_actuator(starts, accels, vels, poss, count, float(p.sample_interval), self.x_a,
+                        self.xdot_a)
         self.actuator_sums = (sequential_sum(self.x_a), sequential_sum(self.xdot_a))
         self._actuator_sums = np.array(self.actuator_sums, dtype=np.float64)
-        self._seg_starts = np.ascontiguousarray(self.command.segment_starts, dtype=np.float64)
-        self._seg_accels = np.ascontiguousarray(self.command.segment_accels, dtype=np.float64)
+        self._seg_starts = starts[:count].copy()
+        self._seg_accels = accels[:count].copy()
+
+    @cached_property
+    def command(self) -> JumpCommand:
+        """The jump command (impulses and segments), built when first asked for."""
+        return JumpCommand.build(self.params, self.command_params)
 
     def _physics_args(self):
         p = self.params
@@ -779,9 +1174,10 @@ class Simulator:
     def evaluate_outcomes(self, spring_k, zeta) -> Outcomes:
         """Every outcome for arrays of spring constants (N/m) and damping ratios, one row each.
 
-        Runs on all numba threads; validates nothing beyond shape, so callers
-        check the designs first (``validate_designs``). A design whose
-        simulation does not finish gets a row of NaN.
+        Runs on all numba threads (a batch of SERIAL_BATCH or fewer: on this
+        one); validates nothing beyond shape, so callers check the designs
+        first (``validate_designs``). A design whose simulation does not
+        finish gets a row of NaN.
         """
         alphas = np.ascontiguousarray(spring_k, dtype=np.float64).ravel()
         zetas = np.ascontiguousarray(zeta, dtype=np.float64).ravel()
@@ -790,9 +1186,10 @@ class Simulator:
         values = np.empty((alphas.shape[0], len(NAMES)))
         m_t, ratio, g, beta, limit = self._physics_args()
         p = self.params
-        evaluate_outcomes_batch(alphas, zetas, m_t, ratio, float(p.actuator_mass), g, beta, limit,
-                                self._seg_starts, self._seg_accels, p.sample_interval,
-                                self.min_substeps, p.n_samples, self._actuator_sums, values)
+        kernel = evaluate_outcomes_serial if alphas.shape[0] <= SERIAL_BATCH else evaluate_outcomes_batch
+        kernel(alphas, zetas, m_t, ratio, float(p.actuator_mass), g, beta, limit, self._seg_starts,
+               self._seg_accels, p.sample_interval, self.min_substeps, p.n_samples,
+               self._actuator_sums, values, parallel_threads())
         return Outcomes(values)
 
     def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
@@ -823,14 +1220,9 @@ def _design_groups(models, commands) -> dict[tuple, list[int]]:
     return groups
 
 
-def simulate_outcomes(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> Outcomes:
-    """Every outcome of designs that may differ in any model or command parameter, one row each.
-
-    ``models`` and ``commands`` are sequences of ModelParams and CommandParams,
-    one pair per design. Designs that share everything but the spring constant
-    and damping ratio share one command and one parallel batch call; the
-    others get a command each. A row of NaN marks a design whose simulation did not finish.
-    """
+def simulate_outcomes_grouped(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> Outcomes:
+    """:func:`simulate_outcomes` as it was (pogo 0.5): one Simulator and one batch call per distinct
+    command. The same rows, bit for bit; kept as the reference of tests and benchmarks."""
     values = np.empty((len(models), len(NAMES)))
     for (model, command), rows in _design_groups(models, commands).items():
         index = np.array(rows)
@@ -841,19 +1233,111 @@ def simulate_outcomes(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) ->
     return Outcomes(values)
 
 
+_MODEL_KEYS = tuple(f.name for f in fields(ModelParams))
+_COMMAND_KEYS = tuple(f.name for f in fields(CommandParams))
+#: The simulation grid: shared by every design of one kernel call.
+_GRID_KEYS = ("duration", "sample_interval")
+
+
+def _columns(model: ModelParams, command: CommandParams, varied: Mapping[str, np.ndarray], n: int):
+    """The kernel's (n, 8) model and (n, 5) command arrays: ``varied``'s values, else the nominal ones."""
+    unknown = set(varied) - {f"model.{k}" for k in _MODEL_KEYS if k not in _GRID_KEYS} \
+        - {f"command.{k}" for k in _COMMAND_KEYS}
+    if unknown:
+        raise ValueError(f"cannot vary {', '.join(sorted(unknown))} per design")
+
+    def column(section: str, nominal):
+        def get(key: str) -> np.ndarray | float:
+            values = varied.get(f"{section}.{key}")
+            if values is None:
+                return float(getattr(nominal, key))
+            values = np.asarray(values, dtype=np.float64).ravel()
+            if values.shape != (n,):
+                raise ValueError(f"{section}.{key}: {values.shape[0]} values for {n} designs")
+            return values
+        return get
+
+    m, c = column("model", model), column("command", command)
+    actuator_mass = m("actuator_mass")
+    # ModelParams.total_mass and Simulator's mass ratio, elementwise: the same operations, the same bits.
+    total_mass = m("rod_mass") + actuator_mass
+    models = np.empty((n, len(MODEL_COLUMNS)))
+    for j, values in enumerate((m("spring_k"), m("zeta"), total_mass, actuator_mass / total_mass,
+                                actuator_mass, m("gravity"), m("spring_cubic"),
+                                m("compression_limit"))):
+        models[:, j] = values
+    commands = np.empty((n, len(COMMAND_COLUMNS)))
+    for j, values in enumerate((c("stroke_down"), c("stroke_up"), c("pause"), m("actuator_max_accel"),
+                                m("actuator_max_velocity"))):
+        commands[:, j] = values
+    return models, commands
+
+
+def evaluate_varied(model: ModelParams, command: CommandParams, varied: Mapping[str, np.ndarray],
+                    min_substeps: int = DEFAULT_SUBSTEPS, *,
+                    with_actuator_sums: bool = False):
+    """Every outcome of designs that vary any model or command key about ``model`` and ``command``.
+
+    ``varied`` maps ``"model.<key>"`` / ``"command.<key>"`` to one value per
+    design (the key's unit; not the grid keys duration and sample_interval);
+    every other key keeps its value in ``model`` / ``command``. Each design
+    gets its own command (JumpCommand.build, bit for bit), and all of them
+    are simulated in one kernel call: the rows are the bits one Simulator per
+    design gives. A row of NaN marks a design whose simulation did not
+    finish. With ``with_actuator_sums`` also returns the (n, 2) sums of x_a
+    (m) and xdot_a (m/s), which every design has, finished or not.
+    """
+    n = len(next(iter(varied.values()))) if varied else 0
+    models, commands = _columns(model, command, varied, n)
+    dt, n_samples = float(model.sample_interval), model.n_samples
+    offsets, starts, accels, sums = command_segments_batch(commands, n_samples, dt)
+    values = np.empty((n, len(NAMES)))
+    kernel = evaluate_segments_serial if n <= SERIAL_BATCH else evaluate_segments_batch
+    kernel(models, offsets, starts, accels, sums, dt, int(min_substeps), n_samples, values,
+           parallel_threads())
+    return (Outcomes(values), sums) if with_actuator_sums else Outcomes(values)
+
+
+def _varied_groups(models, commands):
+    """(nominal model, nominal command, varied columns, rows) per simulation grid of the designs."""
+    if len(commands) != len(models):
+        raise ValueError("one command per model")
+    grids: dict[tuple, list[int]] = {}
+    for i, model in enumerate(models):
+        grids.setdefault((model.duration, model.sample_interval), []).append(i)
+    for rows in grids.values():
+        varied = {f"model.{key}": np.array([models[i].__dict__[key] for i in rows], dtype=np.float64)
+                  for key in _MODEL_KEYS if key not in _GRID_KEYS}
+        varied.update({f"command.{key}": np.array([commands[i].__dict__[key] for i in rows],
+                                                   dtype=np.float64) for key in _COMMAND_KEYS})
+        yield models[rows[0]], commands[rows[0]], varied, np.array(rows)
+
+
+def simulate_outcomes(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> Outcomes:
+    """Every outcome of designs that may differ in any model or command parameter, one row each.
+
+    ``models`` and ``commands`` are sequences of ModelParams and CommandParams,
+    one pair per design. All designs on one simulation grid (duration,
+    sample interval) are one kernel call (:func:`evaluate_varied`). A row of
+    NaN marks a design whose simulation did not finish.
+    """
+    values = np.empty((len(models), len(NAMES)))
+    for model, command, varied, rows in _varied_groups(models, commands):
+        values[rows] = evaluate_varied(model, command, varied, min_substeps).values
+    return Outcomes(values)
+
+
 def simulate_designs(models, commands, min_substeps: int = DEFAULT_SUBSTEPS) -> tuple[np.ndarray, np.ndarray]:
     """Max heights (m) and sums (n x 4) of designs that may differ in any model or command parameter.
 
-    The height and sum columns of :func:`simulate_outcomes` (same grouping).
+    The height and sum columns of :func:`simulate_outcomes` (same kernel call).
     NaN marks a design whose simulation did not finish (its actuator sums stay, as before).
     """
     n = len(models)
     heights = np.empty(n)
     sums = np.empty((n, 4))
-    for (model, command), rows in _design_groups(models, commands).items():
-        index = np.array(rows)
-        sim = Simulator(model, command, min_substeps)
-        ks = np.array([models[i].spring_k for i in rows])
-        zs = np.array([models[i].zeta for i in rows])
-        heights[index], sums[index] = sim.evaluate(ks, zs)
+    for model, command, varied, rows in _varied_groups(models, commands):
+        outcomes, actuator = evaluate_varied(model, command, varied, min_substeps,
+                                             with_actuator_sums=True)
+        heights[rows], sums[rows] = _heights_and_sums(outcomes, (actuator[:, 0], actuator[:, 1]))
     return heights, sums
