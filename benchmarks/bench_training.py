@@ -1,8 +1,10 @@
-"""Training pipeline overhead: pogo's whole pipeline against bare SB3 TD3, same hyperparameters.
+"""Training pipeline overhead: pogo's whole pipeline against bare TD3, same hyperparameters and backend.
 
-Baseline: SB3's TD3 with the paper's settings on an environment whose step
-costs nothing (zero observation, zero reward), measured in the same run. pogo's
-figure includes the simulator, the episode recorder and the database writes.
+Baseline: TD3 (the default ``agent.backend``, built by pogo's ``build_model``)
+with the paper's settings on an environment whose step costs nothing (zero
+observation, zero reward), measured in the same run. pogo's figure includes
+the simulator, the episode recorder and the database writes. The backends
+themselves are compared in ``bench_td3``.
 """
 
 from __future__ import annotations
@@ -94,11 +96,14 @@ def run() -> dict:
     bare_pair = 2 * len(SEEDS) / bare_pair_wall
     pogo_pair = 2 * len(SEEDS) / _pogo_seeds(2 * len(SEEDS), 2, EPISODES)
 
+    from pogo_cli.config import build_run_spec
+
+    backend = build_run_spec([]).agent.backend
     print(f"episodes per seed:                              {EPISODES}")
-    print(f"bare SB3 TD3, zero-cost env, 1 process:         {bare:7.2f} s/seed")
+    print(f"bare TD3 ({backend} backend), zero-cost env, 1 process: {bare:7.2f} s/seed")
     print(f"pogo pipeline (simulate, record, store), n_jobs=1: {pogo:7.2f} s/seed")
     print(f"ratio pogo / bare (limit 1.10):                 {pogo / bare:7.3f}")
-    print(f"two bare SB3 processes (wall incl. start-up):   {bare_pair:7.3f} seeds/s")
+    print(f"two bare TD3 processes (wall incl. start-up):   {bare_pair:7.3f} seeds/s")
     print(f"pogo n_jobs=2 (wall incl. worker start-up):     {pogo_pair:7.3f} seeds/s")
     print(f"throughput pogo / two bare processes (>= 0.95): {pogo_pair / bare_pair:7.3f}")
     return {"bare_s": bare, "pogo_s": pogo, "ratio": pogo / bare, "throughput_ratio": pogo_pair / bare_pair}

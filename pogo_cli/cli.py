@@ -406,7 +406,7 @@ def _optimum_text(spec, found, status: str) -> str:
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners or pareto.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners, pareto or backends.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
@@ -423,7 +423,9 @@ def report(
     seconds per seed; needs `pogo optimum` of each space and reward), pareto
     (per multi-objective experiment: hypervolume, relative hypervolume regret
     and IGD+ against the stored reference front, front points, seconds per
-    seed; needs `pogo optimum` of each space and multi-objective reward).
+    seed; needs `pogo optimum` of each space and multi-objective reward),
+    backends (each TD3 experiment against its agent.backend=sb3 twin, the same
+    config: learned spring constant means, Kolmogorov-Smirnov test, heights).
     Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
     stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
     reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
@@ -637,6 +639,7 @@ def main(argv: Optional[list[str]] = None) -> None:
     signals.reset()
     if argv is None:  # the console script (tests call with argv and keep pytest's handlers)
         signals.install()
+        signals.quiet_logged_stops()
     code = _dispatch(argv)
     if argv is None:  # the console script: cover the exit itself (tests call with argv)
         _late_signals()

@@ -12,7 +12,11 @@ how a Ctrl-C could be lost. So:
   callback (and again, should that land in a callback too);
 - the main loops call :func:`check` at their safe points (after each seed,
   before reporting success), which raises the recorded signal even if every
-  raise was swallowed.
+  raise was swallowed;
+- a library that logs the Stop before passing it on (SQLAlchemy's pool logs
+  "Exception closing connection" with the traceback when a Ctrl-C lands
+  while it closes a connection, then re-raises) prints nothing: its log
+  records caused by a Stop are dropped, every other record printed as before.
 
 This module is imported before anything heavy (``pogo_cli.entry``), so the
 handler is in place from the first milliseconds of the process. It imports
@@ -70,6 +74,32 @@ def _unraisable(unraisable) -> None:
             pass
         return
     (_previous_unraisable_hook or sys.__unraisablehook__)(unraisable)
+
+
+#: Loggers of libraries that log an exception (with its traceback) before re-raising it.
+RERAISING_LOGGERS = ("sqlalchemy",)
+
+
+def _not_a_stop(record) -> bool:
+    """A logging filter: False for a record about a Stop (the interrupt is reported by pogo)."""
+    return not (record.exc_info and isinstance(record.exc_info[1], Stop))
+
+
+def quiet_logged_stops() -> None:
+    """Give each of RERAISING_LOGGERS the handler Python's last resort would be (stderr, WARNING
+    and above, the bare message), minus the records about a Stop. Idempotent. Called by the
+    entry point after :func:`install`, where a Stop during the import of logging is reported."""
+    import logging
+
+    for name in RERAISING_LOGGERS:
+        logger = logging.getLogger(name)
+        if any(getattr(h, "_pogo_stop_filter", False) for h in logger.handlers):
+            continue
+        handler = logging.StreamHandler()  # sys.stderr at each write, as the last resort
+        handler.setLevel(logging.WARNING)
+        handler.addFilter(_not_a_stop)
+        handler._pogo_stop_filter = True
+        logger.addHandler(handler)
 
 
 def install() -> None:

@@ -22,9 +22,6 @@ OBSERVATIONS = ("sums", "series")
 #: experiment's identity: rerunning with more seeds or workers, or on a Dask
 #: cluster instead of this machine, resumes it.
 NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"), ("launcher",))
-#: Keys left out of the identity when they hold this value: what every experiment stored before
-#: the key existed computed, so their hashes stay and they resume (migration 0008_td3_backend).
-IMPLIED_IDENTITY_VALUES = ((("agent", "backend"), "sb3"),)
 
 
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
@@ -62,14 +59,18 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def hash_identity(identity: dict[str, Any]) -> str:
-    """sha256 of an identity config as canonical JSON, keys holding their implied value left out."""
-    identity = json.loads(json.dumps(identity))
-    for path, implied in IMPLIED_IDENTITY_VALUES:
-        node = identity
-        for key in path[:-1]:
-            node = node.get(key, {}) if isinstance(node, dict) else {}
-        if isinstance(node, dict) and path[-1] in node and node[path[-1]] == implied:
-            del node[path[-1]]
+    """sha256 of an identity config as canonical JSON.
+
+    ``agent.backend`` is left out when it is the learner's reference backend:
+    what every experiment stored before the key existed ran, so their hashes
+    stay and they resume (migration 0008_td3_backend).
+    """
+    from pogo_cli.agents import reference_backend
+
+    agent = identity.get("agent")
+    if isinstance(agent, dict) and "backend" in agent and isinstance(agent.get("name"), str) \
+            and agent["backend"] == reference_backend(agent["name"]):
+        identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "backend"}}
     text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -162,8 +163,12 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         for key, value in _LEGACY_NOMINAL.items():
             model.setdefault(key, value)
     agent = config.get("agent")
-    if isinstance(agent, dict) and agent.get("name") == "td3":  # before 0.6 TD3 always ran SB3's update
-        agent.setdefault("backend", "sb3")
+    if isinstance(agent, dict) and isinstance(agent.get("name"), str):
+        from pogo_cli.agents import reference_backend
+
+        backend = reference_backend(agent["name"])
+        if backend is not None:  # before 0.6 every learner with backends ran its reference one
+            agent.setdefault("backend", backend)
     return config
 
 

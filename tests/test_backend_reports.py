@@ -51,6 +51,11 @@ def databases(tmp_path_factory, pg_server):
                                                    "n_jobs=1"]), store, progress=False)
         problem = truth_spec(mo)
         store.write_front(problem, front.find_reference_front(problem, points=2, grid=21, popsize=5, maxiter=5))
+        # narrow-height-td3's twin on the other TD3 backend: the backends table.
+        other = "sb3" if load([]).agent.backend == "fused" else "fused"
+        orchestrate.run_experiment(build_run_spec([f"agent.backend={other}", "seeds.count=2",
+                                                   f"episodes={fixture_db.EPISODES}", "n_jobs=1",
+                                                   f"name=narrow-height-td3-{other}"]), store, progress=False)
     finally:
         orchestrate.shutdown_workers()
         store.close()

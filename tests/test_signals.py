@@ -166,3 +166,28 @@ def test_stopping_workers_after_an_interrupted_import_imports_nothing(tmp_path):
     """))
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert (done.returncode, done.stdout, done.stderr) == (0, "False\n", "")
+
+
+def test_a_library_log_record_about_a_stop_prints_nothing_others_print_as_before(capsys):
+    """SQLAlchemy's pool logs "Exception closing connection" with the traceback when a Ctrl-C
+    lands in its close, then re-raises: pogo reports the interrupt, the log record is dropped."""
+    import logging
+
+    from pogo_cli import signals
+
+    signals.quiet_logged_stops()
+    signals.quiet_logged_stops()  # idempotent: one handler
+    logger = logging.getLogger("sqlalchemy.pool.impl.QueuePool")
+    assert sum(getattr(h, "_pogo_stop_filter", False) for h in logging.getLogger("sqlalchemy").handlers) == 1
+    try:
+        raise signals.Stop("SIGINT")
+    except signals.Stop:
+        logger.error("Exception closing connection <x>", exc_info=True)
+    try:
+        raise ValueError("disk full")
+    except ValueError:
+        logger.error("Exception closing connection <y>", exc_info=True)
+    err = capsys.readouterr().err
+    assert "<x>" not in err and "Stop" not in err
+    assert err.startswith("Exception closing connection <y>\nTraceback (most recent call last):")
+    assert err.rstrip().endswith("ValueError: disk full")

@@ -33,10 +33,13 @@ class Learner:
     learned: str  # "last-episode", "recommendation" or "front" (its non-dominated evaluations)
     paper_hyperparameters: bool = False
     multi_objective: bool = False  # whether it can learn a reward of several objectives
+    #: Its ``agent.backend`` values, the reference first: what every experiment stored before the
+    #: key existed ran (migration 0008), and what other backends are compared against.
+    backends: tuple[str, ...] = ()
 
 
 LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
-    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True),
+    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True, backends=("sb3", "fused")),
     # Samplers; those marked multi_objective also take several objectives, and what they
     # learn is then their front.
     *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=several)
@@ -53,6 +56,12 @@ def learner(name: str) -> Learner:
         return LEARNERS[name]
     except KeyError:
         raise KeyError(f"unknown learner {name!r} (registered: {', '.join(LEARNERS)})") from None
+
+
+def reference_backend(name: str) -> str | None:
+    """The reference ``agent.backend`` of learner ``name`` (None: it has no backends)."""
+    found = LEARNERS.get(name)
+    return found.backends[0] if found is not None and found.backends else None
 
 
 def learns_last_episode(name: str) -> bool:

@@ -53,9 +53,12 @@ def backends_table(experiments: pd.DataFrame, learned: pd.DataFrame, runs: pd.Da
     """
     from scipy.stats import ks_2samp
 
-    td3 = experiments[experiments.agent == "td3"]
+    from pogo_cli.agents import reference_backend
+
     groups: dict[str, dict[str, list]] = {}
-    for _, exp in td3.iterrows():
+    for _, exp in experiments.iterrows():
+        if reference_backend(exp.agent) != REFERENCE:
+            continue
         config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
         backend = (config.get("agent") or {}).get("backend", REFERENCE)
         groups.setdefault(_without_backend(config), {}).setdefault(backend, []).append(exp)
