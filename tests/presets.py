@@ -16,3 +16,8 @@ def model(**changes):
 def command(**changes):
     """The stutter command with some parameters changed."""
     return replace(COMMAND, **changes)
+
+
+#: The TD3 backend of every experiment stored before 0.6 (they all ran SB3's update): the
+#: override that resumes one now that the default backend is the fused one.
+STORED_TD3 = "agent.backend=sb3"

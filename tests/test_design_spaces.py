@@ -14,6 +14,7 @@ from pogo_cli.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import simulate_designs
+from presets import STORED_TD3
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.2.0.db"
 
@@ -126,7 +127,8 @@ def test_release_0_2_0_databases_upgrade_keep_rows_and_resume(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "db", "upgrade", "--db", str(db))
     assert (code, out) == (0, "upgraded 0003_identity -> 0008_td3_backend (head)\n")
     assert _episodes(db, "narrow-height-td3") + _episodes(db, "broad-target-td3") == before
-    code, out, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", "n_jobs=1", "--quiet", "--db", str(db))
+    code, out, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", STORED_TD3, "n_jobs=1", "--quiet",
+                             "--db", str(db))
     assert code == 0, err
     conn = sqlite3.connect(db)
     assert conn.execute("SELECT count(*) FROM runs").fetchone() == (4,)  # 3 stored + 1 trained now

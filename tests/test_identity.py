@@ -10,6 +10,7 @@ from clihelp import run_cli
 from pogo_cli import __version__
 from pogo_cli.config import build_run_spec
 from pogo_cli.spec import stored_identity_hash
+from presets import STORED_TD3
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.1.0.db"
 QUICK = ("n_jobs=1", "--quiet")
@@ -66,13 +67,13 @@ def test_after_the_upgrade_the_same_commands_train_nothing(upgraded, capsys):
     for args in (["seeds.count=2", "episodes=4"], ["seeds.count=1", "episodes=4.0"],
                  ["space=broad", "reward=target", "seeds.count=1", "episodes=4",
                   "space.spring_k.high=10944"]):
-        code, out, err = run_cli(capsys, "run", *args, *QUICK, "--db", str(upgraded))
+        code, out, err = run_cli(capsys, "run", *args, STORED_TD3, *QUICK, "--db", str(upgraded))
         assert code == 0, err
     assert _rows(upgraded, "SELECT count(*) FROM runs") == [(4,)]
 
 
 def test_after_the_upgrade_a_larger_run_trains_only_the_missing_seeds(upgraded, capsys):
-    code, out, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", *QUICK, "--db", str(upgraded))
+    code, out, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", STORED_TD3, *QUICK, "--db", str(upgraded))
     assert code == 0, err
     assert out.splitlines()[1].split()[:2] == ["narrow-height-td3", "3"]
     assert _rows(upgraded, "SELECT r.seed, r.pogo_version FROM runs r WHERE r.experiment_id = 1 "
@@ -85,8 +86,9 @@ def test_upgrade_rehashes_each_experiment_to_its_normalised_identity(upgraded):
 
     hashes = {row_id: h for row_id, _, h in rows}
     configs = {row_id: json.loads(c) for row_id, c, _ in rows}
-    assert hashes[1] == stored_identity_hash(configs[1]) == build_run_spec(["episodes=4"]).config_hash
-    assert hashes[3] == build_run_spec(["space=broad", "reward=target", "episodes=4"]).config_hash
+    assert hashes[1] == stored_identity_hash(configs[1]) == build_run_spec(["episodes=4", STORED_TD3]).config_hash
+    assert hashes[3] == build_run_spec(["space=broad", "reward=target", "episodes=4",
+                                                STORED_TD3]).config_hash
     # 0.1.0 stored `episodes=4.0` as an experiment of its own; it is the same identity as 1,
     # so it keeps its rows under a hash of its own and later runs resume experiment 1.
     assert stored_identity_hash(configs[2]) == hashes[1] and hashes[2] != hashes[1]

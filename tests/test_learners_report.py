@@ -10,6 +10,7 @@ from clihelp import run_cli
 from pogo_cli.metrics import GroundTruthError
 from pogo_cli.reports.learners import (LEARNER_COLUMNS, LearnerExperiment, SeedTrace, learner_row,
                                        regret_bands, runtime_ecdf)
+from presets import STORED_TD3
 
 
 def _experiment(*seeds, optimum=1.0):
@@ -150,10 +151,11 @@ def test_release_0_3_0_database_upgrades_keeps_rows_resumes_and_reports_learners
     assert counts() == before
     # The same commands train nothing; one more seed trains one, now with its recommendation.
     for args in (["seeds.count=2", "episodes=4"], ["space=codesign", "seeds.count=1", "episodes=4"]):
-        code, _, err = run_cli(capsys, "run", *args, "n_jobs=1", "--quiet", "--db", str(db))
+        code, _, err = run_cli(capsys, "run", *args, STORED_TD3, "n_jobs=1", "--quiet", "--db", str(db))
         assert code == 0, err
     assert counts() == before
-    code, _, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", "n_jobs=1", "--quiet", "--db", str(db))
+    code, _, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", STORED_TD3, "n_jobs=1", "--quiet",
+                           "--db", str(db))
     assert code == 0, err
     with sqlite3.connect(db) as conn:
         assert conn.execute("SELECT count(*) FROM runs").fetchone() == (4,)
@@ -188,7 +190,7 @@ def test_release_0_4_0_database_resumes_every_experiment(capsys, tmp_path):
                       "sweep_points": 25, "optima": 1}
     code, _, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
     assert code == 0, err
-    for args in (["seeds.count=2", "episodes=4"], ["agent=random", "seeds.count=2", "episodes=6"],
+    for args in (["seeds.count=2", "episodes=4", STORED_TD3], ["agent=random", "seeds.count=2", "episodes=6"],
                  ["space=codesign", "agent=cmaes", "seeds.count=1", "episodes=6"]):
         code, _, err = run_cli(capsys, "run", *args, "n_jobs=1", "--quiet", "--db", str(db))
         assert code == 0, err

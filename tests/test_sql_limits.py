@@ -253,7 +253,7 @@ def test_json_columns_print_as_json_on_sqlite(db, capsys):
     stored = json.loads(raw)
     out = _sql(capsys, db, "SELECT config FROM experiments WHERE id = 1")
     assert out == "config\n" + json.dumps(stored, separators=(",", ":"), sort_keys=True) + "\n"
-    assert out.startswith('config\n{"agent":{"action_noise":null,"backend":"sb3","batch_size":100,')
+    assert out.startswith('config\n{"agent":{"action_noise":null,"backend":"fused","batch_size":100,')
     rows = json.loads(_sql(capsys, db, "SELECT id, config FROM experiments WHERE id = 1", "--format", "json"))
     assert rows == [{"id": 1, "config": stored}]
     assert _sql(capsys, db, "SELECT design FROM optima", "--format", "csv") == (
