@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-ARGS = ["run", "seeds.count=3", "episodes=150", "n_jobs=1", "--quiet"]
+ARGS = ["run", "seeds.count=3", "episodes=400", "n_jobs=1", "--quiet"]  # a seed takes over a second
 
 
 def _pogo(db, *args):
