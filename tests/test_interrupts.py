@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-ARGS = ["run", "seeds.count=3", "episodes=400", "n_jobs=1", "--quiet"]  # a seed takes over a second
+EPISODES = 400  # with the fused TD3 backend a seed takes over a second: a kill lands mid-run
+ARGS = ["run", "seeds.count=3", f"episodes={EPISODES}", "n_jobs=1", "--quiet"]
 
 
 def _pogo(db, *args):
@@ -46,7 +47,7 @@ def _check_complete_runs(db):
                               "ON e.run_id = r.id GROUP BY r.id").fetchall()
     finally:
         conn.close()
-    assert all(n == 150 for _, n in counts), counts
+    assert all(n == EPISODES for _, n in counts), counts
     return [seed for seed, _ in counts]
 
 
