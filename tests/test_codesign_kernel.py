@@ -212,6 +212,8 @@ def test_loading_the_kernels_does_not_import_scipy_and_other_numba_code_still_fi
     script = (
         "import sys\n"
         "from pogo_cli.config import load_problem\n"
+        "from pogo_cli.physics import jit\n"
+        "jit.compile_kernels()  # three designs alone would run as Python, without numba\n"
         "problem = load_problem(['space=codesign'])\n"
         "problem.evaluate(problem.space.to_designs([[0.1] * 5, [0.2] * 5, [0.3] * 5]))\n"
         "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg was imported'\n"

@@ -51,14 +51,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
+import math
+
 import numpy as np
-from llvmlite import ir
-from numba import get_num_threads, njit, prange
-from numba.core import types
-from numba.extending import intrinsic
 
 from pogo_cli.physics import command as command_module
-from pogo_cli.physics import stepping
+from pogo_cli.physics import jit, stepping
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
@@ -110,7 +108,11 @@ def _load_numba_arraymath_without_scipy() -> None:
     arraymath._HAVE_BLAS = any(any((Path(p) / "linalg").glob("cython_blas.*")) for p in locations)
 
 
-_load_numba_arraymath_without_scipy()
+jit.before_compile(_load_numba_arraymath_without_scipy)
+
+#: ``range`` while the kernels run as Python; numba.prange once compiled.
+prange = range
+jit.compiled_name(globals(), "prange", lambda: __import__("numba").prange)
 
 FLIGHT = 0
 CONTACT = 1
@@ -122,19 +124,21 @@ STOP = 2
 SERIAL_BATCH = 2
 
 #: The contact step rule (physics.stepping), compiled for the batch kernel.
-_substeps = njit(cache=True)(stepping.substeps)
+_substeps = stepping.substeps
+jit.compiled_name(globals(), "_substeps",
+                  lambda: __import__("numba").njit(cache=True)(stepping.substeps))
 
 
 class SimulationError(RuntimeError):
     """A design whose simulation did not complete (an event loop that made no progress)."""
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _contact_accel(x, v, alpha, beta, c, inv_m, force):
     return -(alpha * x + beta * x * x * x + c * v) * inv_m + force
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _rk4(x, v, h, alpha, beta, c, inv_m, force):
     a1 = _contact_accel(x, v, alpha, beta, c, inv_m, force)
     x2 = x + 0.5 * h * v
@@ -151,7 +155,7 @@ def _rk4(x, v, h, alpha, beta, c, inv_m, force):
     return x_new, v_new
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _locate_crossing(x0, v0, h_full, level, alpha, beta, c, inv_m, force):
     """Step length in (0, h_full] at which the RK4 step from (x0, v0) reaches x = level.
 
@@ -185,7 +189,7 @@ def _locate_crossing(x0, v0, h_full, level, alpha, beta, c, inv_m, force):
     return hi
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _classify(x, v, force, alpha, beta, c, inv_m, limit):
     if x > 0.0:
         return FLIGHT
@@ -204,7 +208,7 @@ def _classify(x, v, force, alpha, beta, c, inv_m, limit):
     return CONTACT
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _abs_linear_integral(p0, p1, length):
     """Integral of |p| over ``length`` where p runs linearly from p0 to p1 (exact)."""
     if p0 * p1 >= 0.0:
@@ -213,7 +217,7 @@ def _abs_linear_integral(p0, p1, length):
     return 0.5 * length * (p0 * p0 + p1 * p1) / (abs(p0) + abs(p1))
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _abs_quadratic_integral(p0, pm, p1):
     """Integral over u in [0, 1] of |q(u)|, q the quadratic with q(0), q(1/2), q(1) = p0, pm, p1.
 
@@ -251,7 +255,7 @@ def _abs_quadratic_integral(p0, pm, p1):
     return total + abs(p0 + 0.5 * b + c2 / 3.0 - g_prev)
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _rk4_carried(x, v, a1, h, alpha, beta, c, inv_m, force):
     """The RK4 step of ``_rk4`` (same arithmetic, so the same bits) with a1 given.
 
@@ -273,7 +277,7 @@ def _rk4_carried(x, v, a1, h, alpha, beta, c, inv_m, force):
     return x_new, v_new, _contact_accel(x_new, v_new, alpha, beta, c, inv_m, force), a2, a3, a4
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _step_power(a1, a2, a3, a4, a_end, va, h, acc, lift):
     """The actuator's power over one RK4 step, per kg of actuator.
 
@@ -300,7 +304,7 @@ def _step_power(a1, a2, a3, a4, a_end, va, h, acc, lift):
 _NEGLIGIBLE_POWER = 1e-9
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _kink_work(p_start, p_mid, p_end, h, work):
     """Integral (J/kg) of |P| over a step of ``h`` s in which P changes sign.
 
@@ -313,7 +317,7 @@ def _kink_work(p_start, p_mid, p_end, h, work):
     return _abs_quadratic_integral(p_start, p_mid, p_end) * h
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _vertex(p0, pm, p1):
     """Largest |q| inside (0, 1), q the quadratic through (0, p0), (1/2, pm), (1, p1); 0 if none."""
     b = 4.0 * pm - 3.0 * p0 - p1
@@ -324,7 +328,7 @@ def _vertex(p0, pm, p1):
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _dip(x0, v0, a0, x1, v1, a1):
     """Lowest x (m) of a step in which v turns from negative to non-negative.
 
@@ -343,7 +347,7 @@ _GL_W_OUTER = 5.0 / 18.0
 _GL_W_INNER = 8.0 / 18.0
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _stop_power_piece(u0, u1, a0, rate, lift, va0, acc, h):
     """Integral (J/kg) and largest node value (W/kg) of P/m_a = (a0 e^(-rate u) + lift)(va0 + acc u).
 
@@ -362,14 +366,14 @@ def _stop_power_piece(u0, u1, a0, rate, lift, va0, acc, h):
         s = 0.0
         for node, weight in ((_GL_U0, _GL_W_OUTER), (0.5, _GL_W_INNER), (_GL_U2, _GL_W_OUTER)):
             u = base + node * width
-            p = (a0 * np.exp(-rate * u) + lift) * (va0 + acc * u)
+            p = (a0 * math.exp(-rate * u) + lift) * (va0 + acc * u)
             s += weight * p
             top = max(top, abs(p))
         total += s * width
     return abs(total), top
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _stop_power(a0, rate, lift, va0, acc, length, h):
     """Integral (J/kg) and max (W/kg) of |P|/m_a over ``length`` s at the stop.
 
@@ -382,7 +386,7 @@ def _stop_power(a0, rate, lift, va0, acc, length, h):
         # F_a is constant: P is linear in u.
         end_p1 = (a0 + lift) * (va0 + acc * length)
         return _abs_linear_integral(end_p0, end_p1, length), max(abs(end_p0), abs(end_p1))
-    end_p1 = (a0 * np.exp(-rate * length) + lift) * (va0 + acc * length)
+    end_p1 = (a0 * math.exp(-rate * length) + lift) * (va0 + acc * length)
     s1 = length
     s2 = length
     if acc != 0.0:
@@ -390,7 +394,7 @@ def _stop_power(a0, rate, lift, va0, acc, length, h):
         if 0.0 < root < length:
             s1 = root
     if lift < 0.0 and a0 > -lift:
-        root = np.log(a0 / -lift) / rate
+        root = math.log(a0 / -lift) / rate
         if 0.0 < root < length:
             s2 = root
     lo = min(s1, s2)
@@ -402,7 +406,7 @@ def _stop_power(a0, rate, lift, va0, acc, length, h):
     return w1 + w2 + w3, top
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
                           seg_starts, seg_accels, dt, n_sub, out_x, out_v):
     """Fill ``out_x`` (m) and ``out_v`` (m/s) with the rod's state at t = k dt; return outcomes.
@@ -502,7 +506,7 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
                     if c > 0.0:
                         v_inf = drive / c
                         if v_inf > 0.0:
-                            tau = np.log1p(-v / v_inf) * total_mass / c
+                            tau = math.log1p(-v / v_inf) * total_mass / c
                     elif drive > 0.0:
                         tau = -v * total_mass / drive
                 leaving = t + tau < te
@@ -514,7 +518,7 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
                         out_v[k_next] = v
                     elif c > 0.0:
                         v_inf = drive / c
-                        out_v[k_next] = v_inf + (v - v_inf) * np.exp(-c * inv_m * ts)
+                        out_v[k_next] = v_inf + (v - v_inf) * math.exp(-c * inv_m * ts)
                     else:
                         out_v[k_next] = v + drive * inv_m * ts
                     k_next += 1
@@ -536,7 +540,7 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
                 elif moving:
                     if c > 0.0:
                         v_inf = drive / c
-                        v = v_inf + (v - v_inf) * np.exp(-c * inv_m * te_tau)
+                        v = v_inf + (v - v_inf) * math.exp(-c * inv_m * te_tau)
                     else:
                         v = v + drive * inv_m * te_tau
                 x = -limit
@@ -640,7 +644,7 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
             actuator_mass * cmd_work)
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
                  seg_starts, seg_accels, dt, n_sub, out_x, out_v):
     """Fill ``out_x`` (m) and ``out_v`` (m/s) with the rod's state at t = k dt.
@@ -658,7 +662,7 @@ def simulate_rod(alpha, c, total_mass, mass_ratio, gravity, beta, limit,
     return result[0]
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def sequential_sum(values):
     """Left-to-right sum, so single and batch evaluations agree to the last bit."""
     total = 0.0
@@ -667,7 +671,7 @@ def sequential_sum(values):
     return total
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
                     seg_starts, seg_accels, dt, n_sub, actuator_sums, out_x, out_v, row):
     """Simulate one design into ``out_x``/``out_v`` and write its outcomes (physics.outcomes) to ``row``.
@@ -707,7 +711,7 @@ def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, be
     return written
 
 
-@njit(cache=True, parallel=True)
+@jit.kernel(cache=True, parallel=True)
 def evaluate_batch(alphas, zetas, total_mass, mass_ratio, gravity, beta, limit,
                    seg_starts, seg_accels, dt, min_sub, n_samples, heights, sums_x, sums_v):
     """Max height (m) and the rod's sums of x (m) and xdot (m/s) for many designs, in parallel.
@@ -759,6 +763,9 @@ def parallel_threads() -> int:
     workqueue) ignore it.
     """
     global _threads_started
+    jit.compile_kernels()
+    import numba
+
     if not _threads_started:
         import os
 
@@ -766,32 +773,52 @@ def parallel_threads() -> int:
         if set_here:
             os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
         try:
-            get_num_threads()  # launches numba's threading layer (and OpenMP with it)
+            numba.get_num_threads()  # launches numba's threading layer (and OpenMP with it)
         finally:
             if set_here:
                 os.environ.pop("OMP_WAIT_POLICY", None)
         _threads_started = True
-    return get_num_threads()
+    return numba.get_num_threads()
 
 
-@intrinsic
-def _claim(typingctx, counter):
-    """Atomically ``counter[0] += 1``; returns the old value (the index this thread now owns)."""
-    if not (isinstance(counter, types.Array) and counter.ndim == 1 and counter.dtype == types.int64):
-        return None
-    sig = types.int64(counter)
+def _claim(counter):
+    """Atomically ``counter[0] += 1``; returns the old value (the index this thread now owns).
 
-    def codegen(context, builder, signature, args):
-        array = context.make_array(signature.args[0])(context, builder, args[0])
-        one = ir.Constant(ir.IntType(64), 1)
-        # monotonic: the counter only hands out distinct indices; the parallel
-        # region's closing barrier orders the rows' writes.
-        return builder.atomic_rmw("add", array.data, one, "monotonic")
-
-    return sig, codegen
+    This is the Python tier's; compiled, it is :func:`_claim_intrinsic`'s atomic add.
+    """
+    index = int(counter[0])
+    counter[0] = index + 1
+    return index
 
 
-@njit(cache=True)
+def _claim_intrinsic():
+    """numba's ``_claim``: one atomic add on the counter's memory."""
+    from llvmlite import ir
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _claim(typingctx, counter):
+        if not (isinstance(counter, types.Array) and counter.ndim == 1 and counter.dtype == types.int64):
+            return None
+        sig = types.int64(counter)
+
+        def codegen(context, builder, signature, args):
+            array = context.make_array(signature.args[0])(context, builder, args[0])
+            one = ir.Constant(ir.IntType(64), 1)
+            # monotonic: the counter only hands out distinct indices; the parallel
+            # region's closing barrier orders the rows' writes.
+            return builder.atomic_rmw("add", array.data, one, "monotonic")
+
+        return sig, codegen
+
+    return _claim
+
+
+jit.compiled_name(globals(), "_claim", _claim_intrinsic)
+
+
+@jit.kernel(cache=True)
 def _fixed_command_rows(counter, alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta,
                         limit, seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
     """One thread's share of :func:`evaluate_outcomes_batch`: designs claimed until none are left."""
@@ -808,7 +835,7 @@ def _fixed_command_rows(counter, alphas, zetas, total_mass, mass_ratio, actuator
         i = _claim(counter)
 
 
-@njit(cache=True, parallel=True)
+@jit.kernel(cache=True, parallel=True)
 def evaluate_outcomes_batch(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
                             seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out, workers):
     """Every outcome (rows of ``out``, columns in physics.outcomes' order) for many designs, in parallel.
@@ -826,7 +853,7 @@ def evaluate_outcomes_batch(alphas, zetas, total_mass, mass_ratio, actuator_mass
                             actuator_sums, out)
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def evaluate_outcomes_serial(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
                              seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out,
                              workers=1):
@@ -837,7 +864,7 @@ def evaluate_outcomes_serial(alphas, zetas, total_mass, mass_ratio, actuator_mas
                         actuator_sums, out)
 
 
-@njit(cache=True, parallel=True)
+@jit.kernel(cache=True, parallel=True)
 def evaluate_outcomes_static(alphas, zetas, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
                              seg_starts, seg_accels, dt, min_sub, n_samples, actuator_sums, out):
     """The fixed-command batch as it was before dynamic scheduling (release 0.5): prange's static
@@ -867,7 +894,7 @@ COMMAND_COLUMNS = ("stroke_down", "stroke_up", "pause", "actuator_max_accel", "a
 _MERGE_TOLERANCE_S = command_module._MERGE_TOLERANCE_S
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _move_into(stroke, direction, accel_max, vel_max, start, times, amps, n):
     """Write one move's impulses at ``times[n:]``/``amps[n:]`` (s from ``start``; units of A).
 
@@ -898,7 +925,7 @@ def _move_into(stroke, direction, accel_max, vel_max, start, times, amps, n):
     return n + 4, 2.0 * t_acc + t_coast
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def command_segments(stroke_down, stroke_up, pause, accel_max, vel_max, starts, accels, vels, poss):
     """The stutter command's segments, as ``JumpCommand.build`` makes them, bit for bit.
 
@@ -949,7 +976,7 @@ def command_segments(stroke_down, stroke_up, pause, accel_max, vel_max, starts, 
     return s
 
 
-@njit(cache=True, inline="always")
+@jit.kernel(cache=True, inline="always")
 def _actuator_at(starts, accels, vels, poss, n_seg, j, t):
     """(segment, x_a in m, xdot_a in m/s) at t (s) >= the segment ``j`` of an earlier t.
 
@@ -964,7 +991,7 @@ def _actuator_at(starts, accels, vels, poss, n_seg, j, t):
     return j, poss[j] + vels[j] * tau + 0.5 * accels[j] * tau * tau, vels[j] + accels[j] * tau
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def sampled_actuator_sums(starts, accels, vels, poss, n_seg, n_samples, dt):
     """Eq. 4's sums of the sampled x_a (m) and xdot_a (m/s) at t = k dt (s), k < n_samples.
 
@@ -981,7 +1008,7 @@ def sampled_actuator_sums(starts, accels, vels, poss, n_seg, n_samples, dt):
     return sum_x, sum_v
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def sample_actuator(starts, accels, vels, poss, n_seg, dt, out_x, out_v):
     """Fill ``out_x`` (m) and ``out_v`` (m/s) with x_a and xdot_a at t = k dt (s).
 
@@ -992,7 +1019,7 @@ def sample_actuator(starts, accels, vels, poss, n_seg, dt, out_x, out_v):
         j, out_x[k], out_v[k] = _actuator_at(starts, accels, vels, poss, n_seg, j, k * dt)
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def command_segments_batch(commands, n_samples, dt):
     """Every design's command as ragged segments, and its actuator sums.
 
@@ -1020,7 +1047,7 @@ def command_segments_batch(commands, n_samples, dt):
     return offsets, starts[:end], accels[:end], sums
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def _segment_rows(counter, models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
                   n_samples, out):
     """One thread's share of :func:`evaluate_segments_batch`: designs claimed until none are left."""
@@ -1042,7 +1069,7 @@ def _segment_rows(counter, models, offsets, seg_starts, seg_accels, actuator_sum
         i = _claim(counter)
 
 
-@njit(cache=True, parallel=True)
+@jit.kernel(cache=True, parallel=True)
 def evaluate_segments_batch(models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
                             n_samples, out, workers):
     """Every outcome for designs that each have their own model and command, in parallel.
@@ -1062,7 +1089,7 @@ def evaluate_segments_batch(models, offsets, seg_starts, seg_accels, actuator_su
                       n_samples, out)
 
 
-@njit(cache=True)
+@jit.kernel(cache=True)
 def evaluate_segments_serial(models, offsets, seg_starts, seg_accels, actuator_sums, dt, min_sub,
                              n_samples, out, workers=1):
     """:func:`evaluate_segments_batch` on the calling thread (same rows, same bits); ``workers`` is ignored."""
@@ -1157,6 +1184,7 @@ class Simulator:
         The Jump carries the time series and every outcome (``Jump.outcomes``).
         """
         p = self.params
+        jit.use_for(1)
         # One allocation for both series (this call's cost is mostly allocation
         # and dispatch); the kernel fills every entry of ``row``.
         xs, vs = np.full((2, p.n_samples), np.nan)
@@ -1186,10 +1214,11 @@ class Simulator:
         values = np.empty((alphas.shape[0], len(NAMES)))
         m_t, ratio, g, beta, limit = self._physics_args()
         p = self.params
-        kernel = evaluate_outcomes_serial if alphas.shape[0] <= SERIAL_BATCH else evaluate_outcomes_batch
+        parallel = jit.use_for(alphas.shape[0]) and alphas.shape[0] > SERIAL_BATCH
+        kernel = evaluate_outcomes_batch if parallel else evaluate_outcomes_serial
         kernel(alphas, zetas, m_t, ratio, float(p.actuator_mass), g, beta, limit, self._seg_starts,
                self._seg_accels, p.sample_interval, self.min_substeps, p.n_samples,
-               self._actuator_sums, values, parallel_threads())
+               self._actuator_sums, values, parallel_threads() if parallel else 1)
         return Outcomes(values)
 
     def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
@@ -1290,11 +1319,12 @@ def evaluate_varied(model: ModelParams, command: CommandParams, varied: Mapping[
     n = len(next(iter(varied.values()))) if varied else 0
     models, commands = _columns(model, command, varied, n)
     dt, n_samples = float(model.sample_interval), model.n_samples
+    parallel = jit.use_for(n) and n > SERIAL_BATCH
     offsets, starts, accels, sums = command_segments_batch(commands, n_samples, dt)
     values = np.empty((n, len(NAMES)))
-    kernel = evaluate_segments_serial if n <= SERIAL_BATCH else evaluate_segments_batch
+    kernel = evaluate_segments_batch if parallel else evaluate_segments_serial
     kernel(models, offsets, starts, accels, sums, dt, int(min_substeps), n_samples, values,
-           parallel_threads())
+           parallel_threads() if parallel else 1)
     return (Outcomes(values), sums) if with_actuator_sums else Outcomes(values)
 
 
