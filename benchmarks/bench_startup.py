@@ -7,7 +7,8 @@ baseline) for the 40,000 designs, goal >= 3000x; the bare interpreter for
 ``--help``; the same one-design command with the config cache off (Hydra
 composes, as before the cache) and the simulator's start alone (numba's import
 and loading of the compiled kernels, one design simulated), to show how much of
-a whole process is numba's.
+a whole process is the simulator's (one design runs in the kernels' Python tier,
+physics.jit; numba's start is measured beside it).
 """
 
 from __future__ import annotations
@@ -66,6 +67,10 @@ def run() -> dict:
                   f"c = CommandParams(**{asdict(command)!r})")
         sim_start = [sys.executable, "-c", params + "; from pogo_cli.physics.simulator import Simulator; "
                      "Simulator(m, c).simulate(Design(3600.0, 0.0075))"]
+        # The same with numba's tier forced: what one design cost before the Python tier.
+        numba_start = [sys.executable, "-c", params + "; from pogo_cli.physics import jit; "
+                       "jit.compile_kernels(); from pogo_cli.physics.simulator import Simulator; "
+                       "Simulator(m, c).simulate(Design(3600.0, 0.0075))"]
         _wall(one, env, 1)  # the config cache and numba's cache filled: what a user's second command sees
         interpreter = _wall([sys.executable, "-c", "pass"], env, 5)
         params_only = _wall([sys.executable, "-c", params], env, 3)
@@ -73,6 +78,7 @@ def run() -> dict:
         one_s = _wall(one, env, 5)
         one_hydra = _wall(one, no_cache, 3)
         simulator_start = _wall(sim_start, env, 3)
+        compiled_start = _wall(numba_start, env, 3)
         many_s = _wall(many, env, 3)
 
     scipy_total = scipy_per_design * N_DESIGNS
@@ -83,12 +89,15 @@ def run() -> dict:
           f"  ({ratio:.0f}x the scipy baseline; goal >= 3000x)")
     print(f"pogo simulate, one design, process:            {one_s:8.3f} s"
           f"  (goal <= 0.6 s; {one_hydra / one_s:.2f}x faster than with Hydra composing: {one_hydra:.3f} s)")
-    numba_s = simulator_start - params_only
-    print(f"  of which the simulator's start (numba):      {numba_s:8.3f} s  ({numba_s / one_s:.0%} of the process)")
+    python_tier_s = simulator_start - params_only
+    numba_s = compiled_start - params_only
+    print(f"  of which the simulator (Python tier):        {python_tier_s:8.3f} s  ({python_tier_s / one_s:.0%} of the"
+          f" process; numba's tier would start in {numba_s:.3f} s)")
     print(f"pogo --help, process:                          {help_s:8.3f} s"
           f"  ({help_s / interpreter:.1f}x a bare interpreter: {interpreter:.3f} s)")
     return {"scipy_per_design_ms": scipy_per_design * 1e3, "designs_40k_s": many_s, "ratio_vs_scipy": ratio,
-            "one_design_s": one_s, "one_design_hydra_s": one_hydra, "numba_start_s": numba_s,
+            "one_design_s": one_s, "one_design_hydra_s": one_hydra, "python_tier_s": python_tier_s,
+            "numba_start_s": numba_s,
             "help_s": help_s, "interpreter_s": interpreter}
 
 

@@ -87,10 +87,12 @@ def simulate(
     spring_k: Annotated[Optional[float], typer.Option("--spring-k", help="Spring constant alpha in N/m (>= 0).")] = None,
     zeta: Annotated[Optional[float], typer.Option("--zeta", help="Damping ratio zeta (>= 0).")] = None,
     designs: Annotated[Optional[Path], typer.Option("--designs", help="CSV file with columns spring_k,zeta; one output row per design.")] = None,
+    actions: Annotated[Optional[Path], typer.Option("--actions", help="CSV file with a column accel: one acceleration command (m/s^2) per control period (control.dt), replayed through the actuator's limits on one design.")] = None,
     fmt: Annotated[str, _format_option(("text", "json", "csv"))] = "text",
     overrides: OverridesArg = None,
 ) -> None:
-    """Simulate the stutter jump of one design, or of every design in a CSV file.
+    """Simulate the stutter jump of one design, or of every design in a CSV file,
+    or replay a command sequence (--actions) on one design.
 
     Prints the max height (m) over the 1 ms samples, the four sums of the
     paper's eq. 4 (x, xdot, x_a, xdot_a), and every other outcome: the apex
@@ -105,20 +107,27 @@ def simulate(
       pogo simulate --spring-k 5760 --zeta 0.01 model=paper_table
 
       pogo simulate --designs designs.csv --format csv
+
+      pogo simulate --actions trajectory.csv --spring-k 3605 --zeta 0 control=pogo
     """
     from pogo_cli import config, evaluate
     from pogo_cli.output import render_rows
 
     overrides = config.load(overrides or [])  # composed and validated once, passed down
-    if designs is not None:
+    if actions is not None and designs is not None:
+        raise UsageError("--actions cannot be combined with --designs")
+    if actions is not None:
+        result = evaluate.evaluate_actions(actions, spring_k, zeta, overrides)
+    elif designs is not None:
         if spring_k is not None or zeta is not None:
             raise UsageError("--designs cannot be combined with --spring-k/--zeta")
         table = evaluate.evaluate_designs_table(designs, overrides)
         sys.stdout.write(render_rows(evaluate.COLUMNS, table, fmt.value))
         return
-    if spring_k is None or zeta is None:
-        raise UsageError("give --spring-k and --zeta, or --designs FILE.csv")
-    result = evaluate.evaluate_design(spring_k, zeta, overrides)
+    elif spring_k is None or zeta is None:
+        raise UsageError("give --spring-k and --zeta, --designs FILE.csv, or --actions FILE.csv")
+    else:
+        result = evaluate.evaluate_design(spring_k, zeta, overrides)
     if fmt is Format.json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
         return

@@ -65,8 +65,12 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
     design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
     outcomes = problem.evaluate([design_input.spring_k, design_input.zeta]).row(0)
     _finite_or_fail(list(outcomes.values()), "simulate")
-    result = {"spring_k": design_input.spring_k, "zeta": design_input.zeta,
-              "max_height": outcomes["max_height"],
+    return _result(design_input.spring_k, design_input.zeta, outcomes)
+
+
+def _result(spring_k: float, zeta: float, outcomes: dict) -> dict:
+    """The design and its outcomes in DESIGN.md's JSON contract (the four sums as ``sums``)."""
+    result = {"spring_k": spring_k, "zeta": zeta, "max_height": outcomes["max_height"],
               "sums": [outcomes[n] for n in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]}
     result.update((n, outcomes[n]) for n in OUTCOME_COLUMNS if n not in result and not n.startswith("sum_"))
     return result
@@ -217,3 +221,85 @@ def evaluate_designs_table(path: Path, overrides: Sequence[str] = ()) -> np.ndar
 def evaluate_designs_file(path: Path, overrides: Sequence[str] = ()) -> list[tuple]:
     """One output row (COLUMNS) per input design, in input order, evaluated in parallel."""
     return [tuple(row) for row in evaluate_designs_table(path, overrides).tolist()]
+
+
+#: Largest actions file read (bytes): 100,000 control periods are far less.
+MAX_ACTIONS_BYTES = 16 * 2**20
+
+
+def read_actions(path: Path) -> np.ndarray:
+    """Acceleration commands (m/s^2) from a UTF-8 CSV with a column ``accel``, one row per period."""
+    try:
+        if path.is_dir():
+            raise UsageError(f"{path}: is a directory, not an actions file")
+        size = path.stat().st_size
+        if size > MAX_ACTIONS_BYTES:
+            raise UsageError(f"{path}: actions file is {size} bytes, over the "
+                             f"{MAX_ACTIONS_BYTES // 2**20} MiB limit")
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read actions file ({exc.strerror})") from None
+    text = _decode(path, raw)
+    if "\x00" in text:
+        raise UsageError(f"{path}: contains NUL bytes; not a CSV text file")
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or not any(cell.strip() for cell in rows[0]):
+        raise UsageError(f"{path}: the actions file is empty (need a header accel and one row per "
+                         "control period)")
+    header = [cell.strip() for cell in rows[0]]
+    if "accel" not in header:
+        raise UsageError(f"{path}: no column accel in the header ({','.join(header)}); one acceleration "
+                         "command in m/s^2 per control period")
+    if header.count("accel") > 1:
+        raise UsageError(f"{path}: the column accel appears {header.count('accel')} times")
+    column = header.index("accel")
+    values = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not row or not any(cell.strip() for cell in row):
+            continue  # a blank line (a trailing newline)
+        if len(row) != len(header):
+            raise UsageError(f"{path}: line {line} has {len(row)} fields, the header {len(header)}")
+        cell = row[column].strip()
+        try:
+            value = float(cell)
+        except ValueError:
+            raise UsageError(f"{path}: line {line}: accel {cell!r} is not a number") from None
+        if not np.isfinite(value):
+            raise UsageError(f"{path}: line {line}: accel {cell!r} is not finite")
+        values.append(value)
+    if not values:
+        raise UsageError(f"{path}: no commands (need one row per control period)")
+    return np.array(values, dtype=np.float64)
+
+
+def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | None = None,
+                     overrides: Sequence[str] = ()) -> dict:
+    """Replay a command sequence (``read_actions``) on one design with the control settings.
+
+    The design is (spring_k N/m, zeta), else the model's nominal one. The
+    commands go through the actuator's limit rule (pogo_cli.control); the keys
+    are :func:`evaluate_design`'s, so a replayed trajectory and a design print
+    alike. More commands than control.horizon / control.dt periods is an
+    error; fewer simulate that many periods.
+    """
+    from pogo_cli.config import resolved
+    from pogo_cli.control.task import ControlTask
+    from pogo_cli.physics.params import Design
+    from pogo_cli.schema import validate_design
+
+    cfg = resolved(overrides)
+    commands = read_actions(path)
+    design = None
+    if spring_k is not None or zeta is not None:
+        if spring_k is None or zeta is None:
+            raise UsageError("give both --spring-k and --zeta, or neither (the model's design)")
+        valid = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
+        design = Design(valid.spring_k, valid.zeta)
+    task = ControlTask.from_config(cfg, design)
+    if commands.shape[0] > task.steps:
+        raise UsageError(f"{path}: {commands.shape[0]} commands, but control.horizon "
+                         f"{task.settings.horizon!r} s / control.dt {task.settings.dt!r} s is "
+                         f"{task.steps} periods")
+    outcomes = task.evaluate(commands).row(0)
+    _finite_or_fail(list(outcomes.values()), "simulate --actions")
+    return _result(task.model.spring_k, task.model.zeta, outcomes)

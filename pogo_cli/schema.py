@@ -522,6 +522,33 @@ class EnvConfig(_Section):
     observation: Literal["sums", "series"]
 
 
+class ControlConfig(_Section):
+    """The step-level control task (pogo_cli.control): a policy drives the actuator every ``dt`` s.
+
+    The actuator's limits A and V are the model's (actuator_max_accel,
+    actuator_max_velocity); its travel is x_a in [-travel, 0] m.
+    """
+
+    name: str = Field(min_length=1, max_length=100)
+    dt: Real = Field(ge=1.0e-4, le=1.0)                 # s, control period
+    horizon: Real = Field(gt=0.0, le=100.0)             # s, episode length
+    travel: Real = Field(gt=0.0, le=1.0)                # m, the actuator's travel below x_a = 0
+    actuator_start: Real = Field(ge=-1.0, le=0.0)       # m, x_a at the (evaluation) start
+    actuator_start_training: Literal["fixed", "uniform"]  # uniform: anywhere in the travel
+    rod_start: Literal["rest", "static"]                # x = 0, or the static compression -m_t g / k
+    landings: Optional[Int] = Field(ge=1, le=1000)      # end after this many landings (None: never)
+    reward: Literal["max_height", "height", "efficiency"]
+    height_scale: Real = Field(gt=0.0, le=100.0)        # m, the observation's unit of rod height
+    observe_design: bool                                 # append the design's normalised variables
+
+    @model_validator(mode="after")
+    def _within_travel(self) -> "ControlConfig":
+        if self.actuator_start < -self.travel:
+            raise ValueError(f"actuator_start {self.actuator_start!r} m is outside the travel "
+                             f"[{-self.travel!r}, 0] m")
+        return self
+
+
 #: Replay memory pogo lets one seed use (bytes): the `series` observation
 #: stores 2 x 4 x n_samples float32 per episode.
 MAX_REPLAY_BYTES = 4 * 2**30
@@ -542,6 +569,8 @@ class PogoConfig(_Section):
     episodes: Int = Field(ge=1, le=1_000_000)
     n_jobs: Int = Field(ge=1, le=1024)
     env: EnvConfig
+    task: Literal["design", "control"]
+    control: ControlConfig
     model: ModelConfig
     command: CommandConfig
     space: SpaceConfig

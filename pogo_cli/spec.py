@@ -24,6 +24,13 @@ OBSERVATIONS = ("sums", "series")
 NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"), ("launcher",))
 
 
+#: The control section given to experiments stored before it existed (0.6 and older; all of
+#: them design experiments, which never read it): conf/control/pogo.yaml as 0.7 ships it.
+CONTROL_BEFORE_0_7 = {"name": "pogo", "dt": 0.01, "horizon": 1.0, "travel": 0.008, "actuator_start": 0.0,
+                      "actuator_start_training": "fixed", "rod_start": "rest", "landings": None,
+                      "reward": "max_height", "height_scale": 0.1, "observe_design": False}
+
+
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
     """The original study's seed list: numpy.random.default_rng(base).integers(0, 10000).
 
@@ -55,6 +62,11 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
         for key in path[:-1]:
             node = node.get(key, {})
         node.pop(path[-1], None)
+    if identity.get("task", "design") == "design":
+        # The design task simulates the fixed command: the control section never enters its
+        # results, and every experiment stored before the key existed was a design one.
+        identity.pop("task", None)
+        identity.pop("control", None)
     return identity
 
 
@@ -162,6 +174,10 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
     if isinstance(model, dict):
         for key, value in _LEGACY_NOMINAL.items():
             model.setdefault(key, value)
+    if isinstance(config, dict) and "agent" in config and "task" not in config:
+        # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
+        config["task"] = "design"
+        config.setdefault("control", dict(CONTROL_BEFORE_0_7))
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
         from pogo_cli.agents import reference_backend

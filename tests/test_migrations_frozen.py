@@ -34,7 +34,7 @@ MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
 ASSETS = Path(__file__).parent / "assets"
 #: Release databases older than head.
 RELEASES = ("pogo-0.1.0.db", "pogo-0.2.0.db", "pogo-0.2.0-four.db", "pogo-0.3.0.db", "pogo-0.4.0.db",
-            "pogo-0.5.0.db")
+            "pogo-0.5.0.db", "pogo-0.6.0.db")
 #: Columns the migrations rewrite (checked on their own); every other stored value stays.
 REWRITTEN = {"experiments": {"config", "config_hash"}, "sweeps": {"config", "config_hash"}}
 
@@ -187,7 +187,8 @@ def test_release_database_upgrades_with_every_row_and_todays_hashes(tmp_path, as
     from pogo_cli import truth
 
     optima = after["stored"]["optima"]
-    assert len(optima) == {"pogo-0.3.0.db": 2, "pogo-0.4.0.db": 1, "pogo-0.5.0.db": 1}.get(asset, 0)
+    assert len(optima) == {"pogo-0.3.0.db": 2, "pogo-0.4.0.db": 1, "pogo-0.5.0.db": 1,
+                            "pogo-0.6.0.db": 1}.get(asset, 0)
     for config, config_hash in optima.values():
         assert config_hash == _optimum_hash(config)
         assert config_hash == truth.truth_spec([f"space={config['space']['name']}"]).config_hash

@@ -127,3 +127,16 @@ def test_a_stand_in_bound_before_the_switch_is_kept():
         assert namespace["f"] is stand_in
     finally:
         jit._KERNELS[:] = [entry for entry in jit._KERNELS if entry[0] is not namespace]
+
+
+def test_a_module_imported_after_the_switch_gets_compiled_kernels():
+    script = (
+        "from pogo_cli.physics import jit\n"
+        "jit.compile_kernels()\n"
+        "import numba\n"
+        "from pogo_cli.physics import simulator as S\n"  # imported after the switch
+        "assert isinstance(S.simulate_design, numba.core.dispatcher.Dispatcher)\n"
+        "assert S.prange is numba.prange and not hasattr(S._claim, '__code__')\n"
+        "print('ok')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]

@@ -57,13 +57,20 @@ def kernel(**options: Any) -> Callable[[Callable], Callable]:
     """
     def register(function: Callable) -> Callable:
         _KERNELS.append((function.__globals__, function.__name__, function, dict(options)))
+        if _compiled:  # a module imported after the switch: its kernels are numba's at once
+            import numba
+
+            return numba.njit(**options)(function)
         return function
     return register
 
 
 def compiled_name(namespace: dict[str, Any], name: str, factory: Callable[[], Any]) -> None:
-    """At the switch, bind ``namespace[name]`` to ``factory()`` (imports numba's objects lazily)."""
+    """At the switch, bind ``namespace[name]`` to ``factory()`` (imports numba's objects lazily);
+    after it, at once."""
     _COMPILED_NAMES.append((namespace, name, factory))
+    if _compiled:
+        namespace[name] = factory()
 
 
 def before_compile(hook: Callable[[], None]) -> None:

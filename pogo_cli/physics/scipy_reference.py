@@ -59,16 +59,33 @@ def simulate_naive(design: Design, params: ModelParams, command: CommandParams, 
 def simulate_converged(design: Design, params: ModelParams, command: CommandParams, rtol: float = 1e-12,
                        atol: float = 1e-14):
     """Rod samples x (m) and xdot (m/s) with every discontinuity handled as an event."""
+    cmd = JumpCommand.build(params, command)
+    return simulate_converged_segments(design, params, cmd.segment_starts, cmd.acceleration,
+                                       rtol=rtol, atol=atol)
+
+
+def simulate_converged_segments(design: Design, params: ModelParams, segment_starts, acceleration,
+                                x0: float = 0.0, v0: float = 0.0, n_samples: int | None = None,
+                                rtol: float = 1e-12, atol: float = 1e-14):
+    """:func:`simulate_converged` for any piecewise-constant actuator acceleration (a zero-order hold).
+
+    ``segment_starts`` (s) are the switching instants; ``acceleration(t)`` gives
+    xddot_a (m/s^2) at a time inside a segment (an array of per-segment values
+    works too). The rod starts at (x0 m, v0 m/s); ``n_samples`` samples of
+    ``params.sample_interval`` (default: the model's duration).
+    """
     p = params
-    cmd = JumpCommand.build(p, command)
+    if not callable(acceleration):
+        starts_array, values = np.asarray(segment_starts, dtype=float), np.asarray(acceleration, dtype=float)
+        acceleration = lambda t: values[max(int(np.searchsorted(starts_array, t, "right")) - 1, 0)]  # noqa: E731
     alpha, c = design.spring_k, design.damping_coefficient(p)
     m_t, L = p.total_mass, p.compression_limit
-    t_eval = np.arange(p.n_samples) * p.sample_interval
+    t_eval = np.arange(p.n_samples if n_samples is None else n_samples) * p.sample_interval
     t_final = t_eval[-1]
-    bounds = [t for t in cmd.segment_starts if 0.0 < t < t_final] + [t_final]
+    bounds = [t for t in segment_starts if 0.0 < t < t_final] + [t_final]
     out_x = np.full(t_eval.size, np.nan)
     out_v = np.full(t_eval.size, np.nan)
-    out_x[0] = out_v[0] = 0.0
+    out_x[0], out_v[0] = x0, v0
 
     def contact_accel(x, v, free):
         return -(alpha * x + p.spring_cubic * x**3 + c * v) / m_t + free
@@ -89,11 +106,11 @@ def simulate_converged(design: Design, params: ModelParams, command: CommandPara
         return s[1]
     leave_stop.terminal, leave_stop.direction = True, 1
 
-    t, x, v = 0.0, 0.0, 0.0
+    t, x, v = 0.0, float(x0), float(v0)
     seg_start = 0.0
     for seg_end in bounds:
         # Free acceleration of the rod (m/s^2) with the spring and damper unloaded.
-        free = -p.actuator_mass / m_t * float(cmd.acceleration(0.5 * (seg_start + seg_end))) - p.gravity
+        free = -p.actuator_mass / m_t * float(acceleration(0.5 * (seg_start + seg_end))) - p.gravity
         while t < seg_end:
             if x > 0.0 or (x == 0.0 and (v > 0.0 or (v == 0.0 and free > 0.0))):
                 mode, events = "flight", [touchdown]

@@ -417,6 +417,21 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
     number of samples written (len(out_x) on success; fewer if the event loop
     stopped making progress, which callers treat as failure, the rest then
     meaningless). See the module docstring for how each outcome is integrated.
+    The rod starts at rest at x = 0 (:func:`simulate_rod_outcomes_from` takes any start).
+    """
+    return simulate_rod_outcomes_from(0.0, 0.0, alpha, c, total_mass, mass_ratio, actuator_mass,
+                                      gravity, beta, limit, seg_starts, seg_accels, dt, n_sub,
+                                      out_x, out_v)
+
+
+@jit.kernel(cache=True)
+def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta,
+                               limit, seg_starts, seg_accels, dt, n_sub, out_x, out_v):
+    """:func:`simulate_rod_outcomes` from the rod state x0 (m, -limit <= x0) and v0 (m/s) at t = 0.
+
+    The actuator starts at rest (its velocity integrates the segments from 0).
+    The max compression counts the start: a rod that starts compressed has at
+    least -x0.
     """
     n_samples = out_x.shape[0]
     # Every loop pass advances to a grid point, a command switch or an event;
@@ -427,16 +442,16 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
     t_final = (n_samples - 1) * dt
     n_seg = seg_starts.shape[0]
     t = 0.0
-    x = 0.0
-    v = 0.0
-    out_x[0] = 0.0
-    out_v[0] = 0.0
+    x = x0
+    v = v0
+    out_x[0] = x0
+    out_v[0] = v0
     k_next = 1
     written = 1
     # Outcome accumulators, per kg of actuator where marked (m_a applied at the end).
     work = 0.0       # integral of |P| / m_a, J/kg
     peak = 0.0       # max |P| / m_a, W/kg
-    low = 0.0        # min x, m
+    low = min(0.0, x0)  # min x, m
     cmd_work = 0.0   # integral of |xddot_a xdot_a|, J/kg
     va_seg = 0.0     # xdot_a at the segment's start, m/s
     a_cur = 0.0      # contact acceleration at (x, v), valid while a_known
@@ -686,6 +701,14 @@ def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, be
     written, energy, peak, compression, cmd_energy = simulate_rod_outcomes(
         alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit, seg_starts, seg_accels,
         dt, n_sub, out_x, out_v)
+    return _outcome_row(written, energy, peak, compression, cmd_energy, dt, actuator_sums[0],
+                        actuator_sums[1], out_x, out_v, row)
+
+
+@jit.kernel(cache=True)
+def _outcome_row(written, energy, peak, compression, cmd_energy, dt, actuator_sum_x, actuator_sum_v,
+                 out_x, out_v, row):
+    """Write a simulation's outcomes (physics.outcomes' order) to ``row``; returns ``written``."""
     if written != out_x.shape[0]:
         row[:] = np.nan
         return written
@@ -700,8 +723,8 @@ def simulate_design(alpha, c, total_mass, mass_ratio, actuator_mass, gravity, be
     row[5] = cmd_energy
     row[6] = sequential_sum(out_x)
     row[7] = sequential_sum(out_v)
-    row[8] = actuator_sums[0]
-    row[9] = actuator_sums[1]
+    row[8] = actuator_sum_x
+    row[9] = actuator_sum_v
     # A state that became NaN (a NaN design) ran to the end without a result:
     # no outcome of it means anything.
     for i in range(row.shape[0]):
@@ -1017,6 +1040,29 @@ def sample_actuator(starts, accels, vels, poss, n_seg, dt, out_x, out_v):
     j = 0
     for k in range(out_x.shape[0]):
         j, out_x[k], out_v[k] = _actuator_at(starts, accels, vels, poss, n_seg, j, k * dt)
+
+
+@jit.kernel(cache=True)
+def simulate_trajectory(x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                        seg_starts, seg_accels, seg_vels, seg_poss, dt, n_sub, out_x, out_v, row):
+    """Simulate the rod under any actuator trajectory; samples to ``out_x``/``out_v``, outcomes to ``row``.
+
+    The trajectory is piecewise-constant acceleration: segments from
+    ``seg_starts`` (s) with ``seg_accels`` (m/s^2), and the actuator's
+    velocity (m/s) and position (m) at each start (continuous: a controller's
+    applied command, control.actuator). The rod starts at (x0 m, v0 m/s),
+    the actuator at rest; the run ends at (len(out_x) - 1) dt. Units and
+    outcomes as :func:`simulate_design` (the same integrator and outcome
+    code); returns the number of samples written.
+    """
+    n_seg = seg_starts.shape[0]
+    sum_xa, sum_va = sampled_actuator_sums(seg_starts, seg_accels, seg_vels, seg_poss, n_seg,
+                                           out_x.shape[0], dt)
+    written, energy, peak, compression, cmd_energy = simulate_rod_outcomes_from(
+        x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit, seg_starts,
+        seg_accels, dt, n_sub, out_x, out_v)
+    return _outcome_row(written, energy, peak, compression, cmd_energy, dt, sum_xa, sum_va, out_x,
+                        out_v, row)
 
 
 @jit.kernel(cache=True)

@@ -1,0 +1,284 @@
+"""The control task: one design, a command sequence (or a policy) driving the actuator every dt.
+
+:class:`ControlTask` is to the control task what ``problem.DesignProblem`` is
+to the design task: built once from the validated config, one identity, and
+:meth:`ControlTask.rollout` is the one way a command sequence is simulated
+(``ControlEnv``, ``pogo simulate --actions``, the trajectory optimum).
+
+Each control period's command goes through the actuator's limit rule
+(control.actuator), which gives exact piecewise-constant segments; the rod is
+then simulated by the design simulator's own kernel and outcome code
+(physics.simulator.simulate_trajectory), on the same 1 ms samples, events
+located, no Euler steps. No torch, SQL or Hydra here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pogo_cli.control import actuator
+from pogo_cli.physics import jit
+from pogo_cli.physics.outcomes import NAMES, Outcomes
+from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
+from pogo_cli.rewards import Reward
+
+REWARDS = ("max_height", "height", "efficiency")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The control section (schema.ControlConfig), in SI units: periods and horizon in s, travel
+    and start positions in m."""
+
+    name: str
+    dt: float
+    horizon: float
+    travel: float
+    actuator_start: float
+    actuator_start_training: str
+    rod_start: str
+    landings: int | None
+    reward: str
+    height_scale: float
+    observe_design: bool
+
+    @classmethod
+    def from_config(cls, control) -> "ControlSettings":
+        return cls(**control.model_dump())
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One simulated episode of a command sequence.
+
+    ``t`` (s), ``x`` (m), ``xdot`` (m/s), ``x_a`` (m), ``xdot_a`` (m/s): the 1 ms
+    samples up to the episode's end. ``commands`` (m/s^2): what was commanded
+    each step (clipped to [-A, A]); ``segments``: (start s, applied
+    acceleration m/s^2) of the actuator's trajectory. ``rewards``: each
+    step's reward; ``outcomes``: the episode's outcomes (physics.outcomes),
+    computed by the design simulator's code.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    x_a: np.ndarray
+    xdot_a: np.ndarray
+    commands: np.ndarray
+    segment_starts: np.ndarray
+    segment_accels: np.ndarray
+    rewards: np.ndarray
+    outcome_values: np.ndarray = field(repr=False)
+
+    @property
+    def steps(self) -> int:
+        return int(self.commands.shape[0])
+
+    @property
+    def episode_return(self) -> float:
+        """The sum of the step rewards, left to right."""
+        total = 0.0
+        for value in self.rewards.tolist():
+            total += value
+        return total
+
+    @property
+    def outcomes(self) -> dict[str, float]:
+        return {name: float(v) for name, v in zip(NAMES, self.outcome_values)}
+
+
+@dataclass(frozen=True)
+class ControlTask:
+    """A design (the model's spring constant and damping ratio) and the control settings."""
+
+    model: ModelParams
+    settings: ControlSettings
+    identity: dict = field(repr=False, compare=False)  # {model, control}, normalised
+    min_substeps: int = DEFAULT_SUBSTEPS
+
+    @classmethod
+    def from_config(cls, cfg, design: Design | None = None) -> "ControlTask":
+        """From a validated ``schema.PogoConfig``; ``design`` replaces the model's nominal one."""
+        model = ModelParams(**cfg.model.model_dump())
+        if design is not None:
+            model = replace(model, spring_k=float(design.spring_k), zeta=float(design.zeta))
+        settings = ControlSettings.from_config(cfg.control)
+        check_settings(model, settings)
+        dump = cfg.model_dump(mode="json")
+        identity = {"model": {**dump["model"], "spring_k": model.spring_k, "zeta": model.zeta},
+                    "control": dump["control"]}
+        return cls(model, settings, identity)
+
+    # -- the grid -------------------------------------------------------------
+
+    @property
+    def design(self) -> Design:
+        return Design(self.model.spring_k, self.model.zeta)
+
+    @property
+    def steps(self) -> int:
+        """Control periods in the horizon."""
+        return int(round(self.settings.horizon / self.settings.dt))
+
+    @property
+    def samples_per_step(self) -> int:
+        """1 ms samples (model.sample_interval) per control period."""
+        return int(round(self.settings.dt / self.model.sample_interval))
+
+    def step_start(self, k: int) -> float:
+        """Start of control period k (s): the sample grid's own time of that sample, exactly."""
+        return (k * self.samples_per_step) * self.model.sample_interval
+
+    def period_starts(self, steps: int) -> np.ndarray:
+        """Starts of periods 0..steps (s; the last is the end of period steps - 1)."""
+        return np.arange(steps + 1) * self.samples_per_step * self.model.sample_interval
+
+    @property
+    def accel_max(self) -> float:
+        return float(self.model.actuator_max_accel)
+
+    @property
+    def velocity_max(self) -> float:
+        return float(self.model.actuator_max_velocity)
+
+    @property
+    def travel_low(self) -> float:
+        return -float(self.settings.travel)
+
+    @property
+    def rod_start(self) -> tuple[float, float]:
+        """(x m, xdot m/s) at t = 0: at rest at x = 0, or on the static compression -m_t g / k
+        (the spring stop caps it)."""
+        if self.settings.rod_start == "rest" or self.model.spring_k == 0.0:
+            return 0.0, 0.0
+        p = self.model
+        static = -p.total_mass * p.gravity / p.spring_k
+        return max(static, -p.compression_limit), 0.0
+
+    def reward(self) -> Reward:
+        """The design reward that judges an episode's outcomes (max height, or height per joule)."""
+        return Reward("efficiency" if self.settings.reward == "efficiency" else "height")
+
+    # -- simulation ---------------------------------------------------------
+
+    def segment_buffers(self, steps: int | None = None) -> tuple[np.ndarray, ...]:
+        """Empty (starts, accels, velocities, positions) buffers for ``steps`` periods' segments."""
+        n = (self.steps if steps is None else steps) * actuator.MAX_PHASES + 1
+        return tuple(np.empty(n) for _ in range(4))
+
+    def advance(self, position: float, velocity: float, command: float, k: int, buffers, n_seg: int):
+        """Apply command (m/s^2) in period k from the actuator at (position m, velocity m/s):
+        (new segment count, x_a m, xdot_a m/s at the period's end)."""
+        starts, accels, vels, poss = buffers
+        return actuator.advance_actuator(float(position), float(velocity), float(command),
+                                         self.step_start(k), self.step_start(k + 1) - self.step_start(k),
+                                         self.accel_max, self.velocity_max, self.travel_low, 0.0,
+                                         starts, accels, vels, poss, int(n_seg))
+
+    def simulate(self, buffers, n_seg: int, steps: int):
+        """The rod over the first ``steps`` periods of the segments: (x, xdot samples, outcome row).
+
+        A simulation that cannot finish raises physics.simulator.SimulationError.
+        """
+        from pogo_cli.physics import simulator
+
+        jit.use_for(1)
+        p = self.model
+        n_samples = steps * self.samples_per_step + 1
+        xs, vs = np.full((2, n_samples), np.nan)
+        row = np.empty(len(NAMES))
+        starts, accels, vels, poss = (b[:n_seg] for b in buffers)
+        x0, v0 = self.rod_start
+        c = Design(p.spring_k, p.zeta).damping_coefficient(p)
+        n_sub = simulator.stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic,
+                                            p.compression_limit, p.sample_interval, self.min_substeps)
+        written = simulator.simulate_trajectory(
+            float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
+            float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
+            poss, p.sample_interval, n_sub, xs, vs, row)
+        if written != n_samples:
+            raise simulator.SimulationError(
+                f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation stopped at "
+                f"sample {written} of {n_samples}")
+        return xs, vs, row
+
+    def landed(self, x: np.ndarray, k: int) -> int:
+        """Landings (a 1 ms sample above the ground followed by one on it) inside period k."""
+        spp = self.samples_per_step
+        piece = x[k * spp:(k + 1) * spp + 1]
+        return int(np.count_nonzero((piece[:-1] > 0.0) & (piece[1:] <= 0.0)))
+
+    def step_reward(self, x_end: float, last: bool, row: np.ndarray) -> float:
+        """The reward of one period: the rod height (m) at its end (``height``), or the episode's
+        judged outcome at its last period (``max_height`` in m, ``efficiency`` in m/J)."""
+        if self.settings.reward == "height":
+            return float(x_end)
+        if not last:
+            return 0.0
+        return self.reward().value({name: float(v) for name, v in zip(NAMES, row)})
+
+    def rollout(self, commands, actuator_start: float | None = None) -> Rollout:
+        """Simulate a command sequence (m/s^2, one per period; at most ``steps``).
+
+        The episode ends after the last command, or earlier after ``landings``
+        landings, exactly as ControlEnv's episode with the same actions.
+        """
+        commands = np.asarray(commands, dtype=np.float64).ravel()
+        if commands.shape[0] > self.steps:
+            raise ValueError(f"{commands.shape[0]} commands for a horizon of {self.steps} periods")
+        if not np.all(np.isfinite(commands)):
+            raise ValueError("every command must be a finite acceleration")
+        commands = np.clip(commands, -self.accel_max, self.accel_max)
+        start = self.settings.actuator_start if actuator_start is None else float(actuator_start)
+        buffers = self.segment_buffers(commands.shape[0])
+        steps = commands.shape[0]
+        n_seg, _, _ = actuator.applied_segments(commands, self.period_starts(steps), float(start),
+                                                self.accel_max, self.velocity_max, self.travel_low, 0.0,
+                                                *buffers)
+        xs, vs, row = self.simulate(buffers, n_seg, steps)
+        if self.settings.landings is not None:
+            count = 0
+            for k in range(steps):
+                count += self.landed(xs, k)
+                if count >= self.settings.landings:
+                    if k + 1 < steps:
+                        steps = k + 1
+                        n_seg = int(np.searchsorted(buffers[0][:n_seg], self.step_start(steps), "left"))
+                        xs, vs, row = self.simulate(buffers, n_seg, steps)
+                    break
+        rewards = np.array([self.step_reward(xs[(k + 1) * self.samples_per_step], k + 1 == steps, row)
+                            for k in range(steps)])
+        t = np.arange(xs.shape[0]) * self.model.sample_interval
+        x_a, xdot_a = np.empty((2, xs.shape[0]))
+        from pogo_cli.physics import simulator
+
+        starts, accels, vels, poss = (b[:n_seg] for b in buffers)
+        simulator.sample_actuator(starts, accels, vels, poss, n_seg, self.model.sample_interval, x_a, xdot_a)
+        return Rollout(t, xs, vs, x_a, xdot_a, commands[:steps].copy(), starts.copy(), accels.copy(),
+                       rewards, row)
+
+    def evaluate(self, commands) -> Outcomes:
+        """Outcomes of one command sequence (one row), as for a design."""
+        return Outcomes(self.rollout(commands).outcome_values[None, :])
+
+
+def check_settings(model: ModelParams, settings: ControlSettings) -> None:
+    """Refuse control settings the grid cannot honour (UsageError naming the key)."""
+    from pogo_cli.errors import UsageError
+
+    ratio = settings.dt / model.sample_interval
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise UsageError(f"control.dt: {settings.dt!r} s is not a whole number of model.sample_interval "
+                         f"({model.sample_interval!r} s)")
+    steps = settings.horizon / settings.dt
+    if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
+        raise UsageError(f"control.horizon: {settings.horizon!r} s is not a whole number of control.dt "
+                         f"({settings.dt!r} s)")
+    if round(steps) > 100_000:
+        raise UsageError(f"control.horizon: {round(steps)} control periods; at most 100000")
+    if not math.isfinite(model.spring_k):
+        raise UsageError("model.spring_k must be finite")
