@@ -20,6 +20,7 @@ from pogo_cli.agents.fused_td3 import FusedTD3, _FlatMLP, _FusedAdam
 from pogo_cli.agents.td3 import build_model, denormals_flushed, train_seed
 from pogo_cli.config import build_run_spec
 from pogo_cli.env import make_env
+from pogo_cli.spec import CONTROL_BEFORE_0_7
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.5.0.db"
 
@@ -219,6 +220,8 @@ def test_0_5_databases_upgrade_with_the_sb3_backend_and_resume_bit_for_bit(tmp_p
     for (i, old, old_hash), (j, new, new_hash) in zip(before, after):
         old, new = json.loads(old), json.loads(new)
         assert (i, old_hash) == (j, new_hash)  # hashes kept
+        # 0009_control_task gives every experiment its task (test_control_task.py).
+        assert (new.pop("task"), new.pop("control")) == ("design", CONTROL_BEFORE_0_7)
         if old["agent"]["name"] == "td3":
             assert new["agent"] == {**old["agent"], "backend": "sb3"}
             assert {k: v for k, v in new.items() if k != "agent"} == {k: v for k, v in old.items() if k != "agent"}

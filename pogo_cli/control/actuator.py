@@ -64,21 +64,16 @@ def _phase(position, velocity, accel, accel_max, velocity_max, low, high, remain
     and what ends it: 0 the period, 1 speed limit, 2 rest (velocity 0), 3 the envelope."""
     length = remaining
     event = 0
-    if accel != 0.0 and velocity * accel < 0.0:  # slowing down: the velocity's zero
-        t = -velocity / accel
-        if t < length:
-            length = t
-            event = 2
-    if accel > 0.0 and velocity < velocity_max:
-        t = (velocity_max - velocity) / accel
-        if t < length:
-            length = t
-            event = 1
-    elif accel < 0.0 and velocity > -velocity_max:
-        t = (-velocity_max - velocity) / accel
-        if t < length:
-            length = t
-            event = 1
+    # Each candidate is compared before it is divided out (a tiny acceleration would overflow).
+    if accel != 0.0 and velocity * accel < 0.0 and abs(velocity) < length * abs(accel):
+        length = -velocity / accel  # slowing down: the velocity's zero
+        event = 2
+    if accel > 0.0 and velocity < velocity_max and velocity_max - velocity < length * accel:
+        length = (velocity_max - velocity) / accel
+        event = 1
+    elif accel < 0.0 and velocity > -velocity_max and velocity + velocity_max < -length * accel:
+        length = (-velocity_max - velocity) / accel
+        event = 1
     # The envelope of the end the actuator moves towards (velocity's sign, else accel's).
     direction = 1.0 if velocity > 0.0 or (velocity == 0.0 and accel > 0.0) else -1.0
     if velocity == 0.0 and accel == 0.0:
