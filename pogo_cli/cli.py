@@ -322,11 +322,26 @@ def optimum(
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
-    specs = [truth.truth_spec(config.load(o)) for o in override_sets]  # validate all before any work
+    cfgs = [config.load(o) for o in override_sets]  # validate all before any work
+    specs = [cfg if cfg.task == "control" else truth.truth_spec(cfg) for cfg in cfgs]
     store = Store.open(db)
     results = []
     try:
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
+            if getattr(spec, "task", None) == "control":
+                from pogo_cli.control.truth import ground_truth as control_truth
+
+                found = control_truth(spec, store, refresh=refresh)
+                if fmt is Format.json:
+                    result = _control_optimum_json(found)
+                    results.append({"overrides": problem, **result} if multirun else result)
+                    continue
+                block = _control_optimum_text(spec, found)
+                if multirun:
+                    block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
+                sys.stdout.write(block)
+                sys.stdout.flush()
+                continue
             found, status = truth.ground_truth(spec, store, refresh=refresh)
             reused = status in ("reused", "kept")
             if spec.reward.multi_objective and fmt is Format.json:
@@ -392,6 +407,34 @@ def _front_text(spec, front, status: str, shown: int = 9) -> str:
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
     lines.append("  ".join(h.rjust(w) for h, w in zip(header, widths)))
     lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _control_optimum_json(found) -> dict:
+    """`pogo optimum task=control --format json`: the trajectory optimum and the stutter beside it."""
+    best = found.optimum
+    return {"max_height": best.height, "reward_value": best.value, "commands": [float(u) for u in best.commands],
+            "stutter_max_height": found.stutter_height, "stutter_reward_value": found.stutter_value,
+            "gain_over_stutter": found.gain, "method": best.method, "evaluations": best.evaluations,
+            "wall_s": best.wall_s, "status": found.status, "reused": found.status in ("reused", "kept")}
+
+
+def _control_optimum_text(cfg, found) -> str:
+    """`pogo optimum task=control`'s text block: the best open-loop trajectory against the stutter."""
+    best = found.optimum
+    how = {"reused": "reused stored optimum", "stored": "stored", "replaced": "replaced the stored optimum",
+           "kept": "the stored optimum is as good or better; kept"}[found.status]
+    control = cfg.control
+    lines = [f"trajectory optimum of control {control.name}, reward {control.reward}: {best.method}, "
+             f"{best.evaluations} evaluations, {best.wall_s:.1f} s ({how})",
+             f"spring_k           {cfg.model.spring_k:.9g} N/m",
+             f"zeta               {cfg.model.zeta:.9g}",
+             f"max_height         {best.height:.9g} m",
+             f"reward             {best.value:.9g}",
+             f"stutter max_height {found.stutter_height:.9g} m (the fixed command on the same design)",
+             f"stutter reward     {found.stutter_value:.9g}",
+             f"gain               {found.gain:+.1%} in max height over the stutter",
+             f"commands           {len(best.commands)} periods of {control.dt:g} s (optimum_points, kind command)"]
     return "\n".join(lines) + "\n"
 
 

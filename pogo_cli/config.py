@@ -442,6 +442,8 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
     would be part of the config and so of the experiment's identity: the
     same experiment under another name (issue 14).
     """
+    if valid.task == "control":  # one design, the model's: the space is not searched
+        return
     targets = {variable.target: name for name, variable in valid.space.variables.items()}
     shadowed = [(item, item.partition("=")[0].lstrip("+")) for item in overrides
                 if "=" in item and item.partition("=")[0].lstrip("+") in targets]

@@ -21,6 +21,7 @@ import numpy as np
 
 from pogo_cli.control import actuator
 from pogo_cli.physics import jit
+from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
@@ -239,6 +240,23 @@ class ControlTask:
         n_seg, _, _ = actuator.applied_segments(commands, self.period_starts(steps), float(start),
                                                 self.accel_max, self.velocity_max, self.travel_low, 0.0,
                                                 *buffers)
+        return self._episode(buffers, n_seg, steps, commands)
+
+    def stutter_rollout(self, command: CommandParams) -> Rollout:
+        """The paper's fixed command (physics.command; its switches need not fall on the control
+        grid) as an episode of this task: the same start, horizon, landings and reward. With
+        ``control=pogo`` its outcomes are the design simulator's, bit for bit."""
+        from pogo_cli.physics import simulator
+
+        buffers = self.segment_buffers(max(self.steps, simulator.COMMAND_MAX_SEGMENTS))
+        p = self.model
+        n_seg = simulator.command_segments(float(command.stroke_down), float(command.stroke_up),
+                                           float(command.pause), self.accel_max, self.velocity_max,
+                                           *buffers)
+        return self._episode(buffers, n_seg, self.steps, np.full(self.steps, np.nan))
+
+    def _episode(self, buffers, n_seg: int, steps: int, commands: np.ndarray) -> Rollout:
+        """The episode of these segments over ``steps`` periods (ended early by the landings)."""
         xs, vs, row = self.simulate(buffers, n_seg, steps)
         if self.settings.landings is not None:
             count = 0
@@ -260,6 +278,21 @@ class ControlTask:
         simulator.sample_actuator(starts, accels, vels, poss, n_seg, self.model.sample_interval, x_a, xdot_a)
         return Rollout(t, xs, vs, x_a, xdot_a, commands[:steps].copy(), starts.copy(), accels.copy(),
                        rewards, row)
+
+    @property
+    def truth_identity(self) -> dict:
+        """What the best open-loop sequence depends on: the model (with the design) and the
+        control settings an evaluation rollout reads (not the training start, the observation)."""
+        control = {k: v for k, v in self.identity["control"].items()
+                   if k not in ("name", "actuator_start_training", "height_scale", "observe_design")}
+        return {"task": "control", "model": self.identity["model"], "control": control}
+
+    @property
+    def config_hash(self) -> str:
+        """The hash the task's trajectory optimum is stored under."""
+        from pogo_cli.problem import canonical_hash
+
+        return canonical_hash(self.truth_identity)
 
     def evaluate(self, commands) -> Outcomes:
         """Outcomes of one command sequence (one row), as for a design."""

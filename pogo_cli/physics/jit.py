@@ -74,8 +74,11 @@ def compiled_name(namespace: dict[str, Any], name: str, factory: Callable[[], An
 
 
 def before_compile(hook: Callable[[], None]) -> None:
-    """Run ``hook()`` at the switch, before numba is imported (e.g. to steer numba's own imports)."""
+    """Run ``hook()`` at the switch, before numba is imported (e.g. to steer numba's own imports);
+    after the switch (a module imported later), at once: still before its kernels first load."""
     _BEFORE_COMPILE.append(hook)
+    if _compiled:
+        hook()
 
 
 def is_compiled() -> bool:

@@ -532,6 +532,49 @@ class Store:
             conn.execute(insert(OptimumPoint), rows)
         return True
 
+    def find_trajectory_optimum(self, task):
+        """The stored trajectory optimum (control.truth.TrajectoryOptimum) of a control task, or None."""
+        from pogo_cli.control.truth import TrajectoryOptimum
+
+        with self.engine.connect() as conn:
+            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == task.config_hash)).first()
+            if row is None:
+                return None
+            points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
+                OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
+                OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
+        commands = np.array([value for _, value in points], dtype=float)
+        if [point for point, _ in points] != list(range(task.steps)):
+            raise RuntimeFault(f"the stored trajectory optimum has {len(points)} of {task.steps} commands; "
+                               "run `pogo optimum task=control --refresh`")
+        return TrajectoryOptimum(commands, row.value, row.height, row.method, row.evaluations, row.wall_s)
+
+    def write_trajectory_optimum(self, task, optimum, *, replace: bool = False) -> bool:
+        """Store a control task's trajectory optimum: its optima row (the design, max height,
+        return) and one optimum_points row per period (kind ``command``, name ``accel``, m/s^2),
+        in one transaction; ``replace``: instead of the stored one. False: another pogo stored
+        one meanwhile (kept)."""
+        from sqlalchemy import delete
+
+        settings = task.settings
+        what = f"trajectory optimum of control {settings.name} (reward {settings.reward})"
+        values = dict(space=f"control-{settings.name}", reward=settings.reward, config_hash=task.config_hash,
+                      config=task.truth_identity, design={"spring_k": task.model.spring_k, "zeta": task.model.zeta},
+                      height=float(optimum.height), value=float(optimum.value), method=optimum.method,
+                      evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
+                      created_at=datetime.now(timezone.utc), pogo_version=__version__)
+        with writing(self.engine, what, "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
+            if replace:
+                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == task.config_hash))
+            optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
+                                      .returning(OptimumRow.id)).scalar_one_or_none()
+            if optimum_id is None:
+                return False
+            conn.execute(insert(OptimumPoint), [
+                {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
+                for k, u in enumerate(optimum.commands)])
+        return True
+
     # -- frames for reports and notebooks ----------------------------------
 
     def experiments(self) -> pd.DataFrame:
