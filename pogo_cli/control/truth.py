@@ -6,8 +6,8 @@ commands: that sequence is the ground truth of every learned controller.
 Two searches, the better kept:
 
 * CMA-ES with IPOP restarts (the ``cmaes`` package, Optuna's CMA-ES) over
-  the piecewise-constant sequence itself, one variable per period in
-  [-1, 1] (times A); each restart doubles the population;
+  the piecewise-constant sequence itself, one variable per period, clipped
+  to [-1, 1] (times A); each restart doubles the population;
 * scipy's differential evolution over a bang-bang parametrisation: the first
   sign and ``switches`` switching instants (fractions of the horizon) of a
   command that alternates between -A and +A; a period holding a switch
@@ -30,8 +30,8 @@ from pogo_cli.control.rollouts import evaluate_sequences
 METHOD = "cma-es ipop + de bang-bang"
 
 #: Default search budgets (rollouts): CMA-ES's across its restarts, DE's across its generations.
-CMA_EVALUATIONS = 200_000
-DE_EVALUATIONS = 60_000
+CMA_EVALUATIONS = 60_000
+DE_EVALUATIONS = 40_000
 SWITCHES = 8
 
 
@@ -95,10 +95,11 @@ def _cma_ipop(evaluate: _Counter, dim: int, seed: int, budget: int) -> None:
 
     rng = np.random.default_rng(seed)
     popsize = 4 + int(3 * math.log(dim))
-    bounds = np.tile([-1.0, 1.0], (dim, 1))
     while evaluate.evaluations < budget:
-        optimizer = CMA(mean=rng.uniform(-0.5, 0.5, dim), sigma=0.5, bounds=bounds,
-                        population_size=popsize, seed=int(rng.integers(2**31 - 1)))
+        # Unbounded, each variable clipped to [-1, 1] when evaluated: the optimum sits mostly on
+        # the bounds (bang-bang), where cmaes' bounded sampling would resample most candidates.
+        optimizer = CMA(mean=rng.uniform(-0.5, 0.5, dim), sigma=0.5, population_size=popsize,
+                        seed=int(rng.integers(2**31 - 1)))
         while evaluate.evaluations < budget:
             unit = np.array([optimizer.ask() for _ in range(optimizer.population_size)])
             returns = evaluate(unit)
@@ -124,9 +125,12 @@ def _de_bang_bang(evaluate: _Counter, steps: int, seed: int, budget: int, switch
                            vectorized=True, updating="deferred", polish=False, init="sobol")
 
 
-def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int = CMA_EVALUATIONS,
-                            de_evaluations: int = DE_EVALUATIONS, switches: int = SWITCHES) -> TrajectoryOptimum:
-    """The best open-loop command sequence of ``task`` found by both searches (see the module)."""
+def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int | None = None,
+                            de_evaluations: int | None = None, switches: int = SWITCHES) -> TrajectoryOptimum:
+    """The best open-loop command sequence of ``task`` found by both searches (see the module);
+    budgets in rollouts (None: CMA_EVALUATIONS, DE_EVALUATIONS)."""
+    cma_evaluations = CMA_EVALUATIONS if cma_evaluations is None else cma_evaluations
+    de_evaluations = DE_EVALUATIONS if de_evaluations is None else de_evaluations
     start = time.perf_counter()
     evaluate = _Counter(task)
     if de_evaluations > 0:
