@@ -8,6 +8,11 @@ defaults:
   - agent: td3
   - launcher: local
   - control: pogo
+  # design: the paper's task, a learner picks designs for the fixed command. control: a policy
+  # drives the actuator every control.dt on one design (conf/control/).
+  - task: design
+  # A learner's settings for the task, where they differ (conf/agent_task/<agent>-<task>.yaml).
+  - optional agent_task: ${agent}-${task}
   - _self_
 
 # Experiment name; null derives "<space>-<reward>-<agent>".
@@ -16,10 +21,6 @@ name: null
 seeds:
   count: 100       # how many of the seed list to train (the first N)
   base: 70504      # seeds = numpy.random.default_rng(base).integers(0, 10000, size=count)
-
-# design: the paper's task, a learner picks designs for the fixed command. control: a policy
-# drives the actuator every control.dt on one design (conf/control/).
-task: design
 
 episodes: 1000     # episodes (= designs tried) per agent
 n_jobs: 2          # parallel worker processes

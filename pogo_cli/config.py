@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from pogo_cli.spec import RunSpec
 
 #: Config groups and the directory they live in under conf/.
-GROUPS = ("model", "command", "space", "reward", "agent", "launcher")
+GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task")
 
 
 def group_options(group: str) -> list[str]:

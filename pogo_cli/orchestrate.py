@@ -170,8 +170,9 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     several = [(o, s) for o, s in zip(outcomes, specs) if s.problem.reward.multi_objective]
     blocks = []
     if single or not several:
-        last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name)]
-        others = [o.experiment_id for o, s in single if not learns_last_episode(s.agent_name)]
+        # A controller's learned design is the one it was given; its rollout is its recommendation.
+        last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name) and s.task == "design"]
+        others = [o.experiment_id for o, s in single if o.experiment_id not in last]
         frame = pd.concat([store.learned_designs(last), store.recommended_designs(others)])
         blocks.append((SUMMARY_COLUMNS, summarize(frame)))
     if several:

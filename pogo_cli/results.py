@@ -54,6 +54,13 @@ class SeedResult:
     outcomes: np.ndarray | None = None  # (n, len(physics.outcomes.NAMES)): every outcome per episode
     #: A multi-objective reward's objectives, (name, values) each; None: one objective, ``reward``.
     objectives: tuple[tuple[str, np.ndarray], ...] | None = None
+    #: Other per-episode values, (kind, name, values): a controller's episode length
+    #: (``episode``, ``steps``, env steps).
+    extra_values: tuple[tuple[str, str, np.ndarray], ...] = ()
+    #: A controller's evaluation rollout, (kind, name, values): ``sample`` series at the 1 ms
+    #: samples (t s, x m, xdot m/s, x_a m, xdot_a m/s), ``period`` series per control period
+    #: (command m/s^2, reward). Stored in rollout_values.
+    rollout: tuple[tuple[str, str, np.ndarray], ...] = ()
 
     def stored_values(self) -> list[tuple[str, str, np.ndarray]]:
         """(kind, name, values per episode) of everything stored of its episodes: every
@@ -71,6 +78,7 @@ class SeedResult:
                      for j, name in enumerate(("sum_x", "sum_xdot", "sum_xa", "sum_xadot"))]
         objectives = self.objectives if self.objectives is not None else (("reward", self.reward),)
         rows += [("objective", name, values) for name, values in objectives]
+        rows += list(self.extra_values)
         return rows
 
     def design_matrix(self) -> np.ndarray:

@@ -334,6 +334,44 @@ class TD3Config(_Section):
         return self
 
 
+class SACConfig(_Section):
+    """stable-baselines3 SAC, a step-level controller (task=control); every setting explicit."""
+
+    name: Literal["sac"]
+    backend: Literal["sb3"]  # SB3's own SAC.train (the only one; part of the identity, as TD3's)
+    learning_rate: Real = Field(gt=0.0, le=1.0)
+    buffer_size: Int = Field(ge=1, le=10_000_000)
+    learning_starts: Int = Field(ge=0, le=10_000_000)
+    batch_size: Int = Field(ge=1, le=65_536)
+    tau: Real = Field(gt=0.0, le=1.0)
+    gamma: Real = Field(ge=0.0, le=1.0)
+    train_freq: Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
+                          BeforeValidator(_as_tuple)]
+    gradient_steps: Int = Field(ge=1, le=1000)
+    ent_coef: Union[Literal["auto"], Annotated[Real, Field(gt=0.0, le=100.0)]]
+    target_entropy: Union[Literal["auto"], Real]
+    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(_as_tuple),
+                        Field(min_length=1, max_length=8)]
+
+
+class PPOConfig(_Section):
+    """stable-baselines3 PPO, a step-level controller (task=control); every setting explicit."""
+
+    name: Literal["ppo"]
+    learning_rate: Real = Field(gt=0.0, le=1.0)
+    n_steps: Int = Field(ge=2, le=1_000_000)
+    batch_size: Int = Field(ge=2, le=1_000_000)
+    n_epochs: Int = Field(ge=1, le=1000)
+    gamma: Real = Field(ge=0.0, le=1.0)
+    gae_lambda: Real = Field(ge=0.0, le=1.0)
+    clip_range: Real = Field(gt=0.0, le=10.0)
+    ent_coef: Real = Field(ge=0.0, le=100.0)
+    vf_coef: Real = Field(ge=0.0, le=100.0)
+    max_grad_norm: Real = Field(gt=0.0, le=1000.0)
+    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(_as_tuple),
+                        Field(min_length=1, max_length=8)]
+
+
 class RandomConfig(_Section):
     """Optuna's RandomSampler: independent uniform designs (seeded from the trial seed)."""
 
@@ -427,8 +465,9 @@ class MOTPEConfig(_Section):
 
 
 #: Learners behind one ``agent`` group, told apart by ``name``.
-AgentConfig = Annotated[Union[TD3Config, RandomConfig, SobolConfig, GridConfig, CmaEsConfig,
-                              TPEConfig, GPConfig, NSGA2Config, MOTPEConfig], Field(discriminator="name")]
+AgentConfig = Annotated[Union[TD3Config, SACConfig, PPOConfig, RandomConfig, SobolConfig, GridConfig,
+                              CmaEsConfig, TPEConfig, GPConfig, NSGA2Config, MOTPEConfig],
+                        Field(discriminator="name")]
 #: The agent names the union accepts (pogo_cli.agents registers what each one is).
 AGENT_NAMES = tuple(get_args(model.model_fields["name"].annotation)[0]
                     for model in get_args(get_args(AgentConfig)[0]))
@@ -586,7 +625,20 @@ class PogoConfig(_Section):
         if self.name is not None and _unsafe_file_name(self.name):  # reports name files after it
             raise UsageError(f"name: must be usable in a file name (no /, \\ or control "
                              f"characters), got {self.name!r}")
-        if isinstance(self.agent, TD3Config):
+        from pogo_cli.agents import learner
+
+        tasks = learner(self.agent.name).tasks
+        if self.task not in tasks:
+            able = ", ".join(n for n in AGENT_NAMES if self.task in learner(n).tasks)
+            what = "trains a controller" if tasks == ("control",) else "searches designs"
+            raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
+                             f"takes agent={able}")
+        if self.task == "control":
+            from pogo_cli.control.task import ControlSettings, check_settings
+            from pogo_cli.physics.params import ModelParams
+
+            check_settings(ModelParams(**self.model.model_dump()), ControlSettings.from_config(self.control))
+        elif isinstance(self.agent, TD3Config):
             self._check_replay()
         return self
 
@@ -622,8 +674,13 @@ class PogoConfig(_Section):
 
     @property
     def experiment_name(self) -> str:
-        """``name``, or ``<space>-<reward>-<agent>`` when it is null."""
-        return self.name or f"{self.space.name}-{self.reward.name}-{self.agent.name}"
+        """``name``, or ``<space>-<reward>-<agent>`` when it is null (``control-<control>-<its
+        reward>-<agent>`` for the control task)."""
+        if self.name:
+            return self.name
+        if self.task == "control":
+            return f"control-{self.control.name}-{self.control.reward}-{self.agent.name}"
+        return f"{self.space.name}-{self.reward.name}-{self.agent.name}"
 
 
 def n_samples(model: ModelConfig) -> int:

@@ -110,6 +110,8 @@ class RunSpec:
     launcher: Any = field(repr=False)  # schema.LocalLauncher or DaskLauncher
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
     problem: Any = field(repr=False, compare=False, default=None)  # problem.DesignProblem
+    task: str = "design"  # "design", or "control" (a controller on ``control``)
+    control: Any = field(repr=False, compare=False, default=None)  # control.task.ControlTask
 
     @classmethod
     def from_config(cls, cfg) -> "RunSpec":
@@ -117,10 +119,14 @@ class RunSpec:
         name = cfg.experiment_name
         normalised = cfg.model_dump(mode="json")
         normalised["name"] = name
+        control = _control_task(cfg)
+        space = DesignSpace.from_config(cfg.space) if control is None else _fixed_design_space(cfg, control)
+        reward = Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)) if control is None \
+            else Reward(cfg.control.reward)
         return cls(
             name=name,
-            space=DesignSpace.from_config(cfg.space),
-            reward=Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)),
+            space=space,
+            reward=reward,
             agent_name=cfg.agent.name, agent=cfg.agent,
             model=ModelParams(**cfg.model.model_dump()),
             command=CommandParams(**cfg.command.model_dump()),
@@ -128,6 +134,8 @@ class RunSpec:
             seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs, launcher=cfg.launcher,
             config_json=json.dumps(normalised, sort_keys=True),
             problem=DesignProblem.from_config(cfg),
+            task=cfg.task,
+            control=control,
         )
 
     @property
@@ -147,6 +155,24 @@ class RunSpec:
     @cached_property
     def seeds(self) -> tuple[int, ...]:
         return trial_seeds(self.seed_base, self.seed_count)
+
+
+def _fixed_design_space(cfg, task) -> DesignSpace:
+    """A controller's "space": the one design it controls (bounds equal to its value), stored as
+    its experiment's variables and named after the control preset."""
+    from pogo_cli.design import DesignVariable
+
+    k, z = task.model.spring_k, task.model.zeta
+    return DesignSpace(f"control-{cfg.control.name}", (DesignVariable("spring_k", "model.spring_k", k, k, "N/m"),
+                                                        DesignVariable("zeta", "model.zeta", z, z, "-")))
+
+
+def _control_task(cfg):
+    if cfg.task != "control":
+        return None
+    from pogo_cli.control.task import ControlTask
+
+    return ControlTask.from_config(cfg)
 
 
 #: Units of the two variables of releases before 0.3.0, whose spaces held only bounds.

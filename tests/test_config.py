@@ -58,7 +58,7 @@ def test_multirun_expands_the_cartesian_product():
 @pytest.mark.parametrize("overrides,contains", [
     (["space=wide"], "space=wide: unknown space (valid: broad, codesign, narrow, spring)"),
     (["reward=speed"], "reward=speed: unknown reward (valid: efficiency, height, height-energy, power, target)"),
-    (["agent=ppo"], "agent=ppo: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, random, sobol, td3, tpe)"),
+    (["agent=dqn"], "agent=dqn: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, ppo, random, sac, sobol, td3, tpe)"),
     (["foo=1"], "foo: unknown config key"),
     (["+foo=1"], "foo: unknown config key"),
     (["agent.lr=1"], "agent.lr: unknown config key"),

@@ -24,7 +24,7 @@ def _spec(agent, *extra, episodes=BUDGET):
 
 def test_every_agent_of_the_schema_has_a_learner():
     assert set(AGENT_NAMES) == set(AGENTS) == {"td3", "random", "sobol", "grid", "cmaes", "tpe", "gp", "nsga2",
-                                               "motpe"}
+                                               "motpe", "sac", "ppo"}
 
 
 @pytest.mark.parametrize("budget, dim, counts", [
@@ -46,7 +46,11 @@ def test_grid_visits_every_grid_point_once_in_a_seeded_order_then_random_designs
     assert not np.array_equal(designs[:30], grid_designs(space, 32, seed=6)[:30])
 
 
-@pytest.mark.parametrize("agent", AGENT_NAMES)
+#: The learners of the design task (the controllers: tests/test_controllers.py).
+DESIGN_LEARNERS = [name for name in AGENT_NAMES if "design" in __import__("pogo_cli.agents").agents.learner(name).tasks]
+
+
+@pytest.mark.parametrize("agent", DESIGN_LEARNERS)
 def test_each_learner_spends_exactly_its_budget_and_is_reproducible_per_seed(agent):
     spec = _spec(agent)
     first, again, other = train_seed(spec, 11), train_seed(spec, 11), train_seed(spec, 12)
@@ -150,8 +154,8 @@ def test_every_learner_is_registered_once_and_the_schema_names_the_same():
     assert tuple(LEARNERS) == AGENT_NAMES
     assert [name for name in LEARNERS if learns_last_episode(name)] == ["td3"]
     assert not learns_last_episode("no-such-learner")
-    with pytest.raises(KeyError, match="unknown learner 'sac'"):
-        learner("sac")
+    with pytest.raises(KeyError, match="unknown learner 'dqn'"):
+        learner("dqn")
 
 
 def test_no_learner_name_appears_outside_the_agents_package():

@@ -35,9 +35,20 @@ def test_python_holds_no_defaults_the_yaml_is_the_only_source():
 @pytest.mark.parametrize("group", GROUPS)
 def test_every_preset_validates(group):
     # launcher=dask needs the user's scheduler address; every other preset is complete.
-    needs = {("launcher", "dask"): ["launcher.address=tcp://127.0.0.1:8786"]}
+    needs = {("launcher", "dask"): ["launcher.address=tcp://127.0.0.1:8786"],
+             # Controllers only learn the control task.
+             ("agent", "sac"): ["task=control"], ("agent", "ppo"): ["task=control"]}
     for option in group_options(group):
         validate(compose([f"{group}={option}", *needs.get((group, option), [])]))
+
+
+def test_a_learner_of_the_other_task_is_refused_in_one_line():
+    with pytest.raises(Exception, match="^agent: sac trains a controller \\(task=control\\); task=design takes "
+                                        "agent=td3, random"):
+        validate(compose(["agent=sac"]))
+    with pytest.raises(Exception, match="^agent: cmaes searches designs \\(task=design\\); task=control takes "
+                                        "agent=td3, sac, ppo$"):
+        validate(compose(["task=control", "agent=cmaes"]))
 
 
 def test_the_dask_preset_asks_for_its_address():

@@ -7,7 +7,9 @@ validation), and the rule for which design counts as what it learned:
 
 - ``last-episode``: the design of its last episode (TD3, as in the paper);
 - ``recommendation``: the design it recommends after its budget (a
-  sampler's last episode is only its last trial).
+  sampler's last episode is only its last trial);
+- ``rollout``: a controller's final policy, run deterministically from the
+  evaluation start (the control task; TD3 too when it trains a controller).
 
 Under a reward of several objectives (``multi_objective`` learners only)
 what a learner learned is its front: the non-dominated set of its evaluations.
@@ -36,10 +38,17 @@ class Learner:
     #: Its ``agent.backend`` values, the reference first: what every experiment stored before the
     #: key existed ran (migration 0008), and what other backends are compared against.
     backends: tuple[str, ...] = ()
+    #: The tasks it learns: ``design`` (a design per episode) and/or ``control`` (a controller on
+    #: ControlEnv, pogo_cli.agents.controllers).
+    tasks: tuple[str, ...] = ("design",)
 
 
 LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
-    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True, backends=("sb3", "fused")),
+    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True, backends=("sb3", "fused"),
+            tasks=("design", "control")),
+    # Controllers only: trained on ControlEnv; what they learned is their policy's rollout.
+    Learner("sac", "pogo_cli.agents.controllers", "rollout", backends=("sb3",), tasks=("control",)),
+    Learner("ppo", "pogo_cli.agents.controllers", "rollout", tasks=("control",)),
     # Samplers; those marked multi_objective also take several objectives, and what they
     # learn is then their front.
     *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=several)
@@ -70,7 +79,12 @@ def learns_last_episode(name: str) -> bool:
 
 
 def train_seed(spec, seed: int):
-    """Train one seed of ``spec`` with its agent; returns a SeedResult (never touches the DB)."""
+    """Train one seed of ``spec`` with its agent; returns a SeedResult (never touches the DB).
+
+    A control task's seed trains a controller (pogo_cli.agents.controllers), whatever the agent.
+    """
+    if getattr(spec, "task", "design") == "control":
+        return importlib.import_module("pogo_cli.agents.controllers").train_seed(spec, seed)
     return importlib.import_module(AGENTS[spec.agent_name]).train_seed(spec, seed)
 
 

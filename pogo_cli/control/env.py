@@ -16,8 +16,10 @@ costs tens of microseconds). The episode ends (terminated) at the horizon,
 or after ``control.landings`` landings; time is observed, so the end of the
 horizon is a true end of the episode, not a truncation.
 
-``info`` at the end carries the episode's outcomes (``outcomes``), the same
-numbers ``ControlTask.rollout`` gives for the same actions.
+``info`` at the end carries the episode's outcomes (``outcomes``), its return
+(``episode_return``, the step rewards summed left to right) and length
+(``episode_steps``): the same numbers ``ControlTask.rollout`` gives for the
+same actions.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class ControlEnv(gym.Env):
         self._x = 0.0
         self._xdot = 0.0
         self._landings = 0
+        self._return = 0.0
         self._done = True
 
     # -- gymnasium --------------------------------------------------------
@@ -85,6 +88,7 @@ class ControlEnv(gym.Env):
         self._position, self._velocity = start, 0.0
         self._x, self._xdot = task.rod_start
         self._landings = 0
+        self._return = 0.0
         self._done = False
         return self._observation(), {"actuator_start": start}
 
@@ -102,11 +106,14 @@ class ControlEnv(gym.Env):
         landings = task.settings.landings
         terminated = self._k >= task.steps or (landings is not None and self._landings >= landings)
         reward = task.step_reward(self._x, terminated, row)
+        self._return += reward  # left to right, as Rollout.episode_return
         info = {"command": u, "x": self._x, "xdot": self._xdot, "x_a": self._position,
                 "xdot_a": self._velocity, "t": task.step_start(self._k), "landings": self._landings}
         if terminated:
             self._done = True
             info["outcomes"] = {name: float(v) for name, v in zip(NAMES, row)}
+            info["episode_return"] = self._return
+            info["episode_steps"] = self._k
         return self._observation(), float(reward), terminated, False, info
 
     # -- helpers ------------------------------------------------------------

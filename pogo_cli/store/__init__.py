@@ -20,7 +20,7 @@ from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
                                resolve_url, session_scope, sqlite_path, writing)
-from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable,
+from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable, RolloutValues,
                                    OptimumPoint, OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
@@ -215,12 +215,41 @@ class Store:
         rows = [row for kind, name, values in sorted(result.stored_values(), key=lambda q: q[:2])
                 for row in _chunk_rows(run_id, kind, name, values)]
         conn.execute(insert(EpisodeValues), rows)
+        if result.rollout:
+            conn.execute(insert(RolloutValues), [
+                {"run_id": run_id, "kind": kind, "name": name, "first_index": row["first_episode"],
+                 "data": row["data"]}
+                for kind, name, values in sorted(result.rollout, key=lambda q: q[:2])
+                for row in _chunk_rows(run_id, kind, name, values)])
         chosen = result.recommendation
         if chosen is not None:
             conn.execute(insert(RecommendationValue), [
                 {"run_id": run_id, "kind": kind, "name": name, "value": float(value)}
                 for kind, name, value in chosen.stored_values(result)])
         return True
+
+    def rollout_values(self, experiment_ids=None) -> pd.DataFrame:
+        """Controllers' evaluation rollouts in long form (experiment_id, run_id, seed, kind, name,
+        index, value) of finished runs, decoded with numpy (v_rollout_values in SQL)."""
+        from sqlalchemy import text
+
+        where, params = ["r.status = 'finished'"], {}
+        if experiment_ids is not None:
+            ids = [int(i) for i in experiment_ids]
+            if not ids:
+                where.append("1 = 0")
+            else:
+                where.append(f"r.experiment_id IN ({', '.join(f':e{i}' for i in range(len(ids)))})")
+                params.update({f"e{i}": v for i, v in enumerate(ids)})
+        query = ("SELECT v.run_id, v.kind, v.name, v.first_index AS first_episode, v.data, r.experiment_id, "
+                 f"r.seed FROM rollout_values v JOIN runs r ON r.id = v.run_id WHERE {' AND '.join(where)}")
+        with self.engine.connect() as conn:
+            chunks = pd.read_sql_query(text(query), conn, params=params)
+        long = _unpack(chunks[["run_id", "kind", "name", "first_episode", "data"]])
+        meta = chunks[["run_id", "experiment_id", "seed"]].drop_duplicates()
+        long = long.merge(meta, on="run_id").rename(columns={"episode": "index"})
+        return long[["experiment_id", "run_id", "seed", "kind", "name", "index", "value"]].sort_values(
+            ["experiment_id", "run_id", "kind", "name", "index"]).reset_index(drop=True)
 
     def count_runs(self, experiment_id: int) -> int:
         with self.engine.connect() as conn:

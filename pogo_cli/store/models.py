@@ -74,6 +74,25 @@ class EpisodeValues(Base):
     data: Mapped[bytes] = mapped_column(LargeBinary)
 
 
+class RolloutValues(Base):
+    """Up to EPISODES_PER_CHUNK consecutive values of one series of a controller's evaluation
+    rollout (migration 0009_control_task).
+
+    ``kind``: ``sample`` (t s, x m, xdot m/s, x_a m, xdot_a m/s at the 1 ms
+    samples; ``first_index`` a sample) or ``period`` (command m/s^2 and reward
+    per control period; ``first_index`` a period); ``data``: big-endian float64.
+    """
+
+    __tablename__ = "rollout_values"
+    __table_args__ = {"sqlite_with_rowid": False}
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(20), primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), primary_key=True)
+    first_index: Mapped[int] = mapped_column(Integer, primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
 class ChunkPosition(Base):
     """0 .. EPISODES_PER_CHUNK - 1: the positions within a chunk, which the views join on (filled
     by the migration, never written by pogo)."""

@@ -1,0 +1,170 @@
+"""Step-level controllers on ControlEnv: stable-baselines3's TD3, SAC and PPO (task=control).
+
+One seed trains one learner from the trial seed for ``episodes`` episodes (one
+episode = one horizon of control periods, ended early by the landings where the
+control preset says so): SB3's ``learn`` runs until the budget's last episode
+ends, then stops. Every episode is recorded (its return, every outcome, the
+design it ran on, its length in env steps); the final policy is then run
+deterministically from the evaluation start, and that rollout (its 1 ms
+samples and its commands) is the seed's recommendation.
+
+torch and SB3 are imported only when a seed trains, inside the worker; the
+worker never touches the database.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import datetime, timezone
+
+import numpy as np
+
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
+from pogo_cli.results import Recommendation, SeedResult
+
+#: The rollout series a seed stores: per 1 ms sample, and per control period.
+SAMPLE_SERIES = ("t", "x", "xdot", "x_a", "xdot_a")
+PERIOD_SERIES = ("command", "reward")
+
+
+def build_controller(settings, env, seed: int, total_steps: int):
+    """The SB3 model of ``settings`` (a TD3, SAC or PPO config) on ``env``, seeded, on the CPU."""
+    from stable_baselines3.common.logger import Logger
+
+    if settings.name == "td3":
+        from pogo_cli.agents.td3 import build_model
+
+        # The replay buffer never needs more than the budget's transitions: the same learning.
+        model = build_model(settings.model_copy(update={"buffer_size": min(settings.buffer_size or total_steps,
+                                                                             total_steps)}),
+                            env, seed, total_steps)
+        return model
+    if settings.name == "sac":
+        from stable_baselines3 import SAC
+
+        model = SAC("MlpPolicy", env, learning_rate=settings.learning_rate,
+                    buffer_size=min(settings.buffer_size, total_steps), learning_starts=settings.learning_starts,
+                    batch_size=settings.batch_size, tau=settings.tau, gamma=settings.gamma,
+                    train_freq=tuple(settings.train_freq), gradient_steps=settings.gradient_steps,
+                    ent_coef=settings.ent_coef, target_entropy=settings.target_entropy,
+                    policy_kwargs={"net_arch": list(settings.net_arch)}, seed=seed, device="cpu", verbose=0)
+    elif settings.name == "ppo":
+        from stable_baselines3 import PPO
+
+        arch = list(settings.net_arch)
+        model = PPO("MlpPolicy", env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
+                    batch_size=settings.batch_size, n_epochs=settings.n_epochs, gamma=settings.gamma,
+                    gae_lambda=settings.gae_lambda, clip_range=settings.clip_range, ent_coef=settings.ent_coef,
+                    vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm,
+                    policy_kwargs={"net_arch": {"pi": arch, "vf": arch}}, seed=seed, device="cpu", verbose=0)
+    else:
+        raise ValueError(f"{settings.name} is not a controller learner (td3, sac, ppo)")
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+class ControlEpisodeLog:
+    """Every finished episode of a seed: return, outcomes, length in env steps."""
+
+    def __init__(self, episodes: int):
+        self.n = 0
+        self.returns = np.empty(episodes)
+        self.steps = np.empty(episodes)
+        self.outcomes = np.empty((episodes, len(OUTCOME_NAMES)))
+        self.started_at = datetime.now(timezone.utc)
+
+    @property
+    def budget(self) -> int:
+        return self.returns.shape[0]
+
+    @property
+    def full(self) -> bool:
+        return self.n >= self.budget
+
+    def add(self, info: dict) -> None:
+        if self.full:
+            raise RuntimeError(f"a controller ran more than its budget of {self.budget} episodes")
+        self.returns[self.n] = info["episode_return"]
+        self.steps[self.n] = info["episode_steps"]
+        self.outcomes[self.n] = [info["outcomes"][name] for name in OUTCOME_NAMES]
+        self.n += 1
+
+
+def _recorder_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ControlRecorder(BaseCallback):
+        """Copies each finished episode into the log; stops ``learn`` once the budget is spent."""
+
+        def __init__(self, log: ControlEpisodeLog):
+            super().__init__()
+            self.log = log
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "episode_return" in info:
+                    self.log.add(info)
+            return not self.log.full
+
+    return ControlRecorder
+
+
+def evaluation_rollout(model, task):
+    """The trained policy, deterministic, from the evaluation start: a ``control.task.Rollout``
+    (the commands it chose, replayed by ``ControlTask.rollout``: the same simulation)."""
+    from pogo_cli.control.env import ControlEnv
+
+    env = ControlEnv(task, design_bounds=_design_bounds(task))
+    observation, _ = env.reset(seed=0)
+    commands = []
+    while True:
+        action, _ = model.predict(observation, deterministic=True)
+        observation, _, terminated, truncated, info = env.step(action)
+        commands.append(info["command"])
+        if terminated or truncated:
+            break
+    rollout = task.rollout(np.array(commands))
+    if rollout.episode_return != info["episode_return"]:
+        raise RuntimeError("the evaluation rollout does not replay to its return; please report it")
+    return rollout
+
+
+def _design_bounds(task):
+    # A design-conditioned observation (control.observe_design) normalises over the nominal
+    # design's own value here: one design, so every component is 0.
+    k, z = task.model.spring_k, task.model.zeta
+    return (k, k), (z, z)
+
+
+def train_seed(spec, seed: int) -> SeedResult:
+    """Train one controller for ``spec.episodes`` episodes on the spec's control task; one torch thread."""
+    import torch
+
+    from pogo_cli.agents.td3 import denormals_flushed
+    from pogo_cli.control.env import ControlEnv
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    task = spec.control
+    env = ControlEnv(task, training=True, design_bounds=_design_bounds(task))
+    total_steps = spec.episodes * task.steps
+    model = build_controller(spec.agent, env, seed, total_steps)
+    log = ControlEpisodeLog(spec.episodes)
+    with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):
+        model.learn(total_timesteps=total_steps, callback=_recorder_class()(log))
+    if not log.full:
+        raise RuntimeError(f"seed {seed}: {log.n} of {spec.episodes} episodes in {total_steps} steps")
+    rollout = evaluation_rollout(model, task)
+    k, z = task.model.spring_k, task.model.zeta
+    n = spec.episodes
+    outcomes = rollout.outcomes
+    recommendation = Recommendation(np.array([k, z]), outcomes["max_height"], rollout.episode_return, outcomes)
+    series = tuple(("sample", name, np.asarray(getattr(rollout, name), dtype=float)) for name in SAMPLE_SERIES)
+    series += (("period", "command", rollout.commands.astype(float)), ("period", "reward", rollout.rewards))
+    return SeedResult(seed, np.full(n, k), np.full(n, z), log.outcomes[:, OUTCOME_NAMES.index("max_height")].copy(),
+                      log.returns, log.outcomes[:, [OUTCOME_NAMES.index(s) for s in
+                                                    ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]].copy(),
+                      log.started_at, datetime.now(timezone.utc), time.perf_counter() - t0,
+                      variables=("spring_k", "zeta"), design=np.column_stack([np.full(n, k), np.full(n, z)]),
+                      recommendation=recommendation, outcomes=log.outcomes,
+                      extra_values=(("episode", "steps", log.steps),), rollout=series)
