@@ -95,12 +95,12 @@ def _cma_ipop(evaluate: _Counter, dim: int, seed: int, budget: int) -> None:
 
     rng = np.random.default_rng(seed)
     popsize = 4 + int(3 * math.log(dim))
-    while evaluate.evaluations < budget:
+    while budget - evaluate.evaluations >= popsize:  # the last restart fits the budget whole
         # Unbounded, each variable clipped to [-1, 1] when evaluated: the optimum sits mostly on
         # the bounds (bang-bang), where cmaes' bounded sampling would resample most candidates.
         optimizer = CMA(mean=rng.uniform(-0.5, 0.5, dim), sigma=0.5, population_size=popsize,
                         seed=int(rng.integers(2**31 - 1)))
-        while evaluate.evaluations < budget:
+        while budget - evaluate.evaluations >= popsize:
             unit = np.array([optimizer.ask() for _ in range(optimizer.population_size)])
             returns = evaluate(unit)
             optimizer.tell([(x, -float(r)) for x, r in zip(unit, returns)])  # cmaes minimises

@@ -24,9 +24,12 @@ SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
            "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
-           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret")
+           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret",
+           "control-learning-curves", "control-trajectories")
 TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto",
-          "backends")
+          "backends", "controllers")
+#: The command that makes a controller experiment (and its ground truth).
+RUN_CONTROL = "pogo run task=control agent=td3"
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The command that makes a multi-objective experiment (the pareto table and figures).
 RUN_PARETO = "pogo run reward=height-energy agent=nsga2"
@@ -100,10 +103,47 @@ class ReportData:
         return self.store
 
     @cached_property
-    def experiments(self) -> pd.DataFrame:
+    def all_experiments(self) -> pd.DataFrame:
+        """Every experiment with a finished seed, design and control tasks alike."""
         store = self._require_store("experiments")
         frame = store.experiments()
         return frame[frame.seeds > 0].reset_index(drop=True)
+
+    @cached_property
+    def experiments(self) -> pd.DataFrame:
+        """The design task's experiments (the paper's tables and the learners' are about designs)."""
+        frame = self.all_experiments
+        return frame[~frame.config.map(_is_control).astype(bool)].reset_index(drop=True)
+
+    @cached_property
+    def control_experiments(self) -> pd.DataFrame:
+        """The control task's experiments (controllers on ControlEnv)."""
+        frame = self.all_experiments
+        return frame[frame.config.map(_is_control).astype(bool)].reset_index(drop=True)
+
+    def controller_cases(self, what: str) -> list:
+        """The controller experiments (reports.control.ControllerExperiment) that have a stored
+        trajectory optimum; MissingData naming the commands when there are none, a note naming
+        each left out for lack of its optimum."""
+        from pogo_cli.reports.control import load_controllers
+
+        if "_controllers" not in self.__dict__:
+            exps = self.control_experiments
+            if exps.empty:
+                raise MissingData(f"{what}: no finished controller runs in the database; run `{RUN_CONTROL}`")
+            self.__dict__["_controllers"] = load_controllers(self._require_store(what), exps)
+        loaded = self.__dict__["_controllers"]
+        judged = [e for e in loaded if e.optimum is not None]
+        for exp in loaded:
+            if exp.optimum is None:
+                design = f"model.spring_k={exp.task.model.spring_k:g} model.zeta={exp.task.model.zeta:g}"
+                self.note(("no-trajectory-optimum", exp.experiment_id),
+                          f"left out {exp.name}: no stored trajectory optimum of its task; run `pogo optimum "
+                          f"task=control {design}` with its control overrides")
+        if not judged:
+            raise MissingData(f"{what}: no stored trajectory optimum for any controller experiment; run "
+                              "`pogo optimum task=control` with their overrides")
+        return judged
 
     @cached_property
     def paper_cases(self) -> dict[int, tuple[str, str]]:
@@ -150,6 +190,7 @@ class ReportData:
         """
         store = self._require_store("learned designs")
         frame = store.learned_designs()
+        frame = frame[frame.experiment_id.isin(self.experiments.id.tolist())]  # not a controller's design
         return frame[frame.agent.map(learns_last_episode).astype(bool)].reset_index(drop=True)
 
     def require_learned(self, what: str) -> pd.DataFrame:
@@ -587,6 +628,60 @@ def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
         f"({fixed.height:.4f} m)"))]
 
 
+def _control_groups(experiments) -> dict[str, list]:
+    """Controller experiments grouped by their task's ground truth (design and control settings);
+    keys are figure-name stems: the control preset, the design, the reward."""
+    groups: dict[str, list] = {}
+    hashes: dict[str, str] = {}
+    for exp in experiments:
+        task = exp.task
+        stem = _slug(f"{task.settings.name}-k{task.model.spring_k:g}-zeta{task.model.zeta:g}-{task.settings.reward}")
+        if hashes.setdefault(stem, task.config_hash) != task.config_hash:
+            stem = f"{stem}-{task.config_hash[:8]}"
+        groups.setdefault(stem, []).append(exp)
+    return groups
+
+
+def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
+    import numpy as np
+
+    from pogo_cli.reports import control, figures
+
+    pairs = []
+    for stem, case in _control_groups(data.controller_cases(name)).items():
+        first = case[0]
+        task = first.task
+        title = (f"control {task.settings.name}, k {task.model.spring_k:g} N/m, zeta {task.model.zeta:g}, "
+                 f"reward {task.settings.reward}")
+        stutter = task.stutter_rollout(first.command)
+        listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
+        data.described[f"{name}-{stem}"] = f"{title}: experiment{'s' if len(case) > 1 else ''} {listed}"
+        if name == "control-learning-curves":
+            for exp in case:
+                control.check_against_optimum(exp)
+            end = int(max(exp.curves.steps.max() for exp in case))
+            grid = np.linspace(1, end, 400)
+            bands = {f"{e.agent} ({len(e.seeds)} seeds)": control.learning_bands(e, grid) for e in case}
+            pairs.append((f"{name}-{stem}", figures.control_learning_curves(
+                grid, bands, first.optimum.height, stutter.outcomes["max_height"], title)))
+        else:
+            rollouts = {}
+            for exp in case:
+                control.check_against_optimum(exp)
+                rollout, seed = control.best_rollout(data._require_store(name), exp)
+                rollouts[f"{exp.agent}, best seed {seed} ({rollout.outcomes['max_height']:.4f} m)"] = rollout
+            best = task.rollout(first.optimum.commands)
+            rollouts[f"trajectory optimum ({best.outcomes['max_height']:.4f} m)"] = best
+            rollouts[f"stutter command ({stutter.outcomes['max_height']:.4f} m)"] = stutter
+            pairs.append((f"{name}-{stem}", figures.control_trajectories(rollouts, title)))
+    return pairs
+
+
+def _is_control(config) -> bool:
+    """Whether a stored experiment config is of the control task."""
+    return _as_dict(config).get("task") == "control"
+
+
 def _learner_label(exp, case) -> str:
     names = [e.name for e in case]
     agents = [e.agent for e in case]
@@ -752,6 +847,8 @@ def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
         return _draw_pareto(data)
     if name == "pareto-regret":
         return _draw_pareto_regret(data)
+    if name in ("control-learning-curves", "control-trajectories"):
+        return _draw_control(name, data)
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
@@ -811,6 +908,10 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
             raise MissingData(f"{name}: no TD3 experiment has an agent.backend=sb3 twin (the same config "
                               "with another backend); run e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
         return frame
+    if name == "controllers":
+        from pogo_cli.reports.control import controllers_table
+
+        return controllers_table(data.controller_cases("controllers"))
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 

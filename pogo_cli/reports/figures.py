@@ -274,3 +274,41 @@ def pareto_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
+
+
+def control_learning_curves(grid: np.ndarray, bands: dict[str, tuple], optimum_height: float,
+                            stutter_height: float, title: str) -> Figure:
+    """Controllers' max height per episode (m) against env steps: median and the 25-75 % band
+    over seeds per learner, with the trajectory optimum and the stutter command as lines."""
+    fig, ax = _figure(8.4, 4.4)
+    for i, (label, (median, low, high)) in enumerate(bands.items()):
+        color = f"C{i % 10}"
+        ax.plot(grid, median, color=color, lw=1.5, label=label)
+        ax.fill_between(grid, low, high, color=color, alpha=0.2, lw=0)
+    ax.axhline(optimum_height, color="k", lw=1.0, ls="--", label=f"trajectory optimum ({optimum_height:.4f} m)")
+    ax.axhline(stutter_height, color="0.5", lw=1.0, ls=":", label=f"stutter command ({stutter_height:.4f} m)")
+    ax.set(xlabel="Env steps (control periods)", ylabel="Max height per episode (m; median, 25-75 %)",
+           title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def control_trajectories(rollouts: dict[str, object], title: str) -> Figure:
+    """Rod height (m), actuator position (m) and applied acceleration (m/s^2) against time for
+    each labelled rollout (control.task.Rollout): learned policies, the optimum, the stutter."""
+    fig, axes = plt.subplots(3, 1, figsize=(8.4, 7.2), sharex=True, layout="constrained")
+    for i, (label, rollout) in enumerate(rollouts.items()):
+        color = f"C{i % 10}"
+        axes[0].plot(rollout.t, rollout.x, color=color, lw=1.3, label=label)
+        axes[1].plot(rollout.t, rollout.x_a * 1e3, color=color, lw=1.3)
+        starts = np.append(rollout.segment_starts, rollout.t[-1])
+        accels = np.append(rollout.segment_accels, rollout.segment_accels[-1])
+        axes[2].step(starts, accels, where="post", color=color, lw=1.1)
+    axes[0].set(ylabel="Rod height x (m)", title=title)
+    axes[1].set(ylabel="Actuator x$_a$ (mm)")
+    axes[2].set(ylabel="Applied accel. (m/s$^2$)", xlabel="Time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig

@@ -1,0 +1,152 @@
+"""Reports of the control task: controllers against the trajectory optimum and the stutter.
+
+* ``--table controllers``: per controller experiment, its env steps per seed,
+  the final policy's evaluation rollout (max height mean/std over seeds), its
+  regret against the stored trajectory optimum of the same task, and seconds
+  per seed. A rollout whose return beats the stored optimum is an error (the
+  ground truth would not be one), as negative regret is.
+* ``--figure control-learning-curves``: max height per episode against env
+  steps, median and IQR over seeds, per learner, one figure per task (design
+  and control settings), with the optimum and the stutter as lines.
+* ``--figure control-trajectories``: rod height, actuator position and
+  applied acceleration over time of each learner's best seed, beside the
+  trajectory optimum and the stutter command.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pogo_cli.errors import RuntimeFault
+
+#: Relative slack for a rollout that equals the optimum (the same trajectory found twice).
+TIE = 1e-12
+
+
+@dataclass
+class ControllerExperiment:
+    """One controller experiment with what its report needs."""
+
+    experiment_id: int
+    name: str
+    agent: str
+    task: object  # control.task.ControlTask of its stored config
+    command: object  # the config's stutter command (physics.command.CommandParams)
+    seeds: np.ndarray
+    returns: np.ndarray  # (seeds,) the evaluation rollouts' returns
+    heights: np.ndarray  # (seeds,) their max heights (m)
+    wall_s: np.ndarray  # (seeds,)
+    curves: pd.DataFrame  # run_id, episode, steps (cumulative env steps), max_height
+    optimum: object  # control.truth.TrajectoryOptimum or None
+
+    @property
+    def steps_per_seed(self) -> float:
+        last = self.curves.groupby("run_id").steps.max()
+        return float(last.mean()) if len(last) else float("nan")
+
+
+def control_task_of(config: dict):
+    """The ControlTask and stutter command of a stored control experiment's config."""
+    from pogo_cli import schema
+    from pogo_cli.control.task import ControlTask
+    from pogo_cli.physics.command import CommandParams
+    from pogo_cli.spec import upgrade_stored_config
+
+    config = upgrade_stored_config(config)
+    config.setdefault("n_jobs", 1)
+    config.setdefault("launcher", {"name": "local"})
+    if isinstance(config.get("seeds"), dict):
+        config["seeds"].setdefault("count", 1)
+    cfg = schema.validate(config)
+    return ControlTask.from_config(cfg), CommandParams(**cfg.command.model_dump())
+
+
+def load_controllers(store, experiments: pd.DataFrame) -> list[ControllerExperiment]:
+    """Every control experiment of ``experiments`` (rows of store.experiments()) with its data."""
+    out = []
+    if experiments.empty:
+        return out
+    ids = [int(i) for i in experiments.id]
+    runs = store.finished_runs()
+    runs = runs[runs.experiment_id.isin(ids)]
+    long = store.episode_values(ids, kinds=["outcome", "episode"], names=["max_height", "steps"],
+                                finished_only=True)
+    for _, exp in experiments.iterrows():
+        config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
+        task, command = control_task_of(config)
+        mine = runs[runs.experiment_id == exp.id].sort_values("seed")
+        values = long[long.experiment_id == exp.id]
+        wide = values.pivot_table(index=["run_id", "episode"], columns="name", values="value").reset_index()
+        wide = wide.sort_values(["run_id", "episode"])
+        wide["steps"] = wide.groupby("run_id")["steps"].cumsum()
+        out.append(ControllerExperiment(
+            int(exp.id), str(exp["name"]), str(exp.agent), task, command, mine.seed.to_numpy(),
+            mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
+            mine.wall_s.to_numpy(float), wide[["run_id", "episode", "steps", "max_height"]],
+            store.find_trajectory_optimum(task)))
+    return out
+
+
+def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
+    """Each seed's regret (the optimum's return less its rollout's; the reward's unit). A rollout
+    above the optimum fails loudly: the stored ground truth would not be the optimum."""
+    regret = exp.optimum.value - exp.returns
+    worst = int(np.argmin(regret))
+    if regret[worst] < -TIE * max(abs(exp.optimum.value), 1.0):
+        raise RuntimeFault(
+            f"{exp.name}: seed {int(exp.seeds[worst])}'s rollout return {exp.returns[worst]:.9g} beats the "
+            f"stored trajectory optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run "
+            "`pogo optimum task=control --refresh` with the experiment's overrides")
+    return np.maximum(regret, 0.0)
+
+
+CONTROLLERS_COLUMNS = ("experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
+                       "final_height_mean", "final_height_std", "regret_mean", "regret_std",
+                       "relative_regret_median", "optimum_height", "stutter_height", "s_per_seed")
+
+
+def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
+    """One row per controller experiment (see the module); regret in the control reward's unit,
+    relative regret = regret / the optimum's return."""
+    rows = []
+    for exp in experiments:
+        regret = check_against_optimum(exp)
+        stutter = exp.task.stutter_rollout(exp.command).outcomes["max_height"]
+        relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
+        rows.append((exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
+                     exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
+                     float(np.mean(regret)), float(np.std(regret)), float(np.median(relative)),
+                     exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
+    return pd.DataFrame(rows, columns=list(CONTROLLERS_COLUMNS))
+
+
+def learning_bands(exp: ControllerExperiment, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(median, 25th, 75th percentile) over seeds of the max height of the episode that is running
+    (or last ended) at each env step of ``grid``."""
+    per_seed = []
+    for _, run in exp.curves.groupby("run_id"):
+        ends = run.steps.to_numpy()
+        heights = run.max_height.to_numpy()
+        index = np.clip(np.searchsorted(ends, grid, "left"), 0, len(ends) - 1)
+        per_seed.append(heights[index])
+    stacked = np.array(per_seed)
+    return tuple(np.percentile(stacked, q, axis=0) for q in (50, 25, 75))
+
+
+def best_rollout(store, exp: ControllerExperiment):
+    """The rollout (control.task.Rollout) of the seed whose evaluation return is highest, replayed
+    from its stored commands (and checked against its stored samples), and that seed."""
+    best = int(np.argmax(exp.returns))
+    seed = int(exp.seeds[best])
+    long = store.rollout_values([exp.experiment_id])
+    mine = long[long.seed == seed]
+    commands = mine[(mine.kind == "period") & (mine.name == "command")].sort_values("index").value.to_numpy()
+    stored_x = mine[(mine.kind == "sample") & (mine.name == "x")].sort_values("index").value.to_numpy()
+    rollout = exp.task.rollout(commands)
+    if not np.array_equal(rollout.x, stored_x):
+        raise RuntimeFault(f"{exp.name}: seed {seed}'s stored rollout does not replay from its commands")
+    return rollout, seed
