@@ -66,7 +66,7 @@ def test_ipop_restarts_double_the_population(monkeypatch):
     monkeypatch.setattr(cmaes, "CMA", Recording)
     counter = truth._Counter(_task())
     truth._cma_ipop(counter, 100, seed=0, budget=200)
-    assert sizes[:3] == [17, 34, 68] and counter.evaluations >= 200
+    assert sizes == [17, 34, 68] and counter.evaluations == 17 + 34 + 68  # the next (136) would pass 200
 
 
 def test_pogo_optimum_task_control_stores_reuses_and_replays(capsys, tmp_path, monkeypatch):

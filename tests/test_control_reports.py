@@ -1,0 +1,85 @@
+"""Reports of the control task: the controllers table against hand computations, the figures,
+and a learned rollout above the stored optimum failing loudly."""
+
+import sqlite3
+
+import numpy as np
+import pytest
+
+from clihelp import run_cli
+from pogo_cli.control import truth
+from pogo_cli.store import Store
+
+EPISODES = 4
+PPO = ["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2",
+       f"episodes={EPISODES}", "n_jobs=1"]
+
+
+@pytest.fixture(scope="module")
+def control_db(tmp_path_factory):
+    """Two seeds of PPO on control=pogo and its (small-budget) trajectory optimum."""
+    from clihelp import main
+
+    db = str(tmp_path_factory.mktemp("control-reports") / "control.db")
+    old = truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS
+    truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS = 300, 1500
+    try:
+        for args in (["run", *PPO, "seeds.count=2", "--quiet", "--db", db], ["optimum", "task=control", "--db", db]):
+            with pytest.raises(SystemExit) as done:
+                main(args)
+            assert done.value.code in (0, None)
+    finally:
+        truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS = old
+    return db
+
+
+def test_the_controllers_table_is_the_hand_computation(control_db, capsys):
+    code, out, err = run_cli(capsys, "report", "--table", "controllers", "--format", "csv", "--db", control_db)
+    assert code == 0, err
+    header, row = out.splitlines()[0].split(","), out.splitlines()[1].split(",")
+    values = dict(zip(header, row))
+    with sqlite3.connect(control_db) as conn:
+        returns = [r for (r,) in conn.execute("SELECT value FROM recommendation_values WHERE kind = 'objective' "
+                                              "ORDER BY run_id")]
+        heights = [h for (h,) in conn.execute("SELECT value FROM recommendation_values WHERE kind = 'outcome' "
+                                              "AND name = 'max_height' ORDER BY run_id")]
+        (optimum, optimum_height), = conn.execute("SELECT value, height FROM optima").fetchall()
+        walls = [w for (w,) in conn.execute("SELECT wall_s FROM runs ORDER BY id")]
+    regret = [optimum - r for r in returns]
+    assert values["learner"] == "ppo" and values["seeds"] == "2" and float(values["steps_per_seed"]) == 400.0
+    assert float(values["final_height_mean"]) == pytest.approx(np.mean(heights), rel=1e-12)
+    assert float(values["final_height_std"]) == pytest.approx(np.std(heights), rel=1e-9, abs=1e-15)
+    assert float(values["regret_mean"]) == pytest.approx(np.mean(regret), rel=1e-12)
+    assert float(values["relative_regret_median"]) == pytest.approx(np.median(regret) / optimum, rel=1e-12)
+    assert float(values["optimum_height"]) == optimum_height
+    assert float(values["stutter_height"]) == pytest.approx(0.10321464, abs=1e-8)
+    assert float(values["s_per_seed"]) == pytest.approx(np.mean(walls), rel=1e-12)
+
+
+def test_the_control_figures_are_drawn(control_db, capsys, tmp_path):
+    for name in ("control-learning-curves", "control-trajectories"):
+        code, out, err = run_cli(capsys, "report", "--figure", name, "--out", str(tmp_path), "--db", control_db)
+        assert code == 0, err
+        assert (tmp_path / f"{name}-pogo-k5760-zeta0.01-max_height.png").stat().st_size > 10_000
+
+
+def test_a_rollout_above_the_stored_optimum_fails_loudly(control_db, capsys, tmp_path):
+    import shutil
+
+    db = tmp_path / "cheat.db"
+    shutil.copy(control_db, db)
+    with sqlite3.connect(db) as conn:
+        conn.execute("UPDATE optima SET value = -1.0")
+    code, out, err = run_cli(capsys, "report", "--table", "controllers", "--db", str(db))
+    assert code == 1 and out == ""
+    assert "beats the stored trajectory optimum -1: the ground truth is not optimal" in err
+
+
+def test_design_reports_leave_controllers_out(control_db, capsys):
+    code, out, err = run_cli(capsys, "report", "--table", "learned-params", "--db", control_db)
+    assert code == 1 and "no finished TD3 runs" in err
+    store = Store.open(control_db)
+    try:
+        assert store.rollout_values().run_id.nunique() == 2
+    finally:
+        store.close()
