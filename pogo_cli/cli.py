@@ -552,11 +552,12 @@ def sql(
     Writes, ATTACH, VACUUM INTO, PRAGMA changes, extension loading and multiple
     statements are refused. Tables: experiments, runs, experiment_variables,
     episode_values (per run, chunks of 64 episodes as float64 arrays),
-    recommendation_values, sweeps, sweep_points, optima, optimum_points.
+    recommendation_values, rollout_values (a controller's evaluation rollout,
+    chunked alike), sweeps, sweep_points, optima, optimum_points.
     Views: v_episode_values (every variable, outcome and objective of every
     episode, long form), episodes, v_episodes, v_learned_designs,
     v_design_values, episode_designs, recommendations, recommendation_designs,
-    v_recommendations.
+    v_recommendations, v_rollout_values (every rollout value, long form).
 
     A result may hold at most 64 MiB (text counted in characters, each number
     8 bytes); past it the query stops (exit 1): add a LIMIT. Values print

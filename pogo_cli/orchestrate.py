@@ -152,6 +152,23 @@ def summarize(frame: pd.DataFrame) -> list[tuple]:
     return rows
 
 
+CONTROL_SUMMARY_COLUMNS = ("experiment", "seeds", "final_height_mean", "final_height_std", "return_mean",
+                           "return_std")
+
+
+def _control_summary(store, outcomes) -> list[tuple]:
+    """Per controller experiment: mean and std (ddof=0) over seeds of its final policy's evaluation
+    rollout (max height in m, return in the control reward's unit)."""
+    runs = store.finished_runs()
+    rows = []
+    for outcome in outcomes:
+        mine = runs[runs.experiment_id == outcome.experiment_id]
+        rows.append((outcome.name, len(mine), float(mine.recommended_height.mean()),
+                     float(mine.recommended_height.std(ddof=0)), float(mine.recommended_reward.mean()),
+                     float(mine.recommended_reward.std(ddof=0))))
+    return rows
+
+
 FRONT_SUMMARY_COLUMNS = ("experiment", "seeds", "front_points_median", "hypervolume_median", "hypervolume_std")
 
 
@@ -166,10 +183,14 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     """
     from pogo_cli.agents import learns_last_episode
 
-    single = [(o, s) for o, s in zip(outcomes, specs) if not s.problem.reward.multi_objective]
-    several = [(o, s) for o, s in zip(outcomes, specs) if s.problem.reward.multi_objective]
+    controllers = [(o, s) for o, s in zip(outcomes, specs) if s.task == "control"]
+    designs = [(o, s) for o, s in zip(outcomes, specs) if s.task != "control"]
+    single = [(o, s) for o, s in designs if not s.problem.reward.multi_objective]
+    several = [(o, s) for o, s in designs if s.problem.reward.multi_objective]
     blocks = []
-    if single or not several:
+    if controllers:
+        blocks.append((CONTROL_SUMMARY_COLUMNS, _control_summary(store, [o for o, _ in controllers])))
+    if single or (not several and not controllers):
         # A controller's learned design is the one it was given; its rollout is its recommendation.
         last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name) and s.task == "design"]
         others = [o.experiment_id for o, s in single if o.experiment_id not in last]

@@ -56,6 +56,14 @@ def databases(tmp_path_factory, pg_server):
         orchestrate.run_experiment(build_run_spec([f"agent.backend={other}", "seeds.count=2",
                                                    f"episodes={fixture_db.EPISODES}", "n_jobs=1",
                                                    f"name=narrow-height-td3-{other}"]), store, progress=False)
+        # A controller and its trajectory optimum: the controllers table and the control figures.
+        from pogo_cli.control.truth import find_trajectory_optimum
+
+        control = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",
+                                  "agent.n_epochs=2", "episodes=3", "seeds.count=2", "n_jobs=1"])
+        orchestrate.run_experiment(control, store, progress=False)
+        store.write_trajectory_optimum(control.control, find_trajectory_optimum(
+            control.control, cma_evaluations=200, de_evaluations=1000))
     finally:
         orchestrate.shutdown_workers()
         store.close()

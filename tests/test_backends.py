@@ -188,16 +188,19 @@ def _normal(row):
 
 def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url, capsys):
     source = str(tmp_path / "local.db")
-    for args in (["agent=td3", "agent.learning_starts=5"], ["agent=random"], ["space=codesign", "agent=cmaes"]):
+    for args in (["agent=td3", "agent.learning_starts=5"], ["agent=random"], ["space=codesign", "agent=cmaes"],
+                 ["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2"]):
         assert run_cli(capsys, "run", *args, "seeds.count=2", "episodes=8", "n_jobs=1", "--quiet",
                        "--db", source)[0] == 0
     assert run_cli(capsys, "sweep", "--resolution", "5", "--db", source)[0] == 0
     assert run_cli(capsys, "optimum", "--db", source)[0] == 0
     code, out, err = run_cli(capsys, "db", "copy", source, pg_url)
     assert code == 0, err
-    # 6 runs x (variables + 10 outcomes + reward), each run's 8 episodes one chunk.
-    assert out == ("copied 3 experiments, 9 experiment_variables, 6 runs, 84 episode_values, "
-                   "84 recommendation_values, 1 sweeps, 25 sweep_points, 1 optima, 0 optimum_points\n")
+    # 8 runs x (variables + 10 outcomes + reward (+ a controller's episode steps)), each run's 8 episodes
+    # one chunk; a controller's rollout: 5 series of 1001 samples (16 chunks) and 2 of 100 periods (2).
+    assert out == ("copied 4 experiments, 11 experiment_variables, 8 runs, 112 episode_values, "
+                   "110 recommendation_values, 168 rollout_values, 1 sweeps, 25 sweep_points, 1 optima, "
+                   "0 optimum_points\n")
     back = str(tmp_path / "back.db")
     assert run_cli(capsys, "db", "copy", pg_url, back)[0] == 0
     original = _all_rows(source)
@@ -207,14 +210,16 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
     for view, key in (("v_episodes", "run_id, episode"), ("v_episode_values", "run_id, episode, kind, name"),
                       ("v_design_values", "run_id, episode, position"), ("episode_designs", "run_id, episode, variable"),
                       ("v_learned_designs", "run_id"), ("v_recommendations", "run_id"),
-                      ("recommendation_designs", "run_id, variable")):
+                      ("recommendation_designs", "run_id, variable"), ("v_rollout_values", "run_id, kind, name, idx")):
         assert _view_rows(pg_url, view, key) == _view_rows(source, view, key), view
-    # 4 narrow runs x 8 episodes x (2 variables + 10 outcomes + reward), 2 codesign runs x 8 x (5 + 11).
-    assert len(_view_rows(source, "v_episode_values", "run_id")) == 4 * 8 * 13 + 2 * 8 * 16
+    # 4 narrow runs x 8 episodes x (2 variables + 10 outcomes + reward), 2 codesign runs x 8 x (5 + 11),
+    # 2 controller runs x 8 x (2 + 11 + steps).
+    assert len(_view_rows(source, "v_episode_values", "run_id")) == 4 * 8 * 13 + 2 * 8 * 16 + 2 * 8 * 14
+    assert len(_view_rows(source, "v_rollout_values", "run_id")) == 2 * (5 * 1001 + 2 * 100)
     # New rows on the server get new ids after the copied ones.
     assert run_cli(capsys, "run", "agent=random", "seeds.count=3", "episodes=8", "n_jobs=1", "--quiet",
                    "--db", pg_url)[0] == 0
-    assert table_counts(Store.open(pg_url).engine)["runs"] == 7
+    assert table_counts(Store.open(pg_url).engine)["runs"] == 9
 
 
 def test_db_copy_refuses_a_destination_with_data_and_changes_nothing(tmp_path, capsys):

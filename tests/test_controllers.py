@@ -55,7 +55,10 @@ def test_control_runs_store_rollouts_resume_per_seed_and_read_back_in_sql(tmp_pa
             "--db", db]
     code, out, err = run_cli(capsys, *args, "seeds.count=1")
     assert code == 0, err
-    assert out.splitlines()[1].split()[:2] == ["control-pogo-max_height-ppo", "1"]
+    header, row = out.splitlines()[:2]
+    assert header.split() == ["experiment", "seeds", "final_height_mean", "final_height_std", "return_mean",
+                              "return_std"]
+    assert row.split()[:2] == ["control-pogo-max_height-ppo", "1"]
     with sqlite3.connect(db) as conn:
         before = conn.execute("SELECT * FROM rollout_values ORDER BY run_id, kind, name, first_index").fetchall()
         space, reward = conn.execute("SELECT space, reward FROM experiments").fetchone()

@@ -13,12 +13,12 @@ from sqlalchemy import func, insert, select, text
 from pogo_cli.errors import UsageError
 from pogo_cli.store.db import display_url, writing
 from pogo_cli.store.models import (EpisodeValues, Experiment, ExperimentVariable, OptimumPoint,
-                                   OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
+                                   OptimumRow, RecommendationValue, RolloutValues, Run, Sweep, SweepPoint)
 
 #: Tables in an order in which every row's references exist before it (chunk_positions is
 #: the schema's own, filled by its migration on both sides).
-TABLES = (Experiment, ExperimentVariable, Run, EpisodeValues, RecommendationValue, Sweep, SweepPoint,
-          OptimumRow, OptimumPoint)
+TABLES = (Experiment, ExperimentVariable, Run, EpisodeValues, RecommendationValue, RolloutValues, Sweep,
+          SweepPoint, OptimumRow, OptimumPoint)
 CHUNK_ROWS = 2_000
 
 
