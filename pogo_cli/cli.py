@@ -169,6 +169,8 @@ def run(
       pogo run -m space=narrow,broad reward=height,target
 
       pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
+
+      pogo run task=control agent=sac episodes=100 seeds.count=10
     """
     from pogo_cli import config, launchers, orchestrate
     from pogo_cli.output import render_rows
@@ -314,6 +316,12 @@ def optimum(
       pogo optimum space=narrow reward=target
 
       pogo optimum -m space=narrow,broad reward=height,target
+
+      pogo optimum task=control model.spring_k=3605 model.zeta=0
+
+    With task=control: the best open-loop command sequence of the control
+    task (CMA-ES with IPOP restarts, and DE over bang-bang commands; the
+    better kept), beside the stutter command on the same task.
     """
     import shlex
 

@@ -35,19 +35,25 @@ def _rows(db, name):
             "ON x.id = r.experiment_id WHERE x.name = ? ORDER BY r.seed, e.episode", (name,)).fetchall()
 
 
-@pytest.mark.parametrize("agent", ["td3", "cmaes"])
+@pytest.mark.parametrize("agent", ["td3", "cmaes", "ppo"])
 def test_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, agent):
     args = [f"agent={agent}", "seeds.count=3", "episodes=12", "--quiet"]
     if agent == "td3":
         args.append("agent.learning_starts=6")
+    if agent == "ppo":  # a controller (task=control): 12 episodes of 100 steps
+        args += ["task=control", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2"]
     local, remote = str(tmp_path / "local.db"), str(tmp_path / "dask.db")
     assert run_cli(capsys, "run", *args, "n_jobs=2", "--db", local)[0] == 0
     code, out, err = run_cli(capsys, "run", *args, "launcher=dask",
                              f"launcher.address={cluster.scheduler_address}", "--db", remote)
     assert code == 0, err
-    name = f"narrow-height-{agent}"
+    name = "control-pogo-max_height-ppo" if agent == "ppo" else f"narrow-height-{agent}"
     rows = _rows(remote, name)
     assert len(rows) == 3 * 12 and rows == _rows(local, name)
+    if agent == "ppo":  # and the same evaluation rollouts
+        query = "SELECT seed, kind, name, idx, value FROM v_rollout_values ORDER BY seed, kind, name, idx"
+        with sqlite3.connect(remote) as a, sqlite3.connect(local) as b:
+            assert a.execute(query).fetchall() == b.execute(query).fetchall()
     # The launcher is not part of the identity: the local command resumes the Dask run.
     code, out, _ = run_cli(capsys, "run", *args, "--db", remote)
     assert code == 0 and _rows(remote, name) == rows
