@@ -54,6 +54,13 @@ def test_the_controllers_table_is_the_hand_computation(control_db, capsys):
     assert float(values["optimum_height"]) == optimum_height
     assert float(values["stutter_height"]) == pytest.approx(0.10321464, abs=1e-8)
     assert float(values["s_per_seed"]) == pytest.approx(np.mean(walls), rel=1e-12)
+    with sqlite3.connect(control_db) as conn:
+        per_run = {}
+        for run_id, value in conn.execute("SELECT run_id, value FROM v_episode_values WHERE kind = 'outcome' "
+                                          "AND name = 'max_height' ORDER BY run_id, episode"):
+            per_run.setdefault(run_id, []).append(value)
+    assert float(values["training_height_mean"]) == pytest.approx(
+        np.mean([np.mean(h[-10:]) for h in per_run.values()]), rel=1e-12)
 
 
 def test_the_control_figures_are_drawn(control_db, capsys, tmp_path):

@@ -2,8 +2,9 @@
 
 * ``--table controllers``: per controller experiment, its env steps per seed,
   the final policy's evaluation rollout (max height mean/std over seeds), its
-  regret against the stored trajectory optimum of the same task, and seconds
-  per seed. A rollout whose return beats the stored optimum is an error (the
+  regret against the stored trajectory optimum of the same task, the
+  exploring policy's max height over its last 10 training episodes, and
+  seconds per seed. A rollout whose return beats the stored optimum is an error (the
   ground truth would not be one), as negative regret is.
 * ``--figure control-learning-curves``: max height per episode against env
   steps, median and IQR over seeds, per learner, one figure per task (design
@@ -25,6 +26,9 @@ from pogo_cli.errors import RuntimeFault
 
 #: Relative slack for a rollout that equals the optimum (the same trajectory found twice).
 TIE = 1e-12
+#: Episodes of the trailing mean each seed's learning curve is smoothed with, and of the
+#: table's training height (the exploring policy's last episodes).
+SMOOTHING_EPISODES = 10
 
 
 @dataclass
@@ -106,7 +110,8 @@ def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
 
 CONTROLLERS_COLUMNS = ("experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
                        "final_height_mean", "final_height_std", "regret_mean", "regret_std",
-                       "relative_regret_median", "optimum_height", "stutter_height", "s_per_seed")
+                       "relative_regret_median", "training_height_mean", "optimum_height", "stutter_height",
+                       "s_per_seed")
 
 
 def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
@@ -117,20 +122,24 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
         regret = check_against_optimum(exp)
         stutter = exp.task.stutter_rollout(exp.command).outcomes["max_height"]
         relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
+        # The exploring policy's last SMOOTHING_EPISODES training episodes, per seed, then averaged.
+        training = exp.curves.groupby("run_id").max_height.apply(lambda h: h.iloc[-SMOOTHING_EPISODES:].mean())
         rows.append((exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
                      exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
                      float(np.mean(regret)), float(np.std(regret)), float(np.median(relative)),
-                     exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
+                     float(training.mean()), exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
     return pd.DataFrame(rows, columns=list(CONTROLLERS_COLUMNS))
 
 
-def learning_bands(exp: ControllerExperiment, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def learning_bands(exp: ControllerExperiment, grid: np.ndarray,
+                   window: int = SMOOTHING_EPISODES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(median, 25th, 75th percentile) over seeds of the max height of the episode that is running
-    (or last ended) at each env step of ``grid``."""
+    (or last ended) at each env step of ``grid``, each seed's heights first averaged over its last
+    ``window`` episodes (fewer at the start)."""
     per_seed = []
     for _, run in exp.curves.groupby("run_id"):
         ends = run.steps.to_numpy()
-        heights = run.max_height.to_numpy()
+        heights = run.max_height.rolling(window, min_periods=1).mean().to_numpy()
         index = np.clip(np.searchsorted(ends, grid, "left"), 0, len(ends) - 1)
         per_seed.append(heights[index])
     stacked = np.array(per_seed)

@@ -287,7 +287,8 @@ def control_learning_curves(grid: np.ndarray, bands: dict[str, tuple], optimum_h
         ax.fill_between(grid, low, high, color=color, alpha=0.2, lw=0)
     ax.axhline(optimum_height, color="k", lw=1.0, ls="--", label=f"trajectory optimum ({optimum_height:.4f} m)")
     ax.axhline(stutter_height, color="0.5", lw=1.0, ls=":", label=f"stutter command ({stutter_height:.4f} m)")
-    ax.set(xlabel="Env steps (control periods)", ylabel="Max height per episode (m; median, 25-75 %)",
+    ax.set(xlabel="Env steps (control periods)",
+           ylabel="Max height per training episode (m)\nmean of 10 episodes; median, 25-75 % of seeds",
            title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
