@@ -36,3 +36,43 @@ def build(path) -> Store:
             store.write_seed(record.id, SeedResult(seed, ks, zs, hs, rewards, sums, t0,
                                                    t0 + timedelta(seconds=10), 10.0))
     return store
+
+
+#: The controller fixture: 2 seeds of PPO on control=pogo, 3 episodes each, and the commands of
+#: each seed's evaluation rollout (bang-bang moves of 3 and 4 periods).
+CONTROL_EPISODES = 3
+CONTROL_COMMANDS = {0: [-63.2] * 3 + [63.2] * 3 + [0.0] * 94,
+                    1: [-63.2] * 4 + [63.2] * 4 + [0.0] * 92}
+
+
+def add_controller(store) -> None:
+    """A hand-made controller experiment (real rollouts of CONTROL_COMMANDS, made-up training
+    episodes) and a trajectory optimum above both rollouts (a bang-bang pumping sequence)."""
+    from pogo_cli.control.truth import TrajectoryOptimum
+    from pogo_cli.physics.outcomes import NAMES
+    from pogo_cli.results import Recommendation
+
+    spec = build_run_spec(["task=control", "agent=ppo", "seeds.count=2", f"episodes={CONTROL_EPISODES}"])
+    task = spec.control
+    record = store.open_experiment(spec)
+    t0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
+    n = CONTROL_EPISODES
+    for index, seed in enumerate(spec.seeds):
+        rollout = task.rollout(CONTROL_COMMANDS[index])
+        outcomes = np.tile(rollout.outcome_values, (n, 1))
+        outcomes[:, 0] = 0.01 * (1 + np.arange(n)) + 0.001 * index  # training heights 1, 2, 3 cm
+        rec = Recommendation(np.array([5760.0, 0.01]), rollout.outcomes["max_height"], rollout.episode_return,
+                             rollout.outcomes)
+        series = tuple(("sample", name, np.asarray(getattr(rollout, name), dtype=float))
+                       for name in ("t", "x", "xdot", "x_a", "xdot_a"))
+        series += (("period", "command", rollout.commands), ("period", "reward", rollout.rewards))
+        store.write_seed(record.id, SeedResult(
+            seed, np.full(n, 5760.0), np.full(n, 0.01), outcomes[:, 0].copy(), outcomes[:, 0].copy(),
+            outcomes[:, [NAMES.index(s) for s in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]], t0,
+            t0 + timedelta(seconds=20 + index), 20.0 + index, design=np.tile([5760.0, 0.01], (n, 1)),
+            recommendation=rec, outcomes=outcomes, extra_values=(("episode", "steps", np.full(n, 100.0)),),
+            rollout=series))
+    pumping = np.array(([-63.2] * 6 + [63.2] * 11 + [-63.2] * 40 + [63.2] * 3 + [-63.2] * 40), dtype=float)
+    best = task.rollout(pumping)
+    store.write_trajectory_optimum(task, TrajectoryOptimum(pumping, best.episode_return, best.outcomes["max_height"],
+                                                           "hand", 1, 0.1))

@@ -20,6 +20,7 @@ from clihelp import assert_usage_error, run_cli
 def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("reports") / "fixture.db"
     store = fixture_db.build(path)
+    fixture_db.add_controller(store)  # the control figures
     from pogo_cli.sweep import run_sweep, sweep_spec
 
     for space in ("narrow", "broad"):
@@ -171,6 +172,7 @@ def test_missing_data_names_the_command(capsys, tmp_path):
                    "`pogo sweep space=broad`\n")
 
 
+NO_CONTROLLERS = "no finished controller runs in the database; run `pogo run task=control agent=td3`"
 NO_TWIN = ("no TD3 experiment has an agent.backend=sb3 twin (the same config with another backend); run "
            "e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
 
@@ -187,6 +189,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     assert err == (f"skipped table learners: {no_optimum}\n"
                    f"skipped table pareto: {no_front}\n"
                    f"skipped table backends: {NO_TWIN}\n"
+                   f"skipped table controllers: {NO_CONTROLLERS}\n"
                    "skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
                    "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
                    "figure variables-vs-episode-narrow-height-td3: experiment 1 narrow-height-td3 (agent td3, "
@@ -200,7 +203,9 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
                    f"skipped figure learner-regret: {no_optimum}\n"
                    f"skipped figure learner-ecdf: {no_optimum}\n"
                    f"skipped figure pareto: {no_front}\n"
-                   f"skipped figure pareto-regret: {no_front}\n")
+                   f"skipped figure pareto-regret: {no_front}\n"
+                   f"skipped figure control-learning-curves: {NO_CONTROLLERS}\n"
+                   f"skipped figure control-trajectories: {NO_CONTROLLERS}\n")
     written = {Path(p).name for p in out.splitlines()}
     assert {"learned-params.csv", "learned-params.md", "learned-params.tex", "model-params.csv",
             "jump-command.png", "height-vs-time.pdf", "zeta-vs-episode-broad.png"} <= written
@@ -212,7 +217,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
 @pytest.mark.parametrize("args,contains", [
     ((), "give exactly one of --table NAME, --figure NAME or --all"),
     (("--table", "learned-params", "--all"), "give exactly one"),
-    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners, pareto, backends)"),
+    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners, pareto, backends, controllers)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),
@@ -225,9 +230,14 @@ def test_load_episodes_for_notebooks(db):
     from pogo_cli.data import EPISODE_COLUMNS, load_episodes, load_learned_designs
 
     frame = load_episodes(str(db))
-    assert list(frame.columns) == EPISODE_COLUMNS and len(frame) == 3 * 3 * 5
+    # 3 design experiments x 3 seeds x 5 episodes, and the controller's 2 seeds x 3 episodes.
+    assert list(frame.columns) == EPISODE_COLUMNS and len(frame) == 3 * 3 * 5 + 2 * 3
+    assert set(frame[frame.space == "control-pogo"].agent) == {"ppo"}
     one = load_episodes(str(db), experiment="broad-height-td3")
     assert len(one) == 15 and set(one.space) == {"broad"}
     assert one.sum_x.iloc[-1] == pytest.approx(0.1134 * 500)  # seed 7671 sorts last
     learned = load_learned_designs(str(db))
-    assert len(learned) == 9 and set(learned.episode) == {4}
+    # Every finished run's last episode, as v_learned_designs: 9 design runs (episode 4) and the
+    # controller's 2 (episode 2, the design it was given).
+    assert len(learned) == 11 and set(learned.episode) == {4, 2}
+    assert set(learned[learned.episode == 2].spring_k) == {5760.0}

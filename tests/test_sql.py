@@ -13,7 +13,9 @@ README = Path(__file__).resolve().parent.parent / "README.md"
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("sql") / "fixture.db"
-    fixture_db.build(path).close()
+    store = fixture_db.build(path)
+    fixture_db.add_controller(store)  # v_rollout_values (a README example)
+    store.close()
     return path
 
 
