@@ -49,9 +49,17 @@ jump = sim.simulate(Design(float(ks[1]), float(zs[1])))
 problem = load_problem(["space=codesign"])
 unit = np.random.default_rng(3).uniform(0.0, 1.0, (int(sys.argv[3]), problem.space.dim))
 codesign = problem.evaluate(problem.space.to_designs(unit)).values
+from pogo_cli.config import load
+from pogo_cli.control.rollouts import evaluate_sequences
+from pogo_cli.control.task import ControlTask
+task = ControlTask.from_config(load(["task=control", "control=crawlab"]))
+commands = np.random.default_rng(5).uniform(-1.5, 1.5, (3, task.steps)) * task.accel_max
+rollout = task.rollout(commands[0])
+returns, rows = evaluate_sequences(task, commands)
 assert "numba" not in sys.modules, "the Python tier imported numba"
 np.savez(sys.argv[4], batch=batch, x=jump.x, xdot=jump.xdot, row=jump.outcome_values,
-         codesign=codesign, unit=unit)
+         codesign=codesign, unit=unit, control_x=rollout.x, control_row=rollout.outcome_values,
+         control_commands=commands, control_returns=returns, control_rows=rows)
 """
 
 
@@ -78,6 +86,17 @@ def test_the_python_tier_gives_the_compiled_kernels_bits(python_tier):
     problem = load_problem(["space=codesign"])
     codesign = problem.evaluate(problem.space.to_designs(python_tier["unit"])).values
     assert np.array_equal(codesign, python_tier["codesign"], equal_nan=True)
+    # The control task's kernels (the limit rule, the trajectory, the batch rollouts) too.
+    from pogo_cli.config import load
+    from pogo_cli.control.rollouts import evaluate_sequences
+    from pogo_cli.control.task import ControlTask
+
+    task = ControlTask.from_config(load(["task=control", "control=crawlab"]))
+    rollout = task.rollout(python_tier["control_commands"][0])
+    assert np.array_equal(rollout.x, python_tier["control_x"])
+    assert np.array_equal(rollout.outcome_values, python_tier["control_row"])
+    returns, rows = evaluate_sequences(task, python_tier["control_commands"])
+    assert np.array_equal(returns, python_tier["control_returns"]) and np.array_equal(rows, python_tier["control_rows"])
 
 
 def test_a_process_switches_to_numba_once_its_designs_pass_the_threshold():
