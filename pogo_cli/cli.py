@@ -113,7 +113,7 @@ def simulate(
     from pogo_cli import config, evaluate
     from pogo_cli.output import render_rows
 
-    overrides = config.load(overrides or [])  # composed and validated once, passed down
+    overrides = config.load(overrides or [], replay=actions is not None)  # composed and validated once
     if actions is not None and designs is not None:
         raise UsageError("--actions cannot be combined with --designs")
     if actions is not None:

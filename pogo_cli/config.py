@@ -401,12 +401,37 @@ def _leaf_keys(node: Any, prefix: str = "") -> list[str]:
     return [prefix.rstrip(".")]
 
 
-def load(overrides: Sequence[str] = ()):
+def load(overrides: Sequence[str] = (), *, replay: bool = False):
     """The validated config of these overrides (``schema.PogoConfig``), with the checks every
-    command makes: the one object an entry point composes and passes down."""
+    command makes: the one object an entry point composes and passes down.
+
+    ``replay`` (``pogo simulate --actions``): the model's own design is what a replayed trajectory
+    simulates, so a design variable does not shadow ``model.spring_k`` / ``model.zeta`` there.
+    """
     cfg = validate(compose(overrides))
-    refuse_shadowed(overrides, cfg)
+    if not replay:
+        refuse_shadowed(overrides, cfg)
+    refuse_unused_by_control(overrides, cfg)
     return cfg
+
+
+#: Sections the control task does not read (its design is the model's, its reward control.reward).
+UNUSED_BY_CONTROL = ("space", "reward", "env")
+
+
+def refuse_unused_by_control(overrides: Sequence[str], valid) -> None:
+    """With task=control, refuse an override of a section it never reads: it would change the
+    experiment's identity and nothing else."""
+    if valid.task != "control":
+        return
+    for item in overrides:
+        key = item.partition("=")[0].lstrip("+~")
+        section = key.partition(".")[0]
+        if "=" in item and section in UNUSED_BY_CONTROL:
+            what = {"space": "its design is model.spring_k and model.zeta",
+                    "reward": "its reward is control.reward",
+                    "env": "its env is ControlEnv (control.*)"}[section]
+            raise UsageError(f"{_short(key)}: not used by task=control ({what}); drop it")
 
 
 def resolved(config_or_overrides):

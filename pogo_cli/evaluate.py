@@ -82,9 +82,9 @@ def design_row(result: dict) -> tuple:
     return tuple(result[c] if c in result else sums[c] for c in COLUMNS)
 
 
-def _decode(path: Path, raw: bytes) -> str:
+def _decode(path: Path, raw: bytes, columns: str = "spring_k,zeta") -> str:
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        raise UsageError(f"{path}: is UTF-16 text; save it as UTF-8 (CSV columns spring_k,zeta)")
+        raise UsageError(f"{path}: is UTF-16 text; save it as UTF-8 (CSV columns {columns})")
     try:
         # utf-8-sig: a UTF-8 byte-order mark (Excel writes one) is simply skipped.
         return raw.decode("utf-8-sig")
@@ -229,32 +229,41 @@ MAX_ACTIONS_BYTES = 16 * 2**20
 
 def read_actions(path: Path) -> np.ndarray:
     """Acceleration commands (m/s^2) from a UTF-8 CSV with a column ``accel``, one row per period."""
+    from pogo_cli.config import _printable
+
     try:
         if path.is_dir():
             raise UsageError(f"{path}: is a directory, not an actions file")
-        size = path.stat().st_size
-        if size > MAX_ACTIONS_BYTES:
-            raise UsageError(f"{path}: actions file is {size} bytes, over the "
-                             f"{MAX_ACTIONS_BYTES // 2**20} MiB limit")
-        raw = path.read_bytes()
+        # Read at most one byte past the limit: a pipe or a device (/dev/zero) has no size to check.
+        with open(path, "rb") as handle:
+            raw = handle.read(MAX_ACTIONS_BYTES + 1)
     except OSError as exc:
         raise UsageError(f"{path}: cannot read actions file ({exc.strerror})") from None
-    text = _decode(path, raw)
+    if len(raw) > MAX_ACTIONS_BYTES:
+        raise UsageError(f"{path}: actions file is over the {MAX_ACTIONS_BYTES // 2**20} MiB limit")
+    text = _decode(path, raw, "accel")
     if "\x00" in text:
         raise UsageError(f"{path}: contains NUL bytes; not a CSV text file")
-    rows = list(csv.reader(io.StringIO(text)))
-    if not rows or not any(cell.strip() for cell in rows[0]):
+    try:
+        rows = [row for row in csv.reader(io.StringIO(text, newline=""))]
+    except csv.Error as exc:
+        raise UsageError(f"{path}: not a valid CSV file ({_printable(str(exc))})") from None
+    start = next((i for i, row in enumerate(rows) if any(cell.strip() for cell in row)), None)
+    if start is None:
         raise UsageError(f"{path}: the actions file is empty (need a header accel and one row per "
                          "control period)")
-    header = [cell.strip() for cell in rows[0]]
+    # A byte-order mark after leading blank lines is not the file's first character: drop it too.
+    header = [cell.strip().lstrip("\ufeff") for cell in rows[start]]
     if "accel" not in header:
-        raise UsageError(f"{path}: no column accel in the header ({','.join(header)}); one acceleration "
+        shown = _printable(",".join(header))
+        shown = shown if len(shown) <= 80 else f"{shown[:80]}..."
+        raise UsageError(f"{path}: no column accel in the header ({shown}); one acceleration "
                          "command in m/s^2 per control period")
     if header.count("accel") > 1:
         raise UsageError(f"{path}: the column accel appears {header.count('accel')} times")
     column = header.index("accel")
     values = []
-    for line, row in enumerate(rows[1:], start=2):
+    for line, row in enumerate(rows[start + 1:], start=start + 2):
         if not row or not any(cell.strip() for cell in row):
             continue  # a blank line (a trailing newline)
         if len(row) != len(header):
@@ -263,7 +272,7 @@ def read_actions(path: Path) -> np.ndarray:
         try:
             value = float(cell)
         except ValueError:
-            raise UsageError(f"{path}: line {line}: accel {cell!r} is not a number") from None
+            raise UsageError(f"{path}: line {line}: accel {_printable(cell)[:40]!r} is not a number") from None
         if not np.isfinite(value):
             raise UsageError(f"{path}: line {line}: accel {cell!r} is not finite")
         values.append(value)

@@ -334,6 +334,19 @@ class TD3Config(_Section):
         return self
 
 
+def _auto_or_number(value: Any, low: float, high: float, inclusive: bool = False):
+    """``"auto"`` or a finite number in (low, high] (or [low, high]): SAC's entropy settings."""
+    if value == "auto":
+        return value
+    ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+          and (low <= value if inclusive else low < value) and value <= high)
+    if not ok:
+        bounds = f"[{low:g}, {high:g}]" if inclusive else f"({low:g}, {high:g}]"
+        raise PydanticCustomError("pogo_message", "{message}",
+                                  {"message": f"must be 'auto' or a number in {bounds}, got {value!r}"})
+    return float(value) + 0.0
+
+
 class SACConfig(_Section):
     """stable-baselines3 SAC, a step-level controller (task=control); every setting explicit."""
 
@@ -348,8 +361,9 @@ class SACConfig(_Section):
     train_freq: Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
                           BeforeValidator(_as_tuple)]
     gradient_steps: Int = Field(ge=1, le=1000)
-    ent_coef: Union[Literal["auto"], Annotated[Real, Field(gt=0.0, le=100.0)]]
-    target_entropy: Union[Literal["auto"], Real]
+    ent_coef: Annotated[Union[str, float], BeforeValidator(lambda v: _auto_or_number(v, 0.0, 100.0))]
+    target_entropy: Annotated[Union[str, float], BeforeValidator(lambda v: _auto_or_number(v, -1e6, 1e6,
+                                                                                          inclusive=True))]
     net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(_as_tuple),
                         Field(min_length=1, max_length=8)]
 
@@ -370,6 +384,14 @@ class PPOConfig(_Section):
     max_grad_norm: Real = Field(gt=0.0, le=1000.0)
     net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(_as_tuple),
                         Field(min_length=1, max_length=8)]
+
+    @model_validator(mode="after")
+    def _whole_minibatches(self) -> "PPOConfig":
+        # SB3 only warns, and trains on a truncated last minibatch each epoch.
+        if self.batch_size > self.n_steps or self.n_steps % self.batch_size:
+            raise _keyed("batch_size", f"must divide n_steps ({self.n_steps}) into whole minibatches, "
+                                       f"got {self.batch_size}")
+        return self
 
 
 class RandomConfig(_Section):

@@ -315,6 +315,8 @@ def test_simulate_actions_text_output_is_exact(capsys, tmp_path):
     ("accel,accel\n1,2\n", "the column accel appears 2 times"),
     ("accel,x\n1\n", "line 2 has 1 fields, the header 2"),
     ("accel\n" + "0\n" * 101, "101 commands, but control.horizon 1.0 s / control.dt 0.01 s is 100 periods"),
+    ("accel\n" + "1" * 200_000 + "\n", "not a valid CSV file (field larger than field limit (131072))"),
+    ("\x1b[31maccel2\n1\n", "no column accel in the header (\\x1b[31maccel2)"),
 ])
 def test_bad_actions_files_get_one_line_and_exit_2(capsys, tmp_path, content, message):
     path = tmp_path / "actions.csv"
@@ -330,3 +332,40 @@ def test_actions_with_designs_or_half_a_design_are_usage_errors(capsys, tmp_path
                        contains="give both --spring-k and --zeta, or neither")
     assert_usage_error(capsys, "simulate", "--actions", str(tmp_path / "missing.csv"),
                        contains="cannot read actions file")
+
+
+def test_actions_files_a_user_saves_oddly_still_read(capsys, tmp_path):
+    path = tmp_path / "odd.csv"
+    path.write_bytes(b"\n\n\xef\xbb\xbfaccel,note\r\n-63.2,down\r\n\r\n63.2,up\r\n")
+    code, out, err = run_cli(capsys, "simulate", "--actions", str(path), "--format", "json")
+    assert code == 0, err
+    expected = _task().rollout([-63.2, 63.2]).outcomes["max_height"]
+    assert json.loads(out)["max_height"] == expected
+    utf16 = tmp_path / "utf16.csv"
+    utf16.write_bytes("accel\n1\n".encode("utf-16"))
+    assert_usage_error(capsys, "simulate", "--actions", str(utf16), contains="save it as UTF-8 (CSV columns accel)")
+
+
+def test_a_device_or_pipe_is_read_only_up_to_the_limit(capsys):
+    assert_usage_error(capsys, "simulate", "--actions", "/dev/zero", contains="over the 16 MiB limit")
+
+
+def test_a_replay_uses_the_models_design_and_control_refuses_sections_it_never_reads(capsys, tmp_path):
+    path = _actions_file(tmp_path, [-A, A])
+    code, out, err = run_cli(capsys, "simulate", "--actions", str(path), "model.spring_k=3605", "model.zeta=0",
+                             "--format", "json")
+    assert code == 0, err
+    assert json.loads(out)["max_height"] == _task(design=Design(3605.0, 0.0)).rollout([-A, A]).outcomes["max_height"]
+    for override, why in (("reward=target", "its reward is control.reward"),
+                          ("space=broad", "its design is model.spring_k and model.zeta"),
+                          ("env.observation=series", "its env is ControlEnv (control.*)")):
+        assert_usage_error(capsys, "run", "task=control", override, "--db", str(tmp_path / "never.db"),
+                           contains=f"not used by task=control ({why}); drop it")
+    assert not (tmp_path / "never.db").exists()
+
+
+def test_a_horizon_over_the_simulators_step_budget_is_refused(capsys, tmp_path):
+    path = _actions_file(tmp_path, [0.0])
+    assert_usage_error(capsys, "simulate", "--actions", str(path), "--spring-k", "1e6", "--zeta", "10",
+                       "control.horizon=100", contains="control.horizon: 1e+06 N/m with zeta 10 over 100 s needs "
+                       "96,800,000 integration steps per episode")

@@ -97,4 +97,8 @@ def test_controller_settings_are_checked_in_one_line(capsys):
     assert_usage_error(capsys, "run", "task=control", "agent=ppo", "agent.n_steps=1", "--db", "unused.db",
                        contains="agent.n_steps")
     assert_usage_error(capsys, "run", "task=control", "agent=sac", "agent.ent_coef=-1", "--db", "unused.db",
-                       contains="agent.ent_coef")
+                       contains="agent.ent_coef: must be 'auto' or a number in (0, 100], got -1")
+    assert_usage_error(capsys, "run", "task=control", "agent=sac", "agent.target_entropy=foo", "--db", "unused.db",
+                       contains="agent.target_entropy: must be 'auto' or a number in [-1e+06, 1e+06], got 'foo'")
+    assert_usage_error(capsys, "run", "task=control", "agent=ppo", "agent.batch_size=30", "--db", "unused.db",
+                       contains="agent.batch_size: must divide n_steps (1000) into whole minibatches, got 30")

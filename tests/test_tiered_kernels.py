@@ -37,7 +37,7 @@ _PYTHON_TIER = r"""
 import json, sys
 import numpy as np
 from pogo_cli.physics import jit
-jit.INTERPRETED_DESIGNS = 10 ** 9
+jit.INTERPRETED_DESIGNS = jit.INTERPRETED_STEPS = 10 ** 9
 from presets import COMMAND, MODEL
 from pogo_cli.config import load_problem
 from pogo_cli.physics import simulator as S
@@ -158,4 +158,20 @@ def test_a_module_imported_after_the_switch_gets_compiled_kernels():
         "assert S.prange is numba.prange and not hasattr(S._claim, '__code__')\n"
         "print('ok')\n")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]
+
+
+def test_one_stiff_design_is_worth_numbas_start_on_its_own():
+    # 1e6 N/m with zeta 10 needs about 970,000 RK4 steps: seconds as Python, 20 ms compiled.
+    script = (
+        "from presets import COMMAND, MODEL\n"
+        "from pogo_cli.physics import jit, simulator as S\n"
+        "from pogo_cli.physics.params import Design\n"
+        "S.Simulator(MODEL, COMMAND).simulate(Design(5760.0, 0.01))\n"
+        "assert not jit.is_compiled()\n"
+        "S.Simulator(MODEL, COMMAND).simulate(Design(1e6, 10.0))\n"
+        "assert jit.is_compiled()\n"
+        "print('ok')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
+                          cwd=str(__import__("pathlib").Path(__file__).parent))
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]

@@ -115,11 +115,11 @@ def evaluate_sequences(task, commands) -> tuple[np.ndarray, np.ndarray]:
     if commands.ndim != 2 or commands.shape[1] != task.steps:
         raise ValueError(f"commands must be (n, {task.steps}), got {commands.shape}")
     n = commands.shape[0]
-    parallel = jit.use_for(n) and n > SERIAL_BATCH
     p = task.model
     c = Design(p.spring_k, p.zeta).damping_coefficient(p)
     n_sub = sim.stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic, p.compression_limit,
                                   p.sample_interval, task.min_substeps)
+    parallel = jit.use_for(n, n * n_sub * task.steps * task.samples_per_step) and n > SERIAL_BATCH
     x0, v0 = task.rod_start
     returns = np.empty(n)
     rows = np.empty((n, len(NAMES)))

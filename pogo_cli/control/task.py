@@ -187,7 +187,6 @@ class ControlTask:
         """
         from pogo_cli.physics import simulator
 
-        jit.use_for(1)
         p = self.model
         n_samples = steps * self.samples_per_step + 1
         xs, vs = np.full((2, n_samples), np.nan)
@@ -197,6 +196,7 @@ class ControlTask:
         c = Design(p.spring_k, p.zeta).damping_coefficient(p)
         n_sub = simulator.stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic,
                                             p.compression_limit, p.sample_interval, self.min_substeps)
+        jit.use_for(1, n_sub * (n_samples - 1))
         written = simulator.simulate_trajectory(
             float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
             float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
@@ -315,3 +315,13 @@ def check_settings(model: ModelParams, settings: ControlSettings) -> None:
         raise UsageError(f"control.horizon: {round(steps)} control periods; at most 100000")
     if not math.isfinite(model.spring_k):
         raise UsageError("model.spring_k must be finite")
+    from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
+
+    # The design simulator's step budget, over the control horizon (not model.duration).
+    work = contact_steps(model.spring_k, model.zeta, model.total_mass, model.spring_cubic,
+                         model.compression_limit, settings.horizon, model.sample_interval)
+    if work > MAX_CONTACT_STEPS:
+        raise UsageError(f"control.horizon: {model.spring_k:g} N/m with zeta {model.zeta:g} over "
+                         f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
+                         f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower control.horizon, "
+                         "model.spring_k or model.zeta")

@@ -33,6 +33,9 @@ from typing import Any
 #: start costs about as much as 70 designs in Python, and a batch of many
 #: designs would cost far more than it.
 INTERPRETED_DESIGNS = 16
+#: RK4 contact steps a process integrates as plain Python at most (about 0.3 s of it): one
+#: stiff design, or a long controlled episode, is worth numba's start on its own.
+INTERPRETED_STEPS = 300_000
 
 #: (module globals, name, function, numba.njit options) of every registered
 #: kernel, in registration order.
@@ -47,6 +50,7 @@ _BEFORE_COMPILE: list[Callable[[], None]] = []
 _lock = threading.Lock()
 _compiled = False
 _designs_interpreted = 0
+_steps_interpreted = 0
 
 
 def kernel(**options: Any) -> Callable[[Callable], Callable]:
@@ -110,18 +114,21 @@ def compile_kernels() -> None:
         _compiled = True
 
 
-def use_for(n_designs: int) -> bool:
-    """Decide the tier for a call that simulates ``n_designs``; True when it runs compiled.
+def use_for(n_designs: int, steps: int = 0) -> bool:
+    """Decide the tier for a call that simulates ``n_designs`` with about ``steps`` RK4 contact
+    steps in all (physics.stepping's bound; 0 if unknown); True when it runs compiled.
 
-    Counts the designs run as Python; switches to numba once the process's
-    count would pass :data:`INTERPRETED_DESIGNS`.
+    Counts what ran as Python; switches to numba once the process's designs would pass
+    :data:`INTERPRETED_DESIGNS` or its steps :data:`INTERPRETED_STEPS`.
     """
-    global _designs_interpreted
+    global _designs_interpreted, _steps_interpreted
     if _compiled:
         return True
     with _lock:
-        if _designs_interpreted + n_designs <= INTERPRETED_DESIGNS:
+        if (_designs_interpreted + n_designs <= INTERPRETED_DESIGNS
+                and _steps_interpreted + steps <= INTERPRETED_STEPS):
             _designs_interpreted += n_designs
+            _steps_interpreted += steps
             return False
     compile_kernels()
     return True

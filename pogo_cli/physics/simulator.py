@@ -1230,7 +1230,7 @@ class Simulator:
         The Jump carries the time series and every outcome (``Jump.outcomes``).
         """
         p = self.params
-        jit.use_for(1)
+        jit.use_for(1, self.substeps(design) * (p.n_samples - 1))
         # One allocation for both series (this call's cost is mostly allocation
         # and dispatch); the kernel fills every entry of ``row``.
         xs, vs = np.full((2, p.n_samples), np.nan)
@@ -1260,12 +1260,19 @@ class Simulator:
         values = np.empty((alphas.shape[0], len(NAMES)))
         m_t, ratio, g, beta, limit = self._physics_args()
         p = self.params
-        parallel = jit.use_for(alphas.shape[0]) and alphas.shape[0] > SERIAL_BATCH
+        parallel = jit.use_for(alphas.shape[0], self._batch_steps(alphas, zetas)) and alphas.shape[0] > SERIAL_BATCH
         kernel = evaluate_outcomes_batch if parallel else evaluate_outcomes_serial
         kernel(alphas, zetas, m_t, ratio, float(p.actuator_mass), g, beta, limit, self._seg_starts,
                self._seg_accels, p.sample_interval, self.min_substeps, p.n_samples,
                self._actuator_sums, values, parallel_threads() if parallel else 1)
         return Outcomes(values)
+
+    def _batch_steps(self, alphas, zetas) -> int:
+        """RK4 contact steps a batch needs at most (only counted for the Python tier's few designs)."""
+        if alphas.shape[0] > jit.INTERPRETED_DESIGNS or jit.is_compiled():
+            return 0
+        return sum(self.substeps(Design(float(k), float(z))) for k, z in zip(alphas, zetas)) \
+            * (self.params.n_samples - 1)
 
     def evaluate(self, spring_k, zeta) -> tuple[np.ndarray, np.ndarray]:
         """Max heights (m) and sums (n x 4) for arrays of spring constants (N/m) and damping ratios.
@@ -1365,7 +1372,12 @@ def evaluate_varied(model: ModelParams, command: CommandParams, varied: Mapping[
     n = len(next(iter(varied.values()))) if varied else 0
     models, commands = _columns(model, command, varied, n)
     dt, n_samples = float(model.sample_interval), model.n_samples
-    parallel = jit.use_for(n) and n > SERIAL_BATCH
+    steps = 0
+    if n <= jit.INTERPRETED_DESIGNS and not jit.is_compiled():
+        steps = (n_samples - 1) * sum(
+            stepping.substeps(row[0], stepping.damping_coefficient(row[0], row[1], row[2]), row[2], row[6], row[7],
+                              dt, int(min_substeps)) for row in models.tolist())
+    parallel = jit.use_for(n, steps) and n > SERIAL_BATCH
     offsets, starts, accels, sums = command_segments_batch(commands, n_samples, dt)
     values = np.empty((n, len(NAMES)))
     kernel = evaluate_segments_batch if parallel else evaluate_segments_serial

@@ -642,6 +642,14 @@ def _control_groups(experiments) -> dict[str, list]:
     return groups
 
 
+def _controller_label(exp, case) -> str:
+    """The learner where one experiment per learner shares the figure, else the experiment's name
+    (and id, where names repeat too): a label never stands for two experiments."""
+    if [e.agent for e in case].count(exp.agent) == 1:
+        return exp.agent
+    return exp.name if [e.name for e in case].count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
+
+
 def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
     import numpy as np
 
@@ -661,7 +669,8 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
                 control.check_against_optimum(exp)
             end = int(max(exp.curves.steps.max() for exp in case))
             grid = np.linspace(1, end, 400)
-            bands = {f"{e.agent} ({len(e.seeds)} seeds)": control.learning_bands(e, grid) for e in case}
+            bands = {f"{_controller_label(e, case)} ({len(e.seeds)} seeds)": control.learning_bands(e, grid)
+                     for e in case}
             pairs.append((f"{name}-{stem}", figures.control_learning_curves(
                 grid, bands, first.optimum.height, stutter.outcomes["max_height"], title)))
         else:
@@ -669,7 +678,8 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
             for exp in case:
                 control.check_against_optimum(exp)
                 rollout, seed = control.best_rollout(data._require_store(name), exp)
-                rollouts[f"{exp.agent}, best seed {seed} ({rollout.outcomes['max_height']:.4f} m)"] = rollout
+                rollouts[f"{_controller_label(exp, case)}, best seed {seed} "
+                         f"({rollout.outcomes['max_height']:.4f} m)"] = rollout
             best = task.rollout(first.optimum.commands)
             rollouts[f"trajectory optimum ({best.outcomes['max_height']:.4f} m)"] = best
             rollouts[f"stutter command ({stutter.outcomes['max_height']:.4f} m)"] = stutter

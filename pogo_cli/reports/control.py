@@ -108,7 +108,7 @@ def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
     return np.maximum(regret, 0.0)
 
 
-CONTROLLERS_COLUMNS = ("experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
+CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
                        "final_height_mean", "final_height_std", "regret_mean", "regret_std",
                        "relative_regret_median", "training_height_mean", "optimum_height", "stutter_height",
                        "s_per_seed")
@@ -124,7 +124,7 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
         relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
         # The exploring policy's last SMOOTHING_EPISODES training episodes, per seed, then averaged.
         training = exp.curves.groupby("run_id").max_height.apply(lambda h: h.iloc[-SMOOTHING_EPISODES:].mean())
-        rows.append((exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
+        rows.append((exp.experiment_id, exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
                      exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
                      float(np.mean(regret)), float(np.std(regret)), float(np.median(relative)),
                      float(training.mean()), exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
