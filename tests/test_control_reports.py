@@ -90,3 +90,31 @@ def test_design_reports_leave_controllers_out(control_db, capsys):
         assert store.rollout_values().run_id.nunique() == 2
     finally:
         store.close()
+
+
+def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_path, monkeypatch):
+    import fixture_db
+    from pogo_cli.config import load
+    from pogo_cli.control.task import ControlTask
+
+    db = tmp_path / "weak.db"
+    fixture_store = fixture_db.build(db)
+    fixture_db.add_controller(fixture_store)  # rollouts of 0.0073 and 0.0158 m
+    fixture_store.close()
+    task = ControlTask.from_config(load(["task=control"]))
+    idle = truth.TrajectoryOptimum(np.zeros(100), 0.0, 0.0, truth.METHOD, 1, 0.0)  # a search that found nothing
+    monkeypatch.setattr(truth, "find_trajectory_optimum", lambda task: idle)
+    store = Store.open(str(db))
+    try:
+        with sqlite3.connect(db) as conn:
+            conn.execute("UPDATE optima SET value = -1.0")  # the stored optimum is below the rollouts
+        found, status = truth.stored_or_found(task, store, refresh=True)
+        rollouts = store.controller_commands(task)
+    finally:
+        store.close()
+    best = max(rollouts, key=lambda r: task.rollout(r[2]).episode_return)
+    assert status == "replaced" and len(rollouts) == 2
+    assert found.method == f"{truth.METHOD} (best: stored rollout of {best[0]} seed {best[1]})"
+    assert np.array_equal(found.commands, best[2]) and found.value == task.rollout(best[2]).episode_return
+    code, out, err = run_cli(capsys, "report", "--table", "controllers", "--db", str(db))
+    assert code == 0, err  # the report reads again: no rollout is above the new optimum

@@ -114,6 +114,11 @@ class ControlTask:
                     "control": dump["control"]}
         return cls(model, settings, identity)
 
+    @classmethod
+    def from_stored(cls, config: dict) -> "ControlTask":
+        """The task of a stored control experiment's config (pogo_cli.spec's upgrade applied)."""
+        return cls.from_config(_validated_stored(config))
+
     # -- the grid -------------------------------------------------------------
 
     @property
@@ -325,3 +330,17 @@ def check_settings(model: ModelParams, settings: ControlSettings) -> None:
                          f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
                          f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower control.horizon, "
                          "model.spring_k or model.zeta")
+
+
+def _validated_stored(config: dict):
+    """A stored experiment config validated as today's schema (placeholders for the keys an
+    identity leaves out)."""
+    from pogo_cli import schema
+    from pogo_cli.spec import upgrade_stored_config
+
+    config = upgrade_stored_config(config)
+    config.setdefault("n_jobs", 1)
+    config.setdefault("launcher", {"name": "local"})
+    if isinstance(config.get("seeds"), dict):
+        config["seeds"].setdefault("count", 1)
+    return schema.validate(config)

@@ -148,13 +148,35 @@ def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int | None = N
                              f"{METHOD} (best: {evaluate.best_by})", evaluate.evaluations, wall)
 
 
+def best_stored_rollout(task, store) -> TrajectoryOptimum | None:
+    """The best evaluation rollout any stored controller of ``task`` made, as a candidate optimum
+    (an open-loop sequence like any other: if a learner beat the search, its commands are the
+    better ground truth)."""
+    stored = store.controller_commands(task)
+    full = [(name, seed, c) for name, seed, c in stored if c.shape[0] == task.steps]
+    if not full:
+        return None
+    returns, rows = evaluate_sequences(task, np.array([c for _, _, c in full]))
+    best = int(np.argmax(returns))
+    name, seed, commands = full[best]
+    return TrajectoryOptimum(commands, float(returns[best]), float(rows[best][0]),
+                             f"stored rollout of {name} seed {seed}", len(full), 0.0)
+
+
 def stored_or_found(task, store, *, refresh: bool = False) -> tuple[TrajectoryOptimum, str]:
     """The trajectory optimum of ``task`` and what happened: "reused" (stored by this search),
-    "stored" (none was), "replaced" (the search beat the stored one) or "kept" (it did not)."""
+    "stored" (none was), "replaced" (the search, or a stored controller's rollout, beat the
+    stored one) or "kept" (neither did). A search also weighs every stored controller rollout of
+    the task, and keeps the best."""
     stored = store.find_trajectory_optimum(task)
     if stored is not None and not refresh and stored.method.startswith(METHOD):
         return stored, "reused"
     fresh = find_trajectory_optimum(task)
+    rollout = best_stored_rollout(task, store)
+    if rollout is not None and rollout.value > fresh.value:
+        fresh = TrajectoryOptimum(rollout.commands, rollout.value, rollout.height,
+                                  f"{METHOD} (best: {rollout.method})", fresh.evaluations + rollout.evaluations,
+                                  fresh.wall_s)
     if stored is None:
         return (fresh, "stored") if store.write_trajectory_optimum(task, fresh) else \
             (store.find_trajectory_optimum(task), "kept")

@@ -55,17 +55,10 @@ class ControllerExperiment:
 
 def control_task_of(config: dict):
     """The ControlTask and stutter command of a stored control experiment's config."""
-    from pogo_cli import schema
-    from pogo_cli.control.task import ControlTask
+    from pogo_cli.control.task import ControlTask, _validated_stored
     from pogo_cli.physics.command import CommandParams
-    from pogo_cli.spec import upgrade_stored_config
 
-    config = upgrade_stored_config(config)
-    config.setdefault("n_jobs", 1)
-    config.setdefault("launcher", {"name": "local"})
-    if isinstance(config.get("seeds"), dict):
-        config["seeds"].setdefault("count", 1)
-    cfg = schema.validate(config)
+    cfg = _validated_stored(config)
     return ControlTask.from_config(cfg), CommandParams(**cfg.command.model_dump())
 
 

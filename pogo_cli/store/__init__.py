@@ -578,6 +578,28 @@ class Store:
                                "run `pogo optimum task=control --refresh`")
         return TrajectoryOptimum(commands, row.value, row.height, row.method, row.evaluations, row.wall_s)
 
+    def controller_commands(self, task) -> list[tuple[str, int, np.ndarray]]:
+        """(experiment name, seed, commands in m/s^2) of every stored evaluation rollout of a
+        controller on ``task`` (the same trajectory-optimum identity)."""
+        from pogo_cli.control.task import ControlTask
+
+        found = []
+        experiments = self.experiments()
+        for _, exp in experiments.iterrows():
+            config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
+            if config.get("task") != "control":
+                continue
+            try:
+                if ControlTask.from_stored(config).config_hash != task.config_hash:
+                    continue
+            except (UsageError, KeyError, TypeError, ValueError):
+                continue  # a config today's pogo no longer reads is not this task's
+            long = self.rollout_values([int(exp.id)])
+            commands = long[(long.kind == "period") & (long.name == "command")]
+            for seed, rows in commands.groupby("seed"):
+                found.append((str(exp["name"]), int(seed), rows.sort_values("index").value.to_numpy()))
+        return found
+
     def write_trajectory_optimum(self, task, optimum, *, replace: bool = False) -> bool:
         """Store a control task's trajectory optimum: its optima row (the design, max height,
         return) and one optimum_points row per period (kind ``command``, name ``accel``, m/s^2),
