@@ -66,6 +66,12 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     existing = os.environ.get("PYTHONWARNINGS", "")
     if quiet not in existing:
         os.environ["PYTHONWARNINGS"] = f"{existing},{quiet}" if existing else quiet
+    # When a Ctrl-C closes the result generator, joblib warns in this process that it cancelled
+    # the seeds still running; pogo's one line already says what is stored and how to resume.
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r"\d+ tasks which were still being processed by the workers "
+                            r"have been cancelled", category=UserWarning)
     n_jobs = min(spec.n_jobs, len(seeds))
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
     return parallel(delayed(train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
