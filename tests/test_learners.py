@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error
-from pogo_cli.agents import AGENTS, train_seed
+from pogo_cli.agents import AGENTS, learner, train_seed
 from pogo_cli.agents.samplers import cmaes_mean, grid_counts, grid_designs, run_study
 from pogo_cli.config import build_run_spec
 from pogo_cli.env import make_env
@@ -47,7 +47,7 @@ def test_grid_visits_every_grid_point_once_in_a_seeded_order_then_random_designs
 
 
 #: The learners of the design task (the controllers: tests/test_controllers.py).
-DESIGN_LEARNERS = [name for name in AGENT_NAMES if "design" in __import__("pogo_cli.agents").agents.learner(name).tasks]
+DESIGN_LEARNERS = [name for name in AGENT_NAMES if "design" in learner(name).tasks]
 
 
 @pytest.mark.parametrize("agent", DESIGN_LEARNERS)
