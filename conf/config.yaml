@@ -11,6 +11,8 @@ defaults:
   # design: the paper's task, a learner picks designs for the fixed command. control: a policy
   # drives the actuator every control.dt on one design (conf/control/).
   - task: design
+  # Concurrent design (task=control): alternating | distribution | nested | as-action (conf/codesign/).
+  - codesign: none
   # A learner's settings for the task, where they differ (conf/agent_task/<agent>-<task>.yaml).
   - optional agent_task: ${agent}-${task}
   - _self_

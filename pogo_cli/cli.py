@@ -336,6 +336,20 @@ def optimum(
     results = []
     try:
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
+            if getattr(spec, "task", None) == "control" and spec.codesign.name != "none":
+                from pogo_cli.codesign.truth import ground_truth as joint_truth
+
+                found = joint_truth(spec, store, refresh=refresh)
+                if fmt is Format.json:
+                    result = _joint_optimum_json(spec, found)
+                    results.append({"overrides": problem, **result} if multirun else result)
+                    continue
+                block = _joint_optimum_text(spec, found)
+                if multirun:
+                    block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
+                sys.stdout.write(block)
+                sys.stdout.flush()
+                continue
             if getattr(spec, "task", None) == "control":
                 from pogo_cli.control.truth import ground_truth as control_truth
 
@@ -446,6 +460,44 @@ def _control_optimum_text(cfg, found) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _joint_optimum_json(cfg, found) -> dict:
+    """`pogo optimum task=control codesign=... --format json`: the joint optimum and the stutter's."""
+    best = found.optimum
+    return {"space": cfg.space.name, "control": cfg.control.name,
+            "design": dict(zip(cfg.space.variables, map(float, best.design))), "max_height": best.height,
+            "reward_value": best.value, "bounded_by": list(found.bounded_by),
+            "commands": [float(u) for u in best.commands],
+            "stutter_design": dict(zip(cfg.space.variables, map(float, found.stutter_design))),
+            "stutter_max_height": found.stutter_height, "gain_over_stutter": found.gain, "method": best.method,
+            "evaluations": best.evaluations, "wall_s": best.wall_s, "status": found.status,
+            "reused": found.status in ("reused", "kept")}
+
+
+def _joint_optimum_text(cfg, found) -> str:
+    """`pogo optimum task=control codesign=...`'s text block: the best design with its best open-loop
+    trajectory, against the fixed stutter command at its own best design of the space."""
+    best = found.optimum
+    how = {"reused": "reused stored optimum", "stored": "stored", "replaced": "replaced the stored optimum",
+           "kept": "the stored optimum is as good or better; kept"}[found.status]
+    units = {name: ("" if v.unit in ("-", "") else f" {v.unit}") for name, v in cfg.space.variables.items()}
+    names = list(cfg.space.variables)
+    width = max(len(n) for n in [*names, "stutter max_height"])
+    lines = [f"joint optimum of space {cfg.space.name} x open-loop trajectory on control {cfg.control.name}, "
+             f"reward {cfg.control.reward}: {best.method}, {best.evaluations} rollouts, {best.wall_s:.1f} s ({how})"]
+    lines += [f"{n.ljust(width)} {v:.9g}{units[n]}" for n, v in zip(names, best.design)]
+    lines += [f"{'max_height'.ljust(width)} {best.height:.9g} m", f"{'reward'.ljust(width)} {best.value:.9g}"]
+    if found.bounded_by:
+        lines.append(f"{'bounded'.ljust(width)} on {', '.join(found.bounded_by)}: the optimum of the bounded "
+                     "space, not a physical limit")
+    stutter = ", ".join(f"{n} {v:.6g}{units[n]}" for n, v in zip(names, found.stutter_design))
+    lines += [f"{'stutter max_height'.ljust(width)} {found.stutter_height:.9g} m (the fixed command at its "
+              f"optimum of the space: {stutter})",
+              f"{'gain'.ljust(width)} {found.gain:+.1%} in max height over the stutter",
+              f"{'commands'.ljust(width)} {len(best.commands)} periods of {cfg.control.dt:g} s (optimum_points, "
+              "kind command)"]
+    return "\n".join(lines) + "\n"
+
+
 def _optimum_text(spec, found, status: str) -> str:
     """`pogo optimum`'s text block for one problem."""
     units = {v.name: v.unit for v in spec.space.variables}
@@ -460,6 +512,11 @@ def _optimum_text(spec, found, status: str) -> str:
         lines.append(f"{name.ljust(width)}  {value:.9g}{unit}")
     lines.append(f"{'max_height'.ljust(width)}  {found.height:.9g} m")
     lines.append(f"{'reward'.ljust(width)}  {found.value:.9g}")
+    from pogo_cli.codesign.problem import bounds_hit
+
+    hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
+    if hit:  # e.g. space=codesign's spring_k: heights still rise past it
+        lines.append(f"bounded: on {', '.join(hit)}; the optimum of the bounded space, not a physical limit")
     return "\n".join(lines) + "\n"
 
 

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from pogo_cli.spec import RunSpec
 
 #: Config groups and the directory they live in under conf/.
-GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task")
+GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign")
 
 
 def group_options(group: str) -> list[str]:
@@ -424,9 +424,15 @@ def refuse_unused_by_control(overrides: Sequence[str], valid) -> None:
     experiment's identity and nothing else."""
     if valid.task != "control":
         return
+    codesign = valid.codesign.name != "none"
     for item in overrides:
         key = item.partition("=")[0].lstrip("+~")
         section = key.partition(".")[0]
+        if codesign and "=" in item and key == "episodes":
+            raise UsageError("episodes: not used by codesign (its budget is codesign.steps, in env steps); "
+                             "drop it")
+        if codesign and section == "space":  # a co-design method searches the space
+            continue
         if "=" in item and section in UNUSED_BY_CONTROL:
             what = {"space": "its design is model.spring_k and model.zeta",
                     "reward": "its reward is control.reward",
@@ -467,7 +473,7 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
     would be part of the config and so of the experiment's identity: the
     same experiment under another name (issue 14).
     """
-    if valid.task == "control":  # one design, the model's: the space is not searched
+    if valid.task == "control" and valid.codesign.name == "none":  # one design: no space searched
         return
     targets = {variable.target: name for name, variable in valid.space.variables.items()}
     shadowed = [(item, item.partition("=")[0].lstrip("+")) for item in overrides

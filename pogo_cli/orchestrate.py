@@ -183,14 +183,18 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     """
     from pogo_cli.agents import learns_last_episode
 
-    controllers = [(o, s) for o, s in zip(outcomes, specs) if s.task == "control"]
+    codesign = [(o, s) for o, s in zip(outcomes, specs) if getattr(s, "codesign", None) is not None]
+    controllers = [(o, s) for o, s in zip(outcomes, specs) if s.task == "control" and
+                   getattr(s, "codesign", None) is None]
     designs = [(o, s) for o, s in zip(outcomes, specs) if s.task != "control"]
     single = [(o, s) for o, s in designs if not s.problem.reward.multi_objective]
     several = [(o, s) for o, s in designs if s.problem.reward.multi_objective]
     blocks = []
+    for outcome, spec in codesign:  # one block each: their spaces' variables differ
+        blocks.append(_codesign_summary(store, outcome, spec))
     if controllers:
         blocks.append((CONTROL_SUMMARY_COLUMNS, _control_summary(store, [o for o, _ in controllers])))
-    if single or (not several and not controllers):
+    if single or (not several and not controllers and not codesign):
         # A controller's learned design is the one it was given; its rollout is its recommendation.
         last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name) and s.task == "design"]
         others = [o.experiment_id for o, s in single if o.experiment_id not in last]
@@ -199,6 +203,24 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     if several:
         blocks.append((FRONT_SUMMARY_COLUMNS, [_front_summary(store, o, s) for o, s in several]))
     return blocks
+
+
+def _codesign_summary(store, outcome, spec) -> tuple[tuple[str, ...], list[tuple]]:
+    """A co-design experiment's final designs (mean and std over seeds, ddof=0, per variable) and
+    the final controller's max height on them (m)."""
+    names = spec.codesign.names
+    runs = store.finished_runs()
+    mine = runs[runs.experiment_id == outcome.experiment_id]
+    values = store.recommendation_frame([outcome.experiment_id])
+    values = values[values.kind == "variable"]
+    row = [outcome.name, len(mine)]
+    for name in names:
+        v = values[values.name == name].value
+        row += [float(v.mean()), float(v.std(ddof=0))]
+    row += [float(mine.recommended_height.mean()), float(mine.recommended_height.std(ddof=0))]
+    columns = ("experiment", "seeds", *[f"{n}_{s}" for n in names for s in ("mean", "std")],
+               "final_height_mean", "final_height_std")
+    return columns, [tuple(row)]
 
 
 def _front_summary(store, outcome, spec) -> tuple:

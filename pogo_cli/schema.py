@@ -610,6 +610,81 @@ class ControlConfig(_Section):
         return self
 
 
+class NoCodesign(_Section):
+    """No concurrent design: a controller on the model's one design (task=control), or the design task."""
+
+    name: Literal["none"]
+
+
+class _CodesignMethod(_Section):
+    """What every concurrent-design method shares: its budget of simulated env steps per seed
+    (every env step of training and every step of a design-evaluation rollout counts)."""
+
+    steps: Int = Field(ge=1, le=100_000_000)
+
+
+class AlternatingCodesign(_CodesignMethod):
+    """The authors' follow-up loop (SPEC.md): a controller trains on the current design; every
+    ``design_every`` of its env steps a fresh design learner (``designer``, any of pogo's design
+    learners) spends ``designer_evaluations`` deterministic rollouts of the frozen controller
+    choosing the next design."""
+
+    name: Literal["alternating"]
+    design_every: Int = Field(ge=1, le=100_000_000)
+    designer_evaluations: Int = Field(ge=1, le=1_000_000)
+    designer: AgentConfig
+
+    @model_validator(mode="after")
+    def _design_learner(self) -> "AlternatingCodesign":
+        from pogo_cli.agents import learner
+
+        if "design" not in learner(self.designer.name).tasks:
+            able = ", ".join(n for n in AGENT_NAMES if "design" in learner(n).tasks)
+            raise _keyed("designer.name", f"{self.designer.name} trains controllers, not designs; "
+                                          f"use one of {able}")
+        return self
+
+
+class DistributionCodesign(_CodesignMethod):
+    """Schaff et al. 2019: a Gaussian over the normalised design, one design sampled per episode,
+    one design-conditioned policy; every ``update_episodes`` episodes the mean and log-std take a
+    score-function gradient step of the episode returns (normalised over the batch)."""
+
+    name: Literal["distribution"]
+    update_episodes: Int = Field(ge=2, le=1_000_000)
+    learning_rate: Real = Field(gt=0.0, le=10.0)     # per normalised unit and return std
+    init_std: Real = Field(gt=0.0, le=10.0)          # normalised design units ([-1, 1] is 2 wide)
+    min_std: Real = Field(gt=0.0, le=10.0)
+
+    @model_validator(mode="after")
+    def _std_order(self) -> "DistributionCodesign":
+        if self.min_std > self.init_std:
+            raise _keyed("min_std", f"must be <= init_std ({self.init_std!r}), got {self.min_std!r}")
+        return self
+
+
+class NestedCodesign(_CodesignMethod):
+    """The classical baseline: an outer CMA-ES over the normalised design; each candidate gets a
+    fresh controller trained for ``inner_steps`` env steps, judged by one deterministic rollout."""
+
+    name: Literal["nested"]
+    inner_steps: Int = Field(ge=1, le=100_000_000)
+    popsize: Optional[Int] = Field(ge=2, le=10_000)  # None: 4 + floor(3 ln d)
+    sigma0: Real = Field(gt=0.0, le=10.0)             # normalised design units
+
+
+class AsActionCodesign(_CodesignMethod):
+    """Hardware as action: each episode's first env step chooses the design (the policy's action,
+    normalised), then the same policy controls it; the design step counts as an env step."""
+
+    name: Literal["as-action"]
+
+
+#: Concurrent-design methods behind the ``codesign`` group (pogo_cli.codesign), told apart by ``name``.
+CodesignConfig = Annotated[Union[NoCodesign, AlternatingCodesign, DistributionCodesign, NestedCodesign,
+                                 AsActionCodesign], Field(discriminator="name")]
+
+
 #: Replay memory pogo lets one seed use (bytes): the `series` observation
 #: stores 2 x 4 x n_samples float32 per episode.
 MAX_REPLAY_BYTES = 4 * 2**30
@@ -632,6 +707,7 @@ class PogoConfig(_Section):
     env: EnvConfig
     task: Literal["design", "control"]
     control: ControlConfig
+    codesign: CodesignConfig
     model: ModelConfig
     command: CommandConfig
     space: SpaceConfig
@@ -655,6 +731,8 @@ class PogoConfig(_Section):
             what = "trains a controller" if tasks == ("control",) else "searches designs"
             raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
                              f"takes agent={able}")
+        if self.codesign.name != "none":
+            self._check_codesign()
         if self.task == "control":
             from pogo_cli.control.task import ControlSettings, check_settings
             from pogo_cli.physics.params import ModelParams
@@ -663,6 +741,37 @@ class PogoConfig(_Section):
         elif isinstance(self.agent, TD3Config):
             self._check_replay()
         return self
+
+    def _check_codesign(self) -> None:
+        """A co-design method needs the control task, a space of model keys, and a budget of at
+        least one episode; the space's worst corner must fit the control horizon's step budget."""
+        method = self.codesign.name
+        if self.task != "control":
+            raise UsageError(f"codesign: {method} learns a controller with the design; add task=control")
+        for name, variable in self.space.variables.items():
+            if not variable.target.startswith("model."):
+                raise UsageError(f"space.{name}: sets {variable.target}, a command key; codesign={method} "
+                                 "designs the model (its controller replaces the command): use a space of "
+                                 "model keys, e.g. space=narrow")
+        from pogo_cli.control.task import ControlSettings, check_settings
+        from pogo_cli.physics.params import ModelParams
+
+        settings = ControlSettings.from_config(self.control)
+        steps = int(round(settings.horizon / settings.dt))
+        if self.codesign.steps < steps:
+            raise UsageError(f"codesign.steps: {self.codesign.steps} env steps is less than one episode "
+                             f"({steps} steps of control.horizon)")
+        worst = self.model.model_dump()
+        for variable in self.space.variables.values():
+            key = variable.target.partition(".")[2]
+            worst[key] = variable.low if key in ("rod_mass", "actuator_mass") else variable.high
+        check_settings(ModelParams(**worst), settings)
+        if method == "nested" and self.codesign.inner_steps + steps > self.codesign.steps:
+            raise UsageError(f"codesign.inner_steps: {self.codesign.inner_steps} training steps and one "
+                             f"{steps}-step evaluation exceed codesign.steps ({self.codesign.steps})")
+        if method == "alternating" and self.codesign.designer_evaluations * steps >= self.codesign.steps:
+            raise UsageError(f"codesign.designer_evaluations: {self.codesign.designer_evaluations} rollouts of "
+                             f"{steps} steps leave no training in codesign.steps ({self.codesign.steps})")
 
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run
@@ -700,6 +809,8 @@ class PogoConfig(_Section):
         reward>-<agent>`` for the control task)."""
         if self.name:
             return self.name
+        if self.codesign.name != "none":
+            return f"codesign-{self.codesign.name}-{self.space.name}-{self.control.name}-{self.agent.name}"
         if self.task == "control":
             return f"control-{self.control.name}-{self.control.reward}-{self.agent.name}"
         return f"{self.space.name}-{self.reward.name}-{self.agent.name}"
@@ -750,7 +861,7 @@ class DesignInput(_Section):
 
 # -- errors ---------------------------------------------------------------------
 
-_TAGGED = {"reward", "agent", "launcher"}  # discriminated unions: pydantic puts the tag in the path
+_TAGGED = {"reward", "agent", "launcher", "codesign"}  # discriminated unions: pydantic puts the tag in the path
 
 
 def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:
@@ -761,6 +872,11 @@ def _dotted(loc: tuple, config: Mapping[str, Any] | None) -> str:
             section.get("name") if isinstance(section, Mapping) else None)
         if isinstance(section, Mapping) and parts[1] == str(tag):
             del parts[1]
+        # A union inside a section (codesign.designer): its tag too.
+        if parts[0] == "codesign" and len(parts) > 2 and parts[1] == "designer" and isinstance(section, Mapping):
+            designer = section.get("designer")
+            if isinstance(designer, Mapping) and parts[2] == str(designer.get("name")):
+                del parts[2]
     if parts and parts[-1] in ("function-after", "function-before"):
         parts.pop()
     parts = [p for p in parts if not p.startswith("function-")]

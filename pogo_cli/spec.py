@@ -67,6 +67,9 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
         # results, and every experiment stored before the key existed was a design one.
         identity.pop("task", None)
         identity.pop("control", None)
+    if identity.get("codesign", {"name": "none"}) == {"name": "none"}:
+        # No concurrent design: what every experiment stored before 0.8 was (hashes unchanged).
+        identity.pop("codesign", None)
     return identity
 
 
@@ -112,6 +115,8 @@ class RunSpec:
     problem: Any = field(repr=False, compare=False, default=None)  # problem.DesignProblem
     task: str = "design"  # "design", or "control" (a controller on ``control``)
     control: Any = field(repr=False, compare=False, default=None)  # control.task.ControlTask
+    #: A concurrent-design method's problem (codesign.problem.CodesignProblem); None: no co-design.
+    codesign: Any = field(repr=False, compare=False, default=None)
 
     @classmethod
     def from_config(cls, cfg) -> "RunSpec":
@@ -120,7 +125,13 @@ class RunSpec:
         normalised = cfg.model_dump(mode="json")
         normalised["name"] = name
         control = _control_task(cfg)
-        space = DesignSpace.from_config(cfg.space) if control is None else _fixed_design_space(cfg, control)
+        codesign = None
+        if cfg.codesign.name != "none":
+            from pogo_cli.codesign.problem import CodesignProblem
+
+            codesign = CodesignProblem.from_config(cfg)
+        space = DesignSpace.from_config(cfg.space) if control is None or codesign is not None \
+            else _fixed_design_space(cfg, control)
         reward = Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)) if control is None \
             else Reward(cfg.control.reward)
         return cls(
@@ -130,12 +141,15 @@ class RunSpec:
             agent_name=cfg.agent.name, agent=cfg.agent,
             model=ModelParams(**cfg.model.model_dump()),
             command=CommandParams(**cfg.command.model_dump()),
-            observation=cfg.env.observation, episodes=cfg.budget,
+            observation=cfg.env.observation,
+            # A co-design seed's budget is env steps; its episodes (what progress counts) follow.
+            episodes=cfg.budget if codesign is None else max(1, cfg.codesign.steps // control.steps),
             seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs, launcher=cfg.launcher,
             config_json=json.dumps(normalised, sort_keys=True),
             problem=DesignProblem.from_config(cfg),
             task=cfg.task,
             control=control,
+            codesign=codesign,
         )
 
     @property
@@ -204,6 +218,8 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
         config["task"] = "design"
         config.setdefault("control", dict(CONTROL_BEFORE_0_7))
+    if isinstance(config, dict) and "agent" in config:
+        config.setdefault("codesign", {"name": "none"})  # before 0.8: no concurrent design
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
         from pogo_cli.agents import reference_backend

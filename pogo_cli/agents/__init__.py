@@ -83,6 +83,8 @@ def train_seed(spec, seed: int):
 
     A control task's seed trains a controller (pogo_cli.agents.controllers), whatever the agent.
     """
+    if getattr(spec, "codesign", None) is not None:
+        return importlib.import_module("pogo_cli.codesign").train_seed(spec, seed)
     if getattr(spec, "task", "design") == "control":
         return importlib.import_module("pogo_cli.agents.controllers").train_seed(spec, seed)
     return importlib.import_module(AGENTS[spec.agent_name]).train_seed(spec, seed)

@@ -39,7 +39,7 @@ class ControlEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: ControlTask, *, training: bool = False, design_bounds=None):
+    def __init__(self, task: ControlTask, *, training: bool = False, design_bounds=None, design_unit=None):
         super().__init__()
         self.task = task
         self.training = bool(training)
@@ -48,11 +48,15 @@ class ControlEnv(gym.Env):
         self._velocity_scale = math.sqrt(2.0 * task.model.gravity * s.height_scale)
         self._design_obs = np.zeros(0, dtype=np.float32)
         if s.observe_design:
-            if design_bounds is None:
+            if design_unit is not None:
+                # A co-design space's variables, already normalised to [-1, 1] (pogo_cli.codesign).
+                self._design_obs = np.clip(np.asarray(design_unit, dtype=np.float32).ravel(), -1.0, 1.0)
+            elif design_bounds is None:
                 raise ValueError("control.observe_design needs the design space's bounds")
-            (k_lo, k_hi), (z_lo, z_hi) = design_bounds
-            self._design_obs = np.array([_unit(task.model.spring_k, k_lo, k_hi),
-                                         _unit(task.model.zeta, z_lo, z_hi)], dtype=np.float32)
+            else:
+                (k_lo, k_hi), (z_lo, z_hi) = design_bounds
+                self._design_obs = np.array([_unit(task.model.spring_k, k_lo, k_hi),
+                                             _unit(task.model.zeta, z_lo, z_hi)], dtype=np.float32)
         n_obs = 5 + self._design_obs.shape[0]
         # The rod's state is unbounded in principle; finite limits keep the env checkers quiet.
         big = np.finfo(np.float32).max
@@ -73,7 +77,39 @@ class ControlEnv(gym.Env):
         self._xdot = 0.0
         self._landings = 0
         self._return = 0.0
+        self._row = None
         self._done = True
+
+    def set_task(self, task: ControlTask, design_unit=None) -> None:
+        """Control another design from the next ``reset`` on (co-design: the same grid and
+        settings, another model); ``design_unit``: its observed variables in [-1, 1]."""
+        if task.steps != self.task.steps or task.settings != self.task.settings:
+            raise ValueError("set_task: the new task must have the same control settings")
+        if self._design_obs.size:
+            unit = np.clip(np.asarray(design_unit, dtype=np.float32).ravel(), -1.0, 1.0)
+            if unit.shape != self._design_obs.shape:
+                raise ValueError(f"set_task: {unit.shape[0]} design values for {self._design_obs.shape[0]}")
+            self._design_obs = unit
+        self.task = task
+        self._done = True
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Env steps of a whole episode (the horizon's periods)."""
+        return self.task.steps
+
+    def end_episode(self) -> None:
+        """Abandon the episode in flight: the next step needs a reset."""
+        self._done = True
+
+    def partial_episode(self) -> dict | None:
+        """The episode in flight as the final ``info`` would give it had it ended now (its
+        outcomes so far, return, steps), or None when none is (a budget that ends mid-episode
+        still records what it spent)."""
+        if self._done or self._k == 0:
+            return None
+        return {"outcomes": {name: float(v) for name, v in zip(NAMES, self._row)},
+                "episode_return": self._return, "episode_steps": self._k}
 
     # -- gymnasium --------------------------------------------------------
 
@@ -89,6 +125,7 @@ class ControlEnv(gym.Env):
         self._x, self._xdot = task.rod_start
         self._landings = 0
         self._return = 0.0
+        self._row = None
         self._done = False
         return self._observation(), {"actuator_start": start}
 
@@ -102,6 +139,7 @@ class ControlEnv(gym.Env):
         xs, vs, row = task.simulate(self._buffers, self._n_seg, self._k + 1)
         self._landings += task.landed(xs, self._k)
         self._k += 1
+        self._row = row
         self._x, self._xdot = float(xs[-1]), float(vs[-1])
         landings = task.settings.landings
         terminated = self._k >= task.steps or (landings is not None and self._landings >= landings)

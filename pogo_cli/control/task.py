@@ -114,6 +114,14 @@ class ControlTask:
                     "control": dump["control"]}
         return cls(model, settings, identity)
 
+    def with_model(self, **values: float) -> "ControlTask":
+        """This task on another design: model keys (e.g. ``spring_k`` N/m, ``zeta``) replaced,
+        the settings checked again (a co-design space's candidate)."""
+        model = replace(self.model, **{key: float(v) for key, v in values.items()})
+        check_settings(model, self.settings)
+        identity = {**self.identity, "model": {**self.identity["model"], **{k: float(v) for k, v in values.items()}}}
+        return replace(self, model=model, identity=identity)
+
     @classmethod
     def from_stored(cls, config: dict) -> "ControlTask":
         """The task of a stored control experiment's config (pogo_cli.spec's upgrade applied)."""

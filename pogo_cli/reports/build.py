@@ -25,9 +25,13 @@ CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", 
 FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
            "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
            "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret",
-           "control-learning-curves", "control-trajectories")
+           "control-learning-curves", "control-trajectories", "codesign-designs", "codesign-heights",
+           "codesign-trajectory")
 TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto",
-          "backends", "controllers")
+          "backends", "controllers", "codesign")
+#: The commands that make the co-design experiments and their ground truth.
+RUN_CODESIGN = "pogo run task=control codesign=alternating"
+OPTIMUM_CODESIGN = "pogo optimum task=control codesign=alternating"
 #: The command that makes a controller experiment (and its ground truth).
 RUN_CONTROL = "pogo run task=control agent=td3"
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
@@ -117,9 +121,72 @@ class ReportData:
 
     @cached_property
     def control_experiments(self) -> pd.DataFrame:
-        """The control task's experiments (controllers on ControlEnv)."""
+        """The control task's experiments (controllers on ControlEnv, one design each)."""
         frame = self.all_experiments
-        return frame[frame.config.map(_is_control).astype(bool)].reset_index(drop=True)
+        keep = frame.config.map(_is_control).astype(bool) & ~frame.config.map(_is_codesign).astype(bool)
+        return frame[keep].reset_index(drop=True)
+
+    @cached_property
+    def codesign_experiments(self) -> pd.DataFrame:
+        """The co-design experiments (a design and its controller learned together)."""
+        frame = self.all_experiments
+        return frame[frame.config.map(_is_codesign).astype(bool)].reset_index(drop=True)
+
+    def codesign_cases(self, what: str) -> dict:
+        """Co-design experiments (reports.codesign.CodesignExperiment) with a stored joint optimum,
+        grouped by their problem's hash (one table block or figure per problem); MissingData naming
+        the commands when there are none, a note naming each left out for lack of its optimum."""
+        from pogo_cli.reports.codesign import load_codesign
+
+        if "_codesign" not in self.__dict__:
+            exps = self.codesign_experiments
+            if exps.empty:
+                raise MissingData(f"{what}: no finished co-design runs in the database; run `{RUN_CODESIGN}`")
+            self.__dict__["_codesign"] = load_codesign(self._require_store(what), exps)
+        cases: dict = {}
+        for exp in self.__dict__["_codesign"]:
+            if exp.optimum is None:
+                self.note(("no-joint-optimum", exp.experiment_id),
+                          f"left out {exp.name}: no stored joint optimum of its space and control task; run "
+                          f"`pogo optimum task=control codesign={exp.method} space={exp.problem.space.name}` "
+                          "with its overrides")
+                continue
+            cases.setdefault(exp.problem.config_hash, []).append(exp)
+        if not cases:
+            raise MissingData(f"{what}: no stored joint optimum for any co-design experiment; run "
+                              f"`{OPTIMUM_CODESIGN}` with their overrides")
+        return cases
+
+    def codesign_references(self, exp) -> list[tuple]:
+        """The references without learning of a co-design experiment's problem: (label, design,
+        max height m, return) of the fixed stutter command at its stored design optimum over the
+        same space, and of the co-designed open-loop command (``space=codesign``'s stored optimum),
+        each as an episode of the experiment's control task; a note for each not stored."""
+        from pogo_cli.control.task import _validated_stored
+        from pogo_cli.physics.command import CommandParams
+        from pogo_cli.problem import DesignProblem
+
+        store = self._require_store("codesign")
+        cfg = _validated_stored(exp.config)
+        out = []
+        for space, label in ((None, f"stutter command, optimum of space={exp.problem.space.name}"),
+                             ("codesign", "co-designed open-loop command, optimum of space=codesign")):
+            problem_cfg = cfg if space is None else _with_space(cfg, space, self.overrides)
+            if problem_cfg is None:
+                continue
+            problem = DesignProblem.from_config(problem_cfg)
+            found = store.find_optimum(problem.config_hash, problem.names)
+            if found is None:
+                self.note(("no-reference", space or exp.problem.space.name),
+                          f"codesign: no stored optimum of space={space or exp.problem.space.name}; run `pogo "
+                          f"optimum space={space or exp.problem.space.name}` to add its reference row")
+                continue
+            values = [found.design[n] for n in problem.names]
+            model, command = problem.parameters(values)
+            task = exp.problem.base.with_model(spring_k=model.spring_k, zeta=model.zeta)
+            rollout = task.stutter_rollout(command)
+            out.append((label, dict(found.design), rollout.outcomes["max_height"], rollout.episode_return))
+        return out
 
     def controller_cases(self, what: str) -> list:
         """The controller experiments (reports.control.ControllerExperiment) that have a stored
@@ -687,6 +754,92 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
     return pairs
 
 
+def _is_codesign(config) -> bool:
+    """Whether a stored experiment config is a co-design one."""
+    from pogo_cli.reports.codesign import is_codesign
+
+    return is_codesign(_as_dict(config))
+
+
+def _with_space(cfg, space: str, overrides):
+    """``cfg`` with another space preset (conf/space/<space>.yaml), or None if it does not validate."""
+    from pogo_cli import config as config_module
+    from pogo_cli import schema
+
+    try:
+        composed = config_module.compose([f"space={space}"])
+        return schema.validate({**cfg.model_dump(mode="json"), "space": composed["space"], "task": "design",
+                                "codesign": {"name": "none"}})
+    except UsageError:
+        return None
+
+
+def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
+    import numpy as np
+
+    from pogo_cli.reports import codesign, figures
+
+    pairs = []
+    for key, case in data.codesign_cases(name).items():
+        first = case[0]
+        problem = first.problem
+        stem = f"{name}-{problem.space.name}-{problem.base.settings.name}-{key[:8]}"
+        title = (f"space {problem.space.name}, control {problem.base.settings.name}, "
+                 f"reward {problem.base.settings.reward}")
+        data.described[stem] = f"{title}: experiments " + ", ".join(
+            f"{e.experiment_id} {_printable(e.name)}" for e in case)
+        for exp in case:
+            codesign.check_against_optimum(exp)
+        references = data.codesign_references(first)
+        labels = {e.experiment_id: _codesign_label(e, case) for e in case}
+        if name == "codesign-designs":
+            pairs.append((stem, figures.codesign_designs(
+                {labels[e.experiment_id]: e.curves for e in case}, problem.space, first.optimum.design, title)))
+        elif name == "codesign-heights":
+            end = int(max(e.curves.spent.max() for e in case))
+            grid = np.linspace(1, end, 400)
+            bands = {f"{labels[e.experiment_id]} ({len(e.seeds)} seeds)": codesign.height_bands(e, grid) for e in case}
+            stutter = references[0][2] if references else float("nan")
+            pairs.append((stem, figures.codesign_heights(grid, bands, first.optimum.height, stutter, title)))
+        else:
+            rollouts = {}
+            for exp in case:
+                rollout, seed = codesign.best_final_rollout(data._require_store(name), exp)
+                rollouts[f"{labels[exp.experiment_id]}, best seed {seed} ({rollout.outcomes['max_height']:.4f} m)"] = rollout
+            design = first.optimum.design
+            best = problem.task(design).rollout(first.optimum.commands)
+            rollouts[f"joint optimum ({best.outcomes['max_height']:.4f} m)"] = best
+            stutter = _stutter_rollout(data, first)
+            if stutter is not None:
+                rollouts[f"stutter at its optimum ({stutter.outcomes['max_height']:.4f} m)"] = stutter
+            pairs.append((stem, figures.control_trajectories(rollouts, title)))
+    return pairs
+
+
+def _stutter_rollout(data, exp):
+    """The stutter command at its design optimum over the experiment's space, as an episode of its
+    control task (None where that optimum is not stored)."""
+    from pogo_cli.control.task import _validated_stored
+    from pogo_cli.physics.command import CommandParams
+    from pogo_cli.problem import DesignProblem
+
+    cfg = _validated_stored(exp.config)
+    problem = DesignProblem.from_config(cfg)
+    found = data._require_store("codesign").find_optimum(problem.config_hash, problem.names)
+    if found is None:
+        return None
+    model, command = problem.parameters([found.design[n] for n in problem.names])
+    return exp.problem.base.with_model(spring_k=model.spring_k, zeta=model.zeta).stutter_rollout(command)
+
+
+def _codesign_label(exp, case) -> str:
+    """The method (and its learner) where that names one experiment of the case, else the name."""
+    label = f"{exp.method} ({exp.agent})"
+    if [f"{e.method} ({e.agent})" for e in case].count(label) == 1:
+        return label
+    return exp.name if [e.name for e in case].count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
+
+
 def _is_control(config) -> bool:
     """Whether a stored experiment config is of the control task."""
     return _as_dict(config).get("task") == "control"
@@ -859,6 +1012,8 @@ def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
         return _draw_pareto_regret(data)
     if name in ("control-learning-curves", "control-trajectories"):
         return _draw_control(name, data)
+    if name in ("codesign-designs", "codesign-heights", "codesign-trajectory"):
+        return _draw_codesign(name, data)
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
@@ -922,6 +1077,15 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         from pogo_cli.reports.control import controllers_table
 
         return controllers_table(data.controller_cases("controllers"))
+    if name == "codesign":
+        from pogo_cli.reports.codesign import check_against_optimum, codesign_table
+
+        frames = []
+        for case in data.codesign_cases("codesign").values():
+            for exp in case:  # a ground truth that is not one fails before anything else is said
+                check_against_optimum(exp)
+            frames.append(codesign_table(case, data.codesign_references(case[0])))
+        return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
     raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
 
 

@@ -313,3 +313,49 @@ def control_trajectories(rollouts: dict[str, object], title: str) -> Figure:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
+
+
+def codesign_designs(curves: dict[str, object], space, optimum_design, title: str) -> Figure:
+    """Each method's current design (one panel row per variable, one column per method) against env
+    steps, one line per seed, with the joint optimum's design as a dashed line. ``curves``: label ->
+    frame with run_id, spent and current_<variable> columns."""
+    names = space.names
+    units = {v.name: v.unit for v in space.variables}
+    fig, axes = plt.subplots(len(names), len(curves), figsize=(3.0 * len(curves) + 1.0, 2.6 * len(names)),
+                             squeeze=False, sharex=True, sharey="row", layout="constrained")
+    for col, (label, frame) in enumerate(curves.items()):
+        for row, name in enumerate(names):
+            ax = axes[row][col]
+            for i, (_, run) in enumerate(frame.groupby("run_id")):
+                ax.plot(run.spent, run[f"current_{name}"], color=f"C{i % 10}", lw=0.9, alpha=0.8)
+            ax.axhline(optimum_design[row], color="k", lw=1.0, ls="--")
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(label, fontsize=9)
+            if col == 0:
+                unit = "" if units[name] in ("-", "") else f" ({units[name]})"
+                ax.set_ylabel(f"{name}{unit}")
+            if row == len(names) - 1:
+                ax.set_xlabel("Env steps")
+    fig.suptitle(f"{title}: each seed's current design; dashed: the joint optimum", fontsize=10)
+    return fig
+
+
+def codesign_heights(grid: np.ndarray, bands: dict[str, tuple], optimum_height: float, stutter_height: float,
+                     title: str) -> Figure:
+    """Max height per episode (m) against env steps, median and the 25-75 % band over seeds per
+    method, with the joint optimum and the stutter at its design optimum as lines."""
+    fig, ax = _figure(8.4, 4.4)
+    for i, (label, (median, low, high)) in enumerate(bands.items()):
+        color = f"C{i % 10}"
+        ax.plot(grid, median, color=color, lw=1.5, label=label)
+        ax.fill_between(grid, low, high, color=color, alpha=0.2, lw=0)
+    ax.axhline(optimum_height, color="k", lw=1.0, ls="--", label=f"joint optimum ({optimum_height:.4f} m)")
+    if np.isfinite(stutter_height):
+        ax.axhline(stutter_height, color="0.5", lw=1.0, ls=":",
+                   label=f"stutter at its design optimum ({stutter_height:.4f} m)")
+    ax.set(xlabel="Env steps (design evaluations included)",
+           ylabel="Max height per episode (m)\nmean of 10 episodes; median, 25-75 % of seeds", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig

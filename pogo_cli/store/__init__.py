@@ -587,8 +587,8 @@ class Store:
         experiments = self.experiments()
         for _, exp in experiments.iterrows():
             config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
-            if config.get("task") != "control":
-                continue
+            if config.get("task") != "control" or config.get("codesign", {}).get("name", "none") != "none":
+                continue  # a co-design run's rollout is on its own final design (codesign_results)
             try:
                 if ControlTask.from_stored(config).config_hash != task.config_hash:
                     continue
@@ -625,6 +625,89 @@ class Store:
                 {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
                 for k, u in enumerate(optimum.commands)])
         return True
+
+    def find_joint_optimum(self, problem):
+        """The stored joint optimum (codesign.truth.JointOptimum) of a co-design problem, or None."""
+        from pogo_cli.codesign.truth import JointOptimum
+
+        with self.engine.connect() as conn:
+            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()
+            if row is None:
+                return None
+            points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
+                OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
+                OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
+        commands = np.array([value for _, value in points], dtype=float)
+        if [point for point, _ in points] != list(range(problem.episode_steps)) or \
+                set(row.design) != set(problem.names):
+            raise RuntimeFault("the stored joint optimum does not fit its problem; run `pogo optimum "
+                               "task=control codesign=... --refresh`")
+        design = np.array([row.design[name] for name in problem.names], dtype=float)
+        return JointOptimum(design, commands, row.value, row.height, row.method, row.evaluations, row.wall_s)
+
+    def write_joint_optimum(self, problem, optimum, *, replace: bool = False) -> bool:
+        """Store a co-design problem's joint optimum: its optima row (the design, max height,
+        return) and its commands (optimum_points kind ``command``, name ``accel``, m/s^2), in one
+        transaction; False: another pogo stored one meanwhile (kept)."""
+        from sqlalchemy import delete
+
+        settings = problem.base.settings
+        what = f"joint optimum of space {problem.space.name} on control {settings.name}"
+        values = dict(space=problem.space.name, reward=settings.reward, config_hash=problem.config_hash,
+                      config=problem.truth_identity,
+                      design={name: float(v) for name, v in zip(problem.names, optimum.design)},
+                      height=float(optimum.height), value=float(optimum.value), method=optimum.method[:100],
+                      evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
+                      created_at=datetime.now(timezone.utc), pogo_version=__version__)
+        with writing(self.engine, what, "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
+            if replace:
+                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
+            optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
+                                      .returning(OptimumRow.id)).scalar_one_or_none()
+            if optimum_id is None:
+                return False
+            conn.execute(insert(OptimumPoint), [
+                {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
+                for k, u in enumerate(optimum.commands)])
+        return True
+
+    def codesign_results(self, problem) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+        """(experiment name, seed, final design (d,), final rollout's commands m/s^2) of every stored
+        co-design run of ``problem`` (the same joint-optimum identity, any method)."""
+        from pogo_cli.codesign.problem import CodesignProblem
+
+        found = []
+        for _, exp in self.experiments().iterrows():
+            config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
+            if config.get("codesign", {}).get("name", "none") == "none":
+                continue
+            try:
+                if CodesignProblem.from_stored(config).config_hash != problem.config_hash:
+                    continue
+            except (UsageError, KeyError, TypeError, ValueError):
+                continue
+            long = self.rollout_values([int(exp.id)])
+            commands = long[(long.kind == "period") & (long.name == "command")]
+            designs = self.recommendation_frame([int(exp.id)])
+            for seed, rows in commands.groupby("seed"):
+                mine = designs[designs.seed == seed]
+                values = dict(zip(mine.name, mine.value))
+                if set(values) >= set(problem.names):
+                    found.append((str(exp["name"]), int(seed), np.array([values[n] for n in problem.names]),
+                                  rows.sort_values("index").value.to_numpy()))
+        return found
+
+    def recommendation_frame(self, experiment_ids) -> pd.DataFrame:
+        """recommendation_values of these experiments' finished runs, long form (experiment_id,
+        run_id, seed, kind, name, value)."""
+        ids = [int(i) for i in experiment_ids]
+        with self.engine.connect() as conn:
+            return pd.read_sql_query(
+                select(Run.experiment_id, RecommendationValue.run_id, Run.seed, RecommendationValue.kind,
+                       RecommendationValue.name, RecommendationValue.value)
+                .join(Run, Run.id == RecommendationValue.run_id)
+                .where(Run.experiment_id.in_(ids), Run.status == "finished")
+                .order_by(RecommendationValue.run_id), conn)
 
     # -- frames for reports and notebooks ----------------------------------
 

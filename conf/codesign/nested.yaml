@@ -1,0 +1,12 @@
+# @package _global_
+# The classical baseline: outer CMA-ES over the normalised design, a fresh controller (PPO by
+# default) trained for inner_steps per candidate, judged by one deterministic rollout.
+# pogo run task=control codesign=nested
+defaults:
+  - override /agent: ppo
+codesign:
+  name: nested
+  steps: 20000                 # simulated env steps per seed: 10 candidates of 1900 + 100
+  inner_steps: 1900            # controller training steps per candidate
+  popsize: null                # null: 4 + floor(3 ln d), 6 in 2-D
+  sigma0: 0.5                  # normalised design units

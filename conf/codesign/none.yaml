@@ -1,0 +1,3 @@
+# No concurrent design: task=design searches designs for the fixed command; task=control trains
+# a controller on the model's one design.
+name: none

@@ -1,0 +1,116 @@
+"""The co-design problem: a design space over the model's keys and the control task on each design.
+
+:class:`CodesignProblem` is to concurrent design what ``problem.DesignProblem``
+is to the design task: built once from the validated config, one identity,
+and :meth:`CodesignProblem.task` is the one way a design becomes something a
+controller runs on (every method, the joint optimum, the reports). Designs
+are in the variables' own units; the methods search the normalised box
+[-1, 1]^d (``design.DesignSpace``'s map). No torch, SQL or Hydra here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pogo_cli.control.task import ControlTask
+from pogo_cli.design import DesignSpace
+
+#: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
+ON_BOUND = 1e-3
+
+
+def bounds_hit(space: DesignSpace, design) -> list[str]:
+    """The bounds of ``space`` that ``design`` (d,) sits on that are not physical limits, e.g.
+    ``["spring_k high (11520 N/m)"]``: an optimum there is the optimum of the bounded space, not
+    of the mechanism. A low bound of 0 is the physical one (no model key is negative)."""
+    hit = []
+    for variable, value in zip(space.variables, np.asarray(design, dtype=float).ravel()):
+        width = variable.high - variable.low
+        if width <= 0.0:
+            continue
+        for side, bound in (("low", variable.low), ("high", variable.high)):
+            if side == "low" and bound == 0.0:
+                continue
+            if abs(value - bound) <= ON_BOUND * width:
+                unit = "" if variable.unit in ("-", "") else f" {variable.unit}"
+                hit.append(f"{variable.name} {side} ({bound:g}{unit})")
+    return hit
+
+
+@dataclass(frozen=True)
+class CodesignProblem:
+    """The space (model keys only), the control task of the model's nominal design, and the method."""
+
+    space: DesignSpace
+    base: ControlTask
+    method: str
+    settings: object = field(repr=False, compare=False)  # schema's codesign section (the method's)
+
+    @classmethod
+    def from_config(cls, cfg) -> "CodesignProblem":
+        """From a validated ``schema.PogoConfig`` with ``task=control`` and a codesign method."""
+        return cls(DesignSpace.from_config(cfg.space), ControlTask.from_config(cfg), cfg.codesign.name,
+                   cfg.codesign)
+
+    @classmethod
+    def from_stored(cls, config: dict) -> "CodesignProblem":
+        """The problem of a stored co-design experiment's config (pogo_cli.spec's upgrade applied)."""
+        from pogo_cli.control.task import _validated_stored
+
+        return cls.from_config(_validated_stored(config))
+
+    @property
+    def dim(self) -> int:
+        return self.space.dim
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.space.names
+
+    @property
+    def budget(self) -> int:
+        """Simulated env steps per seed."""
+        return int(self.settings.steps)
+
+    @property
+    def episode_steps(self) -> int:
+        """Control periods of one full episode."""
+        return self.base.steps
+
+    def design(self, unit) -> np.ndarray:
+        """The design (d,) in the variables' units of a normalised point (clipped to [-1, 1])."""
+        return self.space.to_design(unit)
+
+    def unit(self, design) -> np.ndarray:
+        """The normalised point (d,) of a design."""
+        return np.asarray(self.space.to_action(np.asarray(design, dtype=float).reshape(self.dim)), dtype=float)
+
+    def task(self, design) -> ControlTask:
+        """The control task on ``design`` (d values in the variables' units)."""
+        values = np.asarray(design, dtype=np.float64).reshape(self.dim)
+        return self.base.with_model(**{v.key: float(x) for v, x in zip(self.space.variables, values)})
+
+    def bounds_hit(self, design) -> list[str]:
+        """The space bounds a design sits on, e.g. ``["spring_k high (11520 N/m)"]``."""
+        return bounds_hit(self.space, design)
+
+    # -- the joint optimum's identity ----------------------------------------
+
+    @property
+    def truth_identity(self) -> dict:
+        """What the joint optimum depends on: the space, the model without the designed keys, and
+        the control settings an evaluation rollout reads (not the method, not the learner)."""
+        model = {k: v for k, v in self.base.identity["model"].items()
+                 if k not in {variable.key for variable in self.space.variables}}
+        control = self.base.truth_identity["control"]
+        space = {"name": self.space.name, "variables": [
+            {"name": v.name, "target": v.target, "low": v.low, "high": v.high} for v in self.space.variables]}
+        return {"task": "codesign", "space": space, "model": model, "control": control}
+
+    @property
+    def config_hash(self) -> str:
+        from pogo_cli.problem import canonical_hash
+
+        return canonical_hash(self.truth_identity)

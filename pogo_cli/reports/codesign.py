@@ -1,0 +1,192 @@
+"""Reports of concurrent design: the methods against the joint optimum and the references.
+
+* ``--table codesign``: per co-design experiment, its method, controller
+  learner and budget (env steps per seed, design evaluations included), the
+  final design (mean/std over seeds per variable), the final height of the
+  final controller on it, the regret against the stored joint optimum, the
+  env steps each seed needed before an episode came within 1 % and 0.1 % of
+  the optimum's height (median over the seeds that did; how many did), and
+  seconds per seed. Below them, the references without learning: the fixed
+  stutter command at its design optimum over the same space, and the
+  co-designed open-loop command (``space=codesign``'s optimum), both as
+  episodes of the same control task. A final rollout above the joint
+  optimum fails loudly, as for controllers.
+* ``--figure codesign-designs``: each method's current design against env
+  steps, per seed, one panel per variable.
+* ``--figure codesign-heights``: max height per episode against env steps,
+  median and IQR over seeds per method, with the joint optimum and the
+  stutter's optimum as lines.
+* ``--figure codesign-trajectory``: the best seed's final rollout of every
+  method and the joint optimum's trajectory, beside the stutter at its optimum.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pogo_cli.errors import RuntimeFault
+
+TIE = 1e-12
+SMOOTHING_EPISODES = 10
+#: Relative distances to the optimum's height of the table's "steps to reach" columns.
+REACH = (0.01, 0.001)
+
+
+@dataclass
+class CodesignExperiment:
+    """One co-design experiment with what its report needs."""
+
+    experiment_id: int
+    name: str
+    method: str
+    agent: str
+    problem: object  # codesign.problem.CodesignProblem of its stored config
+    config: dict
+    seeds: np.ndarray
+    designs: np.ndarray  # (seeds, d) final designs
+    returns: np.ndarray  # (seeds,) final rollouts' returns
+    heights: np.ndarray  # (seeds,) their max heights (m)
+    wall_s: np.ndarray
+    curves: pd.DataFrame  # run_id, seed, episode, spent (env steps when it ended), max_height, phase, current_<var>
+    optimum: object  # codesign.truth.JointOptimum or None
+
+    @property
+    def budget(self) -> int:
+        return self.problem.budget
+
+
+def is_codesign(config) -> bool:
+    config = config if isinstance(config, dict) else json.loads(config)
+    return config.get("task") == "control" and config.get("codesign", {}).get("name", "none") != "none"
+
+
+def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
+    """Every co-design experiment of ``experiments`` (rows of store.experiments()) with its data."""
+    from pogo_cli.codesign.problem import CodesignProblem
+
+    out = []
+    if experiments.empty:
+        return out
+    ids = [int(i) for i in experiments.id]
+    runs = store.finished_runs()
+    runs = runs[runs.experiment_id.isin(ids)]
+    recommended = store.recommendation_frame(ids)
+    long = store.episode_values(ids, kinds=["outcome", "episode", "current"], finished_only=True)
+    long = long[(long.kind != "outcome") | (long.name == "max_height")]
+    for _, exp in experiments.iterrows():
+        config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
+        problem = CodesignProblem.from_stored(config)
+        mine = runs[runs.experiment_id == exp.id].sort_values("seed")
+        rec = recommended[(recommended.experiment_id == exp.id) & (recommended.kind == "variable")]
+        designs = np.array([[rec[(rec.seed == s) & (rec.name == n)].value.iloc[0] for n in problem.names]
+                            for s in mine.seed], dtype=float).reshape(len(mine), problem.dim)
+        values = long[long.experiment_id == exp.id].copy()
+        values["column"] = np.where(values.kind == "current", "current_" + values.name, values.name)
+        wide = values.pivot_table(index=["run_id", "seed", "episode"], columns="column", values="value").reset_index()
+        wide = wide.sort_values(["run_id", "episode"]).rename(columns={"budget_spent": "spent"})
+        out.append(CodesignExperiment(
+            int(exp.id), str(exp["name"]), problem.method, str(exp.agent), problem, config, mine.seed.to_numpy(),
+            designs, mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
+            mine.wall_s.to_numpy(float), wide, store.find_joint_optimum(problem)))
+    return out
+
+
+def check_against_optimum(exp: CodesignExperiment) -> np.ndarray:
+    """Each seed's regret (the joint optimum's return less its final rollout's). A final rollout above
+    the optimum fails loudly: the stored ground truth would not be the optimum."""
+    regret = exp.optimum.value - exp.returns
+    worst = int(np.argmin(regret))
+    if regret[worst] < -TIE * max(abs(exp.optimum.value), 1.0):
+        raise RuntimeFault(
+            f"{exp.name}: seed {int(exp.seeds[worst])}'s final return {exp.returns[worst]:.9g} beats the stored "
+            f"joint optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run `pogo optimum "
+            f"task=control codesign={exp.method} space={exp.problem.space.name} --refresh` with the experiment's "
+            "overrides")
+    return np.maximum(regret, 0.0)
+
+
+def steps_to_reach(exp: CodesignExperiment, fraction: float) -> tuple[float, int]:
+    """(median env steps, seeds) at which a seed's episode first came within ``fraction`` of the
+    joint optimum's height, over the seeds that did (NaN when none did)."""
+    target = (1.0 - fraction) * exp.optimum.height
+    reached = []
+    for _, run in exp.curves.groupby("run_id"):
+        hit = run[run.max_height >= target]
+        if len(hit):
+            reached.append(float(hit.spent.iloc[0]))
+    return (float(np.median(reached)) if reached else float("nan")), len(reached)
+
+
+def codesign_table(experiments: list[CodesignExperiment], references: list[tuple]) -> pd.DataFrame:
+    """One row per co-design experiment, then one per reference (see the module). ``references``:
+    (label, design dict, max height m, return) each."""
+    names = []
+    for exp in experiments:
+        names += [n for n in exp.problem.names if n not in names]
+    columns = ["experiment_id", "method", "learner", "budget_steps", "seeds",
+               *[f"{n}_{s}" for n in names for s in ("mean", "std")],
+               "final_height_mean", "final_height_std", "regret_mean", "regret_std", "relative_regret_median",
+               "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct", "optimum_height",
+               "s_per_seed"]
+    rows = []
+    for exp in experiments:
+        regret = check_against_optimum(exp)
+        relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
+        design = {}
+        for n in names:
+            j = exp.problem.names.index(n) if n in exp.problem.names else None
+            design[f"{n}_mean"] = float(np.mean(exp.designs[:, j])) if j is not None else np.nan
+            design[f"{n}_std"] = float(np.std(exp.designs[:, j])) if j is not None else np.nan
+        reach = [steps_to_reach(exp, f) for f in REACH]
+        rows.append({"experiment_id": exp.experiment_id, "method": exp.method, "learner": exp.agent,
+                     "budget_steps": exp.budget, "seeds": len(exp.seeds), **design,
+                     "final_height_mean": float(np.mean(exp.heights)), "final_height_std": float(np.std(exp.heights)),
+                     "regret_mean": float(np.mean(regret)), "regret_std": float(np.std(regret)),
+                     "relative_regret_median": float(np.median(relative)),
+                     "steps_to_1pct": reach[0][0], "seeds_within_1pct": reach[0][1],
+                     "steps_to_0.1pct": reach[1][0], "seeds_within_0.1pct": reach[1][1],
+                     "optimum_height": exp.optimum.height, "s_per_seed": float(np.mean(exp.wall_s))})
+    optimum = experiments[0].optimum if experiments else None
+    for label, design, height, value in references:
+        regret = optimum.value - value if optimum is not None else np.nan
+        rows.append({"experiment_id": np.nan, "method": label, "learner": "-", "budget_steps": np.nan, "seeds": 0,
+                     **{f"{n}_mean": design.get(n, np.nan) for n in names}, **{f"{n}_std": np.nan for n in names},
+                     "final_height_mean": height, "final_height_std": np.nan, "regret_mean": regret,
+                     "regret_std": np.nan,
+                     "relative_regret_median": regret / optimum.value if optimum is not None else np.nan,
+                     "steps_to_1pct": np.nan, "seeds_within_1pct": 0, "steps_to_0.1pct": np.nan,
+                     "seeds_within_0.1pct": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
+                     "s_per_seed": np.nan})
+    return pd.DataFrame(rows, columns=columns)
+
+
+def height_bands(exp: CodesignExperiment, grid: np.ndarray, window: int = SMOOTHING_EPISODES):
+    """(median, 25th, 75th percentile) over seeds of the max height of the episode running (or last
+    ended) at each env step of ``grid``, each seed's heights averaged over its last ``window`` episodes."""
+    per_seed = []
+    for _, run in exp.curves.groupby("run_id"):
+        ends = run.spent.to_numpy()
+        heights = run.max_height.rolling(window, min_periods=1).mean().to_numpy()
+        index = np.clip(np.searchsorted(ends, grid, "left"), 0, len(ends) - 1)
+        per_seed.append(heights[index])
+    stacked = np.array(per_seed)
+    return tuple(np.percentile(stacked, q, axis=0) for q in (50, 25, 75))
+
+
+def best_final_rollout(store, exp: CodesignExperiment):
+    """The final rollout (control.task.Rollout) of the seed with the best final return, replayed on
+    its final design from its stored commands (checked against the stored samples), and that seed."""
+    best = int(np.argmax(exp.returns))
+    seed = int(exp.seeds[best])
+    long = store.rollout_values([exp.experiment_id])
+    mine = long[long.seed == seed]
+    commands = mine[(mine.kind == "period") & (mine.name == "command")].sort_values("index").value.to_numpy()
+    stored_x = mine[(mine.kind == "sample") & (mine.name == "x")].sort_values("index").value.to_numpy()
+    rollout = exp.problem.task(exp.designs[best]).rollout(commands)
+    if not np.array_equal(rollout.x, stored_x):
+        raise RuntimeFault(f"{exp.name}: seed {seed}'s stored final rollout does not replay from its commands")
+    return rollout, seed

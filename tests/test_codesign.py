@@ -1,0 +1,279 @@
+"""Concurrent design (task=control codesign=...): update rules, the equal budget, determinism, resume."""
+
+import math
+import sqlite3
+
+import numpy as np
+import pytest
+
+from clihelp import assert_usage_error, run_cli
+from pogo_cli.agents import train_seed
+from pogo_cli.codesign.budget import BudgetExceeded, BudgetedEnv, StepLedger, rollout
+from pogo_cli.codesign.methods import DesignAsActionEnv, choose_design, distribution_step
+from pogo_cli.config import build_run_spec, load
+from pogo_cli.control.env import ControlEnv
+from pogo_cli.errors import UsageError
+
+#: Small, fast settings per controller learner, and small budgets per method (env steps).
+FAST = {"td3": ["agent.learning_starts=100", "agent.batch_size=32", "agent.net_arch=[32,32]"],
+        "ppo": ["agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]"]}
+METHODS = {
+    "alternating": ["codesign.steps=1200", "codesign.design_every=300", "codesign.designer_evaluations=3"],
+    "distribution": ["codesign.steps=1200", "codesign.update_episodes=3"],
+    "nested": ["codesign.steps=1200", "codesign.inner_steps=300"],
+    "as-action": ["codesign.steps=1200"],
+}
+AGENT = {"alternating": "td3", "distribution": "ppo", "nested": "ppo", "as-action": "ppo"}
+
+
+def method_overrides(method, *extra):
+    return ["task=control", f"codesign={method}", *FAST[AGENT[method]], *METHODS[method], *extra]
+
+
+def _spec(method, *extra):
+    return build_run_spec(method_overrides(method, *extra))
+
+
+def _extra(result):
+    return {name: values for kind, name, values in result.extra_values if kind == "episode"}
+
+
+# -- the distribution's update rule, by hand ------------------------------------------
+
+def test_distribution_step_is_the_natural_score_function_gradient_by_hand():
+    # Three samples around mean 0 (sigma 0.5): returns 1, -1, 0 -> normalised advantages
+    # +-sqrt(3/2), 0; eps = +-1, 0; mean(A eps) = 2 sqrt(3/2) / 3 = sqrt(2/3).
+    mean, log_std = distribution_step([0.0], [math.log(0.5)], [[0.5], [-0.5], [0.0]], [1.0, -1.0, 0.0],
+                                      learning_rate=0.1, min_std=0.01)
+    assert mean[0] == pytest.approx(0.1 * 0.5 * math.sqrt(2.0 / 3.0), rel=1e-12)
+    # eps^2 - 1 = 0, 0, -1 with advantage 0 on the last: the spread does not move.
+    assert log_std[0] == pytest.approx(math.log(0.5), rel=1e-12)
+    # Better returns far from the mean widen it: eps = +-2 (sigma 0.25), returns high at both.
+    _, wider = distribution_step([0.0], [math.log(0.25)], [[0.5], [-0.5], [0.0], [0.0]], [1.0, 1.0, 0.0, 0.0],
+                                 learning_rate=0.1, min_std=0.01)
+    # A = +1, +1, -1, -1; eps^2 - 1 = 3, 3, -1, -1: mean(A (eps^2 - 1)) = (3 + 3 + 1 + 1) / 4 = 2.
+    assert wider[0] == pytest.approx(math.log(0.25) + 0.1 * 2.0 / 2.0, rel=1e-12)
+
+
+def test_distribution_step_keeps_equal_returns_the_box_and_the_minimum_spread():
+    same = distribution_step([0.2, -0.1], [-1.0, -1.0], [[0.3, 0.0], [0.1, 0.2]], [2.0, 2.0], 0.1, 0.05)
+    assert same[0].tolist() == [0.2, -0.1] and same[1].tolist() == [-1.0, -1.0]
+    mean, log_std = distribution_step([0.99], [math.log(0.06)], [[1.5], [0.5]], [10.0, 0.0], 5.0, 0.05)
+    assert mean[0] == 1.0  # held inside [-1, 1]
+    assert log_std[0] >= math.log(0.05)
+
+
+def test_the_distribution_converges_on_a_known_quadratic_return():
+    rng = np.random.default_rng(0)
+    mean, log_std = np.array([-0.6, 0.5]), np.log(np.array([0.5, 0.5]))
+    target = np.array([0.3, -0.2])
+    for _ in range(400):
+        z = mean + np.exp(log_std) * rng.standard_normal((10, 2))
+        returns = -((z - target) ** 2).sum(axis=1)
+        mean, log_std = distribution_step(mean, log_std, z, returns, 0.1, 0.02)
+    np.testing.assert_allclose(mean, target, atol=0.03)
+    assert np.all(np.exp(log_std) < 0.1)
+
+
+# -- the budget ---------------------------------------------------------------------------
+
+def test_the_ledger_refuses_to_overspend_and_records_cut_episodes():
+    ledger = StepLedger(150, 2)
+    spec = _spec("nested")
+    design = np.array([5760.0, 0.01])
+    env = BudgetedEnv(ControlEnv(spec.codesign.task(design)), ledger, design)
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(np.array([0.5]))
+    assert ledger.spent == 100 and ledger.episodes == 1
+    env.reset()
+    for _ in range(50):
+        env.step(np.array([-0.5]))
+    with pytest.raises(BudgetExceeded):
+        env.step(np.array([0.0]))
+    env.flush()
+    env.flush()  # once only
+    arrays = ledger.arrays()
+    assert arrays["steps"].tolist() == [100.0, 50.0] and arrays["ends"].tolist() == [100.0, 150.0]
+    # The cut episode's outcomes are its first 50 periods' (a rollout of those commands).
+    cut = spec.codesign.task(design).rollout(np.full(50, -0.5 * 63.2))
+    np.testing.assert_array_equal(arrays["outcomes"][1], cut.outcome_values)
+    with pytest.raises(BudgetExceeded):
+        rollout(lambda obs: np.array([0.0]), ControlEnv(spec.codesign.task(design)), ledger, design)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_spends_exactly_the_same_budget_and_is_reproducible_per_seed(method):
+    spec = _spec(method)
+    first, again = train_seed(spec, 5), train_seed(spec, 5)
+    extra = _extra(first)
+    assert extra["budget_spent"][-1] == 1200.0  # every env step of the budget, no more
+    assert extra["steps"].sum() == 1200.0  # and every one belongs to a recorded episode
+    assert np.all(np.diff(extra["budget_spent"]) > 0)
+    for a, b in zip(first.stored_values(), again.stored_values()):
+        assert a[:2] == b[:2]
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    for a, b in zip(first.rollout, again.rollout):
+        np.testing.assert_array_equal(a[2], b[2])
+    np.testing.assert_array_equal(first.recommendation.design, again.recommendation.design)
+    # The final design is inside the space and its stored rollout replays on it.
+    space = spec.codesign.space
+    assert np.all(first.recommendation.design >= space.lows) and np.all(first.recommendation.design <= space.highs)
+    series = {name: values for _, name, values in first.rollout}
+    replay = spec.codesign.task(first.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+    assert first.recommendation.reward == replay.episode_return
+
+
+# -- each method's rule --------------------------------------------------------------------
+
+def test_alternating_design_update_evaluates_the_current_design_first_and_keeps_the_best():
+    spec = _spec("alternating")
+    problem = spec.codesign
+    ledger = StepLedger(1000, 2)
+    current = np.array([5760.0, 0.01])
+    push = lambda observation: np.array([1.0]) if observation[4] < 0.1 else np.array([-1.0])  # noqa: E731
+    chosen = choose_design(problem, spec.codesign.settings.designer, push, ledger, current, 4, seed=3)
+    arrays = ledger.arrays()
+    assert ledger.spent == 400 and arrays["phases"].tolist() == [1.0] * 4
+    np.testing.assert_array_equal(arrays["designs"][0], current)
+    # The returns are the frozen policy's rollouts, recomputed here from its commands.
+    returns = []
+    for design in arrays["designs"]:
+        commands = [63.2 if k * 0.01 < 0.1 - 1e-12 else -63.2 for k in range(100)]
+        returns.append(problem.task(design).rollout(np.array(commands)).episode_return)
+    np.testing.assert_array_equal(arrays["returns"], returns)
+    np.testing.assert_array_equal(chosen, arrays["designs"][int(np.argmax(returns))])
+
+
+def test_alternating_switches_design_on_schedule():
+    spec = _spec("alternating")
+    result = train_seed(spec, 2)
+    extra = _extra(result)
+    evaluation = extra["phase"] == 1.0
+    # Budget 1200, design_every 300, 3 evaluations of 100 steps: train 300, evaluate 3 designs,
+    # train 300; the 300 left cannot hold another update with training after it: train them.
+    assert extra["budget_spent"][evaluation].tolist() == [400.0, 500.0, 600.0]
+    assert extra["budget_spent"][~evaluation].tolist() == [100.0, 200.0, 300.0, 700.0, 800.0, 900.0, 1000.0,
+                                                          1100.0, 1200.0]
+    designs = result.design
+    assert np.all(designs[:3] == [5760.0, 0.01])  # the centre of the space first
+    np.testing.assert_array_equal(designs[3], [5760.0, 0.01])  # the current design is evaluated first
+    chosen = designs[3:6][int(np.argmax(result.reward[3:6]))]
+    assert np.all(designs[6:] == chosen)  # then the controller goes on with the best one
+    np.testing.assert_array_equal(result.recommendation.design, chosen)
+
+
+def test_nested_tries_whole_candidates_and_keeps_the_best_one():
+    spec = _spec("nested")
+    result = train_seed(spec, 4)
+    extra = _extra(result)
+    evaluation = extra["phase"] == 1.0
+    assert evaluation.sum() == 1200 // (300 + 100)  # each candidate: 300 training steps, one rollout
+    returns = result.reward[evaluation]
+    designs = result.design[evaluation]
+    best = int(np.argmax(returns))
+    np.testing.assert_array_equal(result.recommendation.design, designs[best])
+    assert result.recommendation.reward == returns[best]  # its final rollout is that evaluation
+    # Each candidate's training episodes ran on it.
+    candidate = np.cumsum(evaluation[::-1])[::-1]
+    for c in np.unique(candidate):
+        mine = result.design[candidate == c]
+        assert np.all(mine == mine[-1])
+
+
+def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
+    spec = _spec("as-action")
+    env = DesignAsActionEnv(spec.codesign)
+    observation, _ = env.reset(seed=0)
+    assert observation[-1] == 1.0 and np.all(observation[-3:-1] == 0.0)
+    observation, reward, terminated, _, info = env.step(np.array([0.3, 1.0, -1.0]))
+    np.testing.assert_array_equal(info["design"], [11520.0, 0.0])
+    assert reward == 0.0 and not terminated and observation[-1] == 0.0
+    np.testing.assert_array_equal(observation[-3:-1], [1.0, -1.0])
+    assert env.task.model.spring_k == 11520.0 and env.task.model.zeta == 0.0
+    steps = 1
+    while True:
+        observation, reward, terminated, _, info = env.step(np.array([0.5, -1.0, 1.0]))  # design part ignored
+        steps += 1
+        if terminated:
+            break
+    assert steps == 101 and info["episode_steps"] == 101
+    expected = spec.codesign.task([11520.0, 0.0]).rollout(np.full(100, 0.5 * 63.2))
+    assert info["episode_return"] == expected.episode_return
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(DesignAsActionEnv(spec.codesign), skip_render_check=True)
+
+
+# -- config ---------------------------------------------------------------------------------
+
+def test_codesign_config_rules(capsys):
+    with pytest.raises(UsageError, match="codesign: alternating learns a controller with the design; add task=control"):
+        load(["codesign=alternating"])
+    with pytest.raises(UsageError, match=r"space.pause: sets command.pause, a command key"):
+        load(["task=control", "codesign=nested", "space=codesign"])
+    with pytest.raises(UsageError, match="episodes: not used by codesign"):
+        load(["task=control", "codesign=nested", "episodes=10"])
+    with pytest.raises(UsageError, match=r"codesign.steps: 50 env steps is less than one episode"):
+        load(["task=control", "codesign=as-action", "codesign.steps=50"])
+    with pytest.raises(UsageError, match=r"codesign.designer.name: ppo trains controllers"):
+        load(["task=control", "codesign=alternating", "agent@codesign.designer=ppo"])
+    with pytest.raises(UsageError, match=r"codesign.designer.popsize"):
+        load(["task=control", "codesign=alternating", "codesign.designer.popsize=-1"])
+    cfg = load(["task=control", "codesign=distribution", "space=broad"])
+    assert cfg.agent.name == "ppo" and cfg.space.name == "broad" and cfg.control.observe_design
+    assert cfg.experiment_name == "codesign-distribution-broad-pogo-ppo"
+    assert load(["task=control", "codesign=nested", "agent=td3"]).agent.name == "td3"  # the command line wins
+    assert load(["task=control", "codesign=alternating", "agent@codesign.designer=td3"]).codesign.designer.name == "td3"
+    assert_usage_error(capsys, "run", "task=control", "codesign=nested", "codesign.inner_steps=20000",
+                       "--db", "unused.db", contains="codesign.inner_steps: 20000 training steps")
+
+
+def test_no_codesign_keeps_every_earlier_identity():
+    from pogo_cli.spec import RunSpec
+
+    spec = RunSpec.from_config(load(["task=control"]))
+    assert "codesign" not in spec.identity
+    with_method = RunSpec.from_config(load(["task=control", "codesign=nested"]))
+    assert with_method.identity["codesign"]["name"] == "nested"
+
+
+# -- storing and resuming ---------------------------------------------------------------------
+
+def test_codesign_runs_store_every_episode_and_resume_per_seed(tmp_path, capsys):
+    db = str(tmp_path / "codesign.db")
+    args = ["run", *method_overrides("as-action"), "n_jobs=1", "--quiet", "--db", db]
+    code, out, err = run_cli(capsys, *args, "seeds.count=1")
+    assert code == 0, err
+    header, row = out.splitlines()[:2]
+    assert header.split() == ["experiment", "seeds", "spring_k_mean", "spring_k_std", "zeta_mean", "zeta_std",
+                              "final_height_mean", "final_height_std"]
+    assert row.split()[:2] == ["codesign-as-action-narrow-pogo-ppo", "1"]
+    with sqlite3.connect(db) as conn:
+        before = conn.execute("SELECT * FROM episode_values ORDER BY run_id, kind, name, first_episode").fetchall()
+    code, _, err = run_cli(capsys, *args, "seeds.count=2")
+    assert code == 0, err
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM runs").fetchone() == (2,)
+        after = conn.execute("SELECT * FROM episode_values ORDER BY run_id, kind, name, first_episode").fetchall()
+        spent = conn.execute("SELECT run_id, MAX(value), SUM(CASE WHEN name = 'steps' THEN value END) FROM "
+                             "v_episode_values WHERE kind = 'episode' AND name IN ('budget_spent', 'steps') "
+                             "GROUP BY run_id").fetchall()
+        variables = conn.execute("SELECT DISTINCT name FROM v_episode_values WHERE kind = 'variable'").fetchall()
+    assert set(before) <= set(after)
+    assert [row[1:] for row in spent] == [(1200.0, 1200.0)] * 2
+    assert sorted(variables) == [("spring_k",), ("zeta",)]
+    # The seed trained again in a fresh process gives the same stored episodes (determinism).
+    spec = _spec("as-action")
+    again = train_seed(spec, spec.seeds[0])
+    stored = {(kind, name): values for kind, name, values in again.stored_values()}
+    from pogo_cli.store import Store
+
+    store = Store.open(db)
+    try:
+        long = store.episode_values(kinds=["outcome"], names=["max_height"])
+    finally:
+        store.close()
+    first_run = long[long.seed == spec.seeds[0]].sort_values("episode").value.to_numpy()
+    np.testing.assert_array_equal(first_run, stored[("outcome", "max_height")])

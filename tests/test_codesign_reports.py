@@ -1,0 +1,192 @@
+"""Co-design reports and ground truth: the joint optimum, the codesign table against hand
+computations, the three figures, and `pogo optimum task=control codesign=...`."""
+
+import json
+
+import numpy as np
+import pytest
+
+from clihelp import run_cli
+from pogo_cli.codesign.problem import CodesignProblem
+from pogo_cli.codesign.truth import JointOptimum, find_joint_optimum, stored_or_found
+from pogo_cli.config import load
+from pogo_cli.problem import DesignProblem
+from pogo_cli.store import Store
+from pogo_cli.truth import Optimum
+from test_codesign import method_overrides
+
+SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polish_evaluations=4, finalists=2,
+             cma_evaluations=0, de_evaluations=400)
+
+
+def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bounded():
+    cfg = load(["task=control", "codesign=nested", "space=spring"])
+    problem = CodesignProblem.from_config(cfg)
+    found = find_joint_optimum(problem, **SMALL)
+    task = problem.task(found.design)
+    replay = task.rollout(found.commands)
+    assert replay.episode_return == found.value and replay.outcomes["max_height"] == found.height
+    assert 0.0 <= found.design[0] <= 11520.0
+    assert found.bounded_by(problem) == problem.bounds_hit(found.design)
+    # On (within 0.1 % of the range of) the high bound, the optimum says it is bounded; the low bound
+    # 0 N/m is the physical one and never reported.
+    assert problem.bounds_hit([11520.0]) == problem.bounds_hit([11509.0]) == ["spring_k high (11520 N/m)"]
+    assert problem.bounds_hit([11500.0]) == [] and problem.bounds_hit([0.0]) == []
+    narrow = CodesignProblem.from_config(load(["task=control", "codesign=nested"]))
+    assert narrow.bounds_hit([11520.0, 0.02]) == ["spring_k high (11520 N/m)", "zeta high (0.02)"]
+    # Better than the stutter on its own best design, and than the nominal design's optimum.
+    from pogo_cli.control.truth import find_trajectory_optimum
+
+    nominal = find_trajectory_optimum(problem.task([5760.0]), cma_evaluations=0, de_evaluations=1000)
+    assert found.value >= nominal.value
+
+
+def test_the_joint_optimum_is_stored_reused_and_beaten_by_a_stored_result(tmp_path):
+    cfg = load(["task=control", "codesign=nested", "space=spring"])
+    problem = CodesignProblem.from_config(cfg)
+    store = Store.open(str(tmp_path / "t.db"))
+    try:
+        first, status = stored_or_found(problem, store, **SMALL)
+        assert status == "stored"
+        again, status = stored_or_found(problem, store, **SMALL)
+        assert status == "reused" and again.value == first.value
+        np.testing.assert_array_equal(again.commands, first.commands)
+        np.testing.assert_array_equal(again.design, first.design)
+        # Another method's problem (same space, model and control) shares it.
+        other = CodesignProblem.from_config(load(["task=control", "codesign=as-action", "space=spring"]))
+        assert other.config_hash == problem.config_hash
+        assert CodesignProblem.from_config(load(["task=control", "codesign=nested"])).config_hash != problem.config_hash
+    finally:
+        store.close()
+
+
+@pytest.fixture(scope="module")
+def codesign_db(tmp_path_factory):
+    """Two seeds of every method, tiny budgets, and a synthetic joint optimum just above them."""
+    from pogo_cli.cli import main
+
+    path = str(tmp_path_factory.mktemp("codesign") / "c.db")
+    for method in ("alternating", "distribution", "nested", "as-action"):
+        with pytest.raises(SystemExit) as info:
+            main(["run", *method_overrides(method), "seeds.count=2", "n_jobs=1", "--quiet", "--db", path])
+        assert info.value.code in (0, None)
+    cfg = load(["task=control", "codesign=nested"])
+    problem = CodesignProblem.from_config(cfg)
+    store = Store.open(path)
+    try:
+        heights = store.finished_runs().recommended_height
+        long = store.episode_values(kinds=["outcome"], names=["max_height"])
+        top = float(long.value.max())
+        # The optimum: the nominal design's stutter-free search is not needed here; 0.5 % above the
+        # best episode makes "within 1 %" reachable and "within 0.1 %" not.
+        design = np.array([5760.0, 0.01])
+        commands = np.zeros(100)
+        optimum = JointOptimum(design, commands, top * 1.005, top * 1.005, "de design x de bang-bang (test)", 1, 0.0)
+        assert store.write_joint_optimum(problem, optimum)
+        narrow = DesignProblem.from_config(cfg)
+        store.write_optimum(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.1168, 0.1168,
+                                            "differential_evolution+nelder-mead x4", 1, 0.0))
+        assert heights.max() <= top * 1.005
+    finally:
+        store.close()
+    return path, problem
+
+
+def test_codesign_table_against_hand_computations(codesign_db, capsys):
+    path, problem = codesign_db
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", path)
+    assert code == 0, err
+    rows = json.loads(out)
+    methods = [r["method"] for r in rows]
+    assert methods == ["alternating", "distribution", "nested", "as-action",
+                       "stutter command, optimum of space=narrow"]
+    store = Store.open(path)
+    try:
+        optimum = store.find_joint_optimum(problem)
+        runs = store.finished_runs()
+        recs = store.recommendation_frame(runs.experiment_id.unique())
+        long = store.episode_values(kinds=["outcome", "episode"], names=["max_height", "budget_spent"])
+    finally:
+        store.close()
+    for row, (eid, mine) in zip(rows, runs.groupby("experiment_id")):
+        assert row["experiment_id"] == eid and row["budget_steps"] == 1200 and row["seeds"] == 2
+        regret = optimum.value - mine.recommended_reward.to_numpy()
+        assert row["regret_mean"] == pytest.approx(regret.mean(), rel=1e-12)
+        assert row["regret_std"] == pytest.approx(regret.std(), rel=1e-12, abs=1e-15)
+        ks = recs[(recs.experiment_id == eid) & (recs.name == "spring_k")].value.to_numpy()
+        assert row["spring_k_mean"] == pytest.approx(ks.mean(), rel=1e-12)
+        assert row["final_height_mean"] == pytest.approx(mine.recommended_height.mean(), rel=1e-12)
+        # Steps to 1 %: each seed's first episode at >= 99 % of the optimum's height, by hand.
+        reached = []
+        for run_id in mine.run_id:
+            wide = long[long.run_id == run_id].pivot(index="episode", columns="name", values="value")
+            hit = wide[wide.max_height >= 0.99 * optimum.height]
+            if len(hit):
+                reached.append(hit.budget_spent.iloc[0])
+        assert row["seeds_within_1pct"] == len(reached)
+        if reached:
+            assert row["steps_to_1pct"] == np.median(reached)
+        assert row["seeds_within_0.1pct"] == 0 and row["steps_to_0.1pct"] is None
+    assert sum(r["seeds_within_1pct"] for r in rows[:4]) >= 1  # the best episode is within 0.5 %
+    reference = rows[-1]
+    # The stutter at 3605.29 N/m, zeta 0 as an episode of control=pogo: the design simulator's height.
+    jump = DesignProblem.from_config(load([])).simulate([3605.29, 0.0])
+    assert reference["final_height_mean"] == jump.outcomes["max_height"]
+    assert reference["regret_mean"] == pytest.approx(optimum.value - jump.outcomes["max_height"], rel=1e-12)
+
+
+def test_codesign_figures_draw_from_the_database(codesign_db, capsys, tmp_path):
+    path, problem = codesign_db
+    figures = ("codesign-designs", "codesign-heights", "codesign-trajectory")
+    for figure in figures:
+        code, out, err = run_cli(capsys, "report", "--figure", figure, "--out", str(tmp_path), "--db", path)
+        assert code == 0, err
+    written = sorted(p.name for p in tmp_path.iterdir())
+    assert written == sorted(f"{f}-narrow-pogo-{problem.config_hash[:8]}.{ext}" for f in figures
+                             for ext in ("pdf", "png"))
+
+
+def test_the_controllers_reports_leave_codesign_runs_out(codesign_db, capsys):
+    path, _ = codesign_db
+    code, out, err = run_cli(capsys, "report", "--table", "controllers", "--db", path)
+    assert code == 1 and "no finished controller runs" in err
+
+
+def test_a_final_rollout_above_the_joint_optimum_fails_loudly(codesign_db, capsys, tmp_path):
+    import shutil
+
+    path, problem = codesign_db
+    copy = str(tmp_path / "copy.db")
+    shutil.copy(path, copy)
+    store = Store.open(copy)
+    try:
+        stored = store.find_joint_optimum(problem)
+        low = JointOptimum(stored.design, stored.commands, 1e-6, 1e-6, stored.method, 1, 0.0)
+        store.write_joint_optimum(problem, low, replace=True)
+    finally:
+        store.close()
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--db", copy)
+    assert code == 1 and "beats the stored joint optimum" in err and err.count("\n") == 1
+
+
+def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys):
+    path, problem = codesign_db
+    code, out, err = run_cli(capsys, "optimum", "task=control", "codesign=nested", "--db", path)
+    assert code == 0, err
+    store = Store.open(path)
+    try:
+        stored = store.find_joint_optimum(problem)
+    finally:
+        store.close()
+    jump = DesignProblem.from_config(load([])).simulate([3605.29, 0.0]).outcomes["max_height"]
+    assert out.splitlines() == [
+        "joint optimum of space narrow x open-loop trajectory on control pogo, reward max_height: de design x "
+        "de bang-bang (test), 1 rollouts, 0.0 s (reused stored optimum)",
+        "spring_k           5760 N/m",
+        "zeta               0.01",
+        f"max_height         {stored.height:.9g} m",
+        f"reward             {stored.value:.9g}",
+        f"stutter max_height {jump:.9g} m (the fixed command at its optimum of the space: spring_k 3605.29 N/m, "
+        "zeta 0)",
+        f"gain               {stored.height / jump - 1:+.1%} in max height over the stutter",
+        "commands           100 periods of 0.01 s (optimum_points, kind command)"]
