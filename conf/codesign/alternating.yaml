@@ -8,6 +8,6 @@ defaults:
   - /agent@codesign.designer: cmaes
 codesign:
   name: alternating
-  steps: 20000                 # simulated env steps per seed, design evaluations included
+  steps: 30000                 # simulated env steps per seed, design evaluations included
   design_every: 3000           # controller env steps between design updates
   designer_evaluations: 10     # rollouts (of control.horizon each) per design update

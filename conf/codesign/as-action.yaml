@@ -6,4 +6,4 @@ defaults:
   - override /agent: ppo
 codesign:
   name: as-action
-  steps: 20000                 # simulated env steps per seed, the design steps included
+  steps: 30000                 # simulated env steps per seed, the design steps included

@@ -6,7 +6,7 @@ defaults:
   - override /agent: ppo
 codesign:
   name: distribution
-  steps: 20000                 # simulated env steps per seed
+  steps: 30000                 # simulated env steps per seed
   update_episodes: 10          # episodes per distribution update (one PPO rollout of 1000 steps)
   learning_rate: 0.1           # normalised design units per step, returns normalised per batch
   init_std: 0.5                # normalised units: [-1, 1] spans the space

@@ -6,7 +6,7 @@ defaults:
   - override /agent: ppo
 codesign:
   name: nested
-  steps: 20000                 # simulated env steps per seed: 10 candidates of 1900 + 100
-  inner_steps: 1900            # controller training steps per candidate
+  steps: 30000                 # simulated env steps per seed: 10 candidates of 2900 + 100
+  inner_steps: 2900            # controller training steps per candidate
   popsize: null                # null: 4 + floor(3 ln d), 6 in 2-D
   sigma0: 0.5                  # normalised design units
