@@ -64,6 +64,15 @@ def databases(tmp_path_factory, pg_server):
         orchestrate.run_experiment(control, store, progress=False)
         store.write_trajectory_optimum(control.control, find_trajectory_optimum(
             control.control, cma_evaluations=200, de_evaluations=1000))
+        # A co-design experiment and its joint optimum (which weighs the stored results): the
+        # codesign table and figures.
+        from pogo_cli.codesign.truth import stored_or_found as joint_optimum
+        from test_codesign import method_overrides
+
+        codesign = build_run_spec([*method_overrides("as-action"), "seeds.count=2", "n_jobs=1"])
+        orchestrate.run_experiment(codesign, store, progress=False)
+        joint_optimum(codesign.codesign, store, outer_popsize=2, outer_generations=1, inner_evaluations=300,
+                      polish_evaluations=2, finalists=1, cma_evaluations=0, de_evaluations=500)
     finally:
         orchestrate.shutdown_workers()
         store.close()
@@ -162,7 +171,10 @@ def test_pogo_optimum_prints_the_design_in_the_spaces_order_on_both(databases, c
     assert outputs[0] == outputs[1]
     text_out, json_out = outputs[1]
     assert [line.split()[0] for line in text_out.splitlines()[1:]] == [
-        "spring_k", "zeta", "pause", "stroke_down", "stroke_up", "max_height", "reward"]
+        "spring_k", "zeta", "pause", "stroke_down", "stroke_up", "max_height", "reward", "bounded:"]
+    # 11520 N/m is the space's bound, not a physical limit; 8 mm strokes are the actuator's travel.
+    assert text_out.splitlines()[-1] == ("bounded: on spring_k high (11520 N/m); the optimum of the bounded "
+                                         "space, not a physical limit")
     assert list(json.loads(json_out)["design"]) == list(CODESIGN)
     assert json.loads(json_out)["design"] == CODESIGN
 

@@ -1,5 +1,6 @@
 """Concurrent design (task=control codesign=...): update rules, the equal budget, determinism, resume."""
 
+import json
 import math
 import sqlite3
 
@@ -277,3 +278,34 @@ def test_codesign_runs_store_every_episode_and_resume_per_seed(tmp_path, capsys)
         store.close()
     first_run = long[long.seed == spec.seeds[0]].sort_values("episode").value.to_numpy()
     np.testing.assert_array_equal(first_run, stored[("outcome", "max_height")])
+
+
+def test_0_7_databases_keep_their_hashes_resume_and_take_codesign_experiments(tmp_path, capsys):
+    import shutil
+    from pathlib import Path
+
+    db = tmp_path / "old.db"
+    shutil.copy(Path(__file__).parent / "assets" / "pogo-0.7.0.db", db)
+    with sqlite3.connect(db) as conn:
+        before = conn.execute("SELECT id, config, config_hash FROM experiments ORDER BY id").fetchall()
+        old_values = conn.execute("SELECT * FROM episode_values").fetchall()
+        old_rollouts = conn.execute("SELECT * FROM rollout_values").fetchall()
+    assert len(before) == 2 and all("codesign" not in config for _, config, _ in before)
+    from pogo_cli.spec import stored_identity_hash
+
+    assert [stored_identity_hash(json.loads(c)) for _, c, _ in before] == [h for _, _, h in before]
+    code, _, err = run_cli(capsys, "run", "seeds.count=2", "episodes=4", "n_jobs=1", "--quiet", "--db", str(db))
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "run", "task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",
+                           "agent.n_epochs=2", "episodes=4", "seeds.count=3", "n_jobs=1", "--quiet", "--db", str(db))
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "run", *method_overrides("as-action"), "n_jobs=1", "seeds.count=1", "--quiet",
+                           "--db", str(db))
+    assert code == 0, err
+    with sqlite3.connect(db) as conn:
+        counts = conn.execute("SELECT experiment_id, COUNT(*) FROM runs GROUP BY experiment_id").fetchall()
+        assert set(old_values) <= set(conn.execute("SELECT * FROM episode_values").fetchall())
+        assert set(old_rollouts) <= set(conn.execute("SELECT * FROM rollout_values").fetchall())
+        after = conn.execute("SELECT id, config_hash FROM experiments ORDER BY id").fetchall()
+    assert counts == [(1, 2), (2, 3), (3, 1)]  # both resumed in place, one new experiment
+    assert after[:2] == [(i, h) for i, _, h in before]

@@ -19,6 +19,10 @@ from pogo_cli.design import DesignSpace
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
 ON_BOUND = 1e-3
+#: Bounds that are physical limits, not choices of the space: a stroke cannot exceed the actuator's
+#: travel, (x_a)max = 0.008 m of Table I (control.travel). Every low bound of 0 is one too (no
+#: model or command key is negative).
+PHYSICAL_HIGH = {"command.stroke_down": 0.008, "command.stroke_up": 0.008}
 
 
 def bounds_hit(space: DesignSpace, design) -> list[str]:
@@ -31,7 +35,7 @@ def bounds_hit(space: DesignSpace, design) -> list[str]:
         if width <= 0.0:
             continue
         for side, bound in (("low", variable.low), ("high", variable.high)):
-            if side == "low" and bound == 0.0:
+            if (side == "low" and bound == 0.0) or (side == "high" and bound == PHYSICAL_HIGH.get(variable.target)):
                 continue
             if abs(value - bound) <= ON_BOUND * width:
                 unit = "" if variable.unit in ("-", "") else f" {variable.unit}"
@@ -55,11 +59,21 @@ class CodesignProblem:
                    cfg.codesign)
 
     @classmethod
-    def from_stored(cls, config: dict) -> "CodesignProblem":
-        """The problem of a stored co-design experiment's config (pogo_cli.spec's upgrade applied)."""
+    def from_stored(cls, config: dict, order=None) -> "CodesignProblem":
+        """The problem of a stored co-design experiment's config (pogo_cli.spec's upgrade applied).
+
+        ``order``: the variables' names in the experiment's order (its experiment_variables
+        positions). A JSON mapping's keys need not come back in the order they were stored
+        (PostgreSQL's JSONB sorts them), and the order is the normalised design's.
+        """
         from pogo_cli.control.task import _validated_stored
 
-        return cls.from_config(_validated_stored(config))
+        problem = cls.from_config(_validated_stored(config))
+        if order is not None and list(order) != list(problem.names):
+            by_name = {v.name: v for v in problem.space.variables}
+            space = DesignSpace(problem.space.name, tuple(by_name[name] for name in order))
+            problem = cls(space, problem.base, problem.method, problem.settings)
+        return problem
 
     @property
     def dim(self) -> int:

@@ -67,6 +67,7 @@ def is_codesign(config) -> bool:
 def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
     """Every co-design experiment of ``experiments`` (rows of store.experiments()) with its data."""
     from pogo_cli.codesign.problem import CodesignProblem
+    from pogo_cli.store import variable_order
 
     out = []
     if experiments.empty:
@@ -77,9 +78,10 @@ def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
     recommended = store.recommendation_frame(ids)
     long = store.episode_values(ids, kinds=["outcome", "episode", "current"], finished_only=True)
     long = long[(long.kind != "outcome") | (long.name == "max_height")]
+    variables = store.experiment_variables()
     for _, exp in experiments.iterrows():
         config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
-        problem = CodesignProblem.from_stored(config)
+        problem = CodesignProblem.from_stored(config, variable_order(variables, exp.id))
         mine = runs[runs.experiment_id == exp.id].sort_values("seed")
         rec = recommended[(recommended.experiment_id == exp.id) & (recommended.kind == "variable")]
         designs = np.array([[rec[(rec.seed == s) & (rec.name == n)].value.iloc[0] for n in problem.names]

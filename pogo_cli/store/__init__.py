@@ -677,12 +677,14 @@ class Store:
         from pogo_cli.codesign.problem import CodesignProblem
 
         found = []
+        variables = self.experiment_variables()
         for _, exp in self.experiments().iterrows():
             config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
             if config.get("codesign", {}).get("name", "none") == "none":
                 continue
             try:
-                if CodesignProblem.from_stored(config).config_hash != problem.config_hash:
+                order = variable_order(variables, exp.id)
+                if CodesignProblem.from_stored(config, order).config_hash != problem.config_hash:
                     continue
             except (UsageError, KeyError, TypeError, ValueError):
                 continue
@@ -758,3 +760,10 @@ class Store:
         long = self.episode_values(experiment_ids, kinds=["objective"], names=["reward"], finished_only=True)
         return long[["run_id", "episode", "value"]].rename(columns={"value": "reward"}).sort_values(
             ["run_id", "episode"]).reset_index(drop=True)
+
+
+def variable_order(variables: pd.DataFrame, experiment_id) -> list[str] | None:
+    """An experiment's variable names by position (rows of Store.experiment_variables()), None if it
+    stored none: the order of its normalised design, which a JSON mapping's keys need not keep."""
+    mine = variables[variables.experiment_id == int(experiment_id)].sort_values("position")
+    return list(mine.name) if len(mine) else None
