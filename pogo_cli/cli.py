@@ -8,6 +8,7 @@ become one line on stderr and an exit code (2 bad input, 1 runtime failure).
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sys
@@ -468,7 +469,8 @@ def _joint_optimum_json(cfg, found) -> dict:
             "reward_value": best.value, "bounded_by": list(found.bounded_by),
             "commands": [float(u) for u in best.commands],
             "stutter_design": dict(zip(cfg.space.variables, map(float, found.stutter_design))),
-            "stutter_max_height": found.stutter_height, "gain_over_stutter": found.gain, "method": best.method,
+            "stutter_max_height": found.stutter_height,
+            "gain_over_stutter": found.gain if math.isfinite(found.gain) else None, "method": best.method,
             "evaluations": best.evaluations, "wall_s": best.wall_s, "status": found.status,
             "reused": found.status in ("reused", "kept")}
 

@@ -725,14 +725,14 @@ class PogoConfig(_Section):
                              f"characters), got {self.name!r}")
         from pogo_cli.agents import learner
 
+        if self.codesign.name != "none":
+            self._check_codesign()
         tasks = learner(self.agent.name).tasks
         if self.task not in tasks:
             able = ", ".join(n for n in AGENT_NAMES if self.task in learner(n).tasks)
             what = "trains a controller" if tasks == ("control",) else "searches designs"
             raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
                              f"takes agent={able}")
-        if self.codesign.name != "none":
-            self._check_codesign()
         if self.task == "control":
             from pogo_cli.control.task import ControlSettings, check_settings
             from pogo_cli.physics.params import ModelParams
@@ -769,9 +769,26 @@ class PogoConfig(_Section):
         if method == "nested" and self.codesign.inner_steps + steps > self.codesign.steps:
             raise UsageError(f"codesign.inner_steps: {self.codesign.inner_steps} training steps and one "
                              f"{steps}-step evaluation exceed codesign.steps ({self.codesign.steps})")
-        if method == "alternating" and self.codesign.designer_evaluations * steps >= self.codesign.steps:
-            raise UsageError(f"codesign.designer_evaluations: {self.codesign.designer_evaluations} rollouts of "
-                             f"{steps} steps leave no training in codesign.steps ({self.codesign.steps})")
+        if method == "alternating":
+            c = self.codesign
+            if c.designer_evaluations * steps >= c.steps:
+                raise UsageError(f"codesign.designer_evaluations: {c.designer_evaluations} rollouts of "
+                                 f"{steps} steps leave no training in codesign.steps ({c.steps})")
+            if c.steps - min(c.design_every, c.steps) <= c.designer_evaluations * steps:
+                raise UsageError(f"codesign.design_every: {c.design_every} training steps, then "
+                                 f"{c.designer_evaluations} rollouts of {steps} steps, leave no room in codesign.steps "
+                                 f"({c.steps}) for a design update with training after it")
+            if c.designer.name == "td3" and c.designer.learning_starts >= c.designer_evaluations - 1:
+                raise UsageError(f"codesign.designer.learning_starts: {c.designer.learning_starts} random designs "
+                                 f"of the {c.designer_evaluations - 1} TD3 chooses per update leave it nothing to "
+                                 f"learn; set it below {c.designer_evaluations - 1}")
+        if method == "distribution" and not self.control.observe_design:
+            raise UsageError("control.observe_design: codesign=distribution trains one design-conditioned policy; "
+                             "it must observe the design (true)")
+        train_freq = getattr(self.agent, "train_freq", None)
+        if train_freq is not None and tuple(train_freq) != (1, "step"):
+            raise UsageError(f"agent.train_freq: codesign counts its budget per env step, and {self.agent.name} "
+                             f"collecting {list(train_freq)} would overrun it; use [1, step]")
 
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run

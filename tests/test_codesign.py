@@ -183,6 +183,36 @@ def test_nested_tries_whole_candidates_and_keeps_the_best_one():
         assert np.all(mine == mine[-1])
 
 
+def test_nested_gives_the_steps_left_after_its_candidates_to_the_best_one():
+    spec = _spec("nested", "codesign.steps=1350")  # 3 candidates of 400, then 150 steps more
+    result = train_seed(spec, 4)
+    extra = _extra(result)
+    assert extra["budget_spent"][-1] == 1350.0 and extra["steps"].sum() == 1350.0
+    evaluation = extra["phase"] == 1.0
+    assert evaluation.sum() == 3 and extra["budget_spent"][evaluation][-1] == 1200.0
+    best = result.design[evaluation][int(np.argmax(result.reward[evaluation]))]
+    after = extra["budget_spent"] > 1200.0
+    assert after.sum() == 2 and np.all(result.design[after] == best)  # 100 + a cut 50
+    np.testing.assert_array_equal(result.recommendation.design, best)
+
+
+def test_alternating_with_the_papers_one_step_td3_designer():
+    spec = _spec("alternating", "agent@codesign.designer=td3", "codesign.designer.learning_starts=1",
+                 "codesign.designer.batch_size=2", "codesign.designer.net_arch=[8,8]")
+    result = train_seed(spec, 1)
+    extra = _extra(result)
+    assert extra["budget_spent"][-1] == 1200.0 and (extra["phase"] == 1.0).sum() == 3
+    np.testing.assert_array_equal(result.design[3], [5760.0, 0.01])  # the current design first
+
+
+def test_as_action_cut_right_after_its_design_step_records_the_step():
+    spec = _spec("as-action", "codesign.steps=102")  # one episode of 101 steps, then a design step
+    result = train_seed(spec, 3)
+    extra = _extra(result)
+    assert extra["steps"].tolist() == [101.0, 1.0] and extra["budget_spent"].tolist() == [101.0, 102.0]
+    assert result.height[1] == 0.0
+
+
 def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
     spec = _spec("as-action")
     env = DesignAsActionEnv(spec.codesign)
@@ -212,6 +242,16 @@ def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
 def test_codesign_config_rules(capsys):
     with pytest.raises(UsageError, match="codesign: alternating learns a controller with the design; add task=control"):
         load(["codesign=alternating"])
+    with pytest.raises(UsageError, match="codesign: distribution learns a controller with the design; add task=control"):
+        load(["codesign=distribution"])  # said before its PPO is refused for the design task
+    with pytest.raises(UsageError, match=r"control.observe_design: codesign=distribution trains one design-conditioned"):
+        load(["task=control", "codesign=distribution", "control.observe_design=false"])
+    with pytest.raises(UsageError, match=r"codesign.design_every: 29500 training steps, then 10 rollouts"):
+        load(["task=control", "codesign=alternating", "codesign.design_every=29500"])
+    with pytest.raises(UsageError, match=r"codesign.designer.learning_starts: 100 random designs of the 9 TD3"):
+        load(["task=control", "codesign=alternating", "agent@codesign.designer=td3"])
+    with pytest.raises(UsageError, match=r"agent.train_freq: codesign counts its budget per env step"):
+        load(["task=control", "codesign=as-action", "agent=td3", "agent.train_freq=[1,episode]"])
     with pytest.raises(UsageError, match=r"space.pause: sets command.pause, a command key"):
         load(["task=control", "codesign=nested", "space=codesign"])
     with pytest.raises(UsageError, match="episodes: not used by codesign"):
@@ -226,9 +266,10 @@ def test_codesign_config_rules(capsys):
     assert cfg.agent.name == "ppo" and cfg.space.name == "broad" and cfg.control.observe_design
     assert cfg.experiment_name == "codesign-distribution-broad-pogo-ppo"
     assert load(["task=control", "codesign=nested", "agent=td3"]).agent.name == "td3"  # the command line wins
-    assert load(["task=control", "codesign=alternating", "agent@codesign.designer=td3"]).codesign.designer.name == "td3"
-    assert_usage_error(capsys, "run", "task=control", "codesign=nested", "codesign.inner_steps=20000",
-                       "--db", "unused.db", contains="codesign.inner_steps: 20000 training steps")
+    assert load(["task=control", "codesign=alternating", "agent@codesign.designer=td3",
+                 "codesign.designer.learning_starts=5"]).codesign.designer.name == "td3"
+    assert_usage_error(capsys, "run", "task=control", "codesign=nested", "codesign.inner_steps=29950",
+                       "--db", "unused.db", contains="codesign.inner_steps: 29950 training steps")
 
 
 def test_no_codesign_keeps_every_earlier_identity():

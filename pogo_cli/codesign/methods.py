@@ -100,6 +100,7 @@ class DesignAsActionEnv(gym.Env):
         self.current_design = problem.design(np.zeros(d))
         self._unit = np.zeros(d, dtype=np.float32)
         self._choosing = True
+        self._ended = True
         self._steps = 0
 
     @property
@@ -115,6 +116,7 @@ class DesignAsActionEnv(gym.Env):
         if seed is not None:
             self.control.reset(seed=seed)  # seeds the training start's generator
         self._choosing = True
+        self._ended = False
         self._steps = 0
         self._unit = np.zeros(self.problem.dim, dtype=np.float32)
         zero = np.zeros(self.control.observation_space.shape, dtype=np.float32)
@@ -134,18 +136,21 @@ class DesignAsActionEnv(gym.Env):
         observation, reward, terminated, truncated, info = self.control.step(action[:1])
         if terminated:
             info["episode_steps"] = self._steps
+            self._ended = True
         return self._observation(observation), reward, terminated, truncated, info
 
     def partial_episode(self) -> dict | None:
-        partial = None if self._choosing else self.control.partial_episode()
-        if partial is not None:
-            partial["episode_steps"] = self._steps
+        if self._choosing or self._ended:
+            return None
+        partial = self.control.partial_episode()
+        if partial is None:  # cut right after the design step: one step spent, nothing simulated
+            partial = {"outcomes": {name: 0.0 for name in NAMES}, "episode_return": 0.0}
+        partial["episode_steps"] = self._steps
         return partial
 
     def end_episode(self) -> None:
         self.control.end_episode()
-        self._choosing = True
-        self._steps = 0
+        self._ended = True
 
     def _observation(self, control_observation) -> np.ndarray:
         return np.concatenate([control_observation, self._unit,
@@ -236,21 +241,20 @@ def _one_step_td3(problem, settings, evaluate, current, evaluations: int, seed: 
         def __init__(self):
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
             self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(problem.dim,), dtype=np.float32)
-            self.first = True
 
         def reset(self, *, seed=None, options=None):
             super().reset(seed=seed)
             return np.zeros(1, dtype=np.float32), {}
 
         def step(self, action):
-            design = problem.design(problem.unit(current) if self.first else action)
-            self.first = False
-            value = evaluate(design)
-            return np.zeros(1, dtype=np.float32), value, True, False, {}
+            return np.zeros(1, dtype=np.float32), evaluate(problem.design(action)), True, False, {}
 
-    model = build_model(settings.model_copy(update={"buffer_size": evaluations, "init_obs_dim": None}),
-                        OneStep(), seed, evaluations)
-    model.learn(total_timesteps=evaluations)
+    # The current design is evaluated first, outside TD3 (its replay holds only its own actions).
+    evaluate(current)
+    if evaluations > 1:
+        model = build_model(settings.model_copy(update={"buffer_size": evaluations, "init_obs_dim": None}),
+                            OneStep(), seed, evaluations - 1)
+        model.learn(total_timesteps=evaluations - 1)
 
 
 def train_alternating(spec, seed: int, ledger: StepLedger):
@@ -337,13 +341,18 @@ def train_nested(spec, seed: int, ledger: StepLedger):
             env.flush()
             info = rollout(_predictor(model), _control_env(problem, design, training=False), ledger, design)
             if info["episode_return"] > best["value"]:
-                best.update(value=info["episode_return"], design=design, info=info, model=model)
+                best.update(value=info["episode_return"], design=design, info=info, model=model, env=env)
             told.append((unit, -float(info["episode_return"])))  # cmaes minimises
         if len(told) < optimizer.population_size:
             break  # the budget ends inside a generation: its candidates count, CMA-ES learns no more
         optimizer.tell(told)
     if best["info"] is None:
         raise RuntimeError("nested: the budget holds no candidate")
+    # Steps too few for another candidate go to the best candidate's controller (its env, design).
+    if ledger.remaining > 0:
+        _switch_design(best["model"], best["env"], problem, best["design"])  # a fresh episode on it
+        _learn(best["model"], ledger, ledger.remaining)
+        best["env"].flush()
     return best["design"], _predictor(best["model"]), best["model"]
 
 
@@ -353,8 +362,10 @@ def train_as_action(spec, seed: int, ledger: StepLedger):
     problem = spec.codesign
     base = DesignAsActionEnv(problem, training=True)
     env = BudgetedEnv(base, ledger, base.current_design)
-    ledger.current = lambda: base.current_design
     model = _controller(spec, env, seed, problem.budget)
+    first = base.reset()[0]  # the design step's observation (the same for every episode)
+    # Its current design: what the deterministic policy would choose now (not the noisy sample).
+    ledger.current = lambda: problem.design(model.predict(first, deterministic=True)[0][1:])
     _learn(model, ledger, ledger.remaining)
     env.flush()
     return None, _predictor(model), model  # its design: the final policy's first action
@@ -390,12 +401,15 @@ def train_seed(spec, seed: int) -> SeedResult:
     """One seed of ``spec``'s co-design method on its budget; one torch thread."""
     import torch
 
+    from pogo_cli.agents.td3 import denormals_flushed
+
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
     problem = spec.codesign
     ledger = StepLedger(problem.budget, problem.dim)
-    design, predict, _ = METHODS[problem.method](spec, seed, ledger)
+    with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):  # as every TD3 seed trains
+        design, predict, _ = METHODS[problem.method](spec, seed, ledger)
     design, replay = final_measurement(spec, design, predict)
     return _seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0)
 

@@ -116,12 +116,14 @@ def best_stored_result(problem, store) -> JointOptimum | None:
     best = None
     for name, seed, design, commands in store.codesign_results(problem):
         task = problem.task(design)
-        if commands.shape[0] != task.steps:
-            continue  # an episode ended early by its landings: no whole open-loop sequence
-        returns, rows = evaluate_sequences(task, commands[None, :])
+        if commands.shape[0] > task.steps:
+            continue
+        # An episode ended early by its landings: the commands after its end change nothing.
+        padded = np.concatenate([commands, np.zeros(task.steps - commands.shape[0])])
+        returns, rows = evaluate_sequences(task, padded[None, :])
         value = float(returns[0])
         if math.isfinite(value) and (best is None or value > best.value):
-            best = JointOptimum(np.asarray(design, dtype=float), commands, value, float(rows[0][0]),
+            best = JointOptimum(np.asarray(design, dtype=float), padded, value, float(rows[0][0]),
                                 f"stored result of {name} seed {seed}", 1, 0.0)
     return best
 
@@ -180,13 +182,12 @@ def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:
     the control task (the same number with control=pogo)."""
     from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
-    from pogo_cli.physics.params import Design
     from pogo_cli.problem import DesignProblem
     from pogo_cli.truth import stored_or_found as design_optimum
 
     optimum, _, _ = design_optimum(DesignProblem.from_config(cfg), store)
     values = np.array([optimum.design[name] for name in cfg.space.variables], dtype=float)
-    rod = {v.target.partition(".")[2]: x for v, x in zip(cfg.space.variables.values(), values)}
-    task = ControlTask.from_config(cfg, Design(rod.get("spring_k", cfg.model.spring_k), rod.get("zeta", cfg.model.zeta)))
+    model = {v.target.partition(".")[2]: float(x) for v, x in zip(cfg.space.variables.values(), values)}
+    task = ControlTask.from_config(cfg).with_model(**model)
     height = task.stutter_rollout(CommandParams(**cfg.command.model_dump())).outcomes["max_height"]
     return values, float(height)

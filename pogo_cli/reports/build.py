@@ -163,7 +163,6 @@ class ReportData:
         same space, and of the co-designed open-loop command (``space=codesign``'s stored optimum),
         each as an episode of the experiment's control task; a note for each not stored."""
         from pogo_cli.control.task import _validated_stored
-        from pogo_cli.physics.command import CommandParams
         from pogo_cli.problem import DesignProblem
 
         store = self._require_store("codesign")
@@ -171,20 +170,14 @@ class ReportData:
         out = []
         for space, label in ((None, f"stutter command, optimum of space={exp.problem.space.name}"),
                              ("codesign", "co-designed open-loop command, optimum of space=codesign")):
-            problem_cfg = cfg if space is None else _with_space(cfg, space, self.overrides)
-            if problem_cfg is None:
-                continue
-            problem = DesignProblem.from_config(problem_cfg)
+            problem = DesignProblem.from_config(cfg) if space is None else _with_space(cfg, space)
             found = store.find_optimum(problem.config_hash, problem.names)
             if found is None:
                 self.note(("no-reference", space or exp.problem.space.name),
                           f"codesign: no stored optimum of space={space or exp.problem.space.name}; run `pogo "
                           f"optimum space={space or exp.problem.space.name}` to add its reference row")
                 continue
-            values = [found.design[n] for n in problem.names]
-            model, command = problem.parameters(values)
-            task = exp.problem.base.with_model(spring_k=model.spring_k, zeta=model.zeta)
-            rollout = task.stutter_rollout(command)
+            rollout = _stutter_on(exp, problem, found)
             out.append((label, dict(found.design), rollout.outcomes["max_height"], rollout.episode_return))
         return out
 
@@ -761,17 +754,24 @@ def _is_codesign(config) -> bool:
     return is_codesign(_as_dict(config))
 
 
-def _with_space(cfg, space: str, overrides):
-    """``cfg`` with another space preset (conf/space/<space>.yaml), or None if it does not validate."""
+def _with_space(cfg, space: str):
+    """The design problem of ``cfg``'s model, command and reward on another space preset
+    (conf/space/<space>.yaml)."""
     from pogo_cli import config as config_module
-    from pogo_cli import schema
+    from pogo_cli.problem import DesignProblem
 
-    try:
-        composed = config_module.compose([f"space={space}"])
-        return schema.validate({**cfg.model_dump(mode="json"), "space": composed["space"], "task": "design",
-                                "codesign": {"name": "none"}})
-    except UsageError:
-        return None
+    dump = cfg.model_dump(mode="json")
+    return DesignProblem.from_stored({"space": config_module.compose([f"space={space}"])["space"],
+                                      "model": dump["model"], "command": dump["command"], "reward": dump["reward"]})
+
+
+def _stutter_on(exp, problem, found):
+    """The stutter command of a design problem's stored optimum ``found`` (its model keys and
+    command keys applied), as an episode of a co-design experiment's control task."""
+    values = [found.design[n] for n in problem.names]
+    _, command = problem.parameters(values)
+    model = {v.key: float(x) for v, x in zip(problem.space.variables, values) if v.section == "model"}
+    return exp.problem.base.with_model(**model).stutter_rollout(command)
 
 
 def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
@@ -820,16 +820,12 @@ def _stutter_rollout(data, exp):
     """The stutter command at its design optimum over the experiment's space, as an episode of its
     control task (None where that optimum is not stored)."""
     from pogo_cli.control.task import _validated_stored
-    from pogo_cli.physics.command import CommandParams
     from pogo_cli.problem import DesignProblem
 
     cfg = _validated_stored(exp.config)
     problem = DesignProblem.from_config(cfg)
     found = data._require_store("codesign").find_optimum(problem.config_hash, problem.names)
-    if found is None:
-        return None
-    model, command = problem.parameters([found.design[n] for n in problem.names])
-    return exp.problem.base.with_model(spring_k=model.spring_k, zeta=model.zeta).stutter_rollout(command)
+    return None if found is None else _stutter_on(exp, problem, found)
 
 
 def _codesign_label(exp, case) -> str:

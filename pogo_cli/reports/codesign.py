@@ -6,7 +6,7 @@
   final controller on it, the regret against the stored joint optimum, the
   env steps each seed needed before an episode came within 1 % and 0.1 % of
   the optimum's height (median over the seeds that did; how many did), and
-  seconds per seed. Below them, the references without learning: the fixed
+  seconds per seed, and the bounds the optimum sits on (a bounded optimum). Below them, the references without learning: the fixed
   stutter command at its design optimum over the same space, and the
   co-designed open-loop command (``space=codesign``'s optimum), both as
   episodes of the same control task. A final rollout above the joint
@@ -133,7 +133,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                *[f"{n}_{s}" for n in names for s in ("mean", "std")],
                "final_height_mean", "final_height_std", "regret_mean", "regret_std", "relative_regret_median",
                "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct", "optimum_height",
-               "s_per_seed"]
+               "optimum_bounded_by", "s_per_seed"]
     rows = []
     for exp in experiments:
         regret = check_against_optimum(exp)
@@ -151,7 +151,9 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "relative_regret_median": float(np.median(relative)),
                      "steps_to_1pct": reach[0][0], "seeds_within_1pct": reach[0][1],
                      "steps_to_0.1pct": reach[1][0], "seeds_within_0.1pct": reach[1][1],
-                     "optimum_height": exp.optimum.height, "s_per_seed": float(np.mean(exp.wall_s))})
+                     "optimum_height": exp.optimum.height,
+                     "optimum_bounded_by": "; ".join(exp.optimum.bounded_by(exp.problem)) or "-",
+                     "s_per_seed": float(np.mean(exp.wall_s))})
     optimum = experiments[0].optimum if experiments else None
     for label, design, height, value in references:
         regret = optimum.value - value if optimum is not None else np.nan
@@ -162,7 +164,8 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "relative_regret_median": regret / optimum.value if optimum is not None else np.nan,
                      "steps_to_1pct": np.nan, "seeds_within_1pct": 0, "steps_to_0.1pct": np.nan,
                      "seeds_within_0.1pct": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
-                     "s_per_seed": np.nan})
+                     "optimum_bounded_by": "; ".join(optimum.bounded_by(experiments[0].problem)) or "-"
+                     if optimum is not None else "-", "s_per_seed": np.nan})
     return pd.DataFrame(rows, columns=columns)
 
 
