@@ -10,7 +10,7 @@ import importlib
 import sys
 
 BENCHMARKS = ["bench_simulator", "bench_designs", "bench_kernel", "bench_td3", "bench_training", "bench_reports",
-              "bench_samplers", "bench_launchers", "bench_storage", "bench_startup", "bench_control"]
+              "bench_samplers", "bench_launchers", "bench_storage", "bench_startup", "bench_control", "bench_codesign"]
 
 
 def main(argv: list[str]) -> None:

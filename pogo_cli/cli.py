@@ -172,6 +172,8 @@ def run(
       pogo run seeds.count=4 episodes=200 n_jobs=2 --db /tmp/try.db
 
       pogo run task=control agent=sac episodes=100 seeds.count=10
+
+      pogo run task=control codesign=alternating seeds.count=10
     """
     from pogo_cli import config, launchers, orchestrate
     from pogo_cli.output import render_rows
@@ -320,9 +322,15 @@ def optimum(
 
       pogo optimum task=control model.spring_k=3605 model.zeta=0
 
+      pogo optimum task=control codesign=alternating space=narrow
+
     With task=control: the best open-loop command sequence of the control
     task (CMA-ES with IPOP restarts, and DE over bang-bang commands; the
-    better kept), beside the stutter command on the same task.
+    better kept), beside the stutter command on the same task. With a
+    codesign method too (pogo optimum task=control codesign=alternating):
+    the joint optimum over the space's designs and their open-loop
+    trajectories, beside the stutter command at its own optimum of the
+    space; an optimum on a bound that is not a physical limit says so.
     """
     import shlex
 
@@ -525,7 +533,7 @@ def _optimum_text(spec, found, status: str) -> str:
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners, pareto or backends.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners, pareto, backends, controllers or codesign.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
@@ -544,7 +552,13 @@ def report(
     and IGD+ against the stored reference front, front points, seconds per
     seed; needs `pogo optimum` of each space and multi-objective reward),
     backends (each TD3 experiment against its agent.backend=sb3 twin, the same
-    config: learned spring constant means, Kolmogorov-Smirnov test, heights).
+    config: learned spring constant means, Kolmogorov-Smirnov test, heights),
+    controllers (each controller's final rollout against the trajectory
+    optimum; needs `pogo optimum task=control`), codesign (each concurrent-
+    design method's final design and height against the joint optimum, env
+    steps to reach 1/0.1 % of it, with the stutter command's and the
+    co-designed command's optima below; needs `pogo optimum task=control
+    codesign=METHOD`).
     Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
     stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
     reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
@@ -554,7 +568,10 @@ def report(
     pareto (one file per multi-objective experiment: its seeds' fronts and
     their union against the reference front) and pareto-regret (one file per
     space and multi-objective reward: median relative hypervolume regret with
-    25-75 % bands, per learner).
+    25-75 % bands, per learner), control-learning-curves and
+    control-trajectories (one file per control task), codesign-designs,
+    codesign-heights and codesign-trajectory (one file per co-design space
+    and control task).
 
     Files are named after the experiment (variables-vs-episode-NAME,
     pareto-NAME) or the space and reward; where names collide, the experiment

@@ -631,7 +631,8 @@ class AlternatingCodesign(_CodesignMethod):
 
     name: Literal["alternating"]
     design_every: Int = Field(ge=1, le=100_000_000)
-    designer_evaluations: Int = Field(ge=1, le=1_000_000)
+    # The current design is evaluated first: one evaluation could only keep it.
+    designer_evaluations: Int = Field(ge=2, le=1_000_000)
     designer: AgentConfig
 
     @model_validator(mode="after")

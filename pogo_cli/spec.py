@@ -31,6 +31,11 @@ CONTROL_BEFORE_0_7 = {"name": "pogo", "dt": 0.01, "horizon": 1.0, "travel": 0.00
                       "reward": "max_height", "height_scale": 0.1, "observe_design": False}
 
 
+#: The codesign section of experiments stored before it existed (0.7 and older): none. Their
+#: stored configs keep no key (no migration); readers fill it in, and no identity includes it.
+CODESIGN_BEFORE_0_8 = {"name": "none"}
+
+
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
     """The original study's seed list: numpy.random.default_rng(base).integers(0, 10000).
 
@@ -218,8 +223,6 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
         config["task"] = "design"
         config.setdefault("control", dict(CONTROL_BEFORE_0_7))
-    if isinstance(config, dict) and "agent" in config:
-        config.setdefault("codesign", {"name": "none"})  # before 0.8: no concurrent design
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
         from pogo_cli.agents import reference_backend
@@ -241,6 +244,7 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
 
     config = upgrade_stored_config(stored)
     name = config.get("name")
+    config.setdefault("codesign", dict(CODESIGN_BEFORE_0_8))
     config.setdefault("n_jobs", 1)
     config.setdefault("launcher", {"name": "local"})
     if isinstance(config.get("seeds"), dict):

@@ -184,7 +184,7 @@ def test_glob_sweeps_choose_group_options():
     assert expand_multirun(["space=glob(n*)", "episodes=range(1,3)"]) == [
         ["space=narrow", "episodes=1"], ["space=narrow", "episodes=2"]]
     with pytest.raises(UsageError, match=r"^episodes=glob\(\*\): glob\(\) chooses options of a config "
-                                         r"group \(model, command, space, reward, agent, launcher, control, task\), and episodes is not one$"):
+                                         r"group \(model, command, space, reward, agent, launcher, control, task, codesign\), and episodes is not one$"):
         expand_multirun(["episodes=glob(*)"])
     with pytest.raises(UsageError, match=r"^space=glob\(z\*\): matches no space \(valid: broad, codesign, narrow, spring\)$"):
         expand_multirun(["space=glob(z*)"])

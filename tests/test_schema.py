@@ -37,7 +37,9 @@ def test_every_preset_validates(group):
     # launcher=dask needs the user's scheduler address; every other preset is complete.
     needs = {("launcher", "dask"): ["launcher.address=tcp://127.0.0.1:8786"],
              # Controllers only learn the control task.
-             ("agent", "sac"): ["task=control"], ("agent", "ppo"): ["task=control"]}
+             ("agent", "sac"): ["task=control"], ("agent", "ppo"): ["task=control"],
+             # Concurrent design learns a controller too.
+             **{("codesign", m): ["task=control"] for m in ("alternating", "distribution", "nested", "as-action")}}
     for option in group_options(group):
         validate(compose([f"{group}={option}", *needs.get((group, option), [])]))
 

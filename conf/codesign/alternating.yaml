@@ -1,8 +1,9 @@
 # @package _global_
 # Concurrent design as the authors' follow-up code did it (SPEC.md): the controller (agent, TD3 by
 # default) trains on the current design; every design_every of its env steps a fresh design
-# learner (codesign.designer, any design agent: `agent@codesign.designer=td3` for the paper's
-# one-step TD3) spends designer_evaluations rollouts of the frozen controller on the next design.
+# learner (codesign.designer, any design agent: `agent@codesign.designer=td3
+# codesign.designer.learning_starts=1` for the paper's one-step TD3, its first 10 % random as the
+# authors' 100 of 1000) spends designer_evaluations rollouts of the frozen controller on the next design.
 # pogo run task=control codesign=alternating
 defaults:
   - /agent@codesign.designer: cmaes

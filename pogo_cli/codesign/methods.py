@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from datetime import datetime, timezone
 
 import gymnasium as gym
@@ -200,6 +199,8 @@ def _switch_design(model, env: BudgetedEnv, problem, design) -> None:
 def choose_design(problem, designer, predict, ledger: StepLedger, current, evaluations: int, seed: int):
     """A fresh design learner (``designer``, an agent config) spends ``evaluations`` rollouts of the
     frozen controller (``predict``), the current design first; returns the best design it saw."""
+    from pogo_cli.agents.designers import search_designs
+
     evaluated = []
 
     def evaluate(design):
@@ -208,53 +209,9 @@ def choose_design(problem, designer, predict, ledger: StepLedger, current, evalu
         evaluated.append((float(info["episode_return"]), np.asarray(design, dtype=float)))
         return float(info["episode_return"])
 
-    space = problem.space
-    if designer.name == "td3":
-        _one_step_td3(problem, designer, evaluate, current, evaluations, seed)
-    elif designer.name == "grid":
-        from pogo_cli.agents.samplers import grid_designs
-
-        evaluate(current)
-        for design in grid_designs(space, evaluations - 1, seed) if evaluations > 1 else ():
-            evaluate(design)
-    else:
-        from pogo_cli.agents.samplers import _distributions, _new_study, _quiet_optuna, make_sampler
-
-        distributions = _distributions(space)
-        with warnings.catch_warnings():
-            _quiet_optuna()
-            study = _new_study(make_sampler(designer, space, evaluations, seed))
-            study.enqueue_trial({name: float(v) for name, v in zip(space.names, current)})
-            for _ in range(evaluations):
-                trial = study.ask(distributions)
-                study.tell(trial, evaluate([trial.params[name] for name in space.names]))
+    search_designs(designer, problem.space, evaluate, current, evaluations, seed)
     best = max(range(len(evaluated)), key=lambda i: evaluated[i][0])  # the first of equals
     return evaluated[best][1]
-
-
-def _one_step_td3(problem, settings, evaluate, current, evaluations: int, seed: int) -> None:
-    """The paper's design learner as the authors' follow-up used it: a fresh one-step TD3 (each
-    episode one design), its first action the current design."""
-    from pogo_cli.agents.td3 import build_model
-
-    class OneStep(gym.Env):
-        def __init__(self):
-            self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(problem.dim,), dtype=np.float32)
-
-        def reset(self, *, seed=None, options=None):
-            super().reset(seed=seed)
-            return np.zeros(1, dtype=np.float32), {}
-
-        def step(self, action):
-            return np.zeros(1, dtype=np.float32), evaluate(problem.design(action)), True, False, {}
-
-    # The current design is evaluated first, outside TD3 (its replay holds only its own actions).
-    evaluate(current)
-    if evaluations > 1:
-        model = build_model(settings.model_copy(update={"buffer_size": evaluations, "init_obs_dim": None}),
-                            OneStep(), seed, evaluations - 1)
-        model.learn(total_timesteps=evaluations - 1)
 
 
 def train_alternating(spec, seed: int, ledger: StepLedger):

@@ -344,9 +344,10 @@ def _validated_stored(config: dict):
     """A stored experiment config validated as today's schema (placeholders for the keys an
     identity leaves out)."""
     from pogo_cli import schema
-    from pogo_cli.spec import upgrade_stored_config
+    from pogo_cli.spec import CODESIGN_BEFORE_0_8, upgrade_stored_config
 
     config = upgrade_stored_config(config)
+    config.setdefault("codesign", dict(CODESIGN_BEFORE_0_8))
     config.setdefault("n_jobs", 1)
     config.setdefault("launcher", {"name": "local"})
     if isinstance(config.get("seeds"), dict):

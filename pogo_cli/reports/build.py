@@ -29,9 +29,8 @@ FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-
            "codesign-trajectory")
 TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto",
           "backends", "controllers", "codesign")
-#: The commands that make the co-design experiments and their ground truth.
+#: The command that makes a co-design experiment.
 RUN_CODESIGN = "pogo run task=control codesign=alternating"
-OPTIMUM_CODESIGN = "pogo optimum task=control codesign=alternating"
 #: The command that makes a controller experiment (and its ground truth).
 RUN_CONTROL = "pogo run task=control agent=td3"
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
@@ -147,14 +146,17 @@ class ReportData:
         for exp in self.__dict__["_codesign"]:
             if exp.optimum is None:
                 self.note(("no-joint-optimum", exp.experiment_id),
-                          f"left out {exp.name}: no stored joint optimum of its space and control task; run "
-                          f"`pogo optimum task=control codesign={exp.method} space={exp.problem.space.name}` "
-                          "with its overrides")
+                          f"left out {exp.name} (#{exp.experiment_id}): no stored joint optimum of its space and "
+                          f"control task; run `pogo optimum task=control codesign={exp.method} "
+                          f"space={exp.problem.space.name}` with its overrides (one search serves every method "
+                          "on that space and control task)")
                 continue
             cases.setdefault(exp.problem.config_hash, []).append(exp)
         if not cases:
-            raise MissingData(f"{what}: no stored joint optimum for any co-design experiment; run "
-                              f"`{OPTIMUM_CODESIGN}` with their overrides")
+            first = self.__dict__["_codesign"][0]
+            raise MissingData(f"{what}: no stored joint optimum for any co-design experiment; run `pogo optimum "
+                              f"task=control codesign={first.method} space={first.problem.space.name}` with their "
+                              "overrides")
         return cases
 
     def codesign_references(self, exp) -> list[tuple]:

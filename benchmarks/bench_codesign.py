@@ -1,0 +1,95 @@
+"""Concurrent design: what the equal-budget ledger and each method add to a controller's training.
+
+Baselines, measured in this run: ControlEnv's own step (for the ledger's
+wrapper, BudgetedEnv, and the as-action env), and the same controller
+learner with the same settings trained for the same env steps on a plain
+ControlEnv of the nominal design (for each method: design draws, design
+switches, design-evaluation rollouts and fresh controllers are what it adds).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+#: Env steps of each method's measurement (its budget) and of the baseline training.
+STEPS = 3000
+
+
+def _best(function, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def _episodes(env, actions) -> None:
+    for episode in actions:
+        env.reset(seed=0)
+        for action in episode:
+            env.step(action)
+
+
+def run() -> dict:
+    import torch
+
+    from pogo_cli.agents import train_seed
+    from pogo_cli.agents.controllers import build_controller
+    from pogo_cli.codesign.budget import BudgetedEnv, StepLedger
+    from pogo_cli.codesign.methods import DesignAsActionEnv
+    from pogo_cli.config import build_run_spec
+    from pogo_cli.control.env import ControlEnv
+    from pogo_cli.physics import jit
+
+    jit.compile_kernels()
+    torch.set_num_threads(1)
+    spec = build_run_spec(["task=control", "codesign=as-action", f"codesign.steps={STEPS}"])
+    problem = spec.codesign
+    task = problem.base
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (5, task.steps, 1)).astype(np.float32)
+    wide = rng.uniform(-1, 1, (5, task.steps + 1, 1 + problem.dim)).astype(np.float32)
+    bare = ControlEnv(task)
+    _episodes(bare, actions)
+    bare_s = _best(lambda: _episodes(bare, actions), 3) / actions[:, :, 0].size
+
+    def budgeted():
+        ledger = StepLedger(actions[:, :, 0].size, problem.dim)
+        _episodes(BudgetedEnv(ControlEnv(task), ledger, [task.model.spring_k, task.model.zeta]), actions)
+
+    ledger_s = _best(budgeted, 3) / actions[:, :, 0].size
+    as_action = DesignAsActionEnv(problem)
+    as_action_s = _best(lambda: _episodes(as_action, wide), 3) / wide[:, :, 0].size
+    print(f"ControlEnv.step (baseline):          {bare_s * 1e6:7.1f} us")
+    print(f"through the budget ledger:           {ledger_s * 1e6:7.1f} us ({ledger_s / bare_s:.2f}x)")
+    print(f"DesignAsActionEnv.step (101 a run):  {as_action_s * 1e6:7.1f} us ({as_action_s / bare_s:.2f}x)")
+    results = {"env_step_us": bare_s * 1e6, "ledger_step_us": ledger_s * 1e6, "as_action_step_us": as_action_s * 1e6}
+
+    baselines = {}
+    for agent in ("td3", "ppo"):
+        settings = build_run_spec(["task=control", f"agent={agent}"]).agent
+        model = build_controller(settings, ControlEnv(task, training=True), seed=0, total_steps=STEPS)
+        start = time.perf_counter()
+        model.learn(total_timesteps=STEPS)
+        baselines[agent] = time.perf_counter() - start
+    extra = {"alternating": ["codesign.design_every=1000", "codesign.designer_evaluations=5"],
+             "nested": ["codesign.inner_steps=900"]}
+    for method in ("alternating", "distribution", "nested", "as-action"):
+        spec = build_run_spec(["task=control", f"codesign={method}", f"codesign.steps={STEPS}",
+                               *extra.get(method, [])])
+        start = time.perf_counter()
+        train_seed(spec, spec.seeds[0])
+        wall = time.perf_counter() - start
+        base = baselines[spec.agent_name]
+        print(f"{method:12s} ({spec.agent_name}), {STEPS} env steps: {wall:6.1f} s, against {base:6.1f} s for "
+              f"{spec.agent_name} on one design (baseline): {wall / base:.2f}x")
+        results[f"{method}_s"] = wall
+        results[f"{method}_ratio"] = wall / base
+    return results
+
+
+if __name__ == "__main__":
+    run()
