@@ -127,6 +127,16 @@ def test_codesign_table_against_hand_computations(codesign_db, capsys):
         if reached:
             assert row["steps_to_1pct"] == np.median(reached)
         assert row["seeds_within_0.1pct"] == 0 and row["steps_to_0.1pct"] is None
+        # Above the stutter at its optimum (the reference row's height), by hand too.
+        stutter = rows[-1]["final_height_mean"]
+        above = []
+        for run_id in mine.run_id:
+            wide = long[long.run_id == run_id].pivot(index="episode", columns="name", values="value")
+            hit = wide[wide.max_height > stutter]
+            if len(hit):
+                above.append(hit.budget_spent.iloc[0])
+        assert row["steps_to_stutter"] == (np.median(above) if above else None)
+        assert row["seeds_above_stutter"] == int((mine.recommended_height > stutter).sum())
     assert sum(r["seeds_within_1pct"] for r in rows[:4]) >= 1  # the best episode is within 0.5 %
     reference = rows[-1]
     # The stutter at 3605.29 N/m, zeta 0 as an episode of control=pogo: the design simulator's height.

@@ -6,7 +6,9 @@
   final controller on it, the regret against the stored joint optimum, the
   env steps each seed needed before an episode came within 1 % and 0.1 % of
   the optimum's height (median over the seeds that did; how many did), and
-  seconds per seed, and the bounds the optimum sits on (a bounded optimum). Below them, the references without learning: the fixed
+  the env steps until an episode first jumped above the stutter command at its design optimum
+  (median over the seeds that did) and how many seeds' final rollouts end above it, seconds per
+  seed, and the bounds the optimum sits on (a bounded optimum). Below them, the references without learning: the fixed
   stutter command at its design optimum over the same space, and the
   co-designed open-loop command (``space=codesign``'s optimum), both as
   episodes of the same control task. A final rollout above the joint
@@ -114,7 +116,12 @@ def check_against_optimum(exp: CodesignExperiment) -> np.ndarray:
 def steps_to_reach(exp: CodesignExperiment, fraction: float) -> tuple[float, int]:
     """(median env steps, seeds) at which a seed's episode first came within ``fraction`` of the
     joint optimum's height, over the seeds that did (NaN when none did)."""
-    target = (1.0 - fraction) * exp.optimum.height
+    return steps_to_height(exp, (1.0 - fraction) * exp.optimum.height)
+
+
+def steps_to_height(exp: CodesignExperiment, target: float) -> tuple[float, int]:
+    """(median env steps, seeds) at which a seed's episode (training or design evaluation) first
+    reached ``target`` m, over the seeds that did (NaN when none did)."""
     reached = []
     for _, run in exp.curves.groupby("run_id"):
         hit = run[run.max_height >= target]
@@ -132,7 +139,8 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
     columns = ["experiment_id", "method", "learner", "budget_steps", "seeds",
                *[f"{n}_{s}" for n in names for s in ("mean", "std")],
                "final_height_mean", "final_height_std", "regret_mean", "regret_std", "relative_regret_median",
-               "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct", "optimum_height",
+               "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct",
+               "steps_to_stutter", "seeds_above_stutter", "optimum_height",
                "optimum_bounded_by", "s_per_seed"]
     rows = []
     for exp in experiments:
@@ -144,6 +152,9 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
             design[f"{n}_mean"] = float(np.mean(exp.designs[:, j])) if j is not None else np.nan
             design[f"{n}_std"] = float(np.std(exp.designs[:, j])) if j is not None else np.nan
         reach = [steps_to_reach(exp, f) for f in REACH]
+        # Above the first reference (the stutter at its design optimum), where it is stored.
+        above = steps_to_height(exp, np.nextafter(references[0][2], np.inf)) if references else (np.nan, 0)
+        finals_above = int(np.sum(exp.heights > references[0][2])) if references else 0
         rows.append({"experiment_id": exp.experiment_id, "method": exp.method, "learner": exp.agent,
                      "budget_steps": exp.budget, "seeds": len(exp.seeds), **design,
                      "final_height_mean": float(np.mean(exp.heights)), "final_height_std": float(np.std(exp.heights)),
@@ -151,6 +162,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "relative_regret_median": float(np.median(relative)),
                      "steps_to_1pct": reach[0][0], "seeds_within_1pct": reach[0][1],
                      "steps_to_0.1pct": reach[1][0], "seeds_within_0.1pct": reach[1][1],
+                     "steps_to_stutter": above[0], "seeds_above_stutter": finals_above,
                      "optimum_height": exp.optimum.height,
                      "optimum_bounded_by": "; ".join(exp.optimum.bounded_by(exp.problem)) or "-",
                      "s_per_seed": float(np.mean(exp.wall_s))})
@@ -163,7 +175,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "regret_std": np.nan,
                      "relative_regret_median": regret / optimum.value if optimum is not None else np.nan,
                      "steps_to_1pct": np.nan, "seeds_within_1pct": 0, "steps_to_0.1pct": np.nan,
-                     "seeds_within_0.1pct": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
+                     "seeds_within_0.1pct": 0, "steps_to_stutter": np.nan, "seeds_above_stutter": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
                      "optimum_bounded_by": "; ".join(optimum.bounded_by(experiments[0].problem)) or "-"
                      if optimum is not None else "-", "s_per_seed": np.nan})
     return pd.DataFrame(rows, columns=columns)
