@@ -4,7 +4,9 @@ Baselines, measured in this run: ControlEnv's own step (for the ledger's
 wrapper, BudgetedEnv, and the as-action env), and the same controller
 learner with the same settings trained for the same env steps on a plain
 ControlEnv of the nominal design (for each method: design draws, design
-switches, design-evaluation rollouts and fresh controllers are what it adds).
+switches, design-evaluation rollouts and fresh controllers are what it adds;
+a design-evaluation step costs no gradient step, and PPO does not train on a
+rollout cut short, so a method can take less time than its baseline).
 """
 
 from __future__ import annotations
@@ -68,12 +70,15 @@ def run() -> dict:
     print(f"DesignAsActionEnv.step (101 a run):  {as_action_s * 1e6:7.1f} us ({as_action_s / bare_s:.2f}x)")
     results = {"env_step_us": bare_s * 1e6, "ledger_step_us": ledger_s * 1e6, "as_action_step_us": as_action_s * 1e6}
 
+    from pogo_cli.agents.td3 import denormals_flushed
+
     baselines = {}
     for agent in ("td3", "ppo"):
         settings = build_run_spec(["task=control", f"agent={agent}"]).agent
         model = build_controller(settings, ControlEnv(task, training=True), seed=0, total_steps=STEPS)
         start = time.perf_counter()
-        model.learn(total_timesteps=STEPS)
+        with denormals_flushed(getattr(settings, "backend", None) == "fused"):  # as a controller seed trains
+            model.learn(total_timesteps=STEPS)
         baselines[agent] = time.perf_counter() - start
     extra = {"alternating": ["codesign.design_every=1000", "codesign.designer_evaluations=5"],
              "nested": ["codesign.inner_steps=900"]}
