@@ -635,15 +635,19 @@ class AlternatingCodesign(_CodesignMethod):
     designer_evaluations: Int = Field(ge=2, le=1_000_000)
     designer: AgentConfig
 
-    @model_validator(mode="after")
-    def _design_learner(self) -> "AlternatingCodesign":
-        from pogo_cli.agents import learner
+    @model_validator(mode="before")
+    @classmethod
+    def _design_learner(cls, data: Any) -> Any:
+        # Before the designer's own keys are checked: `codesign.designer.name=ppo` on a design
+        # learner's keys would otherwise report PPO's first missing key.
+        from pogo_cli.agents import LEARNERS
 
-        if "design" not in learner(self.designer.name).tasks:
-            able = ", ".join(n for n in AGENT_NAMES if "design" in learner(n).tasks)
-            raise _keyed("designer.name", f"{self.designer.name} trains controllers, not designs; "
-                                          f"use one of {able}")
-        return self
+        designer = data.get("designer") if isinstance(data, Mapping) else None
+        name = designer.get("name") if isinstance(designer, Mapping) else None
+        if isinstance(name, str) and name in LEARNERS and "design" not in LEARNERS[name].tasks:
+            able = ", ".join(n for n in AGENT_NAMES if "design" in LEARNERS[n].tasks)
+            raise _keyed("designer.name", f"{name} trains controllers, not designs; use one of {able}")
+        return data
 
 
 class DistributionCodesign(_CodesignMethod):

@@ -260,6 +260,8 @@ def test_codesign_config_rules(capsys):
         load(["task=control", "codesign=as-action", "codesign.steps=50"])
     with pytest.raises(UsageError, match=r"codesign.designer.name: ppo trains controllers"):
         load(["task=control", "codesign=alternating", "agent@codesign.designer=ppo"])
+    with pytest.raises(UsageError, match=r"^codesign.designer.name: sac trains controllers, not designs; use one of td3"):
+        load(["task=control", "codesign=alternating", "codesign.designer.name=sac"])  # not its first missing key
     with pytest.raises(UsageError, match=r"codesign.designer.popsize"):
         load(["task=control", "codesign=alternating", "codesign.designer.popsize=-1"])
     cfg = load(["task=control", "codesign=distribution", "space=broad"])
