@@ -98,7 +98,7 @@ def test_codesign_table_against_hand_computations(codesign_db, capsys):
     assert code == 0, err
     rows = json.loads(out)
     methods = [r["method"] for r in rows]
-    assert methods == ["alternating", "distribution", "nested", "as-action",
+    assert methods == ["alternating (cmaes designer)", "distribution", "nested", "as-action",
                        "stutter command, optimum of space=narrow"]
     store = Store.open(path)
     try:

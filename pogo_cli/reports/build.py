@@ -832,8 +832,8 @@ def _stutter_rollout(data, exp):
 
 def _codesign_label(exp, case) -> str:
     """The method (and its learner) where that names one experiment of the case, else the name."""
-    label = f"{exp.method} ({exp.agent})"
-    if [f"{e.method} ({e.agent})" for e in case].count(label) == 1:
+    label = f"{exp.label}, {exp.agent}"
+    if [f"{e.label}, {e.agent}" for e in case].count(label) == 1:
         return label
     return exp.name if [e.name for e in case].count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
 

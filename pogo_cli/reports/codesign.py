@@ -60,6 +60,12 @@ class CodesignExperiment:
     def budget(self) -> int:
         return self.problem.budget
 
+    @property
+    def label(self) -> str:
+        """The method, with its designer where it has one (``alternating (cmaes designer)``)."""
+        designer = getattr(self.problem.settings, "designer", None)
+        return self.method if designer is None else f"{self.method} ({designer.name} designer)"
+
 
 def is_codesign(config) -> bool:
     config = config if isinstance(config, dict) else json.loads(config)
@@ -155,7 +161,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
         # Above the first reference (the stutter at its design optimum), where it is stored.
         above = steps_to_height(exp, np.nextafter(references[0][2], np.inf)) if references else (np.nan, 0)
         finals_above = int(np.sum(exp.heights > references[0][2])) if references else 0
-        rows.append({"experiment_id": exp.experiment_id, "method": exp.method, "learner": exp.agent,
+        rows.append({"experiment_id": exp.experiment_id, "method": exp.label, "learner": exp.agent,
                      "budget_steps": exp.budget, "seeds": len(exp.seeds), **design,
                      "final_height_mean": float(np.mean(exp.heights)), "final_height_std": float(np.std(exp.heights)),
                      "regret_mean": float(np.mean(regret)), "regret_std": float(np.std(regret)),
