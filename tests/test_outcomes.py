@@ -279,9 +279,22 @@ def test_the_rods_motion_is_the_height_only_simulators(tmp_path):
         new_sim, old_sim = _simulator(cmd), old.Simulator(MODEL, cmd)
         h_new, s_new = new_sim.evaluate(ks, zs)
         h_old, s_old = old_sim.evaluate(ks, zs)
-        np.testing.assert_array_equal(h_new, h_old)
-        np.testing.assert_array_equal(s_new, s_old)
+        # The one change since: a rod that only grazes the stop (it turns inside a contact step
+        # whose ends are both above it) now meets it (issue 25; tests/test_grazing.py). Those
+        # designs differ, and only those; each of them is now scipy's.
+        changed = np.flatnonzero(h_new != h_old)
+        grazing = {(3535.0, 0.0075)} if cmd is COMMAND else set()
+        assert {(ks[i], zs[i]) for i in changed} == grazing
+        for i in changed:
+            reference = simulate_converged_outcomes(Design(ks[i], zs[i]), MODEL, cmd)
+            assert h_new[i] == pytest.approx(reference["max_height"], abs=1e-10)
+            assert abs(h_old[i] - reference["max_height"]) > 1e-7
+        same = np.setdiff1d(np.arange(ks.size), changed)
+        np.testing.assert_array_equal(h_new[same], h_old[same])
+        np.testing.assert_array_equal(s_new[same], s_old[same])
         for k, z in zip(ks[:8], zs[:8]):
+            if (k, z) in grazing:
+                continue
             a, b = new_sim.simulate(Design(k, z)), old_sim.simulate(Design(k, z))
             np.testing.assert_array_equal(a.x, b.x)
             np.testing.assert_array_equal(a.xdot, b.xdot)

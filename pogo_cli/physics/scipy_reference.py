@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.params import Design, ModelParams
@@ -28,6 +29,28 @@ def _rod_accel(x, v, a_act, alpha, c, p: ModelParams):
     m_t = p.total_mass
     spring = alpha * x + p.spring_cubic * x**3 + c * v if x <= 0.0 else 0.0
     return -spring / m_t - p.actuator_mass / m_t * a_act - p.gravity
+
+
+def _grazed_stop(sol, t0: float, turns, limit: float, rhs_accel) -> float | None:
+    """Time (s) at which a contact piece from ``t0`` first reached the stop x = -limit, if it did
+    between two step ends; None if it did not.
+
+    solve_ivp looks for an event's sign change only between its steps' ends,
+    so a rod that dips below -limit and back up inside one step (a grazing
+    contact) slips past the ``hit_stop`` event. Its turning points cannot slip
+    past: v changes sign once there. So every turning point ``turns`` (times of
+    v = 0) that is a minimum below -limit marks a missed crossing, which lies
+    on the monotone descent between the previous turning point (or ``t0``) and
+    it; brentq finds it on the dense output.
+    """
+    previous = t0
+    for t_turn in turns:
+        state = sol.sol(t_turn)
+        if state[0] < -limit and rhs_accel(state) > 0.0:
+            return brentq(lambda time: sol.sol(time)[0] + limit, previous, t_turn, xtol=1e-16,
+                          rtol=4 * np.finfo(float).eps, maxiter=500)
+        previous = t_turn
+    return None
 
 
 def _sample_time(index: int, dt: float) -> float:
@@ -106,6 +129,9 @@ def simulate_converged_segments(design: Design, params: ModelParams, segment_sta
         return s[1]
     leave_stop.terminal, leave_stop.direction = True, 1
 
+    def turn(_t, s):
+        return s[1]
+
     t, x, v = 0.0, float(x0), float(v0)
     seg_start = 0.0
     for seg_end in bounds:
@@ -123,12 +149,20 @@ def simulate_converged_segments(design: Design, params: ModelParams, segment_sta
                 def rhs(_t, s):
                     return [0.0, max(contact_accel(-L, s[1], free), 0.0)]
             else:
-                mode, events = "contact", [liftoff, hit_stop]
+                mode, events = "contact", [liftoff, hit_stop, turn]
 
                 def rhs(_t, s):
                     return [s[1], contact_accel(s[0], s[1], free)]
             sol = solve_ivp(rhs, (t, seg_end), [x, v], method="DOP853", rtol=rtol, atol=atol,
                             events=events, dense_output=True)
+            grazed = None
+            if mode == "contact":
+                grazed = _grazed_stop(sol, t, sol.t_events[2], L,
+                                      lambda s: contact_accel(s[0], s[1], free))
+            if grazed is not None:
+                # Solve the piece again up to the missed crossing, and go on from the stop.
+                sol = solve_ivp(rhs, (t, grazed), [x, v], method="DOP853", rtol=rtol, atol=atol,
+                                dense_output=True)
             t_stop = sol.t[-1]
             mask = (t_eval > t) & (t_eval <= t_stop)
             if mask.any():
@@ -136,7 +170,9 @@ def simulate_converged_segments(design: Design, params: ModelParams, segment_sta
                 out_x[mask] = -L if mode == "stop" else ys[0]
                 out_v[mask] = ys[1]
             x, v = sol.y[0, -1], sol.y[1, -1]
-            if sol.status == 1:  # an event ended the piece: put the state exactly on it
+            if grazed is not None:
+                x = -L
+            elif sol.status == 1:  # an event ended the piece: put the state exactly on it
                 if mode == "stop":
                     x, v = -L, 0.0
                 elif mode == "contact" and sol.t_events[1].size:
@@ -310,6 +346,13 @@ def simulate_converged_outcomes(design: Design, params: ModelParams, command: Co
             peak = max(peak, abs(power(t, [x, v])))  # right-hand limit at the piece's start
             sol = solve_ivp(rhs, (t, seg_end), [x, v, 0.0], method="DOP853", rtol=rtol, atol=atol,
                             events=events, dense_output=True)
+            grazed = None
+            if mode == "contact":
+                grazed = _grazed_stop(sol, t, sol.t_events[4], L, xddot)
+            if grazed is not None:
+                # Solve the piece again up to the missed crossing, and go on from the stop.
+                sol = solve_ivp(rhs, (t, grazed), [x, v, 0.0], method="DOP853", rtol=rtol,
+                                atol=atol, events=events, dense_output=True)
             t_stop = sol.t[-1]
             mask = (t_eval > t) & (t_eval <= t_stop)
             if mask.any():
@@ -344,6 +387,9 @@ def simulate_converged_outcomes(design: Design, params: ModelParams, command: Co
                     x = -L
                 elif fired in (liftoff, touchdown):
                     x = 0.0
+            if grazed is not None:
+                x = -L
+                low = -L
             if mode == "stop":
                 x = -L
             t = t_stop

@@ -189,6 +189,38 @@ def _locate_crossing(x0, v0, h_full, level, alpha, beta, c, inv_m, force):
     return hi
 
 
+@jit.kernel(cache=True)
+def _grazing_step(x0, v0, h_full, limit, alpha, beta, c, inv_m, force):
+    """Step length (s) at which the RK4 step from (x0, v0 < 0) turns at or below the stop; 0 if it does not.
+
+    Called for a step whose ends are both above x = -limit while the rod turns
+    inside it (v0 < 0 <= v at h_full). The turning point is where the step's
+    velocity crosses zero (bisection on the step length: v rises through the
+    step, as the contact acceleration there is positive); if the height there
+    is at or below -limit, the returned length brackets the crossing of the
+    stop, [0, length], for :func:`_locate_crossing`.
+    """
+    lo = 0.0
+    hi = h_full
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if not (lo < mid < hi):
+            break
+        _, v_mid = _rk4(x0, v0, mid, alpha, beta, c, inv_m, force)
+        if v_mid < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    # The lowest point lies in [lo, hi], a few ulps wide: the lower of its two ends.
+    x_lo, _ = _rk4(x0, v0, lo, alpha, beta, c, inv_m, force)
+    x_hi, _ = _rk4(x0, v0, hi, alpha, beta, c, inv_m, force)
+    if x_hi <= -limit:
+        return hi
+    if x_lo <= -limit and lo > 0.0:
+        return lo
+    return 0.0
+
+
 @jit.kernel(cache=True, inline="always")
 def _classify(x, v, force, alpha, beta, c, inv_m, limit):
     if x > 0.0:
@@ -589,9 +621,19 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                 step = target - t
                 va_t = va_seg + acc * (t - seg_start)
                 x1, v1, a1, a2, a3, a4 = _rk4_carried(x, v, a_cur, step, alpha, beta, c, inv_m, force)
-                if x1 > 0.0 or x1 <= -limit:
-                    level = 0.0 if x1 > 0.0 else -limit
-                    tau = _locate_crossing(x, v, step, level, alpha, beta, c, inv_m, force)
+                # A step that ends above the stop can still have touched it on the way: the rod
+                # turns (v from < 0 to >= 0) inside the step. Such a grazing contact is located
+                # on the step's own path like any other crossing.
+                graze = 0.0
+                if (v < 0.0 <= v1 and x1 > -limit
+                        and min(x, x1) - max(-v, v1) * step <= -limit):
+                    graze = _grazing_step(x, v, step, limit, alpha, beta, c, inv_m, force)
+                if x1 > 0.0 or x1 <= -limit or graze > 0.0:
+                    level = -limit if graze > 0.0 or x1 <= -limit else 0.0
+                    if graze > 0.0:
+                        tau = _locate_crossing(x, v, graze, level, alpha, beta, c, inv_m, force)
+                    else:
+                        tau = _locate_crossing(x, v, step, level, alpha, beta, c, inv_m, force)
                     x1, v1, a1, a2, a3, a4 = _rk4_carried(x, v, a_cur, tau, alpha, beta, c, inv_m,
                                                           force)
                     w, p_start, p_mid, p_end = _step_power(a_cur, a2, a3, a4, a1, va_t, tau, acc, lift)
