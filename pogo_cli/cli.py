@@ -341,9 +341,12 @@ def optimum(
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
     cfgs = [config.load(o) for o in override_sets]  # validate all before any work
     specs = [cfg if cfg.task == "control" else truth.truth_spec(cfg) for cfg in cfgs]
-    store = Store.open(db)
+    opened = Store.open(db)
+    store = opened if opened.read_only is None else _ReuseOnly(opened)
     results = []
     try:
+        if refresh and opened.read_only is not None:
+            raise opened.read_only_fault("--refresh searches again and stores what it finds")
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
             if getattr(spec, "task", None) == "control" and spec.codesign.name != "none":
                 from pogo_cli.codesign.truth import ground_truth as joint_truth
@@ -397,9 +400,34 @@ def optimum(
             sys.stdout.write(block)
             sys.stdout.flush()
     finally:
-        store.close()
+        opened.close()
     if fmt is Format.json:
         sys.stdout.write(json.dumps(results if multirun else results[0], allow_nan=False) + "\n")
+
+
+class _ReuseOnly:
+    """`pogo optimum`'s view of a database it cannot write: stored optima are reused as usual,
+    and a problem whose optimum is not stored is refused before its search runs (the
+    result could not be kept)."""
+
+    _FINDERS = ("find_optimum", "find_front", "find_trajectory_optimum", "find_joint_optimum")
+
+    def __init__(self, store):
+        self._store = store
+
+    def __getattr__(self, name):
+        attr = getattr(self._store, name)
+        if name not in self._FINDERS:
+            return attr
+
+        def find(*args, **kwargs):
+            found = attr(*args, **kwargs)
+            if found is None:
+                raise self._store.read_only_fault(
+                    "this optimum is not stored in it, and `pogo optimum` stores what it finds")
+            return found
+
+        return find
 
 
 _STATUS = {"reused": "reused stored {what}", "stored": "stored", "replaced": "replaced the stored {what}",
@@ -447,7 +475,39 @@ def _control_optimum_json(found) -> dict:
     return {"max_height": best.height, "reward_value": best.value, "commands": [float(u) for u in best.commands],
             "stutter_max_height": found.stutter_height, "stutter_reward_value": found.stutter_value,
             "gain_over_stutter": found.gain, "method": best.method, "evaluations": best.evaluations,
-            "wall_s": best.wall_s, "status": found.status, "reused": found.status in ("reused", "kept")}
+            "wall_s": best.wall_s, "status": found.status, "reused": found.status in ("reused", "kept"),
+            **_truth_extras(found)}
+
+
+def _finite_or_none(value: float):
+    return float(value) if math.isfinite(value) else None
+
+
+def _truth_extras(found) -> dict:
+    """The JSON keys every control and joint optimum shares: its uncertainty and how it ends."""
+    best = found.optimum
+    return {"uncertainty": _finite_or_none(best.uncertainty),
+            "max_height_uncertainty": _finite_or_none(best.height_uncertainty),
+            "restart_values": list(best.restart_values), "current_search": best.current,
+            "end_velocity": found.end_velocity, "rising_at_end": bool(found.rising_at_end),
+            "ballistic_apex": found.ballistic_apex}
+
+
+def _truth_lines(found, width: int) -> list[str]:
+    """The text lines every control and joint optimum shares: its uncertainty and how it ends."""
+    best = found.optimum
+    if best.restart_values and math.isfinite(best.uncertainty):
+        spread = (f"{best.uncertainty:.3g} in the reward, {best.height_uncertainty:.3g} m in max height "
+                  f"(the spread of the best of {len(best.restart_values)} independent restarts: "
+                  "a regret below it is at the optimum)")
+    elif not best.current:
+        spread = "unknown: found by an older search; `--refresh` searches again"
+    else:
+        spread = "unknown: one restart"
+    rising = (f"rising at {found.end_velocity:.3g} m/s when the horizon ends; its flight peaks at "
+              f"{found.ballistic_apex:.9g} m (control.reward=apex counts that)") if found.rising_at_end else \
+        f"not rising when the horizon ends ({found.end_velocity:.3g} m/s)"
+    return [f"{'uncertainty'.ljust(width)} {spread}", f"{'end'.ljust(width)} {rising}"]
 
 
 def _control_optimum_text(cfg, found) -> str:
@@ -465,6 +525,7 @@ def _control_optimum_text(cfg, found) -> str:
              f"stutter max_height {found.stutter_height:.9g} m (the fixed command on the same design)",
              f"stutter reward     {found.stutter_value:.9g}",
              f"gain               {found.gain:+.1%} in max height over the stutter",
+             *_truth_lines(found, 18),
              f"commands           {len(best.commands)} periods of {control.dt:g} s (optimum_points, kind command)"]
     return "\n".join(lines) + "\n"
 
@@ -480,7 +541,7 @@ def _joint_optimum_json(cfg, found) -> dict:
             "stutter_max_height": found.stutter_height,
             "gain_over_stutter": found.gain if math.isfinite(found.gain) else None, "method": best.method,
             "evaluations": best.evaluations, "wall_s": best.wall_s, "status": found.status,
-            "reused": found.status in ("reused", "kept")}
+            "reused": found.status in ("reused", "kept"), **_truth_extras(found)}
 
 
 def _joint_optimum_text(cfg, found) -> str:
@@ -503,6 +564,7 @@ def _joint_optimum_text(cfg, found) -> str:
     lines += [f"{'stutter max_height'.ljust(width)} {found.stutter_height:.9g} m (the fixed command at its "
               f"optimum of the space: {stutter})",
               f"{'gain'.ljust(width)} {found.gain:+.1%} in max height over the stutter",
+              *_truth_lines(found, width),
               f"{'commands'.ljust(width)} {len(best.commands)} periods of {cfg.control.dt:g} s (optimum_points, "
               "kind command)"]
     return "\n".join(lines) + "\n"
@@ -575,7 +637,8 @@ def report(
 
     Files are named after the experiment (variables-vs-episode-NAME,
     pareto-NAME) or the space and reward; where names collide, the experiment
-    id (NAME-e3) or the case's hash follows. Written paths go to stdout, one
+    id (NAME-e3) or the case's hash follows; --figure takes such a file's
+    name too (--figure pareto-NAME draws that one file). Written paths go to stdout, one
     per line; stderr says what each per-experiment or per-case file draws
     ("figure STEM: experiment 3 NAME (agent random, 2 seeds x 6 episodes)"),
     what was skipped, and which experiments the learners and pareto tables
@@ -597,7 +660,7 @@ def report(
         raise UsageError("give exactly one of --table NAME, --figure NAME or --all")
     if table and table not in build.TABLES:
         raise UsageError(f"--table {table}: unknown table (valid: {', '.join(build.TABLES)})")
-    if figure and figure not in build.FIGURES:
+    if figure and not build.figure_families(figure):
         raise UsageError(f"--figure {figure}: unknown figure (valid: {', '.join(build.FIGURES)})")
     if figure or all_:
         build.check_out_dir(out)
@@ -614,7 +677,7 @@ def report(
     if table:
         sys.stdout.write(build.render_table(build.table(table, data), fmt.value))
     elif figure:
-        pairs = build.draw(figure, data)
+        pairs = build.draw_named(figure, data)
         for path in build.save_figures(pairs, out):
             sys.stdout.write(f"{path}\n")
         for line in build.describe(pairs, data):
@@ -622,6 +685,11 @@ def report(
     else:
         for path in build.report_all(data, out, warn):
             sys.stdout.write(f"{path}\n")
+        if data.beaten:  # everything else is written; a stale ground truth still fails the command
+            from pogo_cli.errors import RuntimeFault
+
+            raise RuntimeFault(f"report --all: skipped {', '.join(data.beaten)}: a stored result beats "
+                               "its stored optimum; refresh it with the command named above")
 
 
 @app.command()
@@ -722,19 +790,20 @@ def db_copy(
     from pogo_cli.store.copy import copy_database, require_empty
     from pogo_cli.store.db import resolve_url
 
-    if resolve_url(source) == resolve_url(target):
+    if _as_argument("SRC", resolve_url, source) == _as_argument("DST", resolve_url, target):
         raise UsageError("db copy: SRC and DST are the same database")
-    src = Store.open_existing(source)
+    src = _as_argument("SRC", Store.open_existing, source)
     if src is None:
-        raise UsageError(f"{source}: no pogo database there to copy")
+        raise UsageError(f"SRC {source}: no pogo database there to copy")
     try:
-        existing = Store.open_existing(target)  # read-only: a refused DST is left byte for byte
+        # read-only: a refused DST is left byte for byte
+        existing = _as_argument("DST", Store.open_existing, target)
         if existing is not None:
             try:
                 require_empty(existing)
             finally:
                 existing.close()
-        dst = Store.open(target)
+        dst = _as_argument("DST", Store.open, target)
         try:
             copied = copy_database(src, dst)
         finally:
@@ -743,6 +812,18 @@ def db_copy(
         src.close()
     summary = ", ".join(f"{n} {table}" for table, n in copied.items())
     sys.stdout.write(f"copied {summary}\n")
+
+
+def _as_argument(name: str, open_db, value):
+    """``open_db(value)``, its usage errors naming the argument ``name`` (SRC, DST) where they
+    name --db: `db copy` takes its two databases as arguments, not as --db."""
+    try:
+        return open_db(value)
+    except UsageError as exc:
+        message = str(exc)
+        if message.startswith("--db"):
+            raise UsageError(name + message[len("--db"):]) from None
+        raise
 
 
 @db_app.command("current")
@@ -780,14 +861,17 @@ def main(argv: Optional[list[str]] = None) -> None:
     code = _dispatch(argv)
     if argv is None:  # the console script: cover the exit itself (tests call with argv)
         _late_signals()
-        if _FINISHED is not None:
-            # After a run, interpreter finalisation (joining loky's threads,
-            # resetting signal handlers) is a window in which a Ctrl-C would
-            # kill pogo without a word; everything is stored and flushed, so
-            # leave now.
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
+        # Interpreter finalisation (joining loky's threads, closing what is left,
+        # then resetting the signal handlers to the default) is a window in which a
+        # Ctrl-C would kill pogo without a word (exit 130 and nothing printed, seen
+        # right after a `pogo db upgrade`). Every command has stored, closed and
+        # written what it does by now, so leave at once, whatever the command.
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe (| head) or stream: nothing more to say
+                pass
+        os._exit(code)
     sys.exit(code)
 
 
@@ -817,6 +901,11 @@ def _dispatch(argv) -> int:
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
         if os.environ.get("POGO_DEBUG"):
             raise
+        from pogo_cli.store.db import is_locked, locked_fault
+
+        if is_locked(exc):  # a lock met outside a write (those name what was not stored)
+            sys.stderr.write(f"pogo: error: {locked_fault()}\n")
+            return 1
         sys.stderr.write(f"pogo: error: internal error: {type(exc).__name__}: "
                          f"{' '.join(str(exc).split())[:500]} (set POGO_DEBUG=1 for a traceback)\n")
         return 1

@@ -302,7 +302,13 @@ def _hydra_message(exc: Exception, overrides: Sequence[str] = ()) -> str:
         return f"~{what}: not in the defaults list{now}, nothing to delete"
     match = re.search(r"Could not override '([^']+)'", text)
     if match:
-        return f"{match.group(1)}: unknown config key"
+        key = match.group(1)
+        name = key[len("control.model."):] if key.startswith("control.model.") else ""
+        if name in ModelParams.__dataclass_fields__:
+            # A model key the chosen control preset does not set: it can still be added.
+            return (f"{key}: control={chosen_option('control', overrides)} does not set it; "
+                    f"add it with +{key}=...")
+        return f"{key}: unknown config key"
     match = re.search(r"Key '([^']+)' is not in struct", text)
     if match:
         return f"{match.group(1)}: unknown config key"
@@ -360,6 +366,18 @@ def show(overrides: Sequence[str] = ()) -> str:
     check_learner(valid)  # what `pogo run` refuses, show refuses too
     dumped = valid.model_dump(mode="json")
     dumped["name"] = valid.experiment_name
+    # No identity holds control.model (its keys are in model with task=control); shown so that
+    # the printed config reads back as this one, and says which keys the preset sets.
+    dumped["control"]["model"] = dict(valid.control.model)
+    # Show only what the task reads, as `pogo run` refuses an override of the rest
+    # (refuse_unused_by_control): so the printed config reads back as this one.
+    if valid.task == "control":
+        codesign = valid.codesign.name != "none"
+        for section in UNUSED_BY_CONTROL:
+            if not (codesign and section == "space"):
+                dumped.pop(section, None)
+        if codesign:  # its budget is codesign.steps
+            dumped.pop("episodes", None)
     return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
 
 
@@ -408,11 +426,68 @@ def load(overrides: Sequence[str] = (), *, replay: bool = False):
     ``replay`` (``pogo simulate --actions``): the model's own design is what a replayed trajectory
     simulates, so a design variable does not shadow ``model.spring_k`` / ``model.zeta`` there.
     """
-    cfg = validate(compose(overrides))
+    composed = compose(overrides)
+    cfg = validate(composed)
     if not replay:
         refuse_shadowed(overrides, cfg)
     refuse_unused_by_control(overrides, cfg)
+    refuse_unread_by_designer(overrides, cfg)
+    refuse_shadowed_by_control(overrides, cfg, composed, replay)
     return cfg
+
+
+#: Keys of a design learner that codesign=alternating's designer never reads, and why
+#: (pogo_cli/agents/designers.py: a fresh learner spends exactly designer_evaluations per update).
+UNREAD_BY_DESIGNER = {
+    "gp": {"max_evaluations": "each design update spends codesign.designer_evaluations rollouts"},
+    "cmaes": {"restart_strategy": "each design update is one CMA-ES run of codesign.designer_evaluations "
+                                  "rollouts, never restarted",
+              "inc_popsize": "each design update is one CMA-ES run of codesign.designer_evaluations "
+                             "rollouts, never restarted"},
+    "td3": {"buffer_size": "its replay holds the codesign.designer_evaluations designs of one update",
+            "init_obs_dim": "its observation is the one-step episode's constant"},
+}
+
+
+def refuse_unread_by_designer(overrides: Sequence[str], valid) -> None:
+    """Refuse an override of a designer key that codesign=alternating's designer does not read: it
+    would change the experiment's identity and nothing else (the preset's value is kept, so
+    stored experiments keep their hashes)."""
+    if valid.codesign.name != "alternating":
+        return
+    name = valid.codesign.designer.name
+    for item in overrides:
+        key = item.partition("=")[0].lstrip("+~")
+        parts = key.split(".")
+        if "=" in item and len(parts) == 3 and parts[:2] == ["codesign", "designer"] \
+                and parts[2] in UNREAD_BY_DESIGNER.get(name, {}):
+            raise UsageError(f"{key}: not read by codesign=alternating's designer ({name}: "
+                             f"{UNREAD_BY_DESIGNER[name][parts[2]]}); drop it")
+
+
+def refuse_shadowed_by_control(overrides: Sequence[str], valid, composed: dict[str, Any],
+                               replay: bool = False) -> None:
+    """Refuse ``model.<key>=...`` where the control preset's ``control.model`` sets that key and the
+    control task reads it (task=control, or a replay: ``pogo simulate --actions``).
+
+    control.model wins over model there (README, "Control presets"), so the override would never
+    be used; the message names the key to set instead. The preset's own value (``composed``, the
+    config before control.model is merged, holds the override's) changes nothing, and is allowed.
+    """
+    if valid.task != "control" and not replay:
+        return
+    preset = valid.control.model
+    model = composed.get("model") if isinstance(composed.get("model"), dict) else {}
+    for item in overrides:
+        key, sep, _ = item.partition("=")
+        key = key.lstrip("+")
+        section, _, name = key.partition(".")
+        given = model.get(name)
+        same = isinstance(given, (int, float)) and not isinstance(given, bool) and given == preset.get(name)
+        if sep and section == "model" and name in preset and not same:
+            raise UsageError(f"{_short(key)}: control={valid.control.name} sets the control task's "
+                             f"{name} (control.model.{name} = {preset[name]!r}), which wins over model.{name}; "
+                             f"set control.model.{name}=... instead")
 
 
 #: Sections the control task does not read (its design is the model's, its reward control.reward).

@@ -52,7 +52,11 @@ def load_episodes(db: str | None = None, experiment: str | None = None) -> pd.Da
 
 
 def load_learned_designs(db: str | None = None) -> pd.DataFrame:
-    """One row per finished run: its last episode's design (N/m, -) and height (m)."""
+    """One row per finished design-task run: its last episode's design (N/m, -) and height (m).
+
+    Controllers and co-design runs (``task=control``) are left out: their last episode is a
+    training episode, not a learned design (their results: ``pogo report --table controllers``
+    and ``--table codesign``). A damaged stored chunk raises RuntimeFault naming its run."""
     store = _store(db)
     try:
         return store.learned_designs()

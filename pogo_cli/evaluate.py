@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 from pathlib import Path
 from typing import Sequence
 
@@ -227,6 +228,12 @@ def evaluate_designs_file(path: Path, overrides: Sequence[str] = ()) -> list[tup
 MAX_ACTIONS_BYTES = 16 * 2**20
 
 
+#: A number as an actions file may write it: decimal, optional exponent; inf and nan are
+#: read so that they are refused as not finite.
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)",
+                      re.ASCII | re.IGNORECASE)
+
+
 def read_actions(path: Path) -> np.ndarray:
     """Acceleration commands (m/s^2) from a UTF-8 CSV with a column ``accel``, one row per period."""
     from pogo_cli.config import _printable
@@ -244,10 +251,19 @@ def read_actions(path: Path) -> np.ndarray:
     text = _decode(path, raw, "accel")
     if "\x00" in text:
         raise UsageError(f"{path}: contains NUL bytes; not a CSV text file")
+    # strict: a quote that is never closed ("1) or text after a closing quote ("1"x) is an
+    # error, not a value (csv's lenient default reads "1 as 1).
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    rows, lines = [], []  # each row and the line it starts on (a quoted cell may span lines)
+    end = 0  # the line the previous row ended on
     try:
-        rows = [row for row in csv.reader(io.StringIO(text, newline=""))]
+        for row in reader:
+            rows.append(row)
+            lines.append(end + 1)
+            end = reader.line_num
     except csv.Error as exc:
-        raise UsageError(f"{path}: not a valid CSV file ({_printable(str(exc))})") from None
+        reason = "a quote opened here is never closed" if "end of data" in str(exc) else _printable(str(exc))
+        raise UsageError(f"{path}: line {end + 1}: not a valid CSV row ({reason})") from None
     start = next((i for i, row in enumerate(rows) if any(cell.strip() for cell in row)), None)
     if start is None:
         raise UsageError(f"{path}: the actions file is empty (need a header accel and one row per "
@@ -263,13 +279,16 @@ def read_actions(path: Path) -> np.ndarray:
         raise UsageError(f"{path}: the column accel appears {header.count('accel')} times")
     column = header.index("accel")
     values = []
-    for line, row in enumerate(rows[start + 1:], start=start + 2):
+    for line, row in zip(lines[start + 1:], rows[start + 1:]):
         if not row or not any(cell.strip() for cell in row):
             continue  # a blank line (a trailing newline)
         if len(row) != len(header):
             raise UsageError(f"{path}: line {line} has {len(row)} fields, the header {len(header)}")
         cell = row[column].strip()
         try:
+            # Plain decimal notation only: float() also reads 1_000 and non-ASCII digits.
+            if not _DECIMAL.fullmatch(cell):
+                raise ValueError(cell)
             value = float(cell)
         except ValueError:
             raise UsageError(f"{path}: line {line}: accel {_printable(cell)[:40]!r} is not a number") from None
@@ -288,8 +307,9 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     The design is (spring_k N/m, zeta), else the model's nominal one. The
     commands go through the actuator's limit rule (pogo_cli.control); the keys
     are :func:`evaluate_design`'s, so a replayed trajectory and a design print
-    alike. More commands than control.horizon / control.dt periods is an
-    error; fewer simulate that many periods.
+    alike. The file gives one command per control.horizon / control.dt period:
+    more or fewer is an error, except fewer whose episode control.landings
+    ends before they run out.
     """
     from pogo_cli.config import resolved
     from pogo_cli.control.task import ControlTask
@@ -302,13 +322,22 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     if spring_k is not None or zeta is not None:
         if spring_k is None or zeta is None:
             raise UsageError("give both --spring-k and --zeta, or neither (the model's design)")
-        valid = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
+        # The control task's model (control.model over model): the one the replay simulates.
+        valid = validate_design(spring_k, zeta, cfg.control_model, names=("--spring-k", "--zeta"))
         design = Design(valid.spring_k, valid.zeta)
     task = ControlTask.from_config(cfg, design)
-    if commands.shape[0] > task.steps:
-        raise UsageError(f"{path}: {commands.shape[0]} commands, but control.horizon "
+    count, landings = commands.shape[0], task.settings.landings
+    # Fewer commands would simulate a shorter episode than the task's, unnoticed (one command:
+    # 0.01 s, height 0); only an episode that control.landings ends before they run out is whole.
+    rollout = task.rollout(commands) if landings is not None and count < task.steps else None
+    ended = rollout is not None and sum(task.landed(rollout.x, k) for k in range(count)) >= landings
+    if count > task.steps or (count < task.steps and not ended):
+        needs = f"the horizon needs {task.steps} commands, one per period"
+        if landings is not None and count < task.steps:
+            needs += f" (fewer only if control.landings {landings} ends the episode before they run out)"
+        raise UsageError(f"{path}: {count} command{'s' if count != 1 else ''}, but control.horizon "
                          f"{task.settings.horizon!r} s / control.dt {task.settings.dt!r} s is "
-                         f"{task.steps} periods")
+                         f"{task.steps} periods: {needs}")
     outcomes = task.evaluate(commands).row(0)
     _finite_or_fail(list(outcomes.values()), "simulate --actions")
     return _result(task.model.spring_k, task.model.zeta, outcomes)

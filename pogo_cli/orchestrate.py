@@ -89,10 +89,29 @@ class _Progress:
         return False
 
 
+def _note_former_defaults(spec, store) -> None:
+    """A new experiment that a stored one differs from only in a default that has changed since:
+    one line on stderr naming it and the override that resumes it (an old command rerun today
+    would otherwise start afresh without a word)."""
+    import sys
+
+    from pogo_cli.spec import former_default_hashes
+
+    for override, config_hash, release in former_default_hashes(spec):
+        found = store.find_experiment(config_hash)
+        if found is not None:
+            key, _, value = override.partition("=")
+            sys.stderr.write(f"pogo: note: starting a new experiment {spec.name}; the stored experiment "
+                             f"{found.id} ({found.name}, {len(found.finished_seeds)} finished seeds) is the same "
+                             f"but for {key}, {value} by default before {release}: add {override} to resume it\n")
+
+
 def run_experiment(spec, store, *, progress: bool = True,
                    runner: Callable = run_seeds) -> ExperimentOutcome:
     """Train the seeds of ``spec`` not yet stored; commit each seed as it finishes."""
     record = store.open_experiment(spec)
+    if record.created:
+        _note_former_defaults(spec, store)
     missing = [s for s in spec.seeds if s not in record.finished_seeds]
     stored = len(set(spec.seeds) & record.finished_seeds)
     total = len(spec.seeds)

@@ -22,7 +22,7 @@ import math
 from typing import Annotated, Any, Literal, Mapping, Optional, Union, get_args
 
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, TypeAdapter,
-                      ValidationError, model_validator)
+                      ValidationError, field_validator, model_validator)
 from pydantic_core import PydanticCustomError
 
 from pogo_cli.errors import UsageError
@@ -252,6 +252,10 @@ class OutcomeReward(_Section):
         return self
 
 
+#: Outcomes that are never negative (a time, a compression, a max or an integral of an absolute value).
+NONNEGATIVE_OUTCOMES = ("apex_time", "energy", "peak_power", "max_compression", "command_energy")
+
+
 class ParetoReward(_Section):
     """Several objectives at once (e.g. height maximised, energy minimised): learners look
     for the Pareto front, and the report measures it by hypervolume and IGD+."""
@@ -268,6 +272,17 @@ class ParetoReward(_Section):
             repeated = sorted({v for v in values if values.count(v) > 1})
             if repeated:
                 raise _keyed("objectives", f"each objective needs its own {key}; {repeated[0]!r} is repeated")
+        from pogo_cli.physics.outcomes import UNITS
+
+        for i, o in enumerate(self.objectives):
+            # The hypervolume counts only points strictly better than the reference on every
+            # objective: below the least value an outcome can take, no design ever is.
+            if o.direction == "minimize" and o.outcome in NONNEGATIVE_OUTCOMES and o.reference <= 0.0:
+                unit = UNITS[o.outcome]
+                raise _keyed(f"objectives.{i}.reference",
+                             f"{o.reference!r} {unit}: {o.outcome} is never below 0 {unit}, so no design is better "
+                             f"than this reference and every hypervolume would be 0; give the worst {o.outcome} "
+                             f"worth counting (above 0 {unit})")
         return self
 
 
@@ -598,15 +613,37 @@ class ControlConfig(_Section):
     actuator_start_training: Literal["fixed", "uniform"]  # uniform: anywhere in the travel
     rod_start: Literal["rest", "static"]                # x = 0, or the static compression -m_t g / k
     landings: Optional[Int] = Field(ge=1, le=1000)      # end after this many landings (None: never)
-    reward: Literal["max_height", "height", "efficiency"]
+    reward: Literal["max_height", "height", "efficiency", "apex"]
     height_scale: Real = Field(gt=0.0, le=100.0)        # m, the observation's unit of rod height
     observe_design: bool                                 # append the design's normalised variables
+    # Model keys (ModelConfig's names and units) that only the control task applies over
+    # ``model`` (co-design too, which builds on it): a preset's physics (control=crawlab's
+    # g, A, V, linear spring) never reaches the design task. Left out of every dump, hence
+    # of every identity and stored config: PogoConfig.model, already merged for task=control,
+    # holds the effective values, as 0.8.0 stored them (hashes unchanged). A stored config
+    # never holds it: spec.upgrade_stored_config gives it {} (its model is already effective).
+    model: dict[str, Any] = Field(exclude=True)
+
+    @field_validator("model", mode="before")
+    @classmethod
+    def _model_keys(cls, value: Any) -> Any:
+        if not isinstance(value, Mapping):
+            return value  # the dict type's own error
+        checked = {}
+        for key, item in value.items():
+            if key not in ModelConfig.model_fields:
+                raise _keyed(str(key), f"not a model key (valid: {', '.join(ModelConfig.model_fields)})")
+            try:
+                checked[key] = _field_adapter(ModelConfig, key).validate_python(item)
+            except ValidationError as exc:
+                raise _keyed(key, _describe(exc.errors(include_url=False)[0])) from None
+        return checked
 
     @model_validator(mode="after")
     def _within_travel(self) -> "ControlConfig":
         if self.actuator_start < -self.travel:
-            raise ValueError(f"actuator_start {self.actuator_start!r} m is outside the travel "
-                             f"[{-self.travel!r}, 0] m")
+            raise _keyed("actuator_start", f"{self.actuator_start!r} m is outside the travel "
+                                           f"[{-self.travel!r}, 0] m (control.travel)")
         return self
 
 
@@ -720,6 +757,28 @@ class PogoConfig(_Section):
     agent: AgentConfig
     launcher: LauncherConfig
 
+    @model_validator(mode="before")
+    @classmethod
+    def _control_physics(cls, data: Any) -> Any:
+        # task=control: control.model's keys win over model's (README, "Control presets");
+        # the design task never reads them. Merged before validation, so every check and
+        # every dump of a control experiment sees the model its episodes simulate.
+        if isinstance(data, Mapping) and data.get("task") == "control":
+            control, model = data.get("control"), data.get("model")
+            if isinstance(control, Mapping) and isinstance(model, Mapping) \
+                    and isinstance(control.get("model"), Mapping):
+                preset = {k: v for k, v in control["model"].items() if k in ModelConfig.model_fields}
+                data = {**data, "model": {**model, **preset}}
+        return data
+
+    @property
+    def control_model(self) -> ModelConfig:
+        """The model the control task simulates: ``model`` with ``control.model`` over it
+        (``model`` itself for task=control, where they are already merged)."""
+        if not self.control.model or self.task == "control":
+            return self.model
+        return ModelConfig.model_validate({**self.model.model_dump(), **self.control.model})
+
     @model_validator(mode="after")
     def _cross_field(self) -> "PogoConfig":
         check_space_cost(self.model, self.space)
@@ -743,6 +802,7 @@ class PogoConfig(_Section):
             from pogo_cli.physics.params import ModelParams
 
             check_settings(ModelParams(**self.model.model_dump()), ControlSettings.from_config(self.control))
+            self._check_controller_updates()
         elif isinstance(self.agent, TD3Config):
             self._check_replay()
         return self
@@ -767,10 +827,14 @@ class PogoConfig(_Section):
             raise UsageError(f"codesign.steps: {self.codesign.steps} env steps is less than one episode "
                              f"({steps} steps of control.horizon)")
         worst = self.model.model_dump()
-        for variable in self.space.variables.values():
+        keys = {"spring_k": "model.spring_k", "zeta": "model.zeta"}
+        for name, variable in self.space.variables.items():
             key = variable.target.partition(".")[2]
             worst[key] = variable.low if key in ("rod_mass", "actuator_mass") else variable.high
-        check_settings(ModelParams(**worst), settings)
+            if key in keys:
+                keys[key] = f"space.{name}.high"
+        # The stiffest, most damped corner bounds every candidate's work over control.horizon.
+        check_settings(ModelParams(**worst), settings, keys=(keys["spring_k"], keys["zeta"]))
         if method == "nested" and self.codesign.inner_steps + steps > self.codesign.steps:
             raise UsageError(f"codesign.inner_steps: {self.codesign.inner_steps} training steps and one "
                              f"{steps}-step evaluation exceed codesign.steps ({self.codesign.steps})")
@@ -794,6 +858,44 @@ class PogoConfig(_Section):
         if train_freq is not None and tuple(train_freq) != (1, "step"):
             raise UsageError(f"agent.train_freq: codesign counts its budget per env step, and {self.agent.name} "
                              f"collecting {list(train_freq)} would overrun it; use [1, step]")
+
+    def _check_controller_updates(self) -> None:
+        """A controller must make at least one update in its budget, or SB3 trains nothing and says
+        nothing: an off-policy learner (SAC, TD3) updates only after ``learning_starts`` env steps,
+        PPO only once a whole rollout of ``n_steps`` is collected (and a co-design method stops a
+        rollout its training chunk cuts short, so there it needs a chunk longer than ``n_steps``)."""
+        starts, rollout = getattr(self.agent, "learning_starts", None), getattr(self.agent, "n_steps", None)
+        if starts is None and rollout is None:
+            return
+        steps = int(round(self.control.horizon / self.control.dt))
+        c, name = self.codesign, self.agent.name
+        if c.name == "none":
+            budget = self.budget * steps
+            where = f"the budget of {budget} env steps (episodes={self.budget} x {steps} steps)"
+            chunk, fix = budget, "raise episodes"
+        elif c.name == "nested":
+            budget = chunk = c.inner_steps
+            where = f"each candidate's codesign.inner_steps={budget} training steps"
+            fix = "raise codesign.inner_steps"
+        elif c.name == "alternating":
+            chunks = alternating_training_chunks(c.steps, c.design_every, c.designer_evaluations * steps)
+            budget, chunk = sum(chunks), max(chunks)
+            where = (f"the controller's {budget} training steps of codesign.steps={c.steps} "
+                     f"(in chunks of at most {chunk}: codesign.design_every)")
+            fix = "raise codesign.steps or codesign.design_every"
+        else:
+            budget = chunk = c.steps
+            where = f"the budget of codesign.steps={budget} env steps"
+            fix = "raise codesign.steps"
+        if starts is not None and starts >= budget:
+            raise UsageError(f"agent.learning_starts: {starts} random steps fill {where}, so {name} never "
+                             f"updates; set it below {budget} or {fix}")
+        # In the control task SB3 collects a whole rollout past the budget; a co-design ledger
+        # stops it at the chunk's last step, before the rollout is stored: one step short.
+        longest = chunk if c.name == "none" else chunk - 1
+        if rollout is not None and rollout > longest:
+            raise UsageError(f"agent.n_steps: a rollout of {rollout} steps does not fit in {where}, so "
+                             f"{name} never updates; set it to at most {longest} or {fix}")
 
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run
@@ -836,6 +938,23 @@ class PogoConfig(_Section):
         if self.task == "control":
             return f"control-{self.control.name}-{self.control.reward}-{self.agent.name}"
         return f"{self.space.name}-{self.reward.name}-{self.agent.name}"
+
+
+def alternating_training_chunks(steps: int, design_every: int, update_cost: int) -> list[int]:
+    """The controller's training chunks (env steps) of codesign=alternating, in order, as
+    pogo_cli.codesign.methods.train_alternating spends ``steps``: ``design_every`` steps of
+    training, then a design update of ``update_cost`` steps, until no update fits with training
+    after it; the rest is training."""
+    chunks, remaining = [], steps
+    while remaining > 0:
+        chunks.append(min(design_every, remaining))
+        remaining -= chunks[-1]
+        if remaining <= update_cost:
+            if remaining > 0:
+                chunks.append(remaining)
+            break
+        remaining -= update_cost
+    return chunks
 
 
 def n_samples(model: ModelConfig) -> int:
@@ -949,6 +1068,18 @@ def _describe(error: dict) -> str:
     return template.format(got=repr(got), length=length, **(error.get("ctx") or {}))
 
 
+def _key_named_first(key: str, message: str, config: Mapping[str, Any] | None) -> tuple[str, str]:
+    """A section's message that starts with one of the section's keys ("actuator_start -0.01 m is
+    outside ...") is that key's: (``section.key``, the rest). Other messages are left as they are."""
+    section: Any = config
+    for part in key.split(".") if key else []:
+        section = section.get(part) if isinstance(section, Mapping) else None
+    first, _, rest = message.partition(" ")
+    if isinstance(section, Mapping) and first in section and rest:
+        return (f"{key}.{first}" if key else first), rest
+    return key, message
+
+
 def format_error(exc: ValidationError, config: Mapping[str, Any] | None = None,
                  prefix: str = "") -> str:
     """One line for the first error: ``<dotted key>: <what is wrong>``."""
@@ -959,9 +1090,16 @@ def format_error(exc: ValidationError, config: Mapping[str, Any] | None = None,
         message = error["ctx"]["message"]
     elif error["type"] == "pogo_message":
         message = error["ctx"]["message"]
+    elif error["type"] in ("value_error", "assertion_error"):
+        # A validator's own ValueError or assert: its words, without pydantic's
+        # "Value error, " / "Assertion failed, " (a library's text, not pogo's).
+        message = str((error.get("ctx") or {}).get("error") or error.get("msg", error["type"]))
+        message = message.removeprefix("Value error, ").removeprefix("Assertion failed, ")
     else:
         message = _describe(error)
     key = _dotted(loc, config)
+    if error["type"] in ("value_error", "assertion_error"):
+        key, message = _key_named_first(key, message, config)
     if error["type"] in ("union_tag_invalid", "union_tag_not_found"):
         key = f"{key}.name" if key else "name"
     key = f"{prefix}{key}" if key else prefix.rstrip(".")

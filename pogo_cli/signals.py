@@ -16,7 +16,11 @@ how a Ctrl-C could be lost. So:
 - a library that logs the Stop before passing it on (SQLAlchemy's pool logs
   "Exception closing connection" with the traceback when a Ctrl-C lands
   while it closes a connection, then re-raises) prints nothing: its log
-  records caused by a Stop are dropped, every other record printed as before.
+  records about a Stop, and all of them once a signal has come, are dropped;
+  every other record is printed as before;
+- the console script leaves with ``os._exit`` once a command is done
+  (pogo_cli.cli.main), so a signal during interpreter finalisation, after
+  Python has restored the default handlers, cannot end pogo without a word.
 
 This module is imported before anything heavy (``pogo_cli.entry``), so the
 handler is in place from the first milliseconds of the process. It imports
@@ -81,8 +85,13 @@ RERAISING_LOGGERS = ("sqlalchemy",)
 
 
 def _not_a_stop(record) -> bool:
-    """A logging filter: False for a record about a Stop (the interrupt is reported by pogo)."""
-    return not (record.exc_info and isinstance(record.exc_info[1], Stop))
+    """A logging filter: False for a record about a Stop, or logged once a signal has come (the
+    interrupt is reported by pogo). After a Ctrl-C the pool's clean-up of the connection it
+    interrupted can fail in turn (a closed or half-closed connection), and SQLAlchemy logs that
+    failure, not the Stop, with a traceback."""
+    if _received is not None:
+        return False
+    return not (record.exc_info and isinstance(record.exc_info[1], KeyboardInterrupt))
 
 
 def quiet_logged_stops() -> None:

@@ -78,6 +78,39 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
     return identity
 
 
+#: Defaults that changed, as (key in agent, the value every experiment stored before the change
+#: ran, the release that changed it): a rerun of an old command starts a new experiment.
+CHANGED_AGENT_DEFAULTS = (("backend", "sb3", "0.6"),)
+
+
+def former_default_hashes(spec) -> list[tuple[str, str, str]]:
+    """(override, config hash, release) of the experiment ``spec`` was before a default changed:
+    the identity with that key at its former value, for each changed default ``spec`` differs in."""
+    found = []
+    agent = spec.identity.get("agent")
+    for key, before, release in CHANGED_AGENT_DEFAULTS:
+        if isinstance(agent, dict) and key in agent and agent[key] != before:
+            old = {**spec.identity, "agent": {**agent, key: before}}
+            found.append((f"agent.{key}={before}", hash_identity(old), release))
+    return found
+
+
+#: The identity key of a space's variable order, present only when the order is not canonical.
+SPACE_ORDER_KEY = "space_order"
+
+
+def canonical_variable_order(variables) -> tuple[str, ...]:
+    """Names of ``variables`` (objects with ``name`` and ``target``) in the canonical order:
+    model keys, then command keys, each sorted by target.
+
+    Every space pogo ships lists its variables in this order (narrow, broad, spring, codesign),
+    and so does every experiment of the release databases: the identity of a space in this
+    order has no order key, so experiments stored before the order entered the identity keep
+    their hashes.
+    """
+    return tuple(v.name for v in sorted(variables, key=lambda v: (not v.target.startswith("model."), v.target)))
+
+
 def hash_identity(identity: dict[str, Any]) -> str:
     """sha256 of an identity config as canonical JSON.
 
@@ -163,8 +196,16 @@ class RunSpec:
 
     @cached_property
     def identity(self) -> dict[str, Any]:
-        """The normalised config without the keys that do not change results."""
-        return identity_of(self.config)
+        """The normalised config without the keys that do not change results.
+
+        The normalised config sorts its keys, so it has no variable order; the order of the
+        action's components is added as ``space_order`` when it is not the canonical one
+        (:func:`canonical_variable_order`), so that two orders are two experiments.
+        """
+        identity = identity_of(self.config)
+        if self.space.names != canonical_variable_order(self.space.variables):
+            identity[SPACE_ORDER_KEY] = list(self.space.names)
+        return identity
 
     @cached_property
     def config_hash(self) -> str:
@@ -209,6 +250,11 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
     """
     config = json.loads(json.dumps(stored))
     space = config.get("space")
+    order = config.pop(SPACE_ORDER_KEY, None) if isinstance(config, dict) else None
+    if isinstance(space, dict) and isinstance(order, list) and set(order) == set(space) - {"name"}:
+        # The stored JSON has no key order (sorted, or JSONB): the action order is put back.
+        space = config["space"] = {**({"name": space["name"]} if "name" in space else {}),
+                                   **{name: space[name] for name in order}}
     if isinstance(space, dict):
         for name, (target, unit) in _LEGACY_VARIABLES.items():
             variable = space.get(name)
@@ -223,6 +269,10 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
         config["task"] = "design"
         config.setdefault("control", dict(CONTROL_BEFORE_0_7))
+    control = config.get("control") if isinstance(config, dict) else None
+    if isinstance(control, dict):
+        # control.model is never stored: a stored model is the effective one already (0.9).
+        control.setdefault("model", {})
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
         from pogo_cli.agents import reference_backend
@@ -243,6 +293,15 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     from pogo_cli.errors import UsageError
 
     config = upgrade_stored_config(stored)
+    space = config.get("space")
+    if SPACE_ORDER_KEY not in stored and isinstance(space, dict) and all(
+            isinstance(v, dict) and isinstance(v.get("target"), str) for k, v in space.items() if k != "name"):
+        # No order stored: the canonical one (its identity has no order key).
+        from types import SimpleNamespace
+
+        variables = [SimpleNamespace(name=k, target=v["target"]) for k, v in space.items() if k != "name"]
+        config["space"] = {**({"name": space["name"]} if "name" in space else {}),
+                           **{n: space[n] for n in canonical_variable_order(variables)}}
     name = config.get("name")
     config.setdefault("codesign", dict(CODESIGN_BEFORE_0_8))
     config.setdefault("n_jobs", 1)

@@ -45,14 +45,16 @@ CONTROL_COMMANDS = {0: [-63.2] * 3 + [63.2] * 3 + [0.0] * 94,
                     1: [-63.2] * 4 + [63.2] * 4 + [0.0] * 92}
 
 
-def add_controller(store) -> None:
+def add_controller(store, *overrides: str) -> None:
     """A hand-made controller experiment (real rollouts of CONTROL_COMMANDS, made-up training
-    episodes) and a trajectory optimum above both rollouts (a bang-bang pumping sequence)."""
+    episodes) and a trajectory optimum above both rollouts (a bang-bang pumping sequence);
+    ``overrides`` go to its config (``control.reward=height``)."""
     from pogo_cli.control.truth import TrajectoryOptimum
     from pogo_cli.physics.outcomes import NAMES
     from pogo_cli.results import Recommendation
 
-    spec = build_run_spec(["task=control", "agent=ppo", "seeds.count=2", f"episodes={CONTROL_EPISODES}"])
+    spec = build_run_spec(["task=control", "agent=ppo", "seeds.count=2", f"episodes={CONTROL_EPISODES}",
+                           *overrides])
     task = spec.control
     record = store.open_experiment(spec)
     t0 = datetime(2026, 1, 1, tzinfo=timezone.utc)

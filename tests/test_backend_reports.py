@@ -63,7 +63,8 @@ def databases(tmp_path_factory, pg_server):
                                   "agent.n_epochs=2", "episodes=3", "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(control, store, progress=False)
         store.write_trajectory_optimum(control.control, find_trajectory_optimum(
-            control.control, cma_evaluations=200, de_evaluations=1000))
+            control.control, restarts=2, max_restarts=2, de_evaluations=600, switch_evaluations=100,
+            period_evaluations=800))
         # A co-design experiment and its joint optimum (which weighs the stored results): the
         # codesign table and figures.
         from pogo_cli.codesign.truth import stored_or_found as joint_optimum
@@ -72,7 +73,8 @@ def databases(tmp_path_factory, pg_server):
         codesign = build_run_spec([*method_overrides("as-action"), "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(codesign, store, progress=False)
         joint_optimum(codesign.codesign, store, outer_popsize=2, outer_generations=1, inner_evaluations=300,
-                      polish_evaluations=2, finalists=1, cma_evaluations=0, de_evaluations=500)
+                      polish_evaluations=2, finalists=1, outer_restarts=1, restarts=1, max_restarts=1,
+                      de_evaluations=500, switch_evaluations=50, period_evaluations=200)
     finally:
         orchestrate.shutdown_workers()
         store.close()

@@ -16,7 +16,8 @@ from pogo_cli.truth import Optimum
 from test_codesign import method_overrides
 
 SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polish_evaluations=4, finalists=2,
-             cma_evaluations=0, de_evaluations=400)
+             outer_restarts=2, restarts=2, max_restarts=2, cma_evaluations=0, de_evaluations=400,
+             switch_evaluations=50, period_evaluations=400)
 
 
 def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bounded():
@@ -37,7 +38,8 @@ def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bound
     # Better than the stutter on its own best design, and than the nominal design's optimum.
     from pogo_cli.control.truth import find_trajectory_optimum
 
-    nominal = find_trajectory_optimum(problem.task([5760.0]), cma_evaluations=0, de_evaluations=1000)
+    nominal = find_trajectory_optimum(problem.task([5760.0]), restarts=1, max_restarts=1, de_evaluations=1000,
+                                      switch_evaluations=0, period_evaluations=0)
     assert found.value >= nominal.value
 
 
@@ -81,7 +83,9 @@ def codesign_db(tmp_path_factory):
         # best episode makes "within 1 %" reachable and "within 0.1 %" not.
         design = np.array([5760.0, 0.01])
         commands = np.zeros(100)
-        optimum = JointOptimum(design, commands, top * 1.005, top * 1.005, "de design x de bang-bang (test)", 1, 0.0)
+        optimum = JointOptimum(design, commands, top * 1.005, top * 1.005,
+                               "de design x de bang-bang + polish, restarts (test)", 1, 0.0,
+                               (top * 1.005, top * 1.004), (top * 1.005, top * 1.003))
         assert store.write_joint_optimum(problem, optimum)
         narrow = DesignProblem.from_config(cfg)
         store.write_optimum(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.1168, 0.1168,
@@ -145,6 +149,46 @@ def test_codesign_table_against_hand_computations(codesign_db, capsys):
     assert reference["regret_mean"] == pytest.approx(optimum.value - jump.outcomes["max_height"], rel=1e-12)
 
 
+def test_codesign_table_prints_integers_as_integers(codesign_db, capsys):
+    # The reference row lacks an id and a budget: those stay blank/null, the others integers.
+    import csv
+    import io
+
+    path, _ = codesign_db
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "csv", "--db", path)
+    assert code == 0, err
+    header, *rows = list(csv.reader(io.StringIO(out)))
+    counts = ["experiment_id", "budget_steps", "seeds", "seeds_within_1pct", "seeds_within_0.1pct",
+              "seeds_above_stutter"]
+    at = [header.index(c) for c in counts]
+    for eid, row in enumerate(rows[:4], start=1):
+        assert [row[i] for i in at[:3]] == [str(eid), "1200", "2"]
+        assert all(row[i].isdigit() for i in at[3:]), row
+    reference = rows[4]
+    assert [reference[i] for i in at] == ["", "", "0", "0", "0", "0"]
+    assert out.splitlines()[5].startswith(',"stutter command, optimum of space=narrow",-,,0,3605.29,,0.0,,')
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", path)
+    assert code == 0, err
+    assert out.count('"budget_steps": 1200,\n') == 4 and '"budget_steps": null,\n' in out
+    assert [f'"experiment_id": {i},\n' in out for i in (1, 2, 3, 4)] == [True] * 4
+    assert '"experiment_id": null,\n' in out and "1200.0" not in out and '"seeds": 2.0' not in out
+    for row in json.loads(out):
+        assert all(row[c] is None or type(row[c]) is int for c in counts), row
+
+
+def test_report_all_on_codesign_runs_only_says_what_the_database_holds(codesign_db, capsys, tmp_path):
+    path, _ = codesign_db
+    code, out, err = run_cli(capsys, "report", "--all", "--out", str(tmp_path), "--db", path)
+    assert code == 0, err
+    why = ("no finished design-task runs in the database, only 4 co-design experiments (--table codesign); "
+           "run `pogo run -m space=narrow,broad reward=height,target`")
+    lines = err.splitlines()
+    for skipped in ("table learned-params", "table learners", "figure variables-vs-episode",
+                    "figure learner-regret"):
+        assert f"skipped {skipped}: {why}" in lines
+    assert "no finished runs in the database" not in err
+
+
 def test_codesign_figures_draw_from_the_database(codesign_db, capsys, tmp_path):
     path, problem = codesign_db
     figures = ("codesign-designs", "codesign-heights", "codesign-trajectory")
@@ -189,9 +233,11 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
     finally:
         store.close()
     jump = DesignProblem.from_config(load([])).simulate([3605.29, 0.0]).outcomes["max_height"]
+    end = problem.task(stored.design).rollout(stored.commands)
+    assert not end.rising_at_end and stored.uncertainty == pytest.approx(stored.value * 0.001 / 1.005, rel=1e-9)
     assert out.splitlines() == [
         "joint optimum of space narrow x open-loop trajectory on control pogo, reward max_height: de design x "
-        "de bang-bang (test), 1 rollouts, 0.0 s (reused stored optimum)",
+        "de bang-bang + polish, restarts (test), 1 rollouts, 0.0 s (reused stored optimum)",
         "spring_k           5760 N/m",
         "zeta               0.01",
         f"max_height         {stored.height:.9g} m",
@@ -199,4 +245,7 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
         f"stutter max_height {jump:.9g} m (the fixed command at its optimum of the space: spring_k 3605.29 N/m, "
         "zeta 0)",
         f"gain               {stored.height / jump - 1:+.1%} in max height over the stutter",
+        f"uncertainty        {stored.uncertainty:.3g} in the reward, {stored.height_uncertainty:.3g} m in max "
+        "height (the spread of the best of 2 independent restarts: a regret below it is at the optimum)",
+        f"end                not rising when the horizon ends ({end.end_velocity:.3g} m/s)",
         "commands           100 periods of 0.01 s (optimum_points, kind command)"]

@@ -21,15 +21,13 @@ def control_db(tmp_path_factory):
     from clihelp import main
 
     db = str(tmp_path_factory.mktemp("control-reports") / "control.db")
-    old = truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS
-    truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS = 300, 1500
-    try:
+    from truth_budgets import small_budgets
+
+    with small_budgets():
         for args in (["run", *PPO, "seeds.count=2", "--quiet", "--db", db], ["optimum", "task=control", "--db", db]):
             with pytest.raises(SystemExit) as done:
                 main(args)
             assert done.value.code in (0, None)
-    finally:
-        truth.CMA_EVALUATIONS, truth.DE_EVALUATIONS = old
     return db
 
 

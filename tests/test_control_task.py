@@ -41,7 +41,7 @@ def test_0_6_databases_upgrade_with_the_design_task_and_resume(tmp_path, capsys)
         before = conn.execute("SELECT id, config, config_hash FROM experiments ORDER BY id").fetchall()
         old_values = conn.execute("SELECT * FROM episode_values").fetchall()
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0008_td3_backend -> 0009_control_task (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0008_td3_backend -> 0010_view_decoding (head)\n", "")
     with sqlite3.connect(db) as conn:
         after = conn.execute("SELECT id, config, config_hash FROM experiments ORDER BY id").fetchall()
     assert len(after) == len(before) == 4

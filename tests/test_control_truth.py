@@ -7,6 +7,7 @@ import pytest
 
 from clihelp import run_cli
 from presets import COMMAND
+import truth_budgets
 from pogo_cli.config import load
 from pogo_cli.control import truth
 from pogo_cli.control.rollouts import evaluate_sequences
@@ -40,12 +41,12 @@ def test_bang_bang_parameters_give_the_time_weighted_levels_by_hand():
 
 def test_a_small_search_beats_random_sequences_and_replays_exactly():
     task = _task()
-    found = truth.find_trajectory_optimum(task, cma_evaluations=600, de_evaluations=3000)
+    found = truth.find_trajectory_optimum(task, **truth_budgets.TRAJECTORY)
     random = np.random.default_rng(0).uniform(-1, 1, (500, task.steps)) * task.accel_max
     assert found.value > evaluate_sequences(task, random)[0].max()
     rollout = task.rollout(found.commands)
     assert rollout.episode_return == found.value and rollout.outcomes["max_height"] == found.height
-    assert found.evaluations >= 3600 and found.method.startswith(truth.METHOD)
+    assert found.evaluations >= 2 * 600 and found.method.startswith(truth.METHOD)
     # Even this small search lifts the rod higher than the stutter (pumping over several hops).
     assert found.height > task.stutter_rollout(COMMAND).outcomes["max_height"]
 
@@ -70,8 +71,7 @@ def test_ipop_restarts_double_the_population(monkeypatch):
 
 
 def test_pogo_optimum_task_control_stores_reuses_and_replays(capsys, tmp_path, monkeypatch):
-    monkeypatch.setattr(truth, "CMA_EVALUATIONS", 300)
-    monkeypatch.setattr(truth, "DE_EVALUATIONS", 1500)
+    truth_budgets.small(monkeypatch)
     db = str(tmp_path / "truth.db")
     code, out, err = run_cli(capsys, "optimum", "task=control", "--db", db, "--format", "json")
     assert (code, err) == (0, "")

@@ -125,7 +125,7 @@ def test_release_0_2_0_databases_upgrade_keep_rows_and_resume(capsys, tmp_path):
     shutil.copy(ASSET, db)
     before = _episodes(db, "narrow-height-td3") + _episodes(db, "broad-target-td3")
     code, out, _ = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out) == (0, "upgraded 0003_identity -> 0009_control_task (head)\n")
+    assert (code, out) == (0, "upgraded 0003_identity -> 0010_view_decoding (head)\n")
     assert _episodes(db, "narrow-height-td3") + _episodes(db, "broad-target-td3") == before
     code, out, err = run_cli(capsys, "run", "seeds.count=3", "episodes=4", STORED_TD3, "n_jobs=1", "--quiet",
                              "--db", str(db))

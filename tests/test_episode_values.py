@@ -176,7 +176,7 @@ def test_an_upgrade_that_fails_leaves_the_database_as_it_was(tmp_path, capsys):
         assert conn.execute("SELECT version_num FROM pogo_schema_version").fetchone() == ("0006_postgresql",)
         conn.execute("UPDATE episodes SET sum_x = 1.5 WHERE run_id = 5 AND episode = 5")
     assert run_cli(capsys, "db", "upgrade", "--db", str(db))[:2] == (0, "upgraded 0006_postgresql -> "
-                                                                         "0009_control_task (head)\n")
+                                                                         "0010_view_decoding (head)\n")
 
 
 def test_a_variable_named_spring_k_that_sets_another_key_is_not_the_spring(tmp_path, capsys):

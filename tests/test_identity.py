@@ -49,7 +49,7 @@ def upgraded(tmp_path, capsys):
     before = _table_counts(db)
     episodes = _rows(db, "SELECT * FROM episodes ORDER BY run_id, episode")
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0009_control_task (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0002_sweeps -> 0010_view_decoding (head)\n", "")
     assert _table_counts(db) == before  # every row kept
     # 0.1.0's columns, bit for bit (the view adds the outcomes 0.1.0 did not record, NULL).
     columns = "run_id, episode, spring_k, zeta, height, reward, sum_x, sum_xdot, sum_xa, sum_xadot"

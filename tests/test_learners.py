@@ -141,11 +141,48 @@ def test_cmaes_restarts_ipop_when_a_run_converges_and_spends_exactly_its_budget(
     assert train_seed(spec, 906).recommendation.design.tolist() == best_run.mean.tolist()
 
 
-def test_cmaes_without_restarts_fails_the_seed_when_its_state_overflows():
-    # Seed 906 on the target reward's ridge of optima: the covariance degenerates.
-    spec = _spec("cmaes", "reward=target", "agent.restart_strategy=none", episodes=1000)
-    with pytest.raises(RuntimeError, match="non-finite after 937 evaluations; use agent.restart_strategy=ipop"):
-        train_seed(spec, 906)
+@pytest.fixture
+def cma_overflows_after_two_generations(monkeypatch):
+    """CMA-ES's covariance becomes infinite once a run has told two generations.
+
+    A real overflow (the target reward's ridge of optima degenerates the
+    covariance) comes after a count of evaluations that depends on the last
+    bits of BLAS: seed 906 overflowed after 937 on one CPU and never on an AMD
+    EPYC. Injected, it comes at the same evaluation on every CPU.
+    """
+    import cmaes
+
+    tell = cmaes.CMA.tell
+
+    def overflowing_tell(self, solutions):
+        tell(self, solutions)
+        if self.generation >= 2:
+            self._C = np.full_like(self._C, np.inf)
+            self._B = self._D = None  # the eigendecomposition is redone from the infinite C
+
+    monkeypatch.setattr(cmaes.CMA, "tell", overflowing_tell)
+
+
+def test_cmaes_without_restarts_fails_the_seed_when_its_state_overflows(cma_overflows_after_two_generations):
+    # 1 random design, then two generations of 6: the 14th design is asked of a non-finite state.
+    spec = _spec("cmaes", "agent.restart_strategy=none")
+    with pytest.raises(RuntimeError) as info:
+        train_seed(spec, 3)
+    assert str(info.value) == ("CMA-ES's state became non-finite after 13 evaluations; "
+                               "use agent.restart_strategy=ipop")
+
+
+def test_cmaes_restarts_ipop_when_its_state_overflows_and_spends_exactly_its_budget(
+        cma_overflows_after_two_generations):
+    from pogo_cli.agents.samplers import run_cmaes
+
+    spec = _spec("cmaes", episodes=60)
+    log, runs = run_cmaes(spec, 3, make_env(spec))
+    assert log.n == 60
+    # Each run: 1 random design and two generations, then its state overflows; the last one
+    # (24 designs a generation) meets the end of the budget first.
+    assert [(r.start, r.popsize, r.ended) for r in runs] == [(0, 6, "non-finite"), (13, 12, "non-finite"),
+                                                            (38, 24, "budget")]
 
 
 def test_every_learner_is_registered_once_and_the_schema_names_the_same():

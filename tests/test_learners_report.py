@@ -147,7 +147,7 @@ def test_release_0_3_0_database_upgrades_keeps_rows_resumes_and_reports_learners
     before = counts()
     assert before["runs"] == 3 and before["optima"] == 2
     code, out, _ = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out) == (0, "upgraded 0004_design_variables -> 0009_control_task (head)\n")
+    assert (code, out) == (0, "upgraded 0004_design_variables -> 0010_view_decoding (head)\n")
     assert counts() == before
     # The same commands train nothing; one more seed trains one, now with its recommendation.
     for args in (["seeds.count=2", "episodes=4"], ["space=codesign", "seeds.count=1", "episodes=4"]):

@@ -11,7 +11,7 @@ from functools import partial
 import numpy as np
 import pytest
 
-from clihelp import run_cli
+from clihelp import assert_usage_error, run_cli
 from pogo_cli import pareto
 from pogo_cli.cli import main
 from pogo_cli.config import load
@@ -257,6 +257,32 @@ def test_the_regret_figure_ends_at_the_tables_regret(dbs, capsys, tmp_path):
     assert err == ("figure pareto-regret-narrow-height-energy: narrow space, reward height-energy (reference "
                    f"front hypervolume {table.reference_hypervolume.iloc[0]:.9g}): experiments 1 "
                    "narrow-height-energy-random, 2 narrow-height-energy-nsga2\n")
+
+
+def test_one_experiments_pareto_figure_by_its_documented_name(dbs, capsys, tmp_path):
+    # README: `pogo report --figure pareto-codesign-height-energy-nsga2`; here the narrow space's.
+    db = str(dbs["front"])
+    code, out, err = run_cli(capsys, "report", "--figure", "pareto-narrow-height-energy-nsga2", "--out",
+                             str(tmp_path), "--db", db)
+    assert code == 0, err
+    assert [p.rsplit("/", 1)[1] for p in out.splitlines()] == ["pareto-narrow-height-energy-nsga2.png",
+                                                                "pareto-narrow-height-energy-nsga2.pdf"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pareto-narrow-height-energy-nsga2.pdf",
+                                                          "pareto-narrow-height-energy-nsga2.png"]
+    assert err.startswith("figure pareto-narrow-height-energy-nsga2: experiment 2 narrow-height-energy-nsga2 "
+                          "(agent nsga2, 3 seeds x 30 evaluations) against the reference front of narrow space")
+    assert err.count("\n") == 1
+    # The per-case regret figure by its file's name too; a name no experiment has lists those there are.
+    code, out, err = run_cli(capsys, "report", "--figure", "pareto-regret-narrow-height-energy", "--out",
+                             str(tmp_path), "--db", db)
+    assert code == 0, err
+    assert out.splitlines()[0].endswith("/pareto-regret-narrow-height-energy.png")
+    code, out, err = run_cli(capsys, "report", "--figure", "pareto-nope", "--out", str(tmp_path), "--db", db)
+    assert (code, out) == (1, "")
+    assert err == ("pogo: error: pareto-nope: no such figure in this database; it draws "
+                   "pareto-narrow-height-energy-random, pareto-narrow-height-energy-nsga2\n")
+    assert_usage_error(capsys, "report", "--figure", "paretox-narrow", "--db", db,
+                       contains="--figure paretox-narrow: unknown figure (valid: jump-command,")
 
 
 def test_a_missing_front_names_the_command(dbs, capsys, tmp_path):

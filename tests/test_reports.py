@@ -244,7 +244,7 @@ def test_load_episodes_for_notebooks(db):
     assert len(one) == 15 and set(one.space) == {"broad"}
     assert one.sum_x.iloc[-1] == pytest.approx(0.1134 * 500)  # seed 7671 sorts last
     learned = load_learned_designs(str(db))
-    # Every finished run's last episode, as v_learned_designs: 9 design runs (episode 4) and the
-    # controller's 2 (episode 2, the design it was given).
-    assert len(learned) == 11 and set(learned.episode) == {4, 2}
-    assert set(learned[learned.episode == 2].spring_k) == {5760.0}
+    # Every finished design-task run's last episode, as v_learned_designs: the 9 design runs
+    # (episode 4); not the controller's 2, whose last episode is a training episode.
+    assert len(learned) == 9 and set(learned.episode) == {4}
+    assert "control-pogo" not in set(learned.space)

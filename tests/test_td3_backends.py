@@ -214,7 +214,7 @@ def test_0_5_databases_upgrade_with_the_sb3_backend_and_resume_bit_for_bit(tmp_p
         old_values = conn.execute("SELECT * FROM episode_values ORDER BY run_id, kind, name, "
                                   "first_episode").fetchall()
     code, out, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
-    assert (code, out, err) == (0, "upgraded 0007_episode_values -> 0009_control_task (head)\n", "")
+    assert (code, out, err) == (0, "upgraded 0007_episode_values -> 0010_view_decoding (head)\n", "")
     with sqlite3.connect(db) as conn:
         after = conn.execute("SELECT id, config, config_hash FROM experiments ORDER BY id").fetchall()
     for (i, old, old_hash), (j, new, new_hash) in zip(before, after):

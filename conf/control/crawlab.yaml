@@ -4,13 +4,15 @@
 # A = 10 m/s^2, V = 1.0 m/s, 400 steps of 10 ms ending after two landings, the rod height as the
 # reward of every step, the rod starting at rest on its static compression and the actuator at
 # the centre of its travel (anywhere in it while training).
-model:
-  spring_cubic: 0.0
-  gravity: 9.81
-  actuator_max_accel: 10.0
-  actuator_max_velocity: 1.0
 control:
   name: crawlab
+  # The control task's model: these keys win over model's with task=control (and co-design);
+  # the design task never reads them (pogo config show task=control control=crawlab).
+  model:
+    spring_cubic: 0.0
+    gravity: 9.81
+    actuator_max_accel: 10.0
+    actuator_max_velocity: 1.0
   dt: 0.01
   horizon: 4.0
   travel: 0.008

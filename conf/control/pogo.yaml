@@ -11,3 +11,4 @@ landings: null               # the episode runs the whole horizon
 reward: max_height           # max_height (at the end) | height (every step) | efficiency (at the end)
 height_scale: 0.1            # m, the observation's unit of rod height
 observe_design: false
+model: {}                    # model keys the control task sets over model's (none: the paper's model)

@@ -3,37 +3,40 @@
 The control task is deterministic from its evaluation start, so on any one
 design no controller can beat that design's best open-loop command sequence;
 over a design space, no design-and-controller pair can beat the joint
-optimum: the best design under its own best trajectory. It is found by an
-outer global search over the normalised design (scipy's differential
-evolution) around the trajectory search of the control task
-(``control.truth``: DE over bang-bang switching instants, with a small budget
-per design), then the winner's trajectory is searched again with the full
-budgets of ``pogo optimum task=control`` (both searches). A co-design space's
-bounds are not physical limits: :meth:`JointOptimum.bounded_by` names the
-bounds the optimum sits on, and reports say "bounded" there. No torch, SQL or
-Hydra here.
+optimum: the best design under its own best trajectory. It is found in
+``outer_restarts`` independent restarts of an outer global search over the
+normalised design (scipy's differential evolution, then Nelder-Mead and the
+box's faces) around a small trajectory search per design (``control.truth``:
+one DE restart over bang-bang switching instants). Every restart's best
+design, and the ``finalists`` best designs seen overall, then get the full
+trajectory search of ``pogo optimum task=control`` (its own restarts and
+polish). The best of those is the optimum; the spread of the restarts' final
+values is its uncertainty. A co-design space's bounds are not physical
+limits: :meth:`JointOptimum.bounded_by` names the bounds the optimum sits on,
+and reports say "bounded" there. No torch, SQL or Hydra here.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from pogo_cli.control.rollouts import evaluate_sequences
 from pogo_cli.control.truth import find_trajectory_optimum
 
-METHOD = "de design x de bang-bang"
+METHOD = "de design x de bang-bang + polish, restarts"
 
-#: Default budgets: the outer search's population per variable and generations, the inner
-#: trajectory search's rollouts per design.
+#: Default budgets: the outer search's restarts, population per variable and generations, the
+#: inner trajectory search's rollouts per design.
+OUTER_RESTARTS = 2
 OUTER_POPSIZE = 8
 OUTER_GENERATIONS = 15
 INNER_EVALUATIONS = 2000
-#: Nelder-Mead's evaluations polishing the outer search's best, and how many of the best designs
-#: get the full trajectory search at the end.
+#: Nelder-Mead's evaluations polishing each outer restart's best, and how many of the best designs
+#: seen overall get the full trajectory search at the end (besides each restart's best).
 POLISH_EVALUATIONS = 80
 FINALISTS = 3
 
@@ -42,7 +45,8 @@ FINALISTS = 3
 class JointOptimum:
     """The best design found (d,) in the variables' units, its best command sequence (m/s^2 per
     period), its return (the control reward's unit) and max height (m), how it was found and what
-    the search cost (rollouts, s)."""
+    the search cost (rollouts, s). ``restart_values`` / ``restart_heights``: each outer restart's
+    final return and max height (empty for a stored result)."""
 
     design: np.ndarray
     commands: np.ndarray
@@ -51,21 +55,44 @@ class JointOptimum:
     method: str
     evaluations: int
     wall_s: float
+    restart_values: tuple[float, ...] = field(default=())
+    restart_heights: tuple[float, ...] = field(default=())
 
     def bounded_by(self, problem) -> list[str]:
         """The space bounds the optimum sits on (empty: an interior optimum)."""
         return problem.bounds_hit(self.design)
 
+    @property
+    def uncertainty(self) -> float:
+        """Best minus worst of the outer restarts' final returns (the reward's unit); NaN with
+        fewer than two. A regret below it is at the optimum, as far as the search can tell."""
+        if len(self.restart_values) < 2:
+            return math.nan
+        return float(max(self.restart_values) - min(self.restart_values))
+
+    @property
+    def height_uncertainty(self) -> float:
+        """Best minus worst of the outer restarts' max heights (m); NaN with fewer than two."""
+        if len(self.restart_heights) < 2:
+            return math.nan
+        return float(max(self.restart_heights) - min(self.restart_heights))
+
+    @property
+    def current(self) -> bool:
+        """Whether this optimum was found by this release's search (not an older, weaker one)."""
+        return self.method.startswith(METHOD)
+
 
 def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POPSIZE,
                        outer_generations: int = OUTER_GENERATIONS, inner_evaluations: int = INNER_EVALUATIONS,
                        polish_evaluations: int = POLISH_EVALUATIONS, finalists: int = FINALISTS,
-                       cma_evaluations: int | None = None, de_evaluations: int | None = None) -> JointOptimum:
+                       outer_restarts: int = OUTER_RESTARTS, **trajectory_budgets) -> JointOptimum:
     """The joint optimum of a ``codesign.problem.CodesignProblem`` (see the module).
 
-    The small inner search makes the outer objective a little noisy, so the outer search's best is
-    polished by Nelder-Mead inside the box, and the ``finalists`` best designs it saw each get the
-    full trajectory search; the best of those is the optimum.
+    The small inner search makes the outer objective a little noisy, so each restart's best is
+    polished by Nelder-Mead inside the box and moved onto each face of the box; the finalists
+    each get the full trajectory search (``trajectory_budgets``: find_trajectory_optimum's
+    keywords, None or absent: its defaults).
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -78,36 +105,50 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
         key = tuple(design.tolist())
         if key not in cache:
             found = find_trajectory_optimum(problem.task(design), seed=seed, cma_evaluations=0,
-                                            de_evaluations=inner_evaluations)
+                                            de_evaluations=inner_evaluations, switches=8, restarts=1,
+                                            max_restarts=1, switch_evaluations=0, period_evaluations=0)
             count["rollouts"] += found.evaluations
             cache[key] = found.value
         return -cache[key]
 
-    result = differential_evolution(inner, [(-1.0, 1.0)] * problem.dim, popsize=outer_popsize,
-                                    maxiter=outer_generations, tol=0.0, atol=0.0, seed=seed, polish=False,
-                                    init="sobol", updating="deferred")
-    if polish_evaluations > 0:
-        minimize(inner, result.x, method="Nelder-Mead", bounds=[(-1.0, 1.0)] * problem.dim,
-                 options={"maxfev": polish_evaluations, "xatol": 1e-6, "fatol": 0.0})
-    # A box's optimum often lies on its faces (the stiffest spring, no damping), which the searches
-    # above approach but never reach: the best design so far moved onto each face is tried too.
-    best_unit = problem.unit(np.array(max(cache.items(), key=lambda item: item[1])[0]))
-    for j in range(problem.dim):
-        for bound in (-1.0, 1.0):
-            face = best_unit.copy()
-            face[j] = bound
-            inner(face)
-    ranked = sorted(cache.items(), key=lambda item: item[1], reverse=True)[:max(1, finalists)]
-    best, design = None, None
-    for key, _ in ranked:
-        found = find_trajectory_optimum(problem.task(np.array(key)), seed=seed, cma_evaluations=cma_evaluations,
-                                        de_evaluations=de_evaluations)
+    restart_bests = []
+    for r in range(max(1, outer_restarts)):
+        before = set(cache)
+
+        def restart_best() -> tuple:  # this restart's best design so far (any, if it found none new)
+            mine = [k for k in cache if k not in before] or list(cache)
+            return max(mine, key=lambda k: cache[k])
+
+        result = differential_evolution(inner, [(-1.0, 1.0)] * problem.dim, popsize=outer_popsize,
+                                        maxiter=outer_generations, tol=0.0, atol=0.0, seed=seed + r,
+                                        polish=False, init="latinhypercube", updating="deferred")
+        if polish_evaluations > 0:
+            minimize(inner, result.x, method="Nelder-Mead", bounds=[(-1.0, 1.0)] * problem.dim,
+                     options={"maxfev": polish_evaluations, "xatol": 1e-6, "fatol": 0.0})
+        # A box's optimum often lies on its faces (the stiffest spring, no damping), which the
+        # searches above approach but never reach: this restart's best is tried on each face too.
+        best_unit = problem.unit(np.array(restart_best()))
+        for j in range(problem.dim):
+            for bound in (-1.0, 1.0):
+                face = best_unit.copy()
+                face[j] = bound
+                inner(face)
+        restart_bests.append(restart_best())
+    ranked = [key for key, _ in sorted(cache.items(), key=lambda item: item[1], reverse=True)]
+    finalists_keys = list(dict.fromkeys(restart_bests + ranked[:max(1, finalists)]))
+    full: dict[tuple, object] = {}
+    for key in finalists_keys:
+        budgets = {k: v for k, v in trajectory_budgets.items() if v is not None}
+        found = find_trajectory_optimum(problem.task(np.array(key)), seed=seed, **budgets)
         count["rollouts"] += found.evaluations
-        if best is None or found.value > best.value:
-            best, design = found, np.array(key)
-    return JointOptimum(design, best.commands, best.value, best.height,
-                        f"{METHOD} ({len(cache)} designs; final: {best.method})", count["rollouts"],
-                        time.perf_counter() - start)
+        full[key] = found
+    best_key = max(full, key=lambda k: full[k].value)
+    best = full[best_key]
+    return JointOptimum(np.array(best_key), best.commands, best.value, best.height,
+                        f"{METHOD} ({len(cache)} designs; final: {best.method})"[:100], count["rollouts"],
+                        time.perf_counter() - start,
+                        tuple(float(full[k].value) for k in restart_bests),
+                        tuple(float(full[k].height) for k in restart_bests))
 
 
 def best_stored_result(problem, store) -> JointOptimum | None:
@@ -138,7 +179,8 @@ def stored_or_found(problem, store, *, refresh: bool = False, **budgets) -> tupl
     result = best_stored_result(problem, store)
     if result is not None and result.value > fresh.value:
         fresh = JointOptimum(result.design, result.commands, result.value, result.height,
-                             f"{METHOD} (best: {result.method})", fresh.evaluations + 1, fresh.wall_s)
+                             f"{METHOD} (best: {result.method})"[:100], fresh.evaluations + 1, fresh.wall_s,
+                             fresh.restart_values, fresh.restart_heights)
     if stored is None:
         return (fresh, "stored") if store.write_joint_optimum(problem, fresh) else \
             (store.find_joint_optimum(problem), "kept")
@@ -159,6 +201,9 @@ class CodesignGroundTruth:
     bounded_by: list
     stutter_height: float  # m: the fixed stutter command on the space's best design for it
     stutter_design: np.ndarray
+    end_velocity: float = math.nan  # m/s: the optimum's rod at the horizon's end
+    ballistic_apex: float = math.nan  # m: the apex of the flight it ends in (its max height if none)
+    rising_at_end: bool = False
 
     @property
     def gain(self) -> float:
@@ -173,7 +218,10 @@ def ground_truth(cfg, store, *, refresh: bool = False, **budgets) -> CodesignGro
     problem = CodesignProblem.from_config(cfg)
     found, status = stored_or_found(problem, store, refresh=refresh, **budgets)
     design, height = stutter_reference(cfg, store)
-    return CodesignGroundTruth(found, status, found.bounded_by(problem), height, design)
+    task = problem.task(found.design)
+    end = task.rollout(found.commands)
+    return CodesignGroundTruth(found, status, found.bounded_by(problem), height, design, end.end_velocity,
+                               end.apex(task.model.gravity), end.rising_at_end)
 
 
 def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:

@@ -143,7 +143,7 @@ class ControlEnv(gym.Env):
         self._x, self._xdot = float(xs[-1]), float(vs[-1])
         landings = task.settings.landings
         terminated = self._k >= task.steps or (landings is not None and self._landings >= landings)
-        reward = task.step_reward(self._x, terminated, row)
+        reward = task.step_reward(self._x, terminated, row, self._xdot)
         self._return += reward  # left to right, as Rollout.episode_return
         info = {"command": u, "x": self._x, "xdot": self._xdot, "x_a": self._position,
                 "xdot_a": self._velocity, "t": task.step_start(self._k), "landings": self._landings}

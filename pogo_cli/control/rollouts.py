@@ -16,7 +16,7 @@ from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.outcomes import NAMES
 
 #: Reward codes of the kernel (ControlSettings.reward).
-REWARD_CODES = {"max_height": 0, "height": 1, "efficiency": 2}
+REWARD_CODES = {"max_height": 0, "height": 1, "efficiency": 2, "apex": 3}
 
 #: Designs (here: rollouts) a batch runs on the calling thread below this size.
 SERIAL_BATCH = sim.SERIAL_BATCH
@@ -76,6 +76,15 @@ def _one_rollout(commands, period_starts, actuator_start, accel_max, velocity_ma
         return total
     if reward == 2:
         return row[0] / row[2] if row[2] > 0.0 else 0.0
+    if reward == 3:
+        # As ControlTask.step_reward's apex: a rod still rising in flight at the end counts the
+        # apex of that flight with the actuator at rest.
+        x_end = xs[end * spp]
+        v_end = vs[end * spp]
+        apex = x_end
+        if x_end > 0.0 and v_end > 0.0 and gravity > 0.0:
+            apex = x_end + v_end * v_end / (2.0 * gravity)
+        return max(row[0], apex) + 0.0
     return row[0] + 0.0  # as Reward("height"): -0.0 becomes 0.0
 
 

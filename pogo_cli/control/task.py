@@ -27,7 +27,16 @@ from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.rewards import Reward
 
-REWARDS = ("max_height", "height", "efficiency")
+REWARDS = ("max_height", "height", "efficiency", "apex")
+
+
+def ballistic_apex(x_end: float, v_end: float, gravity: float) -> float:
+    """The height (m) a rod in flight at ``x_end`` > 0 m, rising at ``v_end`` > 0 m/s, reaches
+    with the actuator at rest (a parabola under ``gravity`` m/s^2); ``x_end`` otherwise (on the
+    ground or falling: no flight left to count)."""
+    if x_end > 0.0 and v_end > 0.0 and gravity > 0.0:
+        return x_end + v_end * v_end / (2.0 * gravity)
+    return x_end
 
 
 @dataclass(frozen=True)
@@ -91,6 +100,21 @@ class Rollout:
     def outcomes(self) -> dict[str, float]:
         return {name: float(v) for name, v in zip(NAMES, self.outcome_values)}
 
+    @property
+    def end_velocity(self) -> float:
+        """The rod's velocity (m/s) at the episode's end."""
+        return float(self.xdot[-1])
+
+    @property
+    def rising_at_end(self) -> bool:
+        """Whether the rod is still rising at the episode's end: its max height may not be its apex."""
+        return self.end_velocity > 0.0 and float(self.x[-1]) >= float(np.max(self.x))
+
+    def apex(self, gravity: float) -> float:
+        """The max height (m), or the ballistic apex (:func:`ballistic_apex`) of the flight the
+        episode ends in, whichever is higher: what ``control.reward=apex`` counts."""
+        return max(float(self.outcome_values[0]), ballistic_apex(float(self.x[-1]), self.end_velocity, gravity))
+
 
 @dataclass(frozen=True)
 class ControlTask:
@@ -103,14 +127,20 @@ class ControlTask:
 
     @classmethod
     def from_config(cls, cfg, design: Design | None = None) -> "ControlTask":
-        """From a validated ``schema.PogoConfig``; ``design`` replaces the model's nominal one."""
-        model = ModelParams(**cfg.model.model_dump())
+        """From a validated ``schema.PogoConfig``; ``design`` replaces the model's nominal one.
+
+        The model is ``cfg.control_model``: ``control.model``'s keys over ``model`` (already
+        merged with task=control; ``pogo simulate --actions`` replays with the design task's
+        config, and gets the preset's physics here).
+        """
+        effective = cfg.control_model
+        model = ModelParams(**effective.model_dump())
         if design is not None:
             model = replace(model, spring_k=float(design.spring_k), zeta=float(design.zeta))
         settings = ControlSettings.from_config(cfg.control)
         check_settings(model, settings)
-        dump = cfg.model_dump(mode="json")
-        identity = {"model": {**dump["model"], "spring_k": model.spring_k, "zeta": model.zeta},
+        dump = cfg.model_dump(mode="json")  # control.model is never dumped: the identity is 0.8.0's
+        identity = {"model": {**effective.model_dump(mode="json"), "spring_k": model.spring_k, "zeta": model.zeta},
                     "control": dump["control"]}
         return cls(model, settings, identity)
 
@@ -210,14 +240,28 @@ class ControlTask:
         n_sub = simulator.stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic,
                                             p.compression_limit, p.sample_interval, self.min_substeps)
         jit.use_for(1, n_sub * (n_samples - 1))
-        written = simulator.simulate_trajectory(
-            float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
-            float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
-            poss, p.sample_interval, n_sub, xs, vs, row)
-        if written != n_samples:
+
+        def run() -> int:
+            return simulator.simulate_trajectory(
+                float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
+                float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
+                poss, p.sample_interval, n_sub, xs, vs, row)
+
+        written = run()
+        # A switch one rounding below a sample time (the actuator reaching the end of its travel
+        # exactly at a period's end, computed as 0.049999999999999996 s) makes the kernel's contact
+        # step skip that sample: it is never written (NaN), or the episode stops one sample short.
+        # Those switches go onto the sample time itself (a change of 1e-17 s) and the episode is
+        # simulated again; an episode without such a switch is never touched (bit for bit).
+        if (written != n_samples or np.isnan(xs).any()) and snap_to_samples(starts, p.sample_interval, n_sub):
+            xs.fill(np.nan)
+            vs.fill(np.nan)
+            written = run()
+        if written != n_samples or np.isnan(xs).any():
+            where = f"stopped at sample {written} of {n_samples}" if written != n_samples else \
+                f"left sample {int(np.flatnonzero(np.isnan(xs))[0])} of {n_samples} unwritten"
             raise simulator.SimulationError(
-                f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation stopped at "
-                f"sample {written} of {n_samples}")
+                f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation {where}")
         return xs, vs, row
 
     def landed(self, x: np.ndarray, k: int) -> int:
@@ -226,13 +270,17 @@ class ControlTask:
         piece = x[k * spp:(k + 1) * spp + 1]
         return int(np.count_nonzero((piece[:-1] > 0.0) & (piece[1:] <= 0.0)))
 
-    def step_reward(self, x_end: float, last: bool, row: np.ndarray) -> float:
+    def step_reward(self, x_end: float, last: bool, row: np.ndarray, v_end: float = 0.0) -> float:
         """The reward of one period: the rod height (m) at its end (``height``), or the episode's
-        judged outcome at its last period (``max_height`` in m, ``efficiency`` in m/J)."""
+        judged outcome at its last period (``max_height`` in m, ``efficiency`` in m/J, ``apex``:
+        the max height or the ballistic apex of the flight it ends in, in m; ``v_end`` m/s is the
+        rod's velocity at the period's end)."""
         if self.settings.reward == "height":
             return float(x_end)
         if not last:
             return 0.0
+        if self.settings.reward == "apex":
+            return max(float(row[0]), ballistic_apex(float(x_end), float(v_end), self.model.gravity)) + 0.0
         return self.reward().value({name: float(v) for name, v in zip(NAMES, row)})
 
     def rollout(self, commands, actuator_start: float | None = None) -> Rollout:
@@ -281,7 +329,8 @@ class ControlTask:
                         n_seg = int(np.searchsorted(buffers[0][:n_seg], self.step_start(steps), "left"))
                         xs, vs, row = self.simulate(buffers, n_seg, steps)
                     break
-        rewards = np.array([self.step_reward(xs[(k + 1) * self.samples_per_step], k + 1 == steps, row)
+        spp = self.samples_per_step
+        rewards = np.array([self.step_reward(xs[(k + 1) * spp], k + 1 == steps, row, vs[(k + 1) * spp])
                             for k in range(steps)])
         t = np.arange(xs.shape[0]) * self.model.sample_interval
         x_a, xdot_a = np.empty((2, xs.shape[0]))
@@ -312,8 +361,30 @@ class ControlTask:
         return Outcomes(self.rollout(commands).outcome_values[None, :])
 
 
-def check_settings(model: ModelParams, settings: ControlSettings) -> None:
-    """Refuse control settings the grid cannot honour (UsageError naming the key)."""
+def snap_to_samples(starts: np.ndarray, sample_interval: float, n_sub: int) -> bool:
+    """Move, in place, each segment start (s) that the simulator's contact step would take for the
+    sample after the one it precedes by a rounding error onto that sample's time; True if any moved.
+
+    The kernel finds the next RK4 grid point as ``floor(t / h) + 1`` with ``h = sample_interval /
+    n_sub``; a ``t`` a few ulps below sample ``k`` can divide to exactly ``k n_sub``, so the grid
+    point at sample k is passed over. The time written is the kernel's own ``k * sample_interval``.
+    """
+    h = sample_interval / n_sub
+    index = np.floor(starts / h).astype(np.int64)
+    grid = (index // n_sub) * sample_interval + (index % n_sub) * h
+    skipped = (index % n_sub == 0) & (grid > starts)
+    if not skipped.any():
+        return False
+    starts[skipped] = grid[skipped]
+    return True
+
+
+def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[str, str] | None = None) -> None:
+    """Refuse control settings the grid cannot honour (UsageError naming the key).
+
+    ``keys``: what sets the design's spring_k and zeta where that is not model.spring_k and
+    model.zeta (a co-design space's bounds); the step budget's message then names them first.
+    """
     from pogo_cli.errors import UsageError
 
     ratio = settings.dt / model.sample_interval
@@ -333,6 +404,11 @@ def check_settings(model: ModelParams, settings: ControlSettings) -> None:
     # The design simulator's step budget, over the control horizon (not model.duration).
     work = contact_steps(model.spring_k, model.zeta, model.total_mass, model.spring_cubic,
                          model.compression_limit, settings.horizon, model.sample_interval)
+    if work > MAX_CONTACT_STEPS and keys is not None:
+        raise UsageError(f"{keys[0]}: {model.spring_k:g} N/m with zeta {model.zeta:g} over control.horizon "
+                         f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
+                         f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower {keys[0]}, {keys[1]} or "
+                         "control.horizon")
     if work > MAX_CONTACT_STEPS:
         raise UsageError(f"control.horizon: {model.spring_k:g} N/m with zeta {model.zeta:g} over "
                          f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "

@@ -3,42 +3,82 @@
 The env is deterministic and its evaluation start fixed, so no closed-loop
 policy at the same control period can beat the best open-loop sequence of
 commands: that sequence is the ground truth of every learned controller.
-Two searches, the better kept:
 
-* CMA-ES with IPOP restarts (the ``cmaes`` package, Optuna's CMA-ES) over
-  the piecewise-constant sequence itself, one variable per period, clipped
-  to [-1, 1] (times A); each restart doubles the population;
-* scipy's differential evolution over a bang-bang parametrisation: the first
-  sign and ``switches`` switching instants (fractions of the horizon) of a
-  command that alternates between -A and +A; a period holding a switch
-  commands the time-weighted mean of its two levels.
+The search runs ``restarts`` independent restarts, each of them:
 
-Every generation is one parallel kernel call (control.rollouts). No torch,
-SQL or Hydra here.
+1. scipy's differential evolution over a bang-bang parametrisation: the first
+   sign and ``switches`` switching instants (fractions of the horizon) of a
+   command that alternates between -A and +A (a period holding a switch
+   commands the time-weighted mean of its levels). Restarts differ in their
+   seed and cycle through SWITCH_COUNTS, so they search different families;
+2. a compass search on the best candidate's switching times (every switch
+   moved earlier and later at once, one batch; the step halves when no move
+   gains);
+3. a coordinate polish of the commands themselves, period by period: every
+   single-period change to a grid of levels in [-A, A], and to the current
+   level plus and minus a shrinking step, evaluated as one batch; the best
+   change is taken until none gains (this is what finds, say, 0.94 A in one
+   period of an otherwise bang-bang command).
+
+The best restart is the optimum; the spread of the restarts' values (best
+minus worst) is its own uncertainty: a learner whose regret is below it is
+"at the optimum" as far as this search can tell. CMA-ES with IPOP restarts
+over the sequence itself (the ``cmaes`` package) can be added by its budget.
+
+Every batch is one parallel kernel call (control.rollouts), and every
+rollout is counted: ``evaluations`` is what the search spent. No torch, SQL or
+Hydra here.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from pogo_cli.control.rollouts import evaluate_sequences
 
-METHOD = "cma-es ipop + de bang-bang"
+#: Stored with every optimum this search finds; an optimum stored by an older search (another
+#: method) is searched again rather than reused.
+METHOD = "de bang-bang + polish, restarts"
+#: Methods of earlier releases' searches (stored optima that are searched again, and flagged in reports).
+OLDER_METHODS = ("cma-es ipop + de bang-bang",)
 
-#: Default search budgets (rollouts): CMA-ES's across its restarts, DE's across its generations.
-CMA_EVALUATIONS = 60_000
-DE_EVALUATIONS = 40_000
-SWITCHES = 8
+#: Default search budgets (rollouts) per restart: DE's across its generations, the switching times'
+#: compass search, the per-period polish; CMA-ES (off by default) across its restarts, once.
+RESTARTS = 4
+#: More restarts run (up to MAX_RESTARTS) until the AGREEING best ones agree to AGREEMENT
+#: (relative to the best return); their spread is the optimum's uncertainty.
+MAX_RESTARTS = 8
+AGREEING = 3
+AGREEMENT = 1e-6
+DE_EVALUATIONS = 24_000
+SWITCH_EVALUATIONS = 4_000
+PERIOD_EVALUATIONS = 30_000
+CMA_EVALUATIONS = 0
+#: Switch counts of the bang-bang families, cycled over the restarts.
+SWITCH_COUNTS = (8, 16, 24)
+SWITCHES = SWITCH_COUNTS[0]
+#: DE's population per parameter (scipy's popsize); its Latin hypercube start is exactly
+#: popsize x parameters, so the budget stated is the budget spent.
+DE_POPSIZE = 10
+#: Levels (fractions of A) every period is tried at by the polish, beside its local steps.
+POLISH_LEVELS = np.linspace(-1.0, 1.0, 21)
+#: The polish's local step, first and last (fractions of A).
+POLISH_STEP = 0.05
+POLISH_MIN_STEP = 1e-4
 
 
 @dataclass(frozen=True)
 class TrajectoryOptimum:
     """The best command sequence found (m/s^2 per period), its return (the control reward's unit),
-    its max height (m), how it was found and what the search cost."""
+    its max height (m), how it was found and what the search cost (rollouts, s).
+
+    ``restart_values`` are the best returns of the independent restarts (the reward's unit), and
+    ``restart_heights`` their max heights (m); empty for a candidate that no search produced (a
+    stored rollout)."""
 
     commands: np.ndarray
     value: float
@@ -46,28 +86,85 @@ class TrajectoryOptimum:
     method: str
     evaluations: int
     wall_s: float
+    restart_values: tuple[float, ...] = field(default=())
+    restart_heights: tuple[float, ...] = field(default=())
+
+    @property
+    def uncertainty(self) -> float:
+        """The spread (the reward's unit) of the AGREEING best restarts' returns: the best minus
+        the AGREEING-th best (of all of them if fewer); NaN with fewer than two restarts. A regret
+        below it is at the optimum, as far as the search can tell."""
+        return _spread(self.restart_values)
+
+    @property
+    def height_uncertainty(self) -> float:
+        """The spread of the same restarts' max heights (m); NaN with fewer than two restarts."""
+        if len(self.restart_values) < 2:
+            return math.nan
+        order = np.argsort(self.restart_values)[::-1][:AGREEING]
+        heights = np.asarray(self.restart_heights)[order]
+        return float(heights.max() - heights.min())
+
+    @property
+    def agreeing(self) -> int:
+        """How many restarts came within the uncertainty of the best."""
+        if not self.restart_values:
+            return 0
+        best = max(self.restart_values)
+        spread = self.uncertainty if len(self.restart_values) > 1 else 0.0
+        return int(sum(best - v <= spread for v in self.restart_values))
+
+    @property
+    def current(self) -> bool:
+        """Whether this optimum was found by this release's search (not an older, weaker one)."""
+        return self.method.startswith(METHOD)
+
+
+def _spread(values) -> float:
+    if len(values) < 2:
+        return math.nan
+    ranked = sorted(values, reverse=True)[:AGREEING]
+    return float(ranked[0] - ranked[-1])
 
 
 class _Counter:
-    """The task's batch evaluation of normalised sequences ([-1, 1] per period), counted."""
+    """A batch objective over normalised sequences ([-1, 1] per period), counted, best kept.
 
-    def __init__(self, task):
+    ``objective`` maps (n, steps) normalised sequences to n returns (the task's, by default);
+    tests give it a function whose optimum is known.
+    """
+
+    def __init__(self, task=None, objective=None, steps: int | None = None):
         self.task = task
+        self.steps = task.steps if task is not None else int(steps)
+        self._objective = objective
         self.evaluations = 0
         self.best_value = -math.inf
-        self.best_commands = None
+        self.best_commands = None  # normalised
         self.search = ""  # the search now running
         self.best_by = ""  # the search that found the best
+        # The best of the restart now running (normalised), beside the overall best.
+        self.restart_value = -math.inf
+        self.restart_commands = None
+
+    def new_restart(self) -> None:
+        self.restart_value, self.restart_commands = -math.inf, None
 
     def __call__(self, unit: np.ndarray) -> np.ndarray:
-        commands = np.clip(unit, -1.0, 1.0) * self.task.accel_max
-        returns, _ = evaluate_sequences(self.task, commands)
-        self.evaluations += commands.shape[0]
+        unit = np.clip(np.atleast_2d(unit), -1.0, 1.0)
+        if self._objective is not None:
+            returns = np.asarray(self._objective(unit), dtype=float)
+        else:
+            returns, _ = evaluate_sequences(self.task, unit * self.task.accel_max)
+        self.evaluations += unit.shape[0]
         returns = np.where(np.isfinite(returns), returns, -math.inf)
         i = int(np.argmax(returns))
+        if returns[i] > self.restart_value:
+            self.restart_value = float(returns[i])
+            self.restart_commands = unit[i].copy()
         if returns[i] > self.best_value:
             self.best_value = float(returns[i])
-            self.best_commands = commands[i].copy()
+            self.best_commands = unit[i].copy()
             self.best_by = self.search
         return returns
 
@@ -109,43 +206,151 @@ def _cma_ipop(evaluate: _Counter, dim: int, seed: int, budget: int) -> None:
         popsize *= 2  # IPOP: a larger population each restart
 
 
-def _de_bang_bang(evaluate: _Counter, steps: int, seed: int, budget: int, switches: int) -> None:
+def _de_bang_bang(evaluate: _Counter, steps: int, seed: int, budget: int, switches: int) -> np.ndarray:
+    """DE over the bang-bang parameters within ``budget`` rollouts; returns the best parameters."""
     from scipy.optimize import differential_evolution
 
-    accel = evaluate.task.accel_max
     dim = 1 + switches
-    popsize = 15
+    population = DE_POPSIZE * dim
+    best = {"value": -math.inf, "params": None}
 
     def objective(params):  # vectorised: params is (dim, n)
-        unit = bang_bang_commands(params.T, steps, accel) / accel
-        return -evaluate(unit)
+        unit = bang_bang_commands(params.T, steps, 1.0)
+        returns = evaluate(unit)
+        i = int(np.argmax(returns))
+        if returns[i] > best["value"]:
+            best["value"], best["params"] = float(returns[i]), params[:, i].copy()
+        return -returns
 
-    differential_evolution(objective, [(-1.0, 1.0)] + [(0.0, 1.0)] * switches, popsize=popsize,
-                           maxiter=max(1, budget // (popsize * dim) - 1), tol=0.0, atol=0.0, seed=seed,
-                           vectorized=True, updating="deferred", polish=False, init="sobol")
+    generations = budget // population - 1  # the initial population, then whole generations
+    if generations < 1:
+        objective(np.random.default_rng(seed).uniform(0.0, 1.0, (dim, max(1, budget))) * 2.0 - 1.0)
+        return best["params"]
+    differential_evolution(objective, [(-1.0, 1.0)] + [(0.0, 1.0)] * switches, popsize=DE_POPSIZE,
+                           maxiter=generations, tol=0.0, atol=0.0, seed=seed, vectorized=True,
+                           updating="deferred", polish=False, init="latinhypercube")
+    return best["params"]
+
+
+def _polish_switches(evaluate: _Counter, params: np.ndarray, steps: int, budget: int) -> np.ndarray:
+    """Compass search on the switching times of bang-bang ``params`` within ``budget`` rollouts."""
+    params = params.copy()
+    params[1:] = np.sort(np.clip(params[1:], 0.0, 1.0))
+    value = float(evaluate(bang_bang_commands(params, steps, 1.0))[0])
+    n = params.shape[0] - 1
+    step = 0.5 / steps  # half a period
+    spent = 1
+    while step > 1e-7 / steps and spent + 2 * n <= budget and n > 0:
+        trials = np.repeat(params[None, :], 2 * n, axis=0)
+        index = np.arange(n)
+        trials[index, 1 + index] += step
+        trials[n + index, 1 + index] -= step
+        returns = evaluate(bang_bang_commands(trials, steps, 1.0))
+        spent += 2 * n
+        i = int(np.argmax(returns))
+        if returns[i] > value:
+            value, params = float(returns[i]), trials[i].copy()
+            params[1:] = np.sort(np.clip(params[1:], 0.0, 1.0))
+        else:
+            step *= 0.5
+    return bang_bang_commands(params, steps, 1.0)[0]
+
+
+def _polish_periods(evaluate: _Counter, unit: np.ndarray, budget: int) -> np.ndarray:
+    """Coordinate polish of a normalised sequence within ``budget`` rollouts (see the module)."""
+    unit = np.clip(unit.copy(), -1.0, 1.0)
+    steps = unit.shape[0]
+    value = float(evaluate(unit)[0])
+    spent = 1
+    step = POLISH_STEP
+    levels = POLISH_LEVELS
+    while step >= POLISH_MIN_STEP:
+        # Every period at every level, and at its own level plus and minus the step.
+        candidates = np.concatenate([np.repeat(levels[None, :], steps, axis=0),
+                                     (unit + step)[:, None], (unit - step)[:, None]], axis=1)
+        candidates = np.clip(candidates, -1.0, 1.0)
+        k_index, level_index = np.nonzero(candidates != unit[:, None])
+        if k_index.size == 0 or spent + k_index.size > budget:
+            break
+        trials = np.repeat(unit[None, :], k_index.size, axis=0)
+        trials[np.arange(k_index.size), k_index] = candidates[k_index, level_index]
+        returns = evaluate(trials)
+        spent += k_index.size
+        i = int(np.argmax(returns))
+        if returns[i] > value:
+            value, unit = float(returns[i]), trials[i].copy()
+        else:
+            step *= 0.5
+            levels = np.array([])  # the grid was tried at this point: local steps from here on
+    return unit
+
+
+def _agree(values) -> bool:
+    """Whether the AGREEING best restarts' values agree to AGREEMENT (relative to the best)."""
+    if len(values) < AGREEING:
+        return False
+    return _spread(values) <= AGREEMENT * max(abs(max(values)), 1e-300)
+
+
+def _search(evaluate: _Counter, steps: int, *, restarts: int, seed: int, de_evaluations: int,
+            switch_evaluations: int, period_evaluations: int, cma_evaluations: int,
+            switch_counts, max_restarts: int = 0) -> tuple[np.ndarray, list[float], list[np.ndarray]]:
+    """The restarts (see the module) on a counted objective; returns the best normalised sequence,
+    each restart's best value and its sequence."""
+    values, sequences = [], []
+    r = 0
+    while r < max(1, restarts) or (r < max(restarts, max_restarts) and not _agree(values)):
+        evaluate.new_restart()
+        switches = int(switch_counts[r % len(switch_counts)])
+        evaluate.search = f"restart {r + 1}: de bang-bang ({switches} switches)"
+        params = _de_bang_bang(evaluate, steps, seed + r, de_evaluations, switches)
+        if r == 0 and cma_evaluations > 0:
+            evaluate.search = f"restart {r + 1}: cma-es ipop"
+            _cma_ipop(evaluate, steps, seed, evaluate.evaluations + cma_evaluations)
+        if switch_evaluations > 0 and params is not None:
+            evaluate.search = f"restart {r + 1}: switching times"
+            _polish_switches(evaluate, params, steps, switch_evaluations)
+        if period_evaluations > 0:
+            evaluate.search = f"restart {r + 1}: per-period polish"
+            _polish_periods(evaluate, evaluate.restart_commands, period_evaluations)
+        values.append(evaluate.restart_value)
+        sequences.append(evaluate.restart_commands.copy())
+        r += 1
+    best = int(np.argmax(values))
+    return sequences[best], values, sequences
 
 
 def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int | None = None,
-                            de_evaluations: int | None = None, switches: int = SWITCHES) -> TrajectoryOptimum:
-    """The best open-loop command sequence of ``task`` found by both searches (see the module);
-    budgets in rollouts (None: CMA_EVALUATIONS, DE_EVALUATIONS)."""
-    cma_evaluations = CMA_EVALUATIONS if cma_evaluations is None else cma_evaluations
+                            de_evaluations: int | None = None, switches: int | None = None, *,
+                            restarts: int | None = None, switch_evaluations: int | None = None,
+                            period_evaluations: int | None = None,
+                            max_restarts: int | None = None) -> TrajectoryOptimum:
+    """The best open-loop command sequence of ``task`` (see the module); budgets in rollouts per
+    restart (None: the module's defaults). ``switches`` fixes every restart's switch count;
+    ``restarts`` run at least, ``max_restarts`` at most while the best do not agree."""
+    restarts = RESTARTS if restarts is None else restarts
+    max_restarts = MAX_RESTARTS if max_restarts is None else max_restarts
     de_evaluations = DE_EVALUATIONS if de_evaluations is None else de_evaluations
+    cma_evaluations = CMA_EVALUATIONS if cma_evaluations is None else cma_evaluations
+    switch_evaluations = SWITCH_EVALUATIONS if switch_evaluations is None else switch_evaluations
+    period_evaluations = PERIOD_EVALUATIONS if period_evaluations is None else period_evaluations
+    counts = SWITCH_COUNTS if switches is None else (int(switches),)
     start = time.perf_counter()
     evaluate = _Counter(task)
-    if de_evaluations > 0:
-        evaluate.search = "de bang-bang"
-        _de_bang_bang(evaluate, task.steps, seed, de_evaluations, switches)
-    if cma_evaluations > 0:
-        evaluate.search = "cma-es ipop"
-        _cma_ipop(evaluate, task.steps, seed, evaluate.evaluations + cma_evaluations)
+    best_unit, values, sequences = _search(
+        evaluate, task.steps, restarts=restarts, seed=seed, de_evaluations=de_evaluations,
+        switch_evaluations=switch_evaluations, period_evaluations=period_evaluations,
+        cma_evaluations=cma_evaluations, switch_counts=counts, max_restarts=max_restarts)
     wall = time.perf_counter() - start
-    rollout = task.rollout(evaluate.best_commands)
-    if rollout.episode_return != evaluate.best_value:  # the batch kernel and the rollout disagree
-        raise RuntimeError(f"the trajectory optimum's return {evaluate.best_value!r} does not "
+    commands = np.clip(best_unit, -1.0, 1.0) * task.accel_max
+    rollout = task.rollout(commands)
+    if rollout.episode_return != max(values):  # the batch kernel and the rollout disagree
+        raise RuntimeError(f"the trajectory optimum's return {max(values)!r} does not "
                            f"replay ({rollout.episode_return!r}); please report it")
-    return TrajectoryOptimum(evaluate.best_commands, evaluate.best_value, rollout.outcomes["max_height"],
-                             f"{METHOD} (best: {evaluate.best_by})", evaluate.evaluations, wall)
+    heights = evaluate_sequences(task, np.array(sequences) * task.accel_max)[1][:, 0]
+    return TrajectoryOptimum(commands, float(max(values)), rollout.outcomes["max_height"],
+                             f"{METHOD} ({len(values)}; best: {evaluate.best_by})", evaluate.evaluations,
+                             wall, tuple(float(v) for v in values), tuple(float(h) for h in heights))
 
 
 def best_stored_rollout(task, store) -> TrajectoryOptimum | None:
@@ -176,7 +381,7 @@ def stored_or_found(task, store, *, refresh: bool = False) -> tuple[TrajectoryOp
     if rollout is not None and rollout.value > fresh.value:
         fresh = TrajectoryOptimum(rollout.commands, rollout.value, rollout.height,
                                   f"{METHOD} (best: {rollout.method})", fresh.evaluations + rollout.evaluations,
-                                  fresh.wall_s)
+                                  fresh.wall_s, fresh.restart_values, fresh.restart_heights)
     if stored is None:
         return (fresh, "stored") if store.write_trajectory_optimum(task, fresh) else \
             (store.find_trajectory_optimum(task), "kept")
@@ -194,6 +399,9 @@ class ControlGroundTruth:
     status: str
     stutter_value: float  # the stutter's return under the task's reward
     stutter_height: float  # m
+    end_velocity: float = math.nan  # m/s: the optimum's rod at the horizon's end
+    ballistic_apex: float = math.nan  # m: the apex of the flight it ends in (its max height if none)
+    rising_at_end: bool = False
 
     @property
     def gain(self) -> float:
@@ -210,4 +418,6 @@ def ground_truth(cfg, store, *, refresh: bool = False) -> ControlGroundTruth:
     task = ControlTask.from_config(cfg)
     found, status = stored_or_found(task, store, refresh=refresh)
     stutter = task.stutter_rollout(CommandParams(**cfg.command.model_dump()))
-    return ControlGroundTruth(found, status, stutter.episode_return, stutter.outcomes["max_height"])
+    end = task.rollout(found.commands)
+    return ControlGroundTruth(found, status, stutter.episode_return, stutter.outcomes["max_height"],
+                              end.end_velocity, end.apex(task.model.gravity), end.rising_at_end)

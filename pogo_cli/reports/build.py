@@ -56,7 +56,7 @@ class ReportData:
     hints name (``pogo optimum space=codesign model=paper_table``). ``warn`` gets each note
     (one line: what a report left out and the command that includes it) as it is made;
     ``notes`` keeps them all. ``described`` maps the stem of each per-experiment or per-case
-    figure to what it draws.
+    figure to what it draws; ``beaten`` names what :func:`report_all` skipped for a stale optimum.
     """
 
     config: object
@@ -65,6 +65,8 @@ class ReportData:
     notes: list[str] = field(default_factory=list)
     described: dict[str, str] = field(default_factory=dict)
     overrides: Sequence[str] = ()
+    #: What :func:`report_all` skipped because a stored result beats its stored optimum.
+    beaten: list[str] = field(default_factory=list)
 
     def note(self, key, message: str) -> None:
         """Record (and warn) one note, once per key however many tables and figures make it."""
@@ -104,6 +106,20 @@ class ReportData:
         if self.store is None:
             raise MissingData(f"{what}: no pogo database yet; run `{RUN_ALL}` first")
         return self.store
+
+    def no_design_runs(self, what: str, learner: str = "") -> MissingData:
+        """MissingData for a design-task report that finds no design experiment (``learner``: of
+        that learner only): true on a database of only controller or co-design runs, which it names
+        with the table that reports them."""
+        others = [(len(self.control_experiments), "controller", "--table controllers"),
+                  (len(self.codesign_experiments), "co-design", "--table codesign")]
+        held = [f"{n} {kind} experiment{'s' if n > 1 else ''} ({table})" for n, kind, table in others if n]
+        if held and self.experiments.empty:
+            return MissingData(f"{what}: no finished design-task runs in the database, only "
+                               f"{' and '.join(held)}; run `{RUN_ALL}`")
+        runs = f"finished {learner + ' ' if learner else ''}runs"
+        task = " of the design task" if held else ""
+        return MissingData(f"{what}: no {runs}{task} in the database; run `{RUN_ALL}`")
 
     @cached_property
     def all_experiments(self) -> pd.DataFrame:
@@ -194,6 +210,9 @@ class ReportData:
             if exps.empty:
                 raise MissingData(f"{what}: no finished controller runs in the database; run `{RUN_CONTROL}`")
             self.__dict__["_controllers"] = load_controllers(self._require_store(what), exps)
+            by_id = exps.set_index("id")
+            for exp in self.__dict__["_controllers"]:
+                exp.refresh = self.trajectory_optimum_command(_config(by_id.loc[exp.experiment_id]), exp.task)
         loaded = self.__dict__["_controllers"]
         judged = [e for e in loaded if e.optimum is not None]
         for exp in loaded:
@@ -258,7 +277,7 @@ class ReportData:
     def require_learned(self, what: str) -> pd.DataFrame:
         learned = self.learned
         if learned.empty:
-            raise MissingData(f"{what}: no finished TD3 runs in the database; run `{RUN_ALL}`")
+            raise self.no_design_runs(what, "TD3")
         return learned
 
     @cached_property
@@ -317,7 +336,7 @@ class ReportData:
 
         exps = self.experiments
         if exps.empty:
-            raise MissingData(f"learners: no finished runs in the database; run `{RUN_ALL}`")
+            raise self.no_design_runs("learners")
         exps = exps[~exps.config.map(lambda c: _multi_objective(_as_dict(c))).astype(bool)]
         if exps.empty:
             raise MissingData("learners: no finished single-objective runs in the database (multi-objective "
@@ -507,6 +526,23 @@ class ReportData:
             pass
         return None
 
+    def trajectory_optimum_command(self, config: dict, task) -> str | None:
+        """The `pogo optimum task=control ... --refresh` command that searches again the trajectory
+        optimum of a controller experiment's ``task`` (control.task.ControlTask) of this stored
+        config: its model and control presets with the keys that differ, checked to compose exactly
+        that task (None where no such command is found)."""
+        from pogo_cli.config import load
+        from pogo_cli.control.task import ControlTask
+
+        try:
+            overrides = ["task=control", *self._preset_overrides("model", config["model"]),
+                         *self._preset_overrides("control", config["control"])]
+            if ControlTask.from_config(load(overrides)).config_hash == task.config_hash:
+                return shlex.join(["pogo", "optimum", *overrides, "--refresh"])
+        except (UsageError, KeyError, TypeError, ValueError):
+            pass
+        return None
+
     def _preset_overrides(self, group: str, section) -> list[str]:
         """Overrides that give a config group this stored section: its preset, then keys that differ."""
         from pogo_cli.config import default_choice, group_options, load
@@ -648,7 +684,7 @@ def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
 
     exps = data.experiments
     if exps.empty:
-        raise MissingData(f"variables-vs-episode: no finished runs in the database; run `{RUN_ALL}`")
+        raise data.no_design_runs("variables-vs-episode")
     store = data._require_store("variables-vs-episode")
     variables = store.experiment_variables()
     stems = _unique_stems([(int(e.id), e["name"]) for _, e in exps.iterrows()])
@@ -1015,6 +1051,49 @@ def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
     raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
 
 
+def figure_families(name: str) -> list[str]:
+    """The figures (of FIGURES) that may draw a file named ``name``: ``name`` itself, or each figure
+    ``name`` starts with followed by ``-`` (``pareto-NAME`` is one file of ``pareto``), longest
+    first (``pareto-regret-narrow-height`` is tried as ``pareto-regret`` before ``pareto``); empty
+    for an unknown name."""
+    if name in FIGURES:
+        return [name]
+    return sorted((f for f in FIGURES if name.startswith(f"{f}-")), key=len, reverse=True)
+
+
+def draw_named(name: str, data: ReportData) -> list[tuple[str, object]]:
+    """The pairs of figure ``name`` (:func:`draw`), or the one file of that name that a
+    per-experiment or per-case figure draws (``pareto-NAME``); MissingData naming the files
+    there are when none is called so, UsageError for an unknown name."""
+    families = figure_families(name)
+    if not families:
+        raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
+    if families == [name]:
+        return draw(name, data)
+    drawn: list[str] = []
+    for family in families:
+        try:
+            pairs = draw(family, data)
+        except MissingData:
+            if family == families[-1] and not drawn:
+                raise
+            continue
+        chosen = [(stem, fig) for stem, fig in pairs if stem == name]
+        _close([fig for stem, fig in pairs if stem != name])
+        if chosen:
+            return chosen
+        drawn += [stem for stem, _ in pairs]
+    raise MissingData(f"{name}: no such figure in this database; "
+                      + (f"it draws {', '.join(drawn)}" if drawn else f"see `pogo report --figure {families[-1]}`"))
+
+
+def _close(figs) -> None:
+    import matplotlib.pyplot as plt
+
+    for fig in figs:
+        plt.close(fig)
+
+
 def table(name: str, data: ReportData) -> pd.DataFrame:
     """One named table; raises MissingData, naming it, if the database lacks what it needs."""
     try:
@@ -1033,7 +1112,7 @@ def _table(name: str, data: ReportData) -> pd.DataFrame:
         # Table I describes one learner's settings; conf/agent/*.yaml hold the others'.
         exps = exps[exps.agent.map(lambda a: a in LEARNERS and LEARNERS[a].paper_hyperparameters).astype(bool)]
         if exps.empty:
-            raise MissingData(f"{name}: no finished TD3 runs in the database; run `{RUN_ALL}`")
+            raise data.no_design_runs(name, "TD3")
         return tables.hyperparameters(exps)
     if name == "model-params":
         model, command = data.physics
@@ -1144,21 +1223,34 @@ def describe(pairs, data: ReportData) -> list[str]:
 def render_table(frame: pd.DataFrame, fmt: str) -> str:
     from pogo_cli.output import render_rows
 
-    rows = [tuple(None if (isinstance(v, float) and pd.isna(v)) else v for v in row)
+    # NaN, and pandas' NA of a nullable integer column (an integer that a row lacks), print blank.
+    rows = [tuple(None if (v is pd.NA or (isinstance(v, float) and pd.isna(v))) else v for v in row)
             for row in frame.itertuples(index=False)]
     return render_rows(list(frame.columns), rows, fmt)
 
 
 def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list[Path]:
     """Every table (csv, markdown, latex) and figure that the data allows; warns for each skipped,
-    and says what each per-experiment or per-case figure draws (:func:`describe`)."""
+    and says what each per-experiment or per-case figure draws (:func:`describe`).
+
+    A table or figure whose stored result beats its stored optimum (BeatenOptimum: the optimum is
+    stale) is skipped with one line naming the `pogo optimum ... --refresh` command, and the others
+    are still written; ``data.beaten`` lists them, and the CLI then exits 1 (missing data is normal
+    in a partial database and exits 0; a stale ground truth is a fault to fix)."""
+    from pogo_cli.reports.control import BeatenOptimum
+
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
+    data.beaten.clear()
     for name in TABLES:
         try:
             frame = table(name, data)
         except MissingData as exc:
             warn(f"skipped table {exc}")
+            continue
+        except BeatenOptimum as exc:
+            warn(f"skipped table {name}: {exc}")
+            data.beaten.append(f"table {name}")
             continue
         for fmt, ext in (("csv", "csv"), ("markdown", "md"), ("latex", "tex")):
             path = out / f"{name}.{ext}"
@@ -1169,6 +1261,10 @@ def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list
             pairs = draw(name, data)
         except MissingData as exc:
             warn(f"skipped figure {exc}")
+            continue
+        except BeatenOptimum as exc:
+            warn(f"skipped figure {name}: {exc}")
+            data.beaten.append(f"figure {name}")
             continue
         written += save_figures(pairs, out)
         for line in describe(pairs, data):

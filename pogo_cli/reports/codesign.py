@@ -36,6 +36,9 @@ TIE = 1e-12
 SMOOTHING_EPISODES = 10
 #: Relative distances to the optimum's height of the table's "steps to reach" columns.
 REACH = (0.01, 0.001)
+#: The codesign table's integer columns (ids, env steps of the budget, seed counts).
+INTEGER_COLUMNS = ("experiment_id", "budget_steps", "seeds", "seeds_within_1pct", "seeds_within_0.1pct",
+                   "seeds_above_stutter")
 
 
 @dataclass
@@ -111,7 +114,9 @@ def check_against_optimum(exp: CodesignExperiment) -> np.ndarray:
     regret = exp.optimum.value - exp.returns
     worst = int(np.argmin(regret))
     if regret[worst] < -TIE * max(abs(exp.optimum.value), 1.0):
-        raise RuntimeFault(
+        from pogo_cli.reports.control import BeatenOptimum
+
+        raise BeatenOptimum(
             f"{exp.name}: seed {int(exp.seeds[worst])}'s final return {exp.returns[worst]:.9g} beats the stored "
             f"joint optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run `pogo optimum "
             f"task=control codesign={exp.method} space={exp.problem.space.name} --refresh` with the experiment's "
@@ -184,7 +189,12 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "seeds_within_0.1pct": 0, "steps_to_stutter": np.nan, "seeds_above_stutter": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
                      "optimum_bounded_by": "; ".join(optimum.bounded_by(experiments[0].problem)) or "-"
                      if optimum is not None else "-", "s_per_seed": np.nan})
-    return pd.DataFrame(rows, columns=columns)
+    frame = pd.DataFrame(rows, columns=columns)
+    # Counts stay integers where a reference row lacks them (NaN would make the column float:
+    # experiment_id 1.0, budget_steps 300.0 in CSV and JSON); the missing ones print blank.
+    for column in INTEGER_COLUMNS:
+        frame[column] = frame[column].astype("Int64")
+    return frame
 
 
 def height_bands(exp: CodesignExperiment, grid: np.ndarray, window: int = SMOOTHING_EPISODES):

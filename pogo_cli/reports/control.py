@@ -4,7 +4,8 @@
   the final policy's evaluation rollout (max height mean/std over seeds), its
   regret against the stored trajectory optimum of the same task, the
   exploring policy's max height over its last 10 training episodes, and
-  seconds per seed. A rollout whose return beats the stored optimum is an error (the
+  seconds per seed. Heights are in m; the regret is a difference of returns, in the
+  control reward's unit (``regret_unit``). A rollout whose return beats the stored optimum is an error (the
   ground truth would not be one), as negative regret is.
 * ``--figure control-learning-curves``: max height per episode against env
   steps, median and IQR over seeds, per learner, one figure per task (design
@@ -23,6 +24,12 @@ import numpy as np
 import pandas as pd
 
 from pogo_cli.errors import RuntimeFault
+
+
+class BeatenOptimum(RuntimeFault):
+    """A stored result beats the stored ground truth it is judged against: that optimum is stale.
+    ``pogo report --all`` skips what it judges, names the command that refreshes it and goes on."""
+
 
 #: Relative slack for a rollout that equals the optimum (the same trajectory found twice).
 TIE = 1e-12
@@ -46,6 +53,9 @@ class ControllerExperiment:
     wall_s: np.ndarray  # (seeds,)
     curves: pd.DataFrame  # run_id, episode, steps (cumulative env steps), max_height
     optimum: object  # control.truth.TrajectoryOptimum or None
+    #: The `pogo optimum ... --refresh` command that searches this task's optimum again (None:
+    #: none composes exactly its task; the message then says "with the experiment's overrides").
+    refresh: str | None = None
 
     @property
     def steps_per_seed(self) -> float:
@@ -94,22 +104,35 @@ def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
     regret = exp.optimum.value - exp.returns
     worst = int(np.argmin(regret))
     if regret[worst] < -TIE * max(abs(exp.optimum.value), 1.0):
-        raise RuntimeFault(
+        run = (f"`{exp.refresh}`" if exp.refresh else
+               "`pogo optimum task=control --refresh` with the experiment's overrides")
+        raise BeatenOptimum(
             f"{exp.name}: seed {int(exp.seeds[worst])}'s rollout return {exp.returns[worst]:.9g} beats the "
-            f"stored trajectory optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run "
-            "`pogo optimum task=control --refresh` with the experiment's overrides")
+            f"stored trajectory optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run {run}")
     return np.maximum(regret, 0.0)
 
 
 CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
-                       "final_height_mean", "final_height_std", "regret_mean", "regret_std",
+                       "final_height_mean", "final_height_std", "regret_mean", "regret_std", "regret_unit",
                        "relative_regret_median", "training_height_mean", "optimum_height", "stutter_height",
                        "s_per_seed")
 
 
+#: The unit of a control reward's return (and so of its regret), by ``control.reward``: the max
+#: height at the end (m), the rod height at each period's end summed over the episode's periods
+#: (a sum of heights, not a height), the height per joule at the end (m/J).
+RETURN_UNITS = {"max_height": "m", "height": "m summed over periods", "efficiency": "m/J", "apex": "m"}
+
+
+def return_unit(task) -> str:
+    """The unit of a ControlTask's episode return (RETURN_UNITS)."""
+    return RETURN_UNITS[task.settings.reward]
+
+
 def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
-    """One row per controller experiment (see the module); regret in the control reward's unit,
-    relative regret = regret / the optimum's return."""
+    """One row per controller experiment (see the module); regret in the control reward's unit
+    (named by ``regret_unit``: under ``control.reward=height`` a difference of summed heights,
+    not a height), relative regret = regret / the optimum's return."""
     rows = []
     for exp in experiments:
         regret = check_against_optimum(exp)
@@ -119,7 +142,8 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
         training = exp.curves.groupby("run_id").max_height.apply(lambda h: h.iloc[-SMOOTHING_EPISODES:].mean())
         rows.append((exp.experiment_id, exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
                      exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
-                     float(np.mean(regret)), float(np.std(regret)), float(np.median(relative)),
+                     float(np.mean(regret)), float(np.std(regret)), return_unit(exp.task),
+                     float(np.median(relative)),
                      float(training.mean()), exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
     return pd.DataFrame(rows, columns=list(CONTROLLERS_COLUMNS))
 

@@ -19,7 +19,8 @@ from pogo_cli.results import SeedResult
 from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
-                               resolve_url, session_scope, sqlite_path, writing)
+                               require_writable, resolve_url, session_scope, sqlite_path, sqlite_unwritable,
+                               writing)
 from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable, RolloutValues,
                                    OptimumPoint, OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
 
@@ -56,14 +57,28 @@ def _chunk_rows(run_id: int, kind: str, name: str, values: np.ndarray) -> list[d
             for first in range(0, len(packed), EPISODES_PER_CHUNK)]
 
 
-def _unpack(chunks: pd.DataFrame) -> pd.DataFrame:
+def _check_chunks(chunks: pd.DataFrame, data: list[bytes], index: str) -> None:
+    """Refuse (RuntimeFault, one line naming the run) a chunk that is not whole float64 values, at
+    most EPISODES_PER_CHUNK of them: decoded, its bytes would shift every value after it. The SQL
+    views read such a chunk as NULL (migration 0010)."""
+    for row, blob in zip(chunks.itertuples(index=False), data):
+        if len(blob) % 8 or len(blob) > 8 * EPISODES_PER_CHUNK:
+            raise RuntimeFault(
+                f"run {int(row.run_id)}: the stored {row.kind} {row.name!r} from {index} {int(row.first_episode)} "
+                f"is {len(blob)} bytes, not whole float64 values (8 bytes each, at most {EPISODES_PER_CHUNK}): "
+                "the database is damaged; restore a copy")
+
+
+def _unpack(chunks: pd.DataFrame, index: str = "episode") -> pd.DataFrame:
     """episode_values rows (run_id, kind, name, first_episode, data) -> long form
-    (run_id, kind, name, episode, value), decoded with numpy."""
+    (run_id, kind, name, episode, value), decoded with numpy; a damaged chunk is refused
+    (``index`` names what ``first_episode`` counts in that message)."""
     if chunks.empty:
         return pd.DataFrame({"run_id": pd.Series(dtype=np.int64), "kind": pd.Series(dtype=object),
                              "name": pd.Series(dtype=object), "episode": pd.Series(dtype=np.int64),
                              "value": pd.Series(dtype=float)})
     data = [bytes(d) for d in chunks["data"]]
+    _check_chunks(chunks, data, index)
     lengths = np.fromiter((len(d) // 8 for d in data), dtype=np.int64, count=len(data))
     values = np.frombuffer(b"".join(data), dtype=">f8").astype(np.float64)
     starts = np.repeat(chunks["first_episode"].to_numpy(np.int64), lengths)
@@ -106,6 +121,24 @@ class ExperimentRecord:
     created: bool
 
 
+
+def _restart_rows(optimum_id: int, optimum) -> list[dict]:
+    """optimum_points rows of a search's independent restarts (kind ``restart``, point = restart):
+    its best return (name ``value``, the reward's unit) and max height (name ``height``, m)."""
+    return [{"optimum_id": optimum_id, "point": r, "kind": "restart", "name": name, "value": float(v)}
+            for name, values in (("value", optimum.restart_values), ("height", optimum.restart_heights))
+            for r, v in enumerate(values)]
+
+
+def _restart_points(conn, optimum_id: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The restarts' (values, heights) of a stored optimum (empty: stored before 0.9, or no search)."""
+    rows = conn.execute(select(OptimumPoint.point, OptimumPoint.name, OptimumPoint.value).where(
+        OptimumPoint.optimum_id == optimum_id, OptimumPoint.kind == "restart")
+        .order_by(OptimumPoint.point)).all()
+    values = tuple(float(v) for _, name, v in rows if name == "value")
+    heights = tuple(float(v) for _, name, v in rows if name == "height")
+    return values, heights
+
 class Store:
     """A pogo database at ``url`` whose schema has been checked (and created if new)."""
 
@@ -128,10 +161,24 @@ class Store:
         # find it current (never half made).
         with migrate.schema_lock(url, engine):
             state = migrate.require_current(url, engine, create=create)
+            if state.status == "new":
+                require_writable(url)  # a read-only folder: named before anything is attempted
             engine = engine or make_engine(url)
             if state.status == "new":
                 migrate.upgrade(engine)
-        return cls(url, engine)
+        store = cls(url, engine)
+        path = sqlite_path(url)
+        # An immutable file or a read-only mount can still be read: a stored result is
+        # reused; a command that must write says so before it starts (read_only_fault).
+        store.read_only = None if path is None else sqlite_unwritable(path)
+        return store
+
+    #: Why this writer cannot write its SQLite file (e.g. "the file is read-only (...)"), or None.
+    read_only: str | None = None
+
+    def read_only_fault(self, doing: str) -> RuntimeFault:
+        """The one line a write refused by a read-only database becomes: ``doing`` is what would write."""
+        return RuntimeFault(f"{sqlite_path(self.url)}: cannot write the database: {self.read_only}; {doing}")
 
     @classmethod
     def open_existing(cls, db=None) -> "Store | None":
@@ -183,6 +230,16 @@ class Store:
             seeds = conn.scalars(
                 select(Run.seed).where(Run.experiment_id == row.id, Run.status == "finished")).all()
         return ExperimentRecord(row.id, row.name, row.config_hash, frozenset(seeds), created)
+
+    def find_experiment(self, config_hash: str) -> ExperimentRecord | None:
+        """The stored experiment of ``config_hash`` and its finished seeds, or None (reads only)."""
+        with self.engine.connect() as conn:
+            row = self._experiment_row(conn, config_hash)
+            if row is None:
+                return None
+            seeds = conn.scalars(
+                select(Run.seed).where(Run.experiment_id == row.id, Run.status == "finished")).all()
+        return ExperimentRecord(row.id, row.name, row.config_hash, frozenset(seeds), False)
 
     @staticmethod
     def _experiment_row(conn, config_hash: str):
@@ -245,7 +302,7 @@ class Store:
                  f"r.seed FROM rollout_values v JOIN runs r ON r.id = v.run_id WHERE {' AND '.join(where)}")
         with self.engine.connect() as conn:
             chunks = pd.read_sql_query(text(query), conn, params=params)
-        long = _unpack(chunks[["run_id", "kind", "name", "first_episode", "data"]])
+        long = _unpack(chunks[["run_id", "kind", "name", "first_episode", "data"]], index="index")
         meta = chunks[["run_id", "experiment_id", "seed"]].drop_duplicates()
         long = long.merge(meta, on="run_id").rename(columns={"episode": "index"})
         return long[["experiment_id", "run_id", "seed", "kind", "name", "index", "value"]].sort_values(
@@ -267,9 +324,17 @@ class Store:
         return stored, len(spec.seeds)
 
     def learned_designs(self, experiment_ids=None) -> pd.DataFrame:
-        """v_learned_designs as a DataFrame: each finished run's last episode (optionally only
-        some experiments); only each run's last chunk is read and decoded."""
-        frame = self.episodes(experiment_ids, finished_only=True, last_only=True)
+        """v_learned_designs as a DataFrame: each finished design-task run's last episode
+        (optionally only some experiments); only each run's last chunk is read and decoded.
+        A controller's or co-design run's last episode is a training episode, not a design it
+        learned: left out, as the view leaves it out (migration 0010)."""
+        exps = self.experiments()
+        design = exps[exps.config.map(lambda c: (c or {}).get("task", "design") == "design").astype(bool)]
+        ids = design.id.astype(int).tolist()
+        if experiment_ids is not None:
+            wanted = {int(i) for i in experiment_ids}
+            ids = [i for i in ids if i in wanted]
+        frame = self.episodes(ids, finished_only=True, last_only=True)
         return frame.sort_values(["experiment_id", "run_id"]).reset_index(drop=True)
 
     def _chunks(self, experiment_ids=None, kinds=None, names=None, finished_only: bool = False,
@@ -572,11 +637,13 @@ class Store:
             points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
                 OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
                 OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
+            restarts = _restart_points(conn, row.id)
         commands = np.array([value for _, value in points], dtype=float)
         if [point for point, _ in points] != list(range(task.steps)):
             raise RuntimeFault(f"the stored trajectory optimum has {len(points)} of {task.steps} commands; "
                                "run `pogo optimum task=control --refresh`")
-        return TrajectoryOptimum(commands, row.value, row.height, row.method, row.evaluations, row.wall_s)
+        return TrajectoryOptimum(commands, row.value, row.height, row.method, row.evaluations, row.wall_s,
+                                 *restarts)
 
     def controller_commands(self, task) -> list[tuple[str, int, np.ndarray]]:
         """(experiment name, seed, commands in m/s^2) of every stored evaluation rollout of a
@@ -623,7 +690,7 @@ class Store:
                 return False
             conn.execute(insert(OptimumPoint), [
                 {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
-                for k, u in enumerate(optimum.commands)])
+                for k, u in enumerate(optimum.commands)] + _restart_rows(optimum_id, optimum))
         return True
 
     def find_joint_optimum(self, problem):
@@ -637,13 +704,15 @@ class Store:
             points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
                 OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
                 OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
+            restarts = _restart_points(conn, row.id)
         commands = np.array([value for _, value in points], dtype=float)
         if [point for point, _ in points] != list(range(problem.episode_steps)) or \
                 set(row.design) != set(problem.names):
             raise RuntimeFault("the stored joint optimum does not fit its problem; run `pogo optimum "
                                "task=control codesign=... --refresh`")
         design = np.array([row.design[name] for name in problem.names], dtype=float)
-        return JointOptimum(design, commands, row.value, row.height, row.method, row.evaluations, row.wall_s)
+        return JointOptimum(design, commands, row.value, row.height, row.method, row.evaluations, row.wall_s,
+                            *restarts)
 
     def write_joint_optimum(self, problem, optimum, *, replace: bool = False) -> bool:
         """Store a co-design problem's joint optimum: its optima row (the design, max height,
@@ -668,7 +737,7 @@ class Store:
                 return False
             conn.execute(insert(OptimumPoint), [
                 {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
-                for k, u in enumerate(optimum.commands)])
+                for k, u in enumerate(optimum.commands)] + _restart_rows(optimum_id, optimum))
         return True
 
     def codesign_results(self, problem) -> list[tuple[str, int, np.ndarray, np.ndarray]]:

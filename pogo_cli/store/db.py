@@ -25,8 +25,72 @@ from sqlalchemy.pool import NullPool
 from pogo_cli.errors import RuntimeFault, UsageError
 
 DEFAULT_DB = Path("results") / "pogo.db"
-BUSY_TIMEOUT_MS = 30_000
+#: How long an SQLite connection waits for another writer's lock before giving up, in s
+#: (the environment variable POGO_BUSY_TIMEOUT overrides it).
+BUSY_TIMEOUT_S = 30.0
 SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def busy_timeout_s() -> float:
+    """Seconds an SQLite connection waits for a lock: ``POGO_BUSY_TIMEOUT``, else 30 s.
+
+    A long wait lets many writers share one file; a short one suits scripts
+    (and the tests) that would rather hear at once that the file is locked.
+    """
+    value = os.environ.get("POGO_BUSY_TIMEOUT")
+    if value is None or not value.strip():
+        return BUSY_TIMEOUT_S
+    try:
+        seconds = float(value)
+    except ValueError:
+        seconds = float("nan")
+    if not 0.0 <= seconds <= 86_400.0:  # NaN fails both
+        raise UsageError(f"POGO_BUSY_TIMEOUT: expected seconds in [0, 86400], got {value!r}")
+    return seconds
+
+
+def is_locked(exc: BaseException) -> bool:
+    """Whether a database error is SQLite's busy timeout running out (another connection holds the lock)."""
+    message = str(getattr(exc, "orig", None) or exc).lower()
+    return "database is locked" in message or "database table is locked" in message
+
+
+def locked_fault(where=None) -> RuntimeFault:
+    """The one line a database locked by another connection becomes (exit 1); ``where`` names it."""
+    return RuntimeFault(f"{f'{where}: ' if where else ''}the database is locked by another writer "
+                        f"(waited {busy_timeout_s():g} s; run again when it has finished, "
+                        "or raise POGO_BUSY_TIMEOUT)")
+
+
+def sqlite_unwritable(path: Path) -> str | None:
+    """Why a writer cannot write the SQLite file at ``path`` (None if it can).
+
+    Asked of the file system itself, since root ignores file modes but not an
+    immutable file (chattr +i) or a read-only mount; SQLite also needs the
+    folder writable for its journal. Creates nothing that stays.
+    """
+    import tempfile
+
+    if path.exists():
+        try:
+            os.close(os.open(path, os.O_RDWR))
+        except OSError as exc:
+            return f"the file is read-only ({exc.strerror})"
+    folder = _existing_parent(path)
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as exc:
+        return f"its folder {folder} is read-only ({exc.strerror})"
+    return None
+
+
+def require_writable(url: str) -> None:
+    """A RuntimeFault naming why an SQLite database cannot be written (nothing for servers)."""
+    path = sqlite_path(url)
+    reason = None if path is None else sqlite_unwritable(path)
+    if reason is not None:
+        doing = "write the database" if path.exists() else "create the database"
+        raise RuntimeFault(f"{path}: cannot {doing}: {reason}")
 
 
 def resolve_url(db: str | os.PathLike | None = None) -> str:
@@ -106,11 +170,18 @@ def _sqlite_pragmas(dbapi_connection, _record) -> None:
     # _sqlite_begin opens each one explicitly (SQLAlchemy's pysqlite recipe).
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
-    cursor.execute("PRAGMA journal_mode=WAL")
-    cursor.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
+    cursor.execute(f"PRAGMA busy_timeout={round(busy_timeout_s() * 1000)}")
     cursor.execute("PRAGMA foreign_keys=ON")
     # FULL: a committed seed survives even a power cut, not only a killed process.
     cursor.execute("PRAGMA synchronous=FULL")
+    try:
+        cursor.execute("PRAGMA journal_mode=WAL")
+    except sqlite3.OperationalError as exc:
+        # A read-only file (immutable, a read-only mount) stays in rollback-journal
+        # mode, in which it can still be read: a stored result is reused, and a
+        # write fails as one line (writing()).
+        if "readonly" not in str(exc):
+            raise
     cursor.close()
 
 
@@ -136,7 +207,7 @@ def make_engine(url: str) -> Engine:
             if exc.errno == errno.ENAMETOOLONG:
                 raise UsageError(f"--db: {path.parent}: name too long for the file system") from None
             raise RuntimeFault(f"{path.parent}: cannot create the database directory ({exc.strerror})") from None
-        engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000})
+        engine = create_engine(url, connect_args={"timeout": busy_timeout_s()})
         event.listen(engine, "connect", _sqlite_pragmas)
         event.listen(engine, "begin", _sqlite_begin)
         return engine
@@ -252,7 +323,7 @@ def readonly_connect(path: Path, detect_types: int = 0) -> sqlite3.Connection:
     if wal_mode and not Path(f"{path}-wal").exists():
         uri += "&immutable=1"
     try:
-        return sqlite3.connect(uri, uri=True, timeout=BUSY_TIMEOUT_MS / 1000, detect_types=detect_types)
+        return sqlite3.connect(uri, uri=True, timeout=busy_timeout_s(), detect_types=detect_types)
     except sqlite3.Error as exc:
         raise RuntimeFault(f"{path}: cannot open the database read-only ({exc})") from None
 

@@ -21,7 +21,8 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import display_url, readonly_connect, sqlite_path
+from pogo_cli.store.db import (display_url, is_locked, locked_fault, readonly_connect, require_writable,
+                               sqlite_path)
 
 VERSION_TABLE = "pogo_schema_version"
 
@@ -82,6 +83,8 @@ def inspect_schema(url: str, engine: Engine | None = None) -> SchemaState:
             finally:
                 conn.close()
         except sqlite3.DatabaseError as exc:
+            if is_locked(exc):  # another connection's EXCLUSIVE lock outlasted the busy timeout
+                raise locked_fault(path) from None
             raise UsageError(f"{path}: not a readable SQLite database ({exc})") from None
         return _classify(revision, bool(tables - {VERSION_TABLE}), str(path))
     assert engine is not None
@@ -144,6 +147,9 @@ def upgrade(engine: Engine, revision: str = "head") -> None:
     except (RuntimeFault, UsageError):
         raise
     except Exception as exc:  # a database whose rows a migration cannot read (edited by hand)
+        if is_locked(exc):
+            raise locked_fault(sqlite_path(str(engine.url)) or display_url(str(engine.url))) from None
+        require_writable(str(engine.url))  # a read-only file or folder: say so, not "the upgrade failed"
         detail = " ".join(str(exc).split())[:200]
         raise RuntimeFault(f"{display_url(str(engine.url))}: the upgrade failed ({type(exc).__name__}: "
                            f"{detail}); the database was left as it was") from None
@@ -192,6 +198,7 @@ def upgrade_database(db=None) -> tuple[str | None, str]:
             if engine is not None:
                 engine.dispose()
             return head, head
+        require_writable(url)
         engine = engine or make_engine(url)
         upgrade(engine)
         engine.dispose()

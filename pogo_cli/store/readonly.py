@@ -29,7 +29,7 @@ from pathlib import Path
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.output import JsonValue
-from pogo_cli.store.db import readonly_connect, resolve_url, sqlite_path
+from pogo_cli.store.db import is_locked, locked_fault, readonly_connect, resolve_url, sqlite_path
 
 _ALLOWED = {sqlite3.SQLITE_SELECT, sqlite3.SQLITE_READ, sqlite3.SQLITE_RECURSIVE}
 _READ_PRAGMAS = {"table_info", "table_xinfo", "table_list", "index_list", "index_info",
@@ -340,7 +340,8 @@ def _pg_refused_function(sql: str, tokens: list[tuple[str, str]]) -> str | None:
 def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], list[tuple]]:
     """(column names, rows) of one read-only query; refused forms raise UsageError."""
     url = resolve_url(db)
-    if not sql.strip():
+    # Only spaces, comments and semicolons: no statement at all (SQLite would run nothing, silently).
+    if not sql.strip() or all(token == ("punct", ";") for token in _tokens(sql, postgresql=False)):
         raise UsageError("empty query")
     kind = statement_kind(sql)
     if kind is not None:
@@ -402,6 +403,8 @@ def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], li
             raise RuntimeFault(f"query stopped after the {timeout_s:g} s time limit (--timeout)") from None
         if "readonly" in message or "read-only" in message:
             raise UsageError(f"refused: {message} (pogo sql is read-only)") from None
+        if is_locked(exc):  # a runtime condition, not a fault of the query
+            raise locked_fault(path) from None
         raise UsageError(f"SQL error: {message}") from None
     except ValueError as exc:  # sqlite3's own DATE/TIMESTAMP converters (declared types, as JSON's)
         raise RuntimeFault(f"cannot read a DATE or TIMESTAMP column's value as a date ({exc}); "
