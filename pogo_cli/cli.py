@@ -182,7 +182,8 @@ def run(
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides) if multirun else [overrides]
-    specs = [config.build_run_spec(o) for o in override_sets]  # validate all before any work
+    # validate all before any work
+    specs = config.validate_combinations("run", overrides, override_sets, config.build_run_spec)
     launchers.preflight(specs)  # a Dask scheduler that does not answer: before the database exists
     store = Store.open(db)
     where = display_url(store.url).removeprefix("sqlite:///")  # a server's password as ***
@@ -339,7 +340,7 @@ def optimum(
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
-    cfgs = [config.load(o) for o in override_sets]  # validate all before any work
+    cfgs = config.validate_combinations("optimum", overrides, override_sets, config.load)  # all before any work
     specs = [cfg if cfg.task == "control" else truth.truth_spec(cfg) for cfg in cfgs]
     opened = Store.open(db)
     store = opened if opened.read_only is None else _ReuseOnly(opened)
@@ -495,10 +496,13 @@ def _truth_extras(found) -> dict:
 
 def _truth_lines(found, width: int) -> list[str]:
     """The text lines every control and joint optimum shares: its uncertainty and how it ends."""
+    from pogo_cli.control.truth import AGREEING
+
     best = found.optimum
     if best.restart_values and math.isfinite(best.uncertainty):
+        n = len(best.restart_values)
         spread = (f"{best.uncertainty:.3g} in the reward, {best.height_uncertainty:.3g} m in max height "
-                  f"(the spread of the best of {len(best.restart_values)} independent restarts: "
+                  f"(the spread of the best {min(n, AGREEING)} of {n} independent restarts: "
                   "a regret below it is at the optimum)")
     elif not best.current:
         spread = "unknown: found by an older search; `--refresh` searches again"
@@ -575,7 +579,8 @@ def _optimum_text(spec, found, status: str) -> str:
     units = {v.name: v.unit for v in spec.space.variables}
     how = {"reused": "reused stored optimum", "stored": "stored",
            "replaced": "replaced the stored optimum",
-           "kept": "the stored optimum is as good or better; kept"}[status]
+           "kept": "the stored optimum is as good or better; kept",
+           "refreshed": "the stored optimum was stale under today's physics; searched again and replaced"}[status]
     lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
              f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
     width = max(map(len, [*found.design, "max_height", "reward"]))

@@ -628,3 +628,67 @@ def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list
 
 #: Most experiments one `pogo run -m` may expand to.
 MAX_MULTIRUN = 1000
+
+
+def validate_combinations(command: str, overrides: Sequence[str], override_sets: Sequence[Sequence[str]],
+                          build):
+    """``build(combination)`` for each combination of ``pogo COMMAND -m OVERRIDES``, in order.
+
+    A multirun gives every key to every combination, so a key that only some options of a
+    swept group have (``-m codesign=nested,as-action codesign.inner_steps=500``: as-action has
+    no inner_steps) cannot be given there. Its error says so and names the commands that do it:
+    one per option, each with only its own keys.
+    """
+    built = []
+    for combination in override_sets:
+        try:
+            built.append(build(list(combination)))
+        except UsageError as exc:
+            hint = _per_option_commands(command, overrides, override_sets, combination, str(exc))
+            if hint is None:
+                raise
+            raise UsageError(hint) from None
+    return built
+
+
+def _per_option_commands(command, overrides, override_sets, combination, message: str) -> str | None:
+    import shlex
+
+    found = re.match(r"([A-Za-z_][\w.]*): unknown config key$", message)
+    group = found.group(1).split(".")[0] if found else None
+    if group not in GROUPS:
+        return None
+    options = list(dict.fromkeys(item.split("=", 1)[1] for combo in override_sets for item in combo
+                                 if item.startswith(f"{group}=")))
+    chosen = next((item.split("=", 1)[1] for item in combination if item.startswith(f"{group}=")), None)
+    if len(options) < 2 or chosen is None:
+        return None  # the group is not swept: the key is simply unknown
+
+    def of_group(item: str) -> bool:
+        name = item.lstrip("+~").split("=", 1)[0]
+        return name == group or name.startswith(f"{group}.")
+
+    keyed = [item for item in overrides if not item.startswith(("+", "~")) and item.split("=", 1)[0]
+             .startswith(f"{group}.")]
+    others = [item for item in overrides if not of_group(item)]
+    base = [item for item in combination if not of_group(item)]
+    multi = len(override_sets) > len(options)  # other groups are swept too: keep -m for them
+    commands, owners = [], 0
+    for option in options:
+        section = compose([*base, f"{group}={option}"]).get(group)
+        own = [item for item in keyed if _has_key(section, item.split("=", 1)[0].split(".")[1:])]
+        owners += any(item.split("=", 1)[0] == found.group(1) for item in own)
+        commands.append(shlex.join(["pogo", command, *(["-m"] if multi else []), *others,
+                                    f"{group}={option}", *own]))
+    if not owners:
+        return None  # no option has the key: it is simply unknown
+    return (f"{found.group(1)}: not a key of {group}={chosen}, and a multirun gives every key to every "
+            f"combination; run one command per {group}, each with its own keys: " + "; ".join(commands))
+
+
+def _has_key(section, path: Sequence[str]) -> bool:
+    for part in path:
+        if not isinstance(section, dict) or part not in section:
+            return False
+        section = section[part]
+    return True

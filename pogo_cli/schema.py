@@ -1094,7 +1094,8 @@ def format_error(exc: ValidationError, config: Mapping[str, Any] | None = None,
         # A validator's own ValueError or assert: its words, without pydantic's
         # "Value error, " / "Assertion failed, " (a library's text, not pogo's).
         message = str((error.get("ctx") or {}).get("error") or error.get("msg", error["type"]))
-        message = message.removeprefix("Value error, ").removeprefix("Assertion failed, ")
+        # An assert's message goes on with pytest-style lines ("assert 0.5 <= 0"): its first line only.
+        message = message.removeprefix("Value error, ").removeprefix("Assertion failed, ").split("\n")[0]
     else:
         message = _describe(error)
     key = _dotted(loc, config)

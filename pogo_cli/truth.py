@@ -137,10 +137,28 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
     # A candidate another method offered (a sweep's refined grid design) is reused as is
     # only once this search has run and not beaten it.
     if stored is not None and not refresh and stored.method == METHOD:
-        return stored, stored, "reused"
+        current = current_value(spec, stored)
+        if current.value == stored.value:
+            return stored, stored, "reused"
+        # Simulated again, the stored design no longer gives its stored value: the physics
+        # changed since (0.9 meets grazing contacts with the stop). The stored optimum is stale,
+        # so it is replaced by the better of a new search and its design's value today.
+        fresh = find_optimum(spec)
+        if current.value > fresh.value:
+            fresh = current
+        store.replace_optimum(spec, fresh.ordered(spec.names))
+        return fresh, stored, "refreshed"
     fresh = find_optimum(spec)
     status = offer_optimum(spec, store, fresh)
     return (stored if status == "kept" else fresh), stored, status
+
+
+def current_value(spec: TruthSpec, optimum: Optimum) -> Optimum:
+    """``optimum`` with its design's height (m) and reward as today's simulator gives them."""
+    design = np.array([optimum.values(spec.space.names)], dtype=float)
+    found = spec.evaluate(design)
+    return replace(optimum.ordered(spec.space.names), height=float(found.heights[0]),
+                   value=float(spec.rewards(found)[0]))
 
 
 def ground_truth(problem: DesignProblem, store, *, refresh: bool = False):

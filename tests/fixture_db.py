@@ -53,8 +53,9 @@ def add_controller(store, *overrides: str) -> None:
     from pogo_cli.physics.outcomes import NAMES
     from pogo_cli.results import Recommendation
 
-    spec = build_run_spec(["task=control", "agent=ppo", "seeds.count=2", f"episodes={CONTROL_EPISODES}",
-                           *overrides])
+    # A PPO rollout (n_steps) that fits the 3 episodes of 100 steps: pogo refuses one that never updates.
+    spec = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "seeds.count=2",
+                           f"episodes={CONTROL_EPISODES}", *overrides])
     task = spec.control
     record = store.open_experiment(spec)
     t0 = datetime(2026, 1, 1, tzinfo=timezone.utc)

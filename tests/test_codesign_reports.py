@@ -246,6 +246,6 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
         "zeta 0)",
         f"gain               {stored.height / jump - 1:+.1%} in max height over the stutter",
         f"uncertainty        {stored.uncertainty:.3g} in the reward, {stored.height_uncertainty:.3g} m in max "
-        "height (the spread of the best of 2 independent restarts: a regret below it is at the optimum)",
+        "height (the spread of the best 2 of 2 independent restarts: a regret below it is at the optimum)",
         f"end                not rising when the horizon ends ({end.end_velocity:.3g} m/s)",
         "commands           100 periods of 0.01 s (optimum_points, kind command)"]

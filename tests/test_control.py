@@ -314,8 +314,19 @@ def test_simulate_actions_text_output_is_exact(capsys, tmp_path):
     ("", "the actions file is empty"),
     ("accel,accel\n1,2\n", "the column accel appears 2 times"),
     ("accel,x\n1\n", "line 2 has 1 fields, the header 2"),
-    ("accel\n" + "0\n" * 101, "101 commands, but control.horizon 1.0 s / control.dt 0.01 s is 100 periods"),
-    ("accel\n" + "1" * 200_000 + "\n", "not a valid CSV file (field larger than field limit (131072))"),
+    ("accel\n" + "0\n" * 101, "101 commands, but control.horizon 1.0 s / control.dt 0.01 s is 100 periods: "
+                             "the horizon needs 100 commands, one per period"),
+    ("accel\n" + "0\n" * 99, "99 commands, but control.horizon 1.0 s / control.dt 0.01 s is 100 periods: "
+                            "the horizon needs 100 commands, one per period"),
+    ("accel\n1\n", "1 command, but control.horizon 1.0 s / control.dt 0.01 s is 100 periods: "
+                   "the horizon needs 100 commands, one per period"),
+    ("accel\n1_000\n", "line 2: accel '1_000' is not a number"),
+    ("accel\n0\n\u0661\n", "line 3: accel '\u0661' is not a number"),
+    ("accel\n0\n\"1\n", "line 3: not a valid CSV row (a quote opened here is never closed)"),
+    ("accel\n\"1\n2\n", "line 2: not a valid CSV row (a quote opened here is never closed)"),
+    ("accel\n0\n\"1\"x\n", "line 3: not a valid CSV row (',' expected after '\"')"),
+    ("accel,note\n0,\"a\nb\"\n1,x,y\n", "line 4 has 3 fields, the header 2"),
+    ("accel\n" + "1" * 200_000 + "\n", "line 2: not a valid CSV row (field larger than field limit (131072))"),
     ("\x1b[31maccel2\n1\n", "no column accel in the header (\\x1b[31maccel2)"),
 ])
 def test_bad_actions_files_get_one_line_and_exit_2(capsys, tmp_path, content, message):
@@ -336,10 +347,10 @@ def test_actions_with_designs_or_half_a_design_are_usage_errors(capsys, tmp_path
 
 def test_actions_files_a_user_saves_oddly_still_read(capsys, tmp_path):
     path = tmp_path / "odd.csv"
-    path.write_bytes(b"\n\n\xef\xbb\xbfaccel,note\r\n-63.2,down\r\n\r\n63.2,up\r\n")
+    path.write_bytes(b"\n\n\xef\xbb\xbfaccel,note\r\n-63.2,down\r\n\r\n63.2,up\r\n" + b"0,\"rest,\r\nstill\"\r\n" * 98)
     code, out, err = run_cli(capsys, "simulate", "--actions", str(path), "--format", "json")
     assert code == 0, err
-    expected = _task().rollout([-63.2, 63.2]).outcomes["max_height"]
+    expected = _task().rollout([-63.2, 63.2] + [0.0] * 98).outcomes["max_height"]
     assert json.loads(out)["max_height"] == expected
     utf16 = tmp_path / "utf16.csv"
     utf16.write_bytes("accel\n1\n".encode("utf-16"))
@@ -351,11 +362,12 @@ def test_a_device_or_pipe_is_read_only_up_to_the_limit(capsys):
 
 
 def test_a_replay_uses_the_models_design_and_control_refuses_sections_it_never_reads(capsys, tmp_path):
-    path = _actions_file(tmp_path, [-A, A])
+    commands = [-A, A] + [0.0] * 98
+    path = _actions_file(tmp_path, commands)
     code, out, err = run_cli(capsys, "simulate", "--actions", str(path), "model.spring_k=3605", "model.zeta=0",
                              "--format", "json")
     assert code == 0, err
-    assert json.loads(out)["max_height"] == _task(design=Design(3605.0, 0.0)).rollout([-A, A]).outcomes["max_height"]
+    assert json.loads(out)["max_height"] == _task(design=Design(3605.0, 0.0)).rollout(commands).outcomes["max_height"]
     for override, why in (("reward=target", "its reward is control.reward"),
                           ("space=broad", "its design is model.spring_k and model.zeta"),
                           ("env.observation=series", "its env is ControlEnv (control.*)")):

@@ -82,7 +82,7 @@ def test_a_rollout_above_the_stored_optimum_fails_loudly(control_db, capsys, tmp
 
 def test_design_reports_leave_controllers_out(control_db, capsys):
     code, out, err = run_cli(capsys, "report", "--table", "learned-params", "--db", control_db)
-    assert code == 1 and "no finished TD3 runs" in err
+    assert code == 1 and "no finished design-task runs in the database, only 1 controller experiment" in err
     store = Store.open(control_db)
     try:
         assert store.rollout_values().run_id.nunique() == 2

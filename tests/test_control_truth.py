@@ -100,3 +100,115 @@ def test_the_truth_identity_ignores_training_only_settings():
                  "control.height_scale=0.2").config_hash == base.config_hash
     assert _task("control.reward=height").config_hash != base.config_hash
     assert _task(design=Design(3605.0, 0.0)).config_hash != base.config_hash
+
+
+# -- the search converges (issue 25, item 1) ------------------------------------------------------
+
+def _known_optimum(steps=40):
+    """A bang-bang sequence with five switches and one period at 0.94 A, the unique maximiser of
+    minus its squared distance (normalised units): what the trajectory optimum looks like."""
+    target = truth.bang_bang_commands(np.array([[1.0, 0.11, 0.3, 0.52, 0.7, 0.86]]), steps, 1.0)[0]
+    target[20] = 0.94 if target[20] > 0 else -0.94
+    return target, lambda unit: -np.sum((unit - target) ** 2, axis=1)
+
+
+def test_the_search_finds_a_constructed_optimum_and_its_restarts_agree():
+    target, objective = _known_optimum()
+    counter = truth._Counter(objective=objective, steps=target.size)
+    best, values, _ = truth._search(counter, target.size, restarts=3, seed=0, de_evaluations=3000,
+                                    switch_evaluations=600, period_evaluations=20_000, cma_evaluations=0,
+                                    switch_counts=(5, 8, 12), max_restarts=3)
+    # Within the polish's smallest step (1e-4 of A) of the optimum, in every restart.
+    assert np.max(np.abs(best - target)) < 2e-4
+    assert min(values) > -1e-7 and max(values) <= 0.0
+    assert counter.evaluations <= 3 * (3000 + 600 + 20_000)
+
+
+def test_the_search_spends_what_it_states():
+    target, objective = _known_optimum()
+    counter = truth._Counter(objective=objective, steps=target.size)
+    truth._de_bang_bang(counter, target.size, seed=1, budget=1000, switches=8)
+    # A population of 10 x 9 parameters (no Sobol rounding up to a power of two), 10 generations.
+    assert counter.evaluations == 90 * 11 <= 1000
+
+
+def test_the_search_is_at_least_as_good_as_an_exhaustive_grid_on_a_short_horizon():
+    task = _task("control.horizon=0.05")  # 5 periods
+    assert task.steps == 5
+    levels = np.linspace(-1.0, 1.0, 5)
+    grid = np.array(np.meshgrid(*[levels] * 5, indexing="ij")).reshape(5, -1).T * task.accel_max
+    grid_best = evaluate_sequences(task, grid)[0].max()
+    found = truth.find_trajectory_optimum(task, restarts=3, max_restarts=3, de_evaluations=500,
+                                          switch_evaluations=100, period_evaluations=3000)
+    assert found.value >= grid_best
+    assert len(found.restart_values) == 3 and found.uncertainty >= 0.0
+
+
+def test_more_restarts_run_until_the_best_agree(monkeypatch):
+    values = iter([1.0, 0.5, 0.9, 0.99999999, 1.0])
+    counter = truth._Counter(objective=lambda unit: np.full(unit.shape[0], next(values, 0.0)), steps=4)
+    # Each restart is one evaluation here (no DE generations, no polish): its value is the next one.
+    monkeypatch.setattr(truth, "_de_bang_bang", lambda evaluate, steps, seed, budget, switches:
+                        evaluate(np.zeros((1, steps))) and None)
+    _, found, _ = truth._search(counter, 4, restarts=2, seed=0, de_evaluations=1, switch_evaluations=0,
+                                period_evaluations=0, cma_evaluations=0, switch_counts=(1,), max_restarts=8)
+    # 1.0, 0.5, 0.9 do not agree; with 0.99999999 the best three (1.0, 0.99999999, 0.9) still do
+    # not; with the second 1.0 they do (relative spread 1e-8 <= 1e-6).
+    assert found == [1.0, 0.5, 0.9, 0.99999999, 1.0]
+    optimum = truth.TrajectoryOptimum(np.zeros(4), 1.0, 1.0, truth.METHOD, 5, 0.0, tuple(found), tuple(found))
+    assert optimum.uncertainty == pytest.approx(1e-8, abs=1e-15) and optimum.agreeing == 3
+
+
+def test_a_stored_optimum_keeps_its_restarts_and_an_older_one_is_flagged(tmp_path):
+    from pogo_cli.store import Store
+
+    task = _task()
+    store = Store.open(str(tmp_path / "restarts.db"))
+    try:
+        optimum = truth.TrajectoryOptimum(np.full(task.steps, 1.5), 0.2, 0.2, truth.METHOD, 3, 1.0,
+                                          (0.2, 0.19, 0.18), (0.2, 0.19, 0.17))
+        assert store.write_trajectory_optimum(task, optimum)
+        stored = store.find_trajectory_optimum(task)
+        assert stored.restart_values == (0.2, 0.19, 0.18) and stored.restart_heights == (0.2, 0.19, 0.17)
+        assert stored.uncertainty == pytest.approx(0.02) and stored.height_uncertainty == pytest.approx(0.03)
+        assert stored.current
+        older = truth.TrajectoryOptimum(np.zeros(task.steps), 0.1, 0.1, "cma-es ipop + de bang-bang (best: x)", 1, 0.0)
+        assert not older.current and np.isnan(older.uncertainty)
+    finally:
+        store.close()
+
+
+def test_apex_counts_the_flight_the_episode_ends_in():
+    task = _task("control.reward=apex")
+    commands = np.random.default_rng(3).uniform(-1, 1, task.steps) * task.accel_max
+    rollout = task.rollout(commands)
+    x_end, v_end, g = rollout.x[-1], rollout.xdot[-1], task.model.gravity
+    expected = rollout.outcomes["max_height"]
+    if x_end > 0.0 and v_end > 0.0:
+        expected = max(expected, x_end + v_end ** 2 / (2 * g))
+    assert rollout.episode_return == expected
+    assert evaluate_sequences(task, commands[None, :])[0][0] == expected
+    # By hand: a rod 0.3 m up, rising at 0.2 m/s, peaks 0.2^2 / (2 g) higher; a falling one does not.
+    from pogo_cli.control.task import ballistic_apex
+
+    assert ballistic_apex(0.3, 0.2, 9.8) == 0.3 + 0.04 / 19.6
+    assert ballistic_apex(0.3, -0.2, 9.8) == 0.3 and ballistic_apex(-0.001, 0.2, 9.8) == -0.001
+
+
+@pytest.mark.slow
+def test_the_nominal_trajectory_optimum_converges_and_no_single_period_change_beats_it():
+    task = _task()
+    found = truth.find_trajectory_optimum(task)
+    # The independent search of issue 25 reached 1.2 mm above 0.8.0's 0.23389 m.
+    assert found.height > 0.2350
+    assert found.agreeing >= truth.AGREEING and found.uncertainty <= truth.AGREEMENT * found.value
+    levels = np.linspace(-1.0, 1.0, 41)
+    unit = found.commands / task.accel_max
+    trials = np.repeat(unit[None, :], task.steps * (levels.size + 2), axis=0)
+    row = 0
+    for k in range(task.steps):
+        for level in [*levels, unit[k] + 1e-3, unit[k] - 1e-3]:
+            trials[row, k] = np.clip(level, -1.0, 1.0)
+            row += 1
+    best_change = evaluate_sequences(task, trials * task.accel_max)[0].max()
+    assert best_change - found.value <= max(found.uncertainty, 1e-12)

@@ -116,10 +116,10 @@ def test_a_huge_zeroblob_is_refused_quickly_and_small(db, tmp_path):
     # The child's own peak memory, VmHWM of its address space: a forked child's
     # ru_maxrss would start at this (large) test process's size.
     peak_file = tmp_path / "peak"
-    wrapper = ("import runpy, sys\n"
-               f"sys.argv = ['pogo', 'sql', 'SELECT zeroblob(200000000)', '--db', {str(db)!r}]\n"
+    # main(argv) ends with sys.exit, so the finally runs (the console script leaves by os._exit).
+    wrapper = ("from pogo_cli.cli import main\n"
                "try:\n"
-               "    runpy.run_module('pogo_cli.cli', run_name='__main__')\n"
+               f"    main(['sql', 'SELECT zeroblob(200000000)', '--db', {str(db)!r}])\n"
                "finally:\n"
                "    peak = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
                f"    open({str(peak_file)!r}, 'w').write(peak.split()[1])\n")

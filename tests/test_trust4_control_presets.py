@@ -98,6 +98,11 @@ def test_crawlab_control_experiments_keep_their_0_8_0_hashes(overrides):
     assert spec.control.config_hash == "517172326e28b8b23dff4dcfc7a04efa2ca3f1dae017a431e2489e10a393909b"
     if spec.codesign is not None:
         assert spec.codesign.config_hash == "eb7279d81f8036b263314bc3b9c1a635cbcce54518a57f5c8dc68ab913caaa7a"
+    # A stored config (no control.model: its model is the effective one) reads back as the same.
+    from pogo_cli.spec import stored_identity_hash
+
+    assert stored_identity_hash(spec.identity) == spec.config_hash
+    assert ControlTask.from_stored(spec.identity).model == spec.control.model
 
 
 def test_control_model_wins_and_a_shadowed_model_override_is_refused(capsys):

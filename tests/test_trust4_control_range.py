@@ -5,8 +5,8 @@ time (the actuator reaching the end of its travel exactly at a period's end, com
 0.049999999999999996 s) made the simulator's contact step pass over that sample. It was left NaN
 (a NaN reward and max height, exit 0 or "non-finite"), or the episode stopped one sample short
 ("stopped at sample 50 of 51"), at any stiffness where the rod is in contact then (3162 N/m
-included). ControlTask.simulate now moves such a switch onto the sample time. The step budget over
-control.horizon is the one limit, checked before anything runs.
+included). The kernel now steps back onto a grid point that floor(t / h) + 1 passed over. The step
+budget over control.horizon is the one limit, checked before anything runs.
 """
 
 import json
@@ -16,7 +16,8 @@ import pytest
 
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.config import build_run_spec, load
-from pogo_cli.control.task import ControlTask, snap_to_samples
+from pogo_cli.control.task import ControlTask
+from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged_segments
 
@@ -41,7 +42,7 @@ def test_the_issues_trajectory_simulates_every_sample_as_scipy_does():
     whole = task.rollout(FAIL + [0.0] * 95)  # went on: sample 50 was NaN, and so the max height
     assert not np.isnan(whole.x).any() and np.isfinite(whole.outcomes["max_height"])
     assert _against_scipy(task, whole) < 1e-8
-    assert whole.segment_starts[-1] == 0.05  # the switch is on the sample, not 1 ulp before it
+    assert whole.segment_starts[-1] == 0.049999999999999996  # the switch itself is as computed
 
 
 @pytest.mark.parametrize("spring_k, zeta, sign", [
@@ -60,12 +61,25 @@ def test_bang_bang_commands_that_lost_a_sample_simulate_as_scipy_does(spring_k, 
     assert _against_scipy(task, rollout) < 1e-8
 
 
-def test_only_a_switch_the_kernel_would_pass_over_moves():
-    n_sub, dt = 12, 0.001
-    starts = np.array([0.0, 0.01, 0.02, 0.04, 0.049999999999999996, 0.05000000000000001, 0.0305])
-    assert snap_to_samples(starts, dt, n_sub)
-    assert starts.tolist() == [0.0, 0.01, 0.02, 0.04, 0.05, 0.05000000000000001, 0.0305]
-    assert not snap_to_samples(starts, dt, n_sub)  # nothing left to move: bit for bit
+@pytest.mark.parametrize("n_sub", [10, 12, 14, 40])
+def test_a_switch_one_ulp_before_a_sample_leaves_no_sample_unwritten(n_sub):
+    # The kernel itself, in contact (the rod on its static compression) with a switch a rounding
+    # below each of several samples: every sample is written, and equal to the same run with the
+    # switch exactly on the sample (the two differ by 1e-17 s of a constant acceleration).
+    dt, k, m = 0.001, 5760.0, 1.178
+    x0 = -m * 9.80665 / k
+    for sample in (3, 50, 77):
+        t_switch = sample * dt
+        below = np.nextafter(t_switch, 0.0)
+        out = []
+        for start in (below, t_switch):
+            xs, vs = np.full((2, 101), np.nan)
+            written = sim.simulate_rod_outcomes_from(x0, 0.0, k, 0.0, m, 0.1, 0.1178, 9.80665, 0.0, 0.008,
+                                                     np.array([0.0, start]), np.array([0.0, 5.0]), dt, n_sub,
+                                                     xs, vs)[0]
+            assert written == 101 and not np.isnan(xs).any()
+            out.append(xs)
+        np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-15)
 
 
 def test_the_issues_replay_exits_0(capsys, tmp_path):

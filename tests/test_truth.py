@@ -105,3 +105,21 @@ def test_refresh_replaces_a_worse_stored_optimum_and_keeps_a_better_one(capsys, 
         assert conn.execute("SELECT count(*), max(value) FROM optima").fetchone() == (1, true_value)
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--refresh", "--db", db)
     assert code == 0 and "(the stored optimum is as good or better; kept)" in out.splitlines()[0]
+
+
+def test_a_stored_optimum_that_todays_physics_does_not_reproduce_is_searched_again(capsys, tmp_path):
+    # As an optimum stored before 0.9 at a design that grazes the stop: its stored height is what an
+    # older simulator gave. Reusing it would judge every learner against a wrong value.
+    db = str(tmp_path / "stale.db")
+    assert run_cli(capsys, "optimum", "space=spring", "--db", db)[0] == 0
+    with sqlite3.connect(db) as conn:
+        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
+        conn.execute("UPDATE optima SET value = value + 1.6e-7, height = height + 1.6e-7")
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "--db", db)
+    assert code == 0
+    assert "(the stored optimum was stale under today's physics; searched again and replaced)" in \
+        out.splitlines()[0]
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT count(*), max(value) FROM optima").fetchone() == (1, true_value)
+    code, out, _ = run_cli(capsys, "optimum", "space=spring", "--db", db)
+    assert code == 0 and "(reused stored optimum)" in out.splitlines()[0]

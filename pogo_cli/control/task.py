@@ -248,15 +248,9 @@ class ControlTask:
                 poss, p.sample_interval, n_sub, xs, vs, row)
 
         written = run()
-        # A switch one rounding below a sample time (the actuator reaching the end of its travel
-        # exactly at a period's end, computed as 0.049999999999999996 s) makes the kernel's contact
-        # step skip that sample: it is never written (NaN), or the episode stops one sample short.
-        # Those switches go onto the sample time itself (a change of 1e-17 s) and the episode is
-        # simulated again; an episode without such a switch is never touched (bit for bit).
-        if (written != n_samples or np.isnan(xs).any()) and snap_to_samples(starts, p.sample_interval, n_sub):
-            xs.fill(np.nan)
-            vs.fill(np.nan)
-            written = run()
+        # Every sample is written (the kernel's contact step never passes over a sample, even
+        # after a switch one rounding below it; tests/test_trust4_control_range.py): a short or
+        # NaN result is a fault, named in one line.
         if written != n_samples or np.isnan(xs).any():
             where = f"stopped at sample {written} of {n_samples}" if written != n_samples else \
                 f"left sample {int(np.flatnonzero(np.isnan(xs))[0])} of {n_samples} unwritten"
@@ -359,24 +353,6 @@ class ControlTask:
     def evaluate(self, commands) -> Outcomes:
         """Outcomes of one command sequence (one row), as for a design."""
         return Outcomes(self.rollout(commands).outcome_values[None, :])
-
-
-def snap_to_samples(starts: np.ndarray, sample_interval: float, n_sub: int) -> bool:
-    """Move, in place, each segment start (s) that the simulator's contact step would take for the
-    sample after the one it precedes by a rounding error onto that sample's time; True if any moved.
-
-    The kernel finds the next RK4 grid point as ``floor(t / h) + 1`` with ``h = sample_interval /
-    n_sub``; a ``t`` a few ulps below sample ``k`` can divide to exactly ``k n_sub``, so the grid
-    point at sample k is passed over. The time written is the kernel's own ``k * sample_interval``.
-    """
-    h = sample_interval / n_sub
-    index = np.floor(starts / h).astype(np.int64)
-    grid = (index // n_sub) * sample_interval + (index % n_sub) * h
-    skipped = (index % n_sub == 0) & (grid > starts)
-    if not skipped.any():
-        return False
-    starts[skipped] = grid[skipped]
-    return True
 
 
 def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[str, str] | None = None) -> None:

@@ -263,12 +263,13 @@ def _polish_periods(evaluate: _Counter, unit: np.ndarray, budget: int) -> np.nda
     value = float(evaluate(unit)[0])
     spent = 1
     step = POLISH_STEP
-    levels = POLISH_LEVELS
-    while step >= POLISH_MIN_STEP:
-        # Every period at every level, and at its own level plus and minus the step.
-        candidates = np.concatenate([np.repeat(levels[None, :], steps, axis=0),
-                                     (unit + step)[:, None], (unit - step)[:, None]], axis=1)
-        candidates = np.clip(candidates, -1.0, 1.0)
+    grid = True  # whether the next batch tries every period at every level too
+    while True:
+        # Every period at its own level plus and minus the step (and at every level of the grid).
+        columns = [(unit + step)[:, None], (unit - step)[:, None]]
+        if grid:
+            columns.insert(0, np.repeat(POLISH_LEVELS[None, :], steps, axis=0))
+        candidates = np.clip(np.concatenate(columns, axis=1), -1.0, 1.0)
         k_index, level_index = np.nonzero(candidates != unit[:, None])
         if k_index.size == 0 or spent + k_index.size > budget:
             break
@@ -279,9 +280,16 @@ def _polish_periods(evaluate: _Counter, unit: np.ndarray, budget: int) -> np.nda
         i = int(np.argmax(returns))
         if returns[i] > value:
             value, unit = float(returns[i]), trials[i].copy()
-        else:
+            if step < POLISH_MIN_STEP:  # the last look found more: local steps again from there
+                step, grid = POLISH_STEP, False
+            continue
+        if step >= POLISH_MIN_STEP:
             step *= 0.5
-            levels = np.array([])  # the grid was tried at this point: local steps from here on
+            grid = False  # the grid failed from here: local steps, until they are spent
+        elif not grid:
+            grid = True  # a last look at the whole grid from where the local steps ended
+        else:
+            break  # no single-period change on the grid, nor a step, gains: done
     return unit
 
 

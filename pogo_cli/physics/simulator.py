@@ -611,6 +611,11 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                     target = (i_next // n_sub) * dt + (i_next % n_sub) * h
                     if target <= t:
                         i_next += 1
+                    else:
+                        # t / h can round up past a grid point that lies just after t (a switch
+                        # one ulp before a sample): step back, or that sample is never written.
+                        while i_next > 0 and ((i_next - 1) // n_sub) * dt + ((i_next - 1) % n_sub) * h > t:
+                            i_next -= 1
                     g_q = i_next // n_sub
                     g_r = i_next % n_sub
                 target = g_q * dt + g_r * h
