@@ -436,33 +436,22 @@ def load(overrides: Sequence[str] = (), *, replay: bool = False):
     return cfg
 
 
-#: Keys of a design learner that codesign=alternating's designer never reads, and why
-#: (pogo_cli/agents/designers.py: a fresh learner spends exactly designer_evaluations per update).
-UNREAD_BY_DESIGNER = {
-    "gp": {"max_evaluations": "each design update spends codesign.designer_evaluations rollouts"},
-    "cmaes": {"restart_strategy": "each design update is one CMA-ES run of codesign.designer_evaluations "
-                                  "rollouts, never restarted",
-              "inc_popsize": "each design update is one CMA-ES run of codesign.designer_evaluations "
-                             "rollouts, never restarted"},
-    "td3": {"buffer_size": "its replay holds the codesign.designer_evaluations designs of one update",
-            "init_obs_dim": "its observation is the one-step episode's constant"},
-}
-
-
 def refuse_unread_by_designer(overrides: Sequence[str], valid) -> None:
     """Refuse an override of a designer key that codesign=alternating's designer does not read: it
     would change the experiment's identity and nothing else (the preset's value is kept, so
     stored experiments keep their hashes)."""
     if valid.codesign.name != "alternating":
         return
+    from pogo_cli.agents import unread_by_designer
+
     name = valid.codesign.designer.name
+    unread = unread_by_designer(name)
     for item in overrides:
         key = item.partition("=")[0].lstrip("+~")
         parts = key.split(".")
-        if "=" in item and len(parts) == 3 and parts[:2] == ["codesign", "designer"] \
-                and parts[2] in UNREAD_BY_DESIGNER.get(name, {}):
+        if "=" in item and len(parts) == 3 and parts[:2] == ["codesign", "designer"] and parts[2] in unread:
             raise UsageError(f"{key}: not read by codesign=alternating's designer ({name}: "
-                             f"{UNREAD_BY_DESIGNER[name][parts[2]]}); drop it")
+                             f"{unread[parts[2]]}); drop it")
 
 
 def refuse_shadowed_by_control(overrides: Sequence[str], valid, composed: dict[str, Any],

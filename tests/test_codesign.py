@@ -206,7 +206,9 @@ def test_alternating_with_the_papers_one_step_td3_designer():
 
 
 def test_as_action_cut_right_after_its_design_step_records_the_step():
-    spec = _spec("as-action", "codesign.steps=102")  # one episode of 101 steps, then a design step
+    # One episode of 101 steps, then a design step; a PPO rollout that fits (pogo refuses one
+    # that never completes).
+    spec = _spec("as-action", "codesign.steps=102", "agent.n_steps=100")
     result = train_seed(spec, 3)
     extra = _extra(result)
     assert extra["steps"].tolist() == [101.0, 1.0] and extra["budget_spent"].tolist() == [101.0, 102.0]

@@ -195,6 +195,14 @@ def test_release_0_4_0_database_resumes_every_experiment(capsys, tmp_path):
         code, _, err = run_cli(capsys, "run", *args, "n_jobs=1", "--quiet", "--db", str(db))
         assert code == 0, err
     assert counts() == before  # every experiment resumed: nothing was trained again
+    # 0.4.0's narrow optimum (3605.29 N/m, zeta 0) grazes the stop, a contact 0.4-0.8 missed: its
+    # stored 0.11682895 m is 4.2e-7 m above what its design gives today, so the first `pogo optimum`
+    # after the upgrade searches again and replaces it (the new optimum, elsewhere on the ridge, is
+    # between the two); the next one reuses the new one.
+    code, out, err = run_cli(capsys, "optimum", "space=narrow", "--format", "json", "--db", str(db))
+    first = json.loads(out)
+    assert (code, first["reused"], first["status"]) == (0, False, "refreshed"), err
+    assert 0.11682853406914993 <= first["max_height"] < 0.11682895036833298
     code, out, err = run_cli(capsys, "optimum", "space=narrow", "--format", "json", "--db", str(db))
     assert (code, json.loads(out)["reused"]) == (0, True), err
     code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "json", "--db", str(db))

@@ -134,6 +134,8 @@ def test_optimum_multirun_one_block_per_problem(capsys, tmp_path, monkeypatch):
 
     monkeypatch.setattr(truth, "find_optimum", _fake_find_optimum)
     monkeypatch.setattr(truth, "METHOD", "fake")  # the fake is the search whose results are reused
+    # The fake optimum's design does not simulate to its value; here it stands for one that does.
+    monkeypatch.setattr(truth, "current_value", lambda spec, optimum: optimum.ordered(spec.space.names))
     db = str(tmp_path / "o.db")
     code, out, err = run_cli(capsys, "optimum", "-m", "space=narrow,spring", "reward=height,target", "--db", db)
     assert (code, err) == (0, "")

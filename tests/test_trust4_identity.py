@@ -79,16 +79,16 @@ def test_a_run_in_another_variable_order_starts_its_own_experiment(tmp_path, cap
                                        "codesign.designer_evaluations rollouts, never restarted"),
     ("td3", "buffer_size=5", "td3: its replay holds the codesign.designer_evaluations designs of one update"),
 ])
-def test_a_designer_key_the_designer_does_not_read_is_refused(capsys, designer, key, why):
+def test_a_designer_key_the_designer_does_not_read_is_refused(capsys, tmp_path, designer, key, why):
     # The paper's one-step TD3 designer (README): one random design, then TD3.
     one_step = ["codesign.designer.learning_starts=1"] if designer == "td3" else []
     err = assert_usage_error(capsys, "run", "task=control", "codesign=alternating",
                              f"agent@codesign.designer={designer}", *one_step, f"codesign.designer.{key}",
-                             "--db", "unused.db")
+                             "--db", str(tmp_path / "unused.db"))
     name = key.partition("=")[0]
     assert err == (f"pogo: error: codesign.designer.{name}: not read by codesign=alternating's designer "
                    f"({why}); drop it\n")
-    assert not Path("unused.db").exists()
+    assert not (tmp_path / "unused.db").exists()
     # The keys it reads are taken, and the preset's own value of an unread one stays.
     spec = build_run_spec(["task=control", "codesign=alternating", "agent@codesign.designer=gp",
                            "codesign.designer.n_startup_trials=2"])
@@ -113,16 +113,18 @@ def test_a_designer_key_the_designer_does_not_read_is_refused(capsys, designer, 
     (["codesign=as-action", "agent=ppo", "codesign.steps=1000"],
      "agent.n_steps: a rollout of 1000 steps does not fit in the budget of codesign.steps=1000 env steps, "
      "so ppo never updates; set it to at most 999 or raise codesign.steps"),
-    # 1200 steps: 300 of training, 300 of design rollouts, 300 of training, 300 of rollouts.
+    # 1200 steps: 300 of training, 300 of design rollouts, then 600 of training (no update fits).
     (["codesign=alternating", "codesign.steps=1200", "codesign.design_every=300",
-      "codesign.designer_evaluations=3", "agent.learning_starts=600"],
-     "agent.learning_starts: 600 random steps fill the controller's 600 training steps of "
+      "codesign.designer_evaluations=3", "agent.learning_starts=900"],
+     "agent.learning_starts: 900 random steps fill the controller's 900 training steps of "
      "codesign.steps=1200 (in chunks of at most 300: codesign.design_every), so td3 never updates; "
-     "set it below 600 or raise codesign.steps or codesign.design_every"),
+     "set it below 900 or raise codesign.steps or codesign.design_every"),
 ])
-def test_a_budget_without_a_single_controller_update_is_refused(capsys, overrides, message):
-    err = assert_usage_error(capsys, "run", "task=control", *overrides, "--db", "unused.db")
+def test_a_budget_without_a_single_controller_update_is_refused(capsys, tmp_path, overrides, message):
+    db = tmp_path / "unused.db"
+    err = assert_usage_error(capsys, "run", "task=control", *overrides, "--db", str(db))
     assert err == f"pogo: error: {message}\n"
+    assert not db.exists()
 
 
 def test_the_smallest_budgets_with_an_update_are_taken():
@@ -130,13 +132,14 @@ def test_the_smallest_budgets_with_an_update_are_taken():
     assert build_run_spec(["task=control", "agent=sac", "episodes=6"]).episodes == 6  # 600 > 500 steps
     build_run_spec(["task=control", "codesign=nested", "agent=ppo", "codesign.inner_steps=1001"])
     build_run_spec(["task=control", "codesign=alternating", "codesign.steps=1200", "codesign.design_every=300",
-                    "codesign.designer_evaluations=3", "agent.learning_starts=599"])
+                    "codesign.designer_evaluations=3", "agent.learning_starts=899"])
 
 
 def test_the_alternating_chunks_are_what_its_loop_spends():
     from pogo_cli.schema import alternating_training_chunks
 
-    assert alternating_training_chunks(1200, 300, 300) == [300, 300]
+    assert alternating_training_chunks(1200, 300, 300) == [300, 300, 300]
+    assert alternating_training_chunks(1300, 300, 300) == [300, 300, 100]
     assert alternating_training_chunks(3000, 1000, 300) == [1000, 1000, 400]
     assert alternating_training_chunks(30000, 3000, 1000) == [3000] * 7 + [2000]
     assert alternating_training_chunks(500, 1000, 300) == [500]
@@ -145,9 +148,9 @@ def test_the_alternating_chunks_are_what_its_loop_spends():
 # -- a hypervolume reference no design can beat -----------------------------------------
 
 @pytest.mark.parametrize("reference", ["-1", "0"])
-def test_a_hypervolume_reference_below_a_nonnegative_outcome_is_refused(capsys, reference):
+def test_a_hypervolume_reference_below_a_nonnegative_outcome_is_refused(capsys, tmp_path, reference):
     err = assert_usage_error(capsys, "run", "reward=height-energy", "agent=nsga2",
-                             f"reward.objectives.1.reference={reference}", "--db", "unused.db")
+                             f"reward.objectives.1.reference={reference}", "--db", str(tmp_path / "u.db"))
     assert err == (f"pogo: error: reward.objectives.1.reference: {float(reference)!r} J: energy is never "
                    "below 0 J, so no design is better than this reference and every hypervolume would be 0; "
                    "give the worst energy worth counting (above 0 J)\n")

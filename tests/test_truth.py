@@ -20,7 +20,8 @@ def test_narrow_and_broad_match_the_known_ground_truth():
     assert narrow.design["spring_k"] == pytest.approx(3605.3, abs=2.0)
     assert narrow.design["zeta"] == pytest.approx(0.0, abs=1e-6)
     broad = find_optimum(truth_spec(["space=broad"]))
-    assert broad.height == pytest.approx(0.113839, abs=1e-6)
+    # 0.9 meets the stop where the broad optimum's rod grazes it: 0.8 gave 0.11383875 m there.
+    assert broad.height == pytest.approx(0.1138381, abs=1e-7)
     assert broad.design["zeta"] == pytest.approx(0.0075, abs=1e-9)
 
 

@@ -73,6 +73,22 @@ def reference_backend(name: str) -> str | None:
     return found.backends[0] if found is not None and found.backends else None
 
 
+_ONE_CMA_RUN = "each design update is one CMA-ES run of codesign.designer_evaluations rollouts, never restarted"
+#: Keys of a design learner that codesign=alternating's designer never reads, and why
+#: (agents/designers.py: a fresh learner spends exactly designer_evaluations per update).
+_UNREAD_BY_DESIGNER = {
+    "gp": {"max_evaluations": "each design update spends codesign.designer_evaluations rollouts"},
+    "cmaes": {"restart_strategy": _ONE_CMA_RUN, "inc_popsize": _ONE_CMA_RUN},
+    "td3": {"buffer_size": "its replay holds the codesign.designer_evaluations designs of one update",
+            "init_obs_dim": "its observation is the one-step episode's constant"},
+}
+
+
+def unread_by_designer(name: str) -> dict[str, str]:
+    """The agent keys learner ``name`` does not read as codesign=alternating's designer -> why."""
+    return dict(_UNREAD_BY_DESIGNER.get(name, {}))
+
+
 def learns_last_episode(name: str) -> bool:
     """Whether ``name``'s learned design is its last episode (else its recommendation)."""
     return name in LEARNERS and LEARNERS[name].learned == "last-episode"

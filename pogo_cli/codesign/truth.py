@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pogo_cli.control import truth as trajectory
 from pogo_cli.control.rollouts import evaluate_sequences
 from pogo_cli.control.truth import find_trajectory_optimum
 
@@ -83,6 +84,26 @@ class JointOptimum:
         return self.method.startswith(METHOD)
 
 
+def _bound_moves(unit: np.ndarray, max_dim: int = 4) -> list[np.ndarray]:
+    """Normalised designs near ``unit`` on the box's boundary: every coordinate kept or set to -1 or
+    +1 (all combinations but ``unit`` itself, for up to ``max_dim`` variables), else each face alone."""
+    import itertools
+
+    d = unit.shape[0]
+    if d > max_dim:
+        combos = [tuple(b if i == j else None for i in range(d)) for j in range(d) for b in (-1.0, 1.0)]
+    else:
+        combos = [c for c in itertools.product((None, -1.0, 1.0), repeat=d) if any(v is not None for v in c)]
+    moves = []
+    for combo in combos:
+        moved = unit.copy()
+        for i, bound in enumerate(combo):
+            if bound is not None:
+                moved[i] = bound
+        moves.append(moved)
+    return moves
+
+
 def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POPSIZE,
                        outer_generations: int = OUTER_GENERATIONS, inner_evaluations: int = INNER_EVALUATIONS,
                        polish_evaluations: int = POLISH_EVALUATIONS, finalists: int = FINALISTS,
@@ -125,25 +146,33 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
         if polish_evaluations > 0:
             minimize(inner, result.x, method="Nelder-Mead", bounds=[(-1.0, 1.0)] * problem.dim,
                      options={"maxfev": polish_evaluations, "xatol": 1e-6, "fatol": 0.0})
-        # A box's optimum often lies on its faces (the stiffest spring, no damping), which the
-        # searches above approach but never reach: this restart's best is tried on each face too.
+        # A box's optimum often lies on its faces or corners (the stiffest spring, no damping),
+        # which the searches above approach but never reach: this restart's best is tried with
+        # every combination of its coordinates kept or moved onto either bound (3^d - 1 points;
+        # for many variables, each face alone).
         best_unit = problem.unit(np.array(restart_best()))
-        for j in range(problem.dim):
-            for bound in (-1.0, 1.0):
-                face = best_unit.copy()
-                face[j] = bound
-                inner(face)
+        for moved in _bound_moves(best_unit):
+            inner(moved)
         restart_bests.append(restart_best())
     ranked = [key for key, _ in sorted(cache.items(), key=lambda item: item[1], reverse=True)]
     finalists_keys = list(dict.fromkeys(restart_bests + ranked[:max(1, finalists)]))
     full: dict[tuple, object] = {}
+    budgets = {k: v for k, v in trajectory_budgets.items() if v is not None}
+    # The finalists' searches run their least number of restarts; the winner's restarts then go on
+    # until they agree (at most the trajectory search's MAX_RESTARTS).
+    screening = {**budgets, "max_restarts": budgets.get("restarts", trajectory.RESTARTS)}
     for key in finalists_keys:
-        budgets = {k: v for k, v in trajectory_budgets.items() if v is not None}
-        found = find_trajectory_optimum(problem.task(np.array(key)), seed=seed, **budgets)
+        found = find_trajectory_optimum(problem.task(np.array(key)), seed=seed, **screening)
         count["rollouts"] += found.evaluations
         full[key] = found
     best_key = max(full, key=lambda k: full[k].value)
     best = full[best_key]
+    if not trajectory.restarts_agree(best.restart_values):
+        best = find_trajectory_optimum(problem.task(np.array(best_key)), seed=seed, **budgets)
+        count["rollouts"] += best.evaluations
+        if best.value < full[best_key].value:  # the same seeds: never worse, but keep the better
+            best = full[best_key]
+        full[best_key] = best
     return JointOptimum(np.array(best_key), best.commands, best.value, best.height,
                         f"{METHOD} ({len(cache)} designs; final: {best.method})"[:100], count["rollouts"],
                         time.perf_counter() - start,

@@ -293,6 +293,11 @@ def _polish_periods(evaluate: _Counter, unit: np.ndarray, budget: int) -> np.nda
     return unit
 
 
+def restarts_agree(values) -> bool:
+    """Whether the AGREEING best of ``values`` (restarts' best returns) agree to AGREEMENT."""
+    return _agree(list(values))
+
+
 def _agree(values) -> bool:
     """Whether the AGREEING best restarts' values agree to AGREEMENT (relative to the best)."""
     if len(values) < AGREEING:
