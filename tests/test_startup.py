@@ -215,7 +215,9 @@ def test_the_cache_keeps_a_bounded_number_of_entries(cache, monkeypatch):
 # -- pogo --help imports nothing heavy -----------------------------------------------
 
 def test_help_imports_no_numpy_numba_torch_or_hydra():
-    code = ("import sys; sys.argv = ['pogo', '--help']\n"
+    # The console script leaves by os._exit; here it raises SystemExit instead, so that the
+    # modules it imported can be listed after it.
+    code = ("import os, sys; sys.argv = ['pogo', '--help']; os._exit = sys.exit\n"
             "from pogo_cli.entry import main\n"
             "try:\n    main()\nexcept SystemExit:\n    pass\n"
             "sys.stderr.write(repr(sorted(m for m in ('numpy', 'numba', 'torch', 'hydra', 'omegaconf', "
