@@ -269,10 +269,6 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
         config["task"] = "design"
         config.setdefault("control", dict(CONTROL_BEFORE_0_7))
-    control = config.get("control") if isinstance(config, dict) else None
-    if isinstance(control, dict):
-        # control.model is never stored: a stored model is the effective one already (0.9).
-        control.setdefault("model", {})
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
         from pogo_cli.agents import reference_backend

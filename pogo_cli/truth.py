@@ -18,6 +18,9 @@ from pogo_cli.errors import RuntimeFault
 from pogo_cli.problem import DesignProblem, canonical_hash
 
 METHOD = "differential_evolution+nelder-mead x4"
+#: A stored optimum whose design simulates today to a reward further than this (relative) from its
+#: stored one is stale: it was found with other physics, and is searched again.
+STALE_TOLERANCE = 1e-12
 
 
 #: What an optimum depends on: the design problem (variables, model, command, reward).
@@ -138,7 +141,10 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
     # only once this search has run and not beaten it.
     if stored is not None and not refresh and stored.method == METHOD:
         current = current_value(spec, stored)
-        if current.value == stored.value:
+        # Bit for bit in practice; the tolerance only spares a design read back through JSON
+        # (PostgreSQL's JSONB, the space's own rounding) its last bits. Physics that changed
+        # moves a value far more (0.9's grazing contacts: 1e-7 m and up).
+        if abs(current.value - stored.value) <= STALE_TOLERANCE * max(1.0, abs(stored.value)):
             return stored, stored, "reused"
         # Simulated again, the stored design no longer gives its stored value: the physics
         # changed since (0.9 meets grazing contacts with the stop). The stored optimum is stale,
@@ -182,7 +188,9 @@ def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:
     if stored is None:
         store.write_optimum(problem, candidate)
         return "stored"
-    if candidate.value > stored.value:
+    # Better by more than round-off: optima often sit on a kink of the reward (where the rod
+    # begins to graze the stop), which two searches approach from either side to the last bits.
+    if candidate.value > stored.value + STALE_TOLERANCE * max(1.0, abs(stored.value)):
         store.replace_optimum(problem, candidate)
         return "replaced"
     return "kept"

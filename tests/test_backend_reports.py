@@ -33,9 +33,12 @@ def databases(tmp_path_factory, pg_server):
     store = fixture_db.build(path)
     store.write_optimum(truth_spec(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
-    # Under the search's own method name, so that `pogo optimum` reuses it (no 30 s search).
-    store.write_optimum(truth_spec(["space=codesign"]),
-                        Optimum(dict(CODESIGN), 0.1396, 0.1396, METHOD, 10, 0.5))
+    # Under the search's own method name and with its design's own height, so that `pogo optimum`
+    # reuses it (no 30 s search; one whose design does not give its value is searched again).
+    from pogo_cli.truth import current_value
+
+    codesign = truth_spec(["space=codesign"])
+    store.write_optimum(codesign, current_value(codesign, Optimum(dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
     store.close()
     from pogo_cli import sweep as sweeps
 

@@ -97,7 +97,7 @@ def test_run_resume_report_and_sql_work_on_both(db_url, capsys):
     assert "reused stored sweep 1" in run_cli(capsys, "sweep", "--resolution", "5", "--db", db_url)[1]
     code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "csv", "--db", db_url)
     assert code == 0, err
-    assert out.splitlines()[1].startswith("narrow-height-cmaes,cmaes,narrow,height,3,12,0.11682895")
+    assert out.splitlines()[1].startswith("narrow-height-cmaes,cmaes,narrow,height,3,12,0.1168288395")
     code, _, err = run_cli(capsys, "sql", "DELETE FROM runs", "--db", db_url)
     assert (code, err) == (2, "pogo: error: refused: DELETE is not allowed (pogo sql is read-only)\n")
 

@@ -339,6 +339,9 @@ def test_0_7_databases_keep_their_hashes_resume_and_take_codesign_experiments(tm
     from pogo_cli.spec import stored_identity_hash
 
     assert [stored_identity_hash(json.loads(c)) for _, c, _ in before] == [h for _, _, h in before]
+    # 0.9's views (migration 0010_view_decoding) need the upgrade; it changes no row.
+    code, _, err = run_cli(capsys, "db", "upgrade", "--db", str(db))
+    assert code == 0, err
     code, _, err = run_cli(capsys, "run", "seeds.count=2", "episodes=4", "n_jobs=1", "--quiet", "--db", str(db))
     assert code == 0, err
     code, _, err = run_cli(capsys, "run", "task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",

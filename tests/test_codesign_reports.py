@@ -88,8 +88,11 @@ def codesign_db(tmp_path_factory):
                                (top * 1.005, top * 1.004), (top * 1.005, top * 1.003))
         assert store.write_joint_optimum(problem, optimum)
         narrow = DesignProblem.from_config(cfg)
-        store.write_optimum(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.1168, 0.1168,
-                                            "differential_evolution+nelder-mead x4", 1, 0.0))
+        from pogo_cli.truth import current_value
+
+        # The search's method and its design's own height: `pogo optimum` reuses it as it is.
+        store.write_optimum(narrow, current_value(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.0, 0.0,
+                                                                  "differential_evolution+nelder-mead x4", 1, 0.0)))
         assert heights.max() <= top * 1.005
     finally:
         store.close()

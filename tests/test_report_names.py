@@ -196,7 +196,8 @@ def test_optimum_multirun_end_to_end(capsys, tmp_path):
     rows = json.loads(out)
     assert [(r["space"], r["reward"], r["reused"]) for r in rows] == [("spring", "height", False),
                                                                        ("spring", "target", False)]
-    assert rows[0]["max_height"] == pytest.approx(0.112862256, abs=1e-9)
+    # 0.8: 0.112862256 m; the spring optimum's rod grazes the stop, which 0.9 meets.
+    assert rows[0]["max_height"] == pytest.approx(0.11286132, abs=1e-8)
     assert rows[1]["reward_value"] == pytest.approx(1.0)
     with closing(sqlite3.connect(db)) as conn:
         assert conn.execute("SELECT count(*) FROM optima").fetchone() == (2,)

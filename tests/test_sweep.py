@@ -119,7 +119,7 @@ def test_pogo_optimum_searches_past_a_coarse_sweeps_candidate(capsys, tmp_path):
     assert code == 0, err
     found = json.loads(out)
     assert (found["status"], found["reused"]) == ("replaced", False)
-    assert found["max_height"] == pytest.approx(0.11383875, abs=1e-8)
+    assert found["max_height"] == pytest.approx(0.11383809, abs=1e-8)  # 0.8, missing a graze: 0.11383875
     # Now the search's own result is reused; a sweep offering a worse one keeps it.
     code, out, _ = run_cli(capsys, "optimum", "space=broad", "--db", db)
     assert out.splitlines()[0].endswith("(reused stored optimum)")
