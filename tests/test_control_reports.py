@@ -50,6 +50,14 @@ def test_the_controllers_table_is_the_hand_computation(control_db, capsys):
     assert float(values["regret_mean"]) == pytest.approx(np.mean(regret), rel=1e-12)
     assert float(values["relative_regret_median"]) == pytest.approx(np.median(regret) / optimum, rel=1e-12)
     assert float(values["optimum_height"]) == optimum_height
+    # The optimum's uncertainty: the spread of its two restarts (small budgets), stored with it.
+    with sqlite3.connect(control_db) as conn:
+        restarts = [v for (v,) in conn.execute("SELECT value FROM optimum_points WHERE kind = 'restart' "
+                                               "AND name = 'value' ORDER BY point")]
+    assert len(restarts) == 2
+    spread = max(restarts) - min(restarts)
+    assert float(values["optimum_uncertainty"]) == pytest.approx(spread, rel=1e-12, abs=1e-15)
+    assert values["seeds_at_optimum"] == str(sum(r <= spread for r in regret))
     assert float(values["stutter_height"]) == pytest.approx(0.10321464, abs=1e-8)
     assert float(values["s_per_seed"]) == pytest.approx(np.mean(walls), rel=1e-12)
     with sqlite3.connect(control_db) as conn:

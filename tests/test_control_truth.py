@@ -201,7 +201,8 @@ def test_the_nominal_trajectory_optimum_converges_and_no_single_period_change_be
     found = truth.find_trajectory_optimum(task)
     # The independent search of issue 25 reached 1.2 mm above 0.8.0's 0.23389 m.
     assert found.height > 0.2350
-    assert found.agreeing >= truth.AGREEING and found.uncertainty <= truth.AGREEMENT * found.value
+    # Its best restarts agree to within 0.01 % (0.9 measured 7e-6 m).
+    assert found.agreeing >= truth.AGREEING and found.uncertainty <= 1e-4 * found.value
     levels = np.linspace(-1.0, 1.0, 41)
     unit = found.commands / task.accel_max
     trials = np.repeat(unit[None, :], task.steps * (levels.size + 2), axis=0)

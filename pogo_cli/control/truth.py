@@ -54,17 +54,12 @@ RESTARTS = 4
 MAX_RESTARTS = 8
 AGREEING = 3
 AGREEMENT = 1e-6
-DE_EVALUATIONS = 24_000
-SWITCH_EVALUATIONS = 20_000
+DE_EVALUATIONS = 48_000
+SWITCH_EVALUATIONS = 4_000
 PERIOD_EVALUATIONS = 30_000
 CMA_EVALUATIONS = 0
-#: The switching times' first compass search, each later short one, and each round's perturbations
-#: (rollouts).
-SWITCH_COMPASS = 2_000
-SWITCH_COMPASS_SHORT = 400
-SWITCH_KICKS = 64
 #: Switch counts of the bang-bang families, cycled over the restarts.
-SWITCH_COUNTS = (8, 16, 24)
+SWITCH_COUNTS = (16, 8, 24, 12)
 SWITCHES = SWITCH_COUNTS[0]
 #: DE's population per parameter (scipy's popsize); its Latin hypercube start is exactly
 #: popsize x parameters, so the budget stated is the budget spent.
@@ -264,32 +259,11 @@ def _compass(evaluate: _Counter, params: np.ndarray, steps: int, budget: int) ->
 
 def _polish_switches(evaluate: _Counter, params: np.ndarray, steps: int, budget: int,
                      seed: int = 0) -> np.ndarray:
-    """The switching times of bang-bang ``params`` polished within ``budget`` rollouts: a compass
-    search, then an iterated local search around it (the landscape of the switching times is
-    rugged: local optima a fraction of a millimetre apart). Each round perturbs the best in a
-    batch of SWITCH_KICKS ways (one to three switches moved by about 1.5 periods, or a pair of
-    switches moved elsewhere), polishes the best of them by a short compass search and keeps it
-    if it gains. Returns the normalised sequence."""
-    rng = np.random.default_rng(seed)
-    params, value, spent = _compass(evaluate, params, steps, min(budget, SWITCH_COMPASS))
-    n = params.shape[0] - 1
-    while n > 0 and spent + SWITCH_KICKS + SWITCH_COMPASS_SHORT <= budget:
-        kicks = np.repeat(params[None, :], SWITCH_KICKS, axis=0)
-        for row in kicks:
-            if n >= 2 and rng.random() < 0.25:
-                j = rng.integers(n - 1)  # two neighbouring switches (a short pulse) moved elsewhere
-                width = row[2 + j] - row[1 + j]
-                start = rng.uniform(0.0, 1.0 - width)
-                row[1 + j], row[2 + j] = start, start + width
-            else:
-                moved = rng.choice(n, size=min(n, int(rng.integers(1, 4))), replace=False)
-                row[1 + moved] += rng.normal(0.0, 1.5 / steps, moved.size)
-        returns = evaluate(bang_bang_commands(kicks, steps, 1.0))
-        spent += SWITCH_KICKS
-        candidate, found, used = _compass(evaluate, kicks[int(np.argmax(returns))], steps, SWITCH_COMPASS_SHORT)
-        spent += used
-        if found > value:
-            params, value = candidate, found
+    """The switching times of bang-bang ``params`` polished by a compass search within ``budget``
+    rollouts; returns the normalised sequence. (An iterated local search around it, kicking one
+    to three switches by about 1.5 periods, found nothing more on the nominal and the stiffest
+    designs in 0.9's trials: the restarts' DE budget buys more.)"""
+    params, _, _ = _compass(evaluate, params, steps, budget)
     return bang_bang_commands(params, steps, 1.0)[0]
 
 

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,8 +115,8 @@ def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
 
 CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
                        "final_height_mean", "final_height_std", "regret_mean", "regret_std", "regret_unit",
-                       "relative_regret_median", "training_height_mean", "optimum_height", "stutter_height",
-                       "s_per_seed")
+                       "relative_regret_median", "training_height_mean", "optimum_height",
+                       "optimum_uncertainty", "seeds_at_optimum", "stutter_height", "s_per_seed")
 
 
 #: The unit of a control reward's return (and so of its regret), by ``control.reward``: the max
@@ -127,6 +128,16 @@ RETURN_UNITS = {"max_height": "m", "height": "m summed over periods", "efficienc
 def return_unit(task) -> str:
     """The unit of a ControlTask's episode return (RETURN_UNITS)."""
     return RETURN_UNITS[task.settings.reward]
+
+
+def _at_optimum(optimum, regret: np.ndarray) -> tuple[float, object]:
+    """The optimum's own uncertainty (the spread of its search's best restarts, the reward's unit;
+    NaN when unknown: found by an older search) and how many seeds' regret is within it (pd.NA
+    when unknown): those are at the optimum as far as the search can tell."""
+    spread = getattr(optimum, "uncertainty", math.nan)
+    if not math.isfinite(spread):
+        return math.nan, pd.NA
+    return float(spread), int(np.count_nonzero(regret <= spread))
 
 
 def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
@@ -144,8 +155,11 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
                      exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
                      float(np.mean(regret)), float(np.std(regret)), return_unit(exp.task),
                      float(np.median(relative)),
-                     float(training.mean()), exp.optimum.height, stutter, float(np.mean(exp.wall_s))))
-    return pd.DataFrame(rows, columns=list(CONTROLLERS_COLUMNS))
+                     float(training.mean()), exp.optimum.height, *_at_optimum(exp.optimum, regret), stutter,
+                     float(np.mean(exp.wall_s))))
+    frame = pd.DataFrame(rows, columns=list(CONTROLLERS_COLUMNS))
+    frame["seeds_at_optimum"] = frame["seeds_at_optimum"].astype("Int64")  # a count, blank if unknown
+    return frame
 
 
 def learning_bands(exp: ControllerExperiment, grid: np.ndarray,
