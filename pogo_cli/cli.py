@@ -291,6 +291,7 @@ def sweep(
     truth = {"stored": "stored as the optimum of this problem (reward height)",
              "replaced": "replaced a worse stored optimum of this problem (reward height)",
              "kept": "the stored optimum of this problem is as good or better; kept",
+             "refreshed": "replaced the stored optimum of this problem, stale under today's physics",
              None: f"not stored (the grid ranks by height, not reward {spec.problem.reward.name}; "
                    f"use `pogo optimum`)"}[done.truth]
     sys.stdout.write(f"ground truth: {truth}\n")
@@ -501,9 +502,16 @@ def _truth_lines(found, width: int) -> list[str]:
     best = found.optimum
     if best.restart_values and math.isfinite(best.uncertainty):
         n = len(best.restart_values)
+        m = len(getattr(best, "trajectory_values", ()))
+        if hasattr(best, "trajectory_values") and m == 0:
+            how = f"the spread of its {n} outer restarts"
+        elif m:  # a joint optimum: two searches, two spreads
+            how = (f"the larger of the spread of its {n} outer restarts and that of the best "
+                   f"{min(m, AGREEING)} of its design's {m} trajectory restarts")
+        else:
+            how = f"the spread of the best {min(n, AGREEING)} of {n} independent restarts"
         spread = (f"{best.uncertainty:.3g} in the reward, {best.height_uncertainty:.3g} m in max height "
-                  f"(the spread of the best {min(n, AGREEING)} of {n} independent restarts: "
-                  "a regret below it is at the optimum)")
+                  f"({how}: a regret below it is at the optimum)")
     elif not best.current:
         spread = "unknown: found by an older search; `--refresh` searches again"
     else:
@@ -580,7 +588,8 @@ def _optimum_text(spec, found, status: str) -> str:
     how = {"reused": "reused stored optimum", "stored": "stored",
            "replaced": "replaced the stored optimum",
            "kept": "the stored optimum is as good or better; kept",
-           "refreshed": "the stored optimum was stale under today's physics; searched again and replaced"}[status]
+           "refreshed": "the stored optimum was stale under today's physics; searched again and replaced"}.get(
+               status, status)
     lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
              f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
     width = max(map(len, [*found.design, "max_height", "reward"]))

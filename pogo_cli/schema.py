@@ -621,9 +621,7 @@ class ControlConfig(_Section):
     # g, A, V, linear spring) never reaches the design task. Left out of every dump, hence
     # of every identity and stored config: PogoConfig.model, already merged for task=control,
     # holds the effective values, as 0.8.0 stored them (hashes unchanged). A stored config
-    # never holds it: spec.upgrade_stored_config gives it {} (its model is already effective).
-    # Never stored (a stored model is the effective one already): a stored config without it
-    # reads as {}.
+    # never holds it (its model is already the effective one), so one without it reads as {}.
     model: dict[str, Any] = Field(default_factory=dict, exclude=True)
 
     @field_validator("model", mode="before")

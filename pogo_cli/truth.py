@@ -137,26 +137,34 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
     or a candidate another method offered, and the stored one is as good or better).
     """
     stored = store.find_optimum(spec.config_hash, spec.space.names)
+    stale = stored is not None and is_stale(spec, stored)
     # A candidate another method offered (a sweep's refined grid design) is reused as is
     # only once this search has run and not beaten it.
-    if stored is not None and not refresh and stored.method == METHOD:
-        current = current_value(spec, stored)
-        # Bit for bit in practice; the tolerance only spares a design read back through JSON
-        # (PostgreSQL's JSONB, the space's own rounding) its last bits. Physics that changed
-        # moves a value far more (0.9's grazing contacts: 1e-7 m and up).
-        if abs(current.value - stored.value) <= STALE_TOLERANCE * max(1.0, abs(stored.value)):
-            return stored, stored, "reused"
+    if stored is not None and not refresh and not stale and stored.method == METHOD:
+        return stored, stored, "reused"
+    if stale:
         # Simulated again, the stored design no longer gives its stored value: the physics
-        # changed since (0.9 meets grazing contacts with the stop). The stored optimum is stale,
-        # so it is replaced by the better of a new search and its design's value today.
+        # changed since (0.9 meets grazing contacts with the stop). The stored optimum is
+        # replaced by the better of a new search and its own design's value today, whatever
+        # its stored value was (that is the stale one).
         fresh = find_optimum(spec)
+        current = current_value(spec, stored)
         if current.value > fresh.value:
-            fresh = current
+            fresh = replace(current, method=METHOD)
         store.replace_optimum(spec, fresh.ordered(spec.names))
         return fresh, stored, "refreshed"
     fresh = find_optimum(spec)
     status = offer_optimum(spec, store, fresh)
     return (stored if status == "kept" else fresh), stored, status
+
+
+def is_stale(spec: TruthSpec, optimum: Optimum) -> bool:
+    """Whether a stored optimum's design no longer simulates to its stored reward (relative
+    STALE_TOLERANCE): it was found with other physics. Bit for bit in practice; the tolerance only
+    spares a design read back through JSON its last bits (0.9's grazing contacts moved optima by
+    1e-7 m and more)."""
+    current = current_value(spec, optimum)
+    return abs(current.value - optimum.value) > STALE_TOLERANCE * max(1.0, abs(optimum.value))
 
 
 def current_value(spec: TruthSpec, optimum: Optimum) -> Optimum:
@@ -188,6 +196,10 @@ def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:
     if stored is None:
         store.write_optimum(problem, candidate)
         return "stored"
+    if is_stale(problem, stored):  # found with other physics: its stored value is not to be kept
+        current = current_value(problem, stored)
+        store.replace_optimum(problem, candidate if candidate.value >= current.value else current)
+        return "refreshed"
     # Better by more than round-off: optima often sit on a kink of the reward (where the rod
     # begins to graze the stop), which two searches approach from either side to the last bits.
     if candidate.value > stored.value + STALE_TOLERANCE * max(1.0, abs(stored.value)):

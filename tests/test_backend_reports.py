@@ -77,7 +77,8 @@ def databases(tmp_path_factory, pg_server):
         orchestrate.run_experiment(codesign, store, progress=False)
         joint_optimum(codesign.codesign, store, outer_popsize=2, outer_generations=1, inner_evaluations=300,
                       polish_evaluations=2, finalists=1, outer_restarts=1, restarts=1, max_restarts=1,
-                      de_evaluations=500, switch_evaluations=50, period_evaluations=200)
+                      de_evaluations=500, switch_evaluations=50, period_evaluations=200,
+                      screen_evaluations=200, screened=1)
     finally:
         orchestrate.shutdown_workers()
         store.close()

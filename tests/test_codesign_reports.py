@@ -17,7 +17,7 @@ from test_codesign import method_overrides
 
 SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polish_evaluations=4, finalists=2,
              outer_restarts=2, restarts=2, max_restarts=2, cma_evaluations=0, de_evaluations=400,
-             switch_evaluations=50, period_evaluations=400)
+             switch_evaluations=50, period_evaluations=400, screen_evaluations=300, screened=2)
 
 
 def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bounded():
@@ -249,6 +249,6 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
         "zeta 0)",
         f"gain               {stored.height / jump - 1:+.1%} in max height over the stutter",
         f"uncertainty        {stored.uncertainty:.3g} in the reward, {stored.height_uncertainty:.3g} m in max "
-        "height (the spread of the best 2 of 2 independent restarts: a regret below it is at the optimum)",
+        "height (the spread of its 2 outer restarts: a regret below it is at the optimum)",
         f"end                not rising when the horizon ends ({end.end_velocity:.3g} m/s)",
         "commands           100 periods of 0.01 s (optimum_points, kind command)"]

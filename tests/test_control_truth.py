@@ -124,6 +124,19 @@ def test_the_search_finds_a_constructed_optimum_and_its_restarts_agree():
     assert counter.evaluations <= 3 * (3000 + 600 + 20_000)
 
 
+def test_de_and_the_switching_times_alone_find_a_bang_bang_optimum():
+    # No per-period polish (which alone solves a separable objective): DE over 5 switches and the
+    # compass search on their times must place every switch; a switch off by e periods leaves a
+    # squared distance of about 4 e.
+    steps = 40
+    target = truth.bang_bang_commands(np.array([[1.0, 0.11, 0.3, 0.52, 0.7, 0.86]]), steps, 1.0)[0]
+    counter = truth._Counter(objective=lambda unit: -np.sum((unit - target) ** 2, axis=1), steps=steps)
+    best, values, _ = truth._search(counter, steps, restarts=2, seed=0, de_evaluations=4000,
+                                    switch_evaluations=2000, period_evaluations=0, cma_evaluations=0,
+                                    switch_counts=(5,), max_restarts=2)
+    assert max(values) > -1e-9 and np.max(np.abs(best - target)) < 1e-4
+
+
 def test_the_search_spends_what_it_states():
     target, objective = _known_optimum()
     counter = truth._Counter(objective=objective, steps=target.size)
@@ -141,7 +154,8 @@ def test_the_search_is_at_least_as_good_as_an_exhaustive_grid_on_a_short_horizon
     found = truth.find_trajectory_optimum(task, restarts=3, max_restarts=3, de_evaluations=500,
                                           switch_evaluations=100, period_evaluations=3000)
     assert found.value >= grid_best
-    assert len(found.restart_values) == 3 and found.uncertainty >= 0.0
+    assert len(found.restart_values) == 3 and np.isfinite(found.uncertainty)
+    assert found.uncertainty == sorted(found.restart_values)[-1] - sorted(found.restart_values)[0]
 
 
 def test_more_restarts_run_until_the_best_agree(monkeypatch):

@@ -54,7 +54,7 @@ def test_the_issues_trajectory_simulates_every_sample_as_scipy_does():
 def test_bang_bang_commands_that_lost_a_sample_simulate_as_scipy_does(spring_k, zeta, sign):
     # Two of the 17 failures of a scan over 18 stiffnesses (100 to 1e6 N/m), 5 damping ratios
     # (0 to 10) and 83 commands (the issue's at 63 amplitudes, 20 random +-A sequences); with the
-    # switch moved onto the sample, none of the 7470 fails.
+    # kernel's fix, none of the 7470 fails.
     task = _task(spring_k, zeta)
     rollout = task.rollout([63.2 if c == "+" else -63.2 for c in sign])
     assert not np.isnan(rollout.x).any() and np.isfinite(rollout.episode_return)

@@ -124,3 +124,21 @@ def test_a_stored_optimum_that_todays_physics_does_not_reproduce_is_searched_aga
         assert conn.execute("SELECT count(*), max(value) FROM optima").fetchone() == (1, true_value)
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--db", db)
     assert code == 0 and "(reused stored optimum)" in out.splitlines()[0]
+
+
+def test_refresh_and_a_sweep_replace_a_stale_optimum_even_when_it_is_higher(capsys, tmp_path):
+    db = str(tmp_path / "stale-refresh.db")
+    assert run_cli(capsys, "optimum", "space=narrow", "--db", db)[0] == 0
+    with sqlite3.connect(db) as conn:
+        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
+        conn.execute("UPDATE optima SET value = value + 1e-7, height = height + 1e-7")
+    code, out, _ = run_cli(capsys, "optimum", "space=narrow", "--refresh", "--db", db)
+    assert code == 0 and "(the stored optimum was stale" in out.splitlines()[0]
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT value FROM optima").fetchone()[0] == pytest.approx(true_value, abs=1e-12)
+        conn.execute("UPDATE optima SET value = value + 1e-7, height = height + 1e-7")
+    code, out, _ = run_cli(capsys, "sweep", "space=narrow", "--resolution", "3", "--db", db)
+    assert code == 0 and out.splitlines()[-1] == \
+        "ground truth: replaced the stored optimum of this problem, stale under today's physics"
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT value FROM optima").fetchone()[0] == pytest.approx(true_value, abs=1e-12)

@@ -40,6 +40,10 @@ INNER_EVALUATIONS = 2000
 #: seen overall get the full trajectory search at the end (besides each restart's best).
 POLISH_EVALUATIONS = 80
 FINALISTS = 3
+#: The screening between the two: each outer restart's SCREENED best designs and every bound move
+#: get a medium trajectory search (one restart: DE with SCREEN_EVALUATIONS rollouts, its polish).
+SCREEN_EVALUATIONS = 12_000
+SCREENED = 5
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,9 @@ class JointOptimum:
     wall_s: float
     restart_values: tuple[float, ...] = field(default=())
     restart_heights: tuple[float, ...] = field(default=())
+    #: The winning design's own trajectory restarts (returns, max heights m).
+    trajectory_values: tuple[float, ...] = field(default=())
+    trajectory_heights: tuple[float, ...] = field(default=())
 
     def bounded_by(self, problem) -> list[str]:
         """The space bounds the optimum sits on (empty: an interior optimum)."""
@@ -65,23 +72,34 @@ class JointOptimum:
 
     @property
     def uncertainty(self) -> float:
-        """Best minus worst of the outer restarts' final returns (the reward's unit); NaN with
-        fewer than two. A regret below it is at the optimum, as far as the search can tell."""
-        if len(self.restart_values) < 2:
-            return math.nan
-        return float(max(self.restart_values) - min(self.restart_values))
+        """The larger of two spreads (the reward's unit): best minus worst of the outer restarts'
+        final returns (where the design search may disagree), and the spread of the winning
+        design's best trajectory restarts (control.truth; where its trajectory search may).
+        NaN with neither. A regret below it is at the optimum, as far as the search can tell."""
+        return _larger(_range(self.restart_values), trajectory.spread(self.trajectory_values))
 
     @property
     def height_uncertainty(self) -> float:
-        """Best minus worst of the outer restarts' max heights (m); NaN with fewer than two."""
-        if len(self.restart_heights) < 2:
-            return math.nan
-        return float(max(self.restart_heights) - min(self.restart_heights))
+        """The same spreads in max height (m)."""
+        order = np.argsort(self.trajectory_values)[::-1][:trajectory.AGREEING]
+        heights = np.asarray(self.trajectory_heights)[order] if len(self.trajectory_heights) > 1 else ()
+        inner = float(np.max(heights) - np.min(heights)) if len(heights) > 1 else math.nan
+        return _larger(_range(self.restart_heights), inner)
 
     @property
     def current(self) -> bool:
         """Whether this optimum was found by this release's search (not an older, weaker one)."""
         return self.method.startswith(METHOD)
+
+
+def _range(values) -> float:
+    return float(max(values) - min(values)) if len(values) > 1 else math.nan
+
+
+def _larger(a: float, b: float) -> float:
+    """The larger of two spreads, either of which may be unknown (NaN)."""
+    known = [v for v in (a, b) if math.isfinite(v)]
+    return max(known) if known else math.nan
 
 
 def _bound_moves(unit: np.ndarray, max_dim: int = 4) -> list[np.ndarray]:
@@ -107,13 +125,16 @@ def _bound_moves(unit: np.ndarray, max_dim: int = 4) -> list[np.ndarray]:
 def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POPSIZE,
                        outer_generations: int = OUTER_GENERATIONS, inner_evaluations: int = INNER_EVALUATIONS,
                        polish_evaluations: int = POLISH_EVALUATIONS, finalists: int = FINALISTS,
-                       outer_restarts: int = OUTER_RESTARTS, **trajectory_budgets) -> JointOptimum:
+                       outer_restarts: int = OUTER_RESTARTS, screen_evaluations: int = SCREEN_EVALUATIONS,
+                       screened: int = SCREENED, **trajectory_budgets) -> JointOptimum:
     """The joint optimum of a ``codesign.problem.CodesignProblem`` (see the module).
 
     The small inner search makes the outer objective a little noisy, so each restart's best is
-    polished by Nelder-Mead inside the box and moved onto each face of the box; the finalists
-    each get the full trajectory search (``trajectory_budgets``: find_trajectory_optimum's
-    keywords, None or absent: its defaults).
+    polished by Nelder-Mead inside the box and moved onto the box's faces and corners; each
+    restart's ``screened`` best designs and those bound moves are screened by a medium search,
+    and the best of those (each restart's best among them, and the ``finalists`` best overall)
+    get the full trajectory search (``trajectory_budgets``: find_trajectory_optimum's keywords,
+    None or absent: its defaults).
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -121,9 +142,12 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
     count = {"rollouts": 0}
     cache: dict[tuple, float] = {}
 
+    visited: list[tuple] = []  # every design the current restart asked for, cached ones included
+
     def inner(unit) -> float:
         design = problem.design(unit)
         key = tuple(design.tolist())
+        visited.append(key)
         if key not in cache:
             found = find_trajectory_optimum(problem.task(design), seed=seed, cma_evaluations=0,
                                             de_evaluations=inner_evaluations, switches=8, restarts=1,
@@ -132,13 +156,13 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
             cache[key] = found.value
         return -cache[key]
 
-    restart_bests = []
+    restart_designs: list[list[tuple]] = []  # each restart's designs (its own and its bound moves)
+    boundary: set[tuple] = set()
     for r in range(max(1, outer_restarts)):
-        before = set(cache)
+        visited.clear()
 
-        def restart_best() -> tuple:  # this restart's best design so far (any, if it found none new)
-            mine = [k for k in cache if k not in before] or list(cache)
-            return max(mine, key=lambda k: cache[k])
+        def restart_best() -> tuple:  # this restart's best design so far
+            return max(visited, key=lambda k: cache[k])
 
         result = differential_evolution(inner, [(-1.0, 1.0)] * problem.dim, popsize=outer_popsize,
                                         maxiter=outer_generations, tol=0.0, atol=0.0, seed=seed + r,
@@ -153,8 +177,24 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
         best_unit = problem.unit(np.array(restart_best()))
         for moved in _bound_moves(best_unit):
             inner(moved)
-        restart_bests.append(restart_best())
-    ranked = [key for key, _ in sorted(cache.items(), key=lambda item: item[1], reverse=True)]
+            boundary.add(tuple(problem.design(moved).tolist()))
+        restart_designs.append(list(dict.fromkeys(visited)))
+    # The small inner search misranks designs by a few per cent (at 11,520 N/m, zeta 0 it gives
+    # 0.291 m where the full search finds 0.318 m), so each restart's best few, and every bound
+    # move, are screened by a medium trajectory search (one restart with its polish) first.
+    medium_budgets = dict(restarts=1, max_restarts=1, de_evaluations=screen_evaluations, switches=16,
+                          switch_evaluations=max(1, screen_evaluations // 6),
+                          period_evaluations=max(1, screen_evaluations // 2))
+    medium: dict[tuple, float] = {}
+    for mine in restart_designs:
+        ranked_mine = sorted(mine, key=lambda k: cache[k], reverse=True)[:max(1, screened)]
+        for key in dict.fromkeys(ranked_mine + [k for k in mine if k in boundary]):
+            if key not in medium:
+                found = find_trajectory_optimum(problem.task(np.array(key)), seed=seed, **medium_budgets)
+                count["rollouts"] += found.evaluations
+                medium[key] = found.value
+    restart_bests = [max((k for k in mine if k in medium), key=lambda k: medium[k]) for mine in restart_designs]
+    ranked = sorted(medium, key=lambda k: medium[k], reverse=True)
     finalists_keys = list(dict.fromkeys(restart_bests + ranked[:max(1, finalists)]))
     full: dict[tuple, object] = {}
     budgets = {k: v for k, v in trajectory_budgets.items() if v is not None}
@@ -177,7 +217,8 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
                         f"{METHOD} ({len(cache)} designs; final: {best.method})"[:100], count["rollouts"],
                         time.perf_counter() - start,
                         tuple(float(full[k].value) for k in restart_bests),
-                        tuple(float(full[k].height) for k in restart_bests))
+                        tuple(float(full[k].height) for k in restart_bests),
+                        tuple(best.restart_values), tuple(best.restart_heights))
 
 
 def best_stored_result(problem, store) -> JointOptimum | None:
@@ -209,10 +250,26 @@ def stored_or_found(problem, store, *, refresh: bool = False, **budgets) -> tupl
     if result is not None and result.value > fresh.value:
         fresh = JointOptimum(result.design, result.commands, result.value, result.height,
                              f"{METHOD} (best: {result.method})"[:100], fresh.evaluations + 1, fresh.wall_s,
-                             fresh.restart_values, fresh.restart_heights)
+                             fresh.restart_values, fresh.restart_heights, fresh.trajectory_values,
+                             fresh.trajectory_heights)
     if stored is None:
         return (fresh, "stored") if store.write_joint_optimum(problem, fresh) else \
             (store.find_joint_optimum(problem), "kept")
+    if not stored.current:
+        # Found by an older search (and perhaps older physics): its design and commands are
+        # judged again today, and the better of them and this search is stored under this
+        # search's name, so that the next `pogo optimum` reuses it.
+        task = problem.task(stored.design)
+        returns, rows = evaluate_sequences(task, stored.commands[None, :])
+        if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
+            kept = JointOptimum(stored.design, stored.commands, float(returns[0]), float(rows[0][0]),
+                                f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                                fresh.wall_s, fresh.restart_values, fresh.restart_heights,
+                                fresh.trajectory_values, fresh.trajectory_heights)
+            store.write_joint_optimum(problem, kept, replace=True)
+            return kept, "kept"
+        store.write_joint_optimum(problem, fresh, replace=True)
+        return fresh, "replaced"
     if fresh.value > stored.value:
         store.write_joint_optimum(problem, fresh, replace=True)
         return fresh, "replaced"

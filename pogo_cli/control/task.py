@@ -241,13 +241,10 @@ class ControlTask:
                                             p.compression_limit, p.sample_interval, self.min_substeps)
         jit.use_for(1, n_sub * (n_samples - 1))
 
-        def run() -> int:
-            return simulator.simulate_trajectory(
-                float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
-                float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
-                poss, p.sample_interval, n_sub, xs, vs, row)
-
-        written = run()
+        written = simulator.simulate_trajectory(
+            float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
+            float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
+            poss, p.sample_interval, n_sub, xs, vs, row)
         # Every sample is written (the kernel's contact step never passes over a sample, even
         # after a switch one rounding below it; tests/test_trust4_control_range.py): a short or
         # NaN result is a fault, named in one line.

@@ -20,13 +20,16 @@ The search runs ``restarts`` independent restarts, each of them:
    change is taken until none gains (this is what finds, say, 0.94 A in one
    period of an otherwise bang-bang command).
 
-The best restart is the optimum; the spread of the restarts' values (best
-minus worst) is its own uncertainty: a learner whose regret is below it is
-"at the optimum" as far as this search can tell. CMA-ES with IPOP restarts
+The best restart is the optimum; the spread of the AGREEING best restarts'
+values (the best minus the third best) is its own uncertainty: a learner whose
+regret is below it is "at the optimum" as far as this search can tell. At
+least RESTARTS run, and more (up to MAX_RESTARTS) while those best ones do not
+agree to AGREEMENT. CMA-ES with IPOP restarts
 over the sequence itself (the ``cmaes`` package) can be added by its budget.
 
 Every batch is one parallel kernel call (control.rollouts), and every
-rollout is counted: ``evaluations`` is what the search spent. No torch, SQL or
+rollout of the search is counted: ``evaluations`` is what it spent (the
+replay of the winner, and the heights of the restarts' bests, are not). No torch, SQL or
 Hydra here.
 """
 
@@ -39,12 +42,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pogo_cli.control.rollouts import evaluate_sequences
+from pogo_cli.errors import RuntimeFault
 
 #: Stored with every optimum this search finds; an optimum stored by an older search (another
 #: method) is searched again rather than reused.
 METHOD = "de bang-bang + polish, restarts"
-#: Methods of earlier releases' searches (stored optima that are searched again, and flagged in reports).
-OLDER_METHODS = ("cma-es ipop + de bang-bang",)
 
 #: Default search budgets (rollouts) per restart: DE's across its generations, the switching times'
 #: compass search, the per-period polish; CMA-ES (off by default) across its restarts, once.
@@ -60,7 +62,6 @@ PERIOD_EVALUATIONS = 30_000
 CMA_EVALUATIONS = 0
 #: Switch counts of the bang-bang families, cycled over the restarts.
 SWITCH_COUNTS = (16, 8, 24, 12)
-SWITCHES = SWITCH_COUNTS[0]
 #: DE's population per parameter (scipy's popsize); its Latin hypercube start is exactly
 #: popsize x parameters, so the budget stated is the budget spent.
 DE_POPSIZE = 10
@@ -118,6 +119,12 @@ class TrajectoryOptimum:
     def current(self) -> bool:
         """Whether this optimum was found by this release's search (not an older, weaker one)."""
         return self.method.startswith(METHOD)
+
+
+def spread(values) -> float:
+    """The spread of the AGREEING best of ``values`` (restarts' best returns): best minus the
+    AGREEING-th best; NaN with fewer than two."""
+    return _spread(values)
 
 
 def _spread(values) -> float:
@@ -223,8 +230,11 @@ def _de_bang_bang(evaluate: _Counter, steps: int, seed: int, budget: int, switch
         return -returns
 
     generations = budget // population - 1  # the initial population, then whole generations
-    if generations < 1:
-        objective(np.random.default_rng(seed).uniform(0.0, 1.0, (dim, max(1, budget))) * 2.0 - 1.0)
+    if generations < 1:  # too small a budget for DE: that many random candidates
+        if budget < 1:
+            return None
+        rng = np.random.default_rng(seed)
+        objective(np.vstack([rng.uniform(-1.0, 1.0, (1, budget)), rng.uniform(0.0, 1.0, (switches, budget))]))
         return best["params"]
     differential_evolution(objective, [(-1.0, 1.0)] + [(0.0, 1.0)] * switches, popsize=DE_POPSIZE,
                            maxiter=generations, tol=0.0, atol=0.0, seed=seed, vectorized=True,
@@ -257,8 +267,7 @@ def _compass(evaluate: _Counter, params: np.ndarray, steps: int, budget: int) ->
     return params, value, spent
 
 
-def _polish_switches(evaluate: _Counter, params: np.ndarray, steps: int, budget: int,
-                     seed: int = 0) -> np.ndarray:
+def _polish_switches(evaluate: _Counter, params: np.ndarray, steps: int, budget: int) -> np.ndarray:
     """The switching times of bang-bang ``params`` polished by a compass search within ``budget``
     rollouts; returns the normalised sequence. (An iterated local search around it, kicking one
     to three switches by about 1.5 periods, found nothing more on the nominal and the stiffest
@@ -333,10 +342,13 @@ def _search(evaluate: _Counter, steps: int, *, restarts: int, seed: int, de_eval
             _cma_ipop(evaluate, steps, seed, evaluate.evaluations + cma_evaluations)
         if switch_evaluations > 0 and params is not None:
             evaluate.search = f"restart {r + 1}: switching times"
-            _polish_switches(evaluate, params, steps, switch_evaluations, seed=seed + r)
+            _polish_switches(evaluate, params, steps, switch_evaluations)
         if period_evaluations > 0:
             evaluate.search = f"restart {r + 1}: per-period polish"
             _polish_periods(evaluate, evaluate.restart_commands, period_evaluations)
+        if evaluate.restart_commands is None:
+            raise RuntimeFault("the trajectory search found no command sequence with a finite return "
+                               f"(restart {r + 1}); please report it")
         values.append(evaluate.restart_value)
         sequences.append(evaluate.restart_commands.copy())
         r += 1
@@ -409,6 +421,19 @@ def stored_or_found(task, store, *, refresh: bool = False) -> tuple[TrajectoryOp
     if stored is None:
         return (fresh, "stored") if store.write_trajectory_optimum(task, fresh) else \
             (store.find_trajectory_optimum(task), "kept")
+    if not stored.current:
+        # Found by an older search, and perhaps simulated with older physics (0.9 meets grazing
+        # contacts): its commands are judged again today, and the better of them and this search
+        # is stored under this search's name, so that the next `pogo optimum` reuses it.
+        returns, rows = evaluate_sequences(task, stored.commands[None, :])
+        if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
+            kept = TrajectoryOptimum(stored.commands, float(returns[0]), float(rows[0][0]),
+                                     f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                                     fresh.wall_s, fresh.restart_values, fresh.restart_heights)
+            store.write_trajectory_optimum(task, kept, replace=True)
+            return kept, "kept"
+        store.write_trajectory_optimum(task, fresh, replace=True)
+        return fresh, "replaced"
     if fresh.value > stored.value:
         store.write_trajectory_optimum(task, fresh, replace=True)
         return fresh, "replaced"

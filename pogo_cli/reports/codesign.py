@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.reports.control import replays
 
 TIE = 1e-12
 SMOOTHING_EPISODES = 10
@@ -220,6 +221,6 @@ def best_final_rollout(store, exp: CodesignExperiment):
     commands = mine[(mine.kind == "period") & (mine.name == "command")].sort_values("index").value.to_numpy()
     stored_x = mine[(mine.kind == "sample") & (mine.name == "x")].sort_values("index").value.to_numpy()
     rollout = exp.problem.task(exp.designs[best]).rollout(commands)
-    if not np.array_equal(rollout.x, stored_x):
+    if not replays(rollout.x, stored_x):
         raise RuntimeFault(f"{exp.name}: seed {seed}'s stored final rollout does not replay from its commands")
     return rollout, seed

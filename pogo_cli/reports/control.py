@@ -177,6 +177,17 @@ def learning_bands(exp: ControllerExperiment, grid: np.ndarray,
     return tuple(np.percentile(stacked, q, axis=0) for q in (50, 25, 75))
 
 
+#: How far (m) a replayed rollout may lie from its stored samples: bit for bit on the same release,
+#: up to a few 1e-6 m for a rollout stored before 0.9 whose rod grazed the compression stop (a
+#: contact 0.8 missed); a different trajectory is centimetres away.
+REPLAY_TOLERANCE = 1e-5
+
+
+def replays(x: np.ndarray, stored_x: np.ndarray) -> bool:
+    """Whether replayed samples ``x`` (m) are the stored ones (same length, within REPLAY_TOLERANCE)."""
+    return x.shape == stored_x.shape and bool(np.all(np.abs(x - stored_x) <= REPLAY_TOLERANCE))
+
+
 def best_rollout(store, exp: ControllerExperiment):
     """The rollout (control.task.Rollout) of the seed whose evaluation return is highest, replayed
     from its stored commands (and checked against its stored samples), and that seed."""
@@ -187,6 +198,6 @@ def best_rollout(store, exp: ControllerExperiment):
     commands = mine[(mine.kind == "period") & (mine.name == "command")].sort_values("index").value.to_numpy()
     stored_x = mine[(mine.kind == "sample") & (mine.name == "x")].sort_values("index").value.to_numpy()
     rollout = exp.task.rollout(commands)
-    if not np.array_equal(rollout.x, stored_x):
+    if not replays(rollout.x, stored_x):
         raise RuntimeFault(f"{exp.name}: seed {seed}'s stored rollout does not replay from its commands")
     return rollout, seed

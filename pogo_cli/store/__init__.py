@@ -121,23 +121,27 @@ class ExperimentRecord:
     created: bool
 
 
+#: optimum_points names of a search's restarts (kind ``restart``, point = restart): each one's best
+#: return (``value``, the reward's unit) and max height (``height``, m); for a joint optimum also its
+#: winning design's trajectory restarts (``trajectory_value``, ``trajectory_height``).
+_RESTART_FIELDS = (("value", "restart_values"), ("height", "restart_heights"),
+                   ("trajectory_value", "trajectory_values"), ("trajectory_height", "trajectory_heights"))
+
 
 def _restart_rows(optimum_id: int, optimum) -> list[dict]:
-    """optimum_points rows of a search's independent restarts (kind ``restart``, point = restart):
-    its best return (name ``value``, the reward's unit) and max height (name ``height``, m)."""
+    """optimum_points rows of a search's independent restarts (see _RESTART_FIELDS)."""
     return [{"optimum_id": optimum_id, "point": r, "kind": "restart", "name": name, "value": float(v)}
-            for name, values in (("value", optimum.restart_values), ("height", optimum.restart_heights))
-            for r, v in enumerate(values)]
+            for name, attribute in _RESTART_FIELDS for r, v in enumerate(getattr(optimum, attribute, ()))]
 
 
-def _restart_points(conn, optimum_id: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The restarts' (values, heights) of a stored optimum (empty: stored before 0.9, or no search)."""
+def _restart_points(conn, optimum_id: int, fields: int = 2) -> tuple[tuple[float, ...], ...]:
+    """The restarts' values of a stored optimum, in _RESTART_FIELDS' order, its first ``fields``
+    (empty: stored before 0.9, or no search)."""
     rows = conn.execute(select(OptimumPoint.point, OptimumPoint.name, OptimumPoint.value).where(
         OptimumPoint.optimum_id == optimum_id, OptimumPoint.kind == "restart")
         .order_by(OptimumPoint.point)).all()
-    values = tuple(float(v) for _, name, v in rows if name == "value")
-    heights = tuple(float(v) for _, name, v in rows if name == "height")
-    return values, heights
+    return tuple(tuple(float(v) for _, name, v in rows if name == wanted)
+                 for wanted, _ in _RESTART_FIELDS[:fields])
 
 class Store:
     """A pogo database at ``url`` whose schema has been checked (and created if new)."""
@@ -704,7 +708,7 @@ class Store:
             points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
                 OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
                 OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
-            restarts = _restart_points(conn, row.id)
+            restarts = _restart_points(conn, row.id, fields=4)
         commands = np.array([value for _, value in points], dtype=float)
         if [point for point, _ in points] != list(range(problem.episode_steps)) or \
                 set(row.design) != set(problem.names):
