@@ -142,3 +142,19 @@ def test_refresh_and_a_sweep_replace_a_stale_optimum_even_when_it_is_higher(caps
         "ground truth: replaced the stored optimum of this problem, stale under today's physics"
     with sqlite3.connect(db) as conn:
         assert conn.execute("SELECT value FROM optima").fetchone()[0] == pytest.approx(true_value, abs=1e-12)
+
+
+def test_a_report_against_a_stale_optimum_says_so_and_names_the_refresh(capsys, tmp_path):
+    db = str(tmp_path / "stale-report.db")
+    assert run_cli(capsys, "run", "agent=random", "episodes=5", "seeds.count=1", "n_jobs=1", "--quiet",
+                   "--db", db)[0] == 0
+    assert run_cli(capsys, "optimum", "--db", db)[0] == 0
+    code, _, err = run_cli(capsys, "report", "--table", "learners", "--db", db)
+    assert code == 0 and "older physics" not in err
+    with sqlite3.connect(db) as conn:
+        conn.execute("UPDATE optima SET value = value + 1e-7, height = height + 1e-7")
+        stale = conn.execute("SELECT height FROM optima").fetchone()[0]
+    code, _, err = run_cli(capsys, "report", "--table", "learners", "--db", db)
+    assert code == 0
+    assert (f"the stored optimum of space=narrow (max height {stale:.9g} m) was found with older physics: "
+            "its design gives ") in err and "run `pogo optimum space=narrow --refresh`" in err

@@ -300,7 +300,32 @@ class ReportData:
 
         store = self._require_store("optima")
         identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
-        return store.find_optimum(truth_hash(identity))
+        found = store.find_optimum(truth_hash(identity))
+        if found is not None:
+            from pogo_cli.problem import DesignProblem
+
+            self._note_if_stale(lambda: DesignProblem.from_stored(config), found)
+        return found
+
+    def _note_if_stale(self, problem_of, found) -> None:
+        """A note (once per optimum) when a stored design optimum's design no longer simulates to
+        its stored value: found with older physics (before 0.9's grazing contacts), so regrets
+        against it are off by that much. ``problem_of`` builds its DesignProblem."""
+        from pogo_cli.errors import UsageError
+        from pogo_cli.truth import current_value, is_stale
+
+        try:
+            problem = problem_of()
+            stale = is_stale(problem, found)
+        except (UsageError, KeyError, TypeError, ValueError):  # a config today's pogo cannot rebuild
+            return
+        if stale:
+            today = current_value(problem, found).height
+            self.note(("stale-optimum", problem.config_hash),
+                      f"the stored optimum of space={problem.space.name} (max height {found.height:.9g} m) was "
+                      f"found with older physics: its design gives {today:.9g} m today; run `pogo optimum "
+                      f"space={problem.space.name} --refresh` (with the experiment's overrides) to judge against "
+                      "today's")
 
     def optimum_for(self, overrides: list[str], what: str):
         """The stored optimum of these overrides (with the report's own), or MissingData naming the command.
@@ -317,6 +342,7 @@ class ReportData:
         if found is None:
             raise MissingData(f"{what}: no stored optimum of {' '.join(overrides)}; run "
                               f"`{shlex.join(['pogo', 'optimum', *merged])}`")
+        self._note_if_stale(lambda: spec, found)
         return spec, found
 
     @cached_property
