@@ -621,8 +621,16 @@ class ControlConfig(_Section):
     # g, A, V, linear spring) never reaches the design task. Left out of every dump, hence
     # of every identity and stored config: PogoConfig.model, already merged for task=control,
     # holds the effective values, as 0.8.0 stored them (hashes unchanged). A stored config
-    # never holds it (its model is already the effective one), so one without it reads as {}.
-    model: dict[str, Any] = Field(default_factory=dict, exclude=True)
+    # never holds it (its model is already the effective one), so one without it reads as {}
+    # (_stored_without_model); a composed config always has it (conf/control/*.yaml).
+    model: dict[str, Any] = Field(exclude=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _stored_without_model(cls, values: Any) -> Any:
+        if isinstance(values, Mapping) and "model" not in values:
+            return {**values, "model": {}}
+        return values
 
     @field_validator("model", mode="before")
     @classmethod

@@ -159,10 +159,13 @@ def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
 
 
 def is_stale(spec: TruthSpec, optimum: Optimum) -> bool:
-    """Whether a stored optimum's design no longer simulates to its stored reward (relative
-    STALE_TOLERANCE): it was found with other physics. Bit for bit in practice; the tolerance only
-    spares a design read back through JSON its last bits (0.9's grazing contacts moved optima by
-    1e-7 m and more)."""
+    """Whether a stored optimum that a simulation found (this search, or a sweep's refined grid
+    design) no longer simulates to its stored reward (relative STALE_TOLERANCE): it was found with
+    other physics. Bit for bit in practice; the tolerance only spares a design read back through
+    JSON its last bits (0.9's grazing contacts moved optima by 1e-7 m and more). An optimum put
+    there by other means (a method pogo does not know) is taken as it is."""
+    if not (optimum.method == METHOD or optimum.method.startswith("grid ")):
+        return False
     current = current_value(spec, optimum)
     return abs(current.value - optimum.value) > STALE_TOLERANCE * max(1.0, abs(optimum.value))
 

@@ -113,7 +113,10 @@ def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_
     store = Store.open(str(db))
     try:
         with sqlite3.connect(db) as conn:
-            conn.execute("UPDATE optima SET value = -1.0")  # the stored optimum is below the rollouts
+            # The stored optimum is below the rollouts: its value, and its commands (held still),
+            # which an optimum of an older search is judged by again.
+            conn.execute("UPDATE optima SET value = -1.0")
+            conn.execute("UPDATE optimum_points SET value = 0.0 WHERE kind = 'command'")
         found, status = truth.stored_or_found(task, store, refresh=True)
         rollouts = store.controller_commands(task)
     finally:

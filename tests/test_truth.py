@@ -97,9 +97,13 @@ def test_refresh_replaces_a_worse_stored_optimum_and_keeps_a_better_one(capsys, 
 
     db = str(tmp_path / "o.db")
     assert run_cli(capsys, "optimum", "space=spring", "--db", db)[0] == 0
+    # A worse design with its own true height (a corrupted value would be stale, not worse).
+    worse = truth_spec(["space=spring"]).evaluate(np.array([[3000.0]])).heights[0]
     with sqlite3.connect(db) as conn:
         true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
-        conn.execute("UPDATE optima SET value = value - 0.001, height = height - 0.001")
+        conn.execute("UPDATE optima SET design = ?, value = ?, height = ?",
+                     (json.dumps({"spring_k": 3000.0}), worse, worse))
+    assert worse < true_value - 0.001
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--refresh", "--db", db)
     assert code == 0 and "(replaced the stored optimum)" in out.splitlines()[0]
     with sqlite3.connect(db) as conn:

@@ -92,6 +92,18 @@ class JointOptimum:
         return self.method.startswith(METHOD)
 
 
+def _restart_results(restart_designs, full) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Each outer restart's final (return, max height m): the best full trajectory search among
+    the designs that restart visited (a design two restarts both reached counts for both)."""
+    values, heights = [], []
+    for mine in restart_designs:
+        searched = [full[k] for k in mine if k in full]
+        top = max(searched, key=lambda found: found.value)
+        values.append(float(top.value))
+        heights.append(float(top.height))
+    return tuple(values), tuple(heights)
+
+
 def _range(values) -> float:
     return float(max(values) - min(values)) if len(values) > 1 else math.nan
 
@@ -214,10 +226,10 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
             best = full[best_key]
         full[best_key] = best
     return JointOptimum(np.array(best_key), best.commands, best.value, best.height,
-                        f"{METHOD} ({len(cache)} designs; final: {best.method})"[:100], count["rollouts"],
+                        f"{METHOD} ({len(cache)} designs, {len(best.restart_values)} final restarts)"[:100],
+                        count["rollouts"],
                         time.perf_counter() - start,
-                        tuple(float(full[k].value) for k in restart_bests),
-                        tuple(float(full[k].height) for k in restart_bests),
+                        *_restart_results(restart_designs, full),
                         tuple(best.restart_values), tuple(best.restart_heights))
 
 

@@ -319,8 +319,10 @@ class ReportData:
             stale = is_stale(problem, found)
         except (UsageError, KeyError, TypeError, ValueError):  # a config today's pogo cannot rebuild
             return
-        if stale:
-            today = current_value(problem, found).height
+        today = current_value(problem, found).height if stale else None
+        # Only a stored value above today's is worth a note: one below it makes a learner beat
+        # the optimum, which the reports refuse in one line naming the refresh already.
+        if stale and today < found.height:
             self.note(("stale-optimum", problem.config_hash),
                       f"the stored optimum of space={problem.space.name} (max height {found.height:.9g} m) was "
                       f"found with older physics: its design gives {today:.9g} m today; run `pogo optimum "
