@@ -210,9 +210,17 @@ def test_apex_counts_the_flight_the_episode_ends_in():
 
 
 @pytest.mark.slow
-def test_the_nominal_trajectory_optimum_converges_and_no_single_period_change_beats_it():
+def test_the_nominal_trajectory_optimum_converges_and_no_single_period_change_beats_it(tmp_path):
+    from pogo_cli.store import Store
+
     task = _task()
-    found = truth.find_trajectory_optimum(task)
+    store = Store.open(str(tmp_path / "nominal.db"))
+    try:  # the optimum as `pogo optimum task=control` stores it, read back
+        found, status = truth.stored_or_found(task, store)
+        assert status == "stored"
+        found = store.find_trajectory_optimum(task)
+    finally:
+        store.close()
     # The independent search of issue 25 reached 1.2 mm above 0.8.0's 0.23389 m.
     assert found.height > 0.2350
     # Its best restarts agree to within 0.01 % (0.9 measured 7e-6 m).
