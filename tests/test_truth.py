@@ -112,14 +112,21 @@ def test_refresh_replaces_a_worse_stored_optimum_and_keeps_a_better_one(capsys, 
     assert code == 0 and "(the stored optimum is as good or better; kept)" in out.splitlines()[0]
 
 
+def _shift_stored_optimum(db: str, delta: float) -> float:
+    """Move the stored optimum's value and height by ``delta`` m (as older physics left them);
+    returns its true value."""
+    with sqlite3.connect(db) as conn:
+        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
+        conn.execute("UPDATE optima SET value = value + ?, height = height + ?", (delta, delta))
+    return true_value
+
+
 def test_a_stored_optimum_that_todays_physics_does_not_reproduce_is_searched_again(capsys, tmp_path):
     # As an optimum stored before 0.9 at a design that grazes the stop: its stored height is what an
     # older simulator gave. Reusing it would judge every learner against a wrong value.
     db = str(tmp_path / "stale.db")
     assert run_cli(capsys, "optimum", "space=spring", "--db", db)[0] == 0
-    with sqlite3.connect(db) as conn:
-        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
-        conn.execute("UPDATE optima SET value = value + 1.6e-7, height = height + 1.6e-7")
+    true_value = _shift_stored_optimum(db, 1.6e-7)
     code, out, _ = run_cli(capsys, "optimum", "space=spring", "--db", db)
     assert code == 0
     assert "(the stored optimum was stale under today's physics; searched again and replaced)" in \
@@ -133,9 +140,7 @@ def test_a_stored_optimum_that_todays_physics_does_not_reproduce_is_searched_aga
 def test_refresh_and_a_sweep_replace_a_stale_optimum_even_when_it_is_higher(capsys, tmp_path):
     db = str(tmp_path / "stale-refresh.db")
     assert run_cli(capsys, "optimum", "space=narrow", "--db", db)[0] == 0
-    with sqlite3.connect(db) as conn:
-        true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
-        conn.execute("UPDATE optima SET value = value + 1e-7, height = height + 1e-7")
+    true_value = _shift_stored_optimum(db, 1e-7)
     code, out, _ = run_cli(capsys, "optimum", "space=narrow", "--refresh", "--db", db)
     assert code == 0 and "(the stored optimum was stale" in out.splitlines()[0]
     with sqlite3.connect(db) as conn:

@@ -26,6 +26,16 @@ jit.compiled_name(globals(), "prange", lambda: __import__("numba").prange)
 
 
 @jit.kernel(cache=True)
+def ballistic_apex(x_end, v_end, gravity):
+    """The height (m) a rod in flight at ``x_end`` > 0 m, rising at ``v_end`` > 0 m/s, reaches
+    with the actuator at rest (a parabola under ``gravity`` m/s^2); ``x_end`` otherwise (on the
+    ground or falling: no flight left to count)."""
+    if x_end > 0.0 and v_end > 0.0 and gravity > 0.0:
+        return x_end + v_end * v_end / (2.0 * gravity)
+    return x_end
+
+
+@jit.kernel(cache=True)
 def _one_rollout(commands, period_starts, actuator_start, accel_max, velocity_max, low, high, x0, v0,
                  alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit, dt, n_sub, spp,
                  reward, landings, row):
@@ -76,15 +86,8 @@ def _one_rollout(commands, period_starts, actuator_start, accel_max, velocity_ma
         return total
     if reward == 2:
         return row[0] / row[2] if row[2] > 0.0 else 0.0
-    if reward == 3:
-        # As ControlTask.step_reward's apex: a rod still rising in flight at the end counts the
-        # apex of that flight with the actuator at rest.
-        x_end = xs[end * spp]
-        v_end = vs[end * spp]
-        apex = x_end
-        if x_end > 0.0 and v_end > 0.0 and gravity > 0.0:
-            apex = x_end + v_end * v_end / (2.0 * gravity)
-        return max(row[0], apex) + 0.0
+    if reward == 3:  # as ControlTask.step_reward's apex
+        return max(row[0], ballistic_apex(xs[end * spp], vs[end * spp], gravity)) + 0.0
     return row[0] + 0.0  # as Reward("height"): -0.0 becomes 0.0
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pogo_cli.control import actuator
+from pogo_cli.control.rollouts import ballistic_apex  # one definition for the kernel and the env
 from pogo_cli.physics import jit
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
@@ -28,15 +29,6 @@ from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.rewards import Reward
 
 REWARDS = ("max_height", "height", "efficiency", "apex")
-
-
-def ballistic_apex(x_end: float, v_end: float, gravity: float) -> float:
-    """The height (m) a rod in flight at ``x_end`` > 0 m, rising at ``v_end`` > 0 m/s, reaches
-    with the actuator at rest (a parabola under ``gravity`` m/s^2); ``x_end`` otherwise (on the
-    ground or falling: no flight left to count)."""
-    if x_end > 0.0 and v_end > 0.0 and gravity > 0.0:
-        return x_end + v_end * v_end / (2.0 * gravity)
-    return x_end
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,7 @@ class TrajectoryOptimum:
         """The spread (the reward's unit) of the AGREEING best restarts' returns: the best minus
         the AGREEING-th best (of all of them if fewer); NaN with fewer than two restarts. A regret
         below it is at the optimum, as far as the search can tell."""
-        return _spread(self.restart_values)
+        return spread(self.restart_values)
 
     @property
     def height_uncertainty(self) -> float:
@@ -124,10 +124,6 @@ class TrajectoryOptimum:
 def spread(values) -> float:
     """The spread of the AGREEING best of ``values`` (restarts' best returns): best minus the
     AGREEING-th best; NaN with fewer than two."""
-    return _spread(values)
-
-
-def _spread(values) -> float:
     if len(values) < 2:
         return math.nan
     ranked = sorted(values, reverse=True)[:AGREEING]
@@ -314,15 +310,10 @@ def _polish_periods(evaluate: _Counter, unit: np.ndarray, budget: int) -> np.nda
 
 
 def restarts_agree(values) -> bool:
-    """Whether the AGREEING best of ``values`` (restarts' best returns) agree to AGREEMENT."""
-    return _agree(list(values))
-
-
-def _agree(values) -> bool:
     """Whether the AGREEING best restarts' values agree to AGREEMENT (relative to the best)."""
     if len(values) < AGREEING:
         return False
-    return _spread(values) <= AGREEMENT * max(abs(max(values)), 1e-300)
+    return spread(values) <= AGREEMENT * max(abs(max(values)), 1e-300)
 
 
 def _search(evaluate: _Counter, steps: int, *, restarts: int, seed: int, de_evaluations: int,
@@ -332,7 +323,7 @@ def _search(evaluate: _Counter, steps: int, *, restarts: int, seed: int, de_eval
     each restart's best value and its sequence."""
     values, sequences = [], []
     r = 0
-    while r < max(1, restarts) or (r < max(restarts, max_restarts) and not _agree(values)):
+    while r < max(1, restarts) or (r < max(restarts, max_restarts) and not restarts_agree(values)):
         evaluate.new_restart()
         switches = int(switch_counts[r % len(switch_counts)])
         evaluate.search = f"restart {r + 1}: de bang-bang ({switches} switches)"
