@@ -38,11 +38,11 @@ def _episodes(env, actions) -> None:
 def run() -> dict:
     import torch
 
-    from pogo_cli.agents import train_seed
-    from pogo_cli.agents.controllers import build_controller
+    from pogo_cli.learners import train_seed
+    from pogo_cli.learners.controllers import build_controller
     from pogo_cli.codesign.budget import BudgetedEnv, StepLedger
     from pogo_cli.codesign.methods import DesignAsActionEnv
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.config.loader import build_run_spec
     from pogo_cli.control.env import ControlEnv
     from pogo_cli.physics import jit
 
@@ -70,7 +70,7 @@ def run() -> dict:
     print(f"DesignAsActionEnv.step (101 a run):  {as_action_s * 1e6:7.1f} us ({as_action_s / bare_s:.2f}x)")
     results = {"env_step_us": bare_s * 1e6, "ledger_step_us": ledger_s * 1e6, "as_action_step_us": as_action_s * 1e6}
 
-    from pogo_cli.agents.td3 import denormals_flushed
+    from pogo_cli.learners.td3 import denormals_flushed
 
     baselines = {}
     for agent in ("td3", "ppo"):

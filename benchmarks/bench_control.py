@@ -56,8 +56,8 @@ def _train(agent: str, env, steps: int) -> float:
     """Wall time (s) of ``steps`` env steps of the control preset's learner (SB3, one torch thread)."""
     import torch
 
-    from pogo_cli.agents.controllers import build_controller
-    from pogo_cli.config import load
+    from pogo_cli.learners.controllers import build_controller
+    from pogo_cli.config.loader import load
 
     torch.set_num_threads(1)
     settings = load(["task=control", f"agent={agent}"]).agent
@@ -68,7 +68,7 @@ def _train(agent: str, env, steps: int) -> float:
 
 
 def run() -> dict:
-    from pogo_cli.config import load
+    from pogo_cli.config.loader import load
     from pogo_cli.control.env import ControlEnv
     from pogo_cli.control.rollouts import evaluate_sequences
     from pogo_cli.control.task import ControlTask

@@ -33,7 +33,7 @@ def _use_old_path() -> None:
 
     from pogo_cli.physics import simulator
     from pogo_cli.physics.command import JumpCommand
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     def simulator_05(self, params, command, min_substeps=simulator.DEFAULT_SUBSTEPS):
         # 0.5's Simulator: JumpCommand.build and numpy samples (the same bits as the compiled builder).
@@ -67,8 +67,8 @@ def _per_design(problem, designs, batch: int, repeats: int = 3) -> float:
 def _child(mode: str) -> dict:
     if mode == "old":
         _use_old_path()
-    from pogo_cli.config import load_problem
-    from pogo_cli.truth import find_optimum
+    from pogo_cli.config.loader import load_problem
+    from pogo_cli.tasks.design.truth import find_optimum
 
     rng = np.random.default_rng(0)
     codesign, narrow = load_problem(["space=codesign"]), load_problem(["space=narrow"])
@@ -102,7 +102,7 @@ def _measure(mode: str) -> dict:
 
 
 def run() -> dict:
-    from pogo_cli.truth import STARTS
+    from pogo_cli.tasks.design.truth import STARTS
 
     old, new = _measure("old"), _measure("new")
     results = {}

@@ -23,10 +23,10 @@ EPISODES = 1000
 
 
 def _build(path: str) -> float:
-    from pogo_cli.config import build_run_spec
-    from pogo_cli.results import SeedResult
+    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store
-    from pogo_cli.sweep import run_sweep, sweep_spec
+    from pogo_cli.experiments.sweep import run_sweep, sweep_spec
 
     store = Store.open(path)
     rng = np.random.default_rng(0)
@@ -66,7 +66,7 @@ def run() -> dict:
         read_s = time.perf_counter() - start
         engine.dispose()
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pogo_cli.cli", "report", "--all", "--db", db,
+        subprocess.run([sys.executable, "-m", "pogo_cli.cli.main", "report", "--all", "--db", db,
                         "--out", os.path.join(tmp, "figs")], check=True, capture_output=True)
         report_s = time.perf_counter() - start
         figures = len(os.listdir(os.path.join(tmp, "figs")))

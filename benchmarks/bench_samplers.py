@@ -22,7 +22,7 @@ SEED = 1042
 
 
 def _bare_per_evaluation(spec, designs: np.ndarray) -> float:
-    from pogo_cli.env import make_env
+    from pogo_cli.tasks.design.env import make_env
 
     env = make_env(spec)
     env.evaluate(designs[0])  # compiled kernels loaded once, as in a learner's seed
@@ -35,8 +35,8 @@ def _bare_per_evaluation(spec, designs: np.ndarray) -> float:
 def run() -> None:
     import torch
 
-    from pogo_cli.agents import train_seed
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.learners import train_seed
+    from pogo_cli.config.loader import build_run_spec
 
     torch.set_num_threads(1)
     print(f"{'space':<9} {'learner':<7} {'evaluations':>11} {'s/seed':>8} {'us/eval':>9} "

@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from benchmarks.timing import best_of
-from pogo_cli.config import physics_preset
+from pogo_cli.config.loader import physics_preset
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged, simulate_naive
 from pogo_cli.physics.simulator import Simulator

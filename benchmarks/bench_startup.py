@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pogo_cli.config import physics_preset
+from pogo_cli.config.loader import physics_preset
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_naive
 

@@ -50,10 +50,10 @@ if not where.startswith(tree + os.sep):
     raise SystemExit(f"bench_storage: imported pogo_cli from {where}, not from {tree}")
 
 import numpy as np
-from pogo_cli.config import build_run_spec
-from pogo_cli.results import SeedResult
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
-from pogo_cli.sweep import run_sweep, sweep_spec
+from pogo_cli.experiments.sweep import run_sweep, sweep_spec
 
 if with_outcomes:
     from pogo_cli.physics.outcomes import NAMES
@@ -229,12 +229,12 @@ def run() -> dict:
             new = _build(new_tree, new_db, True, cwd, new_name)
             print(f"  {new['seeds']} seeds stored in {new['seeds_s']:.1f} s, sweeps {new['sweep_s']:.1f} s each",
                   flush=True)
-            # 0.4.0 ran its CLI as `python -m pogo_cli.cli` (its console script, pogo_cli.cli:main);
+            # 0.4.0 ran its CLI as `python -m pogo_cli.cli.main` (its console script, pogo_cli.cli.main:main);
             # today's console script is pogo_cli.entry:main.
             reports = {"old": [], "new": []}
             files = {"old": set(), "new": set()}
             for attempt in (1, 2):
-                for key, module, tree, db, name in (("old", "pogo_cli.cli", old_tree, old_db, old_name),
+                for key, module, tree, db, name in (("old", "pogo_cli.cli.main", old_tree, old_db, old_name),
                                                      ("new", "pogo_cli.entry", new_tree, new_db, new_name)):
                     out = os.path.join(tmp, f"figs-{key}-{attempt}")
                     elapsed, count = _report(module, tree, db, out, cwd, name)

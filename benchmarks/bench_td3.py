@@ -5,7 +5,7 @@ thread. Baseline: stable-baselines3's ``TD3.train`` (``agent.backend=sb3``).
 Candidates, each timed after 400 episodes of learning (when the networks' dead
 units have filled Adam's moments with subnormal numbers):
 
-- ``fused``: pogo's fused update (pogo_cli/agents/fused_td3.py);
+- ``fused``: pogo's fused update (pogo_cli/learners/fused_td3.py);
 - ``torch.compile``: SB3's update (autograd, fused Adam) compiled by inductor;
   the compile time is a per-process cost, printed apart;
 - SBX (``sbx-rl``, TD3 in JAX), when it is installed (it is not a dependency:
@@ -29,9 +29,9 @@ SEEDS = (1042, 7671, 163)
 
 
 def _warm_model(backend: str, seed: int = 1):
-    from pogo_cli.agents.td3 import build_model
-    from pogo_cli.config import build_run_spec
-    from pogo_cli.env import make_env
+    from pogo_cli.learners.td3 import build_model
+    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.tasks.design.env import make_env
 
     spec = build_run_spec(["episodes=1000", f"agent.backend={backend}"])
     model = build_model(spec.agent, make_env(spec), seed, spec.episodes)
@@ -56,7 +56,7 @@ def _sb3_update() -> float:
 
 
 def _fused_update() -> float:
-    from pogo_cli.agents.td3 import denormals_flushed
+    from pogo_cli.learners.td3 import denormals_flushed
 
     model = _warm_model("fused")
     with denormals_flushed(True):
@@ -100,8 +100,8 @@ def _compiled_update() -> tuple[float, float]:
 
 
 def _seed_walls(backend: str) -> float:
-    from pogo_cli.agents.td3 import train_seed
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.learners.td3 import train_seed
+    from pogo_cli.config.loader import build_run_spec
 
     spec = build_run_spec(["episodes=1000", f"agent.backend={backend}"])
     train_seed(spec, 5)  # once-per-process start-up is not a per-seed cost

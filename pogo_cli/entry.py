@@ -15,7 +15,7 @@ def main() -> None:
     signals.install()
     try:
         signals.quiet_logged_stops()
-        from pogo_cli.cli import main as cli_main
+        from pogo_cli.cli.main import main as cli_main
     except KeyboardInterrupt as stop:  # while the CLI itself was being imported
         import sys
 

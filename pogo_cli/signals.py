@@ -19,7 +19,7 @@ how a Ctrl-C could be lost. So:
   records about a Stop, and all of them once a signal has come, are dropped;
   every other record is printed as before;
 - the console script leaves with ``os._exit`` once a command is done
-  (pogo_cli.cli.main), so a signal during interpreter finalisation, after
+  (pogo_cli.cli.main.main), so a signal during interpreter finalisation, after
   Python has restored the default handlers, cannot end pogo without a word.
 
 This module is imported before anything heavy (``pogo_cli.entry``), so the

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pogo_cli.cli import main
+from pogo_cli.cli.main import main
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:

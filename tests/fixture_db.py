@@ -6,8 +6,8 @@ from datetime import datetime, timedelta, timezone
 
 import numpy as np
 
-from pogo_cli.config import build_run_spec
-from pogo_cli.results import SeedResult
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
 
 EPISODES = 5
@@ -51,7 +51,7 @@ def add_controller(store, *overrides: str) -> None:
     ``overrides`` go to its config (``control.reward=height``)."""
     from pogo_cli.control.truth import TrajectoryOptimum
     from pogo_cli.physics.outcomes import NAMES
-    from pogo_cli.results import Recommendation
+    from pogo_cli.core.results import Recommendation
 
     # A PPO rollout (n_steps) that fits the 3 episodes of 100 steps: pogo refuses one that never updates.
     spec = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "seeds.count=2",

@@ -2,7 +2,7 @@
 
 from dataclasses import replace
 
-from pogo_cli.config import physics_preset
+from pogo_cli.config.loader import physics_preset
 
 MODEL, COMMAND = physics_preset()
 PAPER_TABLE, _ = physics_preset(["model=paper_table"])

@@ -15,10 +15,10 @@ import pytest
 
 import fixture_db
 from clihelp import run_cli
-from pogo_cli.config import load
+from pogo_cli.config.loader import load
 from pogo_cli.reports import build
 from pogo_cli.store import Store
-from pogo_cli.truth import METHOD, Optimum, truth_spec
+from pogo_cli.tasks.design.truth import METHOD, Optimum, truth_spec
 
 CODESIGN = {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008, "stroke_up": 0.008}
 
@@ -35,15 +35,17 @@ def databases(tmp_path_factory, pg_server):
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
     # Under the search's own method name and with its design's own height, so that `pogo optimum`
     # reuses it (no 30 s search; one whose design does not give its value is searched again).
-    from pogo_cli.truth import current_value
+    from pogo_cli.tasks.design.truth import current_value
 
     codesign = truth_spec(["space=codesign"])
     store.write_optimum(codesign, current_value(codesign, Optimum(dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
     store.close()
-    from pogo_cli import sweep as sweeps
+    from pogo_cli.experiments import sweep as sweeps
 
-    from pogo_cli import front, orchestrate
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.tasks.design import front
+
+    from pogo_cli.experiments import orchestrate
+    from pogo_cli.config.loader import build_run_spec
 
     store = Store.open(str(path))
     for space in ("narrow", "broad"):

@@ -16,15 +16,15 @@ import pytest
 from sqlalchemy import inspect, select, text
 
 from clihelp import run_cli
-from pogo_cli.agents import train_seed
-from pogo_cli.config import build_run_spec
+from pogo_cli.learners import train_seed
+from pogo_cli.config.loader import build_run_spec
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.results import SeedResult
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store, migrate
 from pogo_cli.store.copy import TABLES, table_counts
 
 HEAD = migrate.head_revision()
-POGO = [sys.executable, "-m", "pogo_cli.cli"]
+POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
 
 
 def _spec(*extra):

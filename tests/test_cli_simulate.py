@@ -141,7 +141,7 @@ def test_designs_and_single_design_are_exclusive(capsys, tmp_path):
 
 
 def test_help_does_not_import_torch():
-    code = ("import sys\nfrom pogo_cli.cli import main\ntry:\n    main(['--help'])\n"
+    code = ("import sys\nfrom pogo_cli.cli.main import main\ntry:\n    main(['--help'])\n"
             "except SystemExit:\n    pass\nprint('TORCH' if 'torch' in sys.modules else 'NO-TORCH')\n"
             "print('NUMBA' if 'numba' in sys.modules else 'NO-NUMBA')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -152,7 +152,7 @@ def test_help_does_not_import_torch():
 def test_every_command_has_help_with_an_example(capsys):
     from typer.main import get_command
 
-    from pogo_cli.cli import app
+    from pogo_cli.cli.main import app
 
     group = get_command(app)
     names = sorted(group.commands)

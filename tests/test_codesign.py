@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.agents import train_seed
+from pogo_cli.learners import train_seed
 from pogo_cli.codesign.budget import BudgetExceeded, BudgetedEnv, StepLedger, rollout
 from pogo_cli.codesign.methods import DesignAsActionEnv, choose_design, distribution_step
-from pogo_cli.config import build_run_spec, load
+from pogo_cli.config.loader import build_run_spec, load
 from pogo_cli.control.env import ControlEnv
 from pogo_cli.errors import UsageError
 
@@ -277,7 +277,7 @@ def test_codesign_config_rules(capsys):
 
 
 def test_no_codesign_keeps_every_earlier_identity():
-    from pogo_cli.spec import RunSpec
+    from pogo_cli.experiments.spec import RunSpec
 
     spec = RunSpec.from_config(load(["task=control"]))
     assert "codesign" not in spec.identity
@@ -336,7 +336,7 @@ def test_0_7_databases_keep_their_hashes_resume_and_take_codesign_experiments(tm
         old_values = conn.execute("SELECT * FROM episode_values").fetchall()
         old_rollouts = conn.execute("SELECT * FROM rollout_values").fetchall()
     assert len(before) == 2 and all("codesign" not in config for _, config, _ in before)
-    from pogo_cli.spec import stored_identity_hash
+    from pogo_cli.experiments.spec import stored_identity_hash
 
     assert [stored_identity_hash(json.loads(c)) for _, c, _ in before] == [h for _, _, h in before]
     # 0.9's views (migration 0010_view_decoding) need the upgrade; it changes no row.

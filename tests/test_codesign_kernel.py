@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.config import load_problem
+from pogo_cli.config.loader import load_problem
 from pogo_cli.physics import simulator as S
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.outcomes import NAMES
@@ -211,7 +211,7 @@ def test_threads_start_with_a_passive_openmp_and_leave_the_environment_alone():
 def test_loading_the_kernels_does_not_import_scipy_and_other_numba_code_still_finds_blas():
     script = (
         "import sys\n"
-        "from pogo_cli.config import load_problem\n"
+        "from pogo_cli.config.loader import load_problem\n"
         "from pogo_cli.physics import jit\n"
         "jit.compile_kernels()  # three designs alone would run as Python, without numba\n"
         "problem = load_problem(['space=codesign'])\n"

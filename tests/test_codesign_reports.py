@@ -9,10 +9,10 @@ import pytest
 from clihelp import run_cli
 from pogo_cli.codesign.problem import CodesignProblem
 from pogo_cli.codesign.truth import JointOptimum, find_joint_optimum, stored_or_found
-from pogo_cli.config import load
-from pogo_cli.problem import DesignProblem
+from pogo_cli.config.loader import load
+from pogo_cli.tasks.design.problem import DesignProblem
 from pogo_cli.store import Store
-from pogo_cli.truth import Optimum
+from pogo_cli.tasks.design.truth import Optimum
 from test_codesign import method_overrides
 
 SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polish_evaluations=4, finalists=2,
@@ -65,7 +65,7 @@ def test_the_joint_optimum_is_stored_reused_and_beaten_by_a_stored_result(tmp_pa
 @pytest.fixture(scope="module")
 def codesign_db(tmp_path_factory):
     """Two seeds of every method, tiny budgets, and a synthetic joint optimum just above them."""
-    from pogo_cli.cli import main
+    from pogo_cli.cli.main import main
 
     path = str(tmp_path_factory.mktemp("codesign") / "c.db")
     for method in ("alternating", "distribution", "nested", "as-action"):
@@ -88,7 +88,7 @@ def codesign_db(tmp_path_factory):
                                (top * 1.005, top * 1.004), (top * 1.005, top * 1.003))
         assert store.write_joint_optimum(problem, optimum)
         narrow = DesignProblem.from_config(cfg)
-        from pogo_cli.truth import current_value
+        from pogo_cli.tasks.design.truth import current_value
 
         # The search's method and its design's own height: `pogo optimum` reuses it as it is.
         store.write_optimum(narrow, current_value(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.0, 0.0,

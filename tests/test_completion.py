@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from pogo_cli.config import chosen_groups, completions
+from pogo_cli.config.loader import chosen_groups, completions
 
 CODESIGN_ST = ["space.stroke_down.high=", "space.stroke_down.low=", "space.stroke_down.target=",
                "space.stroke_down.unit=", "space.stroke_up.high=", "space.stroke_up.low=",
@@ -35,7 +35,8 @@ def test_only_whole_choices_of_existing_options_count():
 
 
 def test_completion_callback_never_raises(monkeypatch):
-    from pogo_cli import cli, config
+    from pogo_cli.cli import main as cli
+    from pogo_cli.config import loader as config
 
     class Ctx:
         params = {"overrides": ["agent=cmaes"]}
@@ -52,7 +53,7 @@ def test_completion_callback_never_raises(monkeypatch):
 
 def _complete(words: str, cword: int) -> list[str]:
     env = dict(os.environ, _POGO_COMPLETE="complete_bash", COMP_WORDS=words, COMP_CWORD=str(cword))
-    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli"], env=env, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli.main"], env=env, capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0 and done.stderr == "", done.stderr
     return done.stdout.split()

@@ -2,8 +2,8 @@ import os
 
 import pytest
 
-from pogo_cli.config import build_run_spec, expand_multirun
-from pogo_cli.spec import trial_seeds
+from pogo_cli.config.loader import build_run_spec, expand_multirun
+from pogo_cli.experiments.spec import trial_seeds
 
 from clihelp import assert_usage_error
 

@@ -100,7 +100,7 @@ def test_design_reports_leave_controllers_out(control_db, capsys):
 
 def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_path, monkeypatch):
     import fixture_db
-    from pogo_cli.config import load
+    from pogo_cli.config.loader import load
     from pogo_cli.control.task import ControlTask
 
     db = tmp_path / "weak.db"

@@ -8,7 +8,7 @@ import pytest
 from clihelp import run_cli
 from presets import COMMAND
 import truth_budgets
-from pogo_cli.config import load
+from pogo_cli.config.loader import load
 from pogo_cli.control import truth
 from pogo_cli.control.rollouts import evaluate_sequences
 from pogo_cli.control.task import ControlTask

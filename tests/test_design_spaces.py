@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.agents.td3 import build_model
-from pogo_cli.config import build_run_spec
-from pogo_cli.env import make_env
+from pogo_cli.learners.td3 import build_model
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import simulate_designs

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.config import build_run_spec
-from pogo_cli.env import make_env
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 

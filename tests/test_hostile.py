@@ -14,10 +14,10 @@ import pytest
 
 import fixture_db
 from clihelp import assert_usage_error, run_cli
-from pogo_cli import orchestrate
-from pogo_cli.config import build_run_spec, expand_multirun
+from pogo_cli.experiments import orchestrate
+from pogo_cli.config.loader import build_run_spec, expand_multirun
 from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.results import SeedResult
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
 
 LONG = "a" * 300
@@ -202,7 +202,7 @@ def _as_nobody(args, cwd):
     """Run pogo as an unprivileged user (root ignores folder permissions)."""
     prefix = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"] if os.geteuid() == 0 else []
     env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(cwd).parent / "numba-cache"), HOME=str(cwd))
-    return subprocess.run(prefix + [sys.executable, "-m", "pogo_cli.cli", *args], cwd=cwd, env=env,
+    return subprocess.run(prefix + [sys.executable, "-m", "pogo_cli.cli.main", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -267,7 +267,7 @@ def test_training_leaves_nothing_in_the_temp_directory(tmp_path):
     private = tmp_path / "tmp"
     private.mkdir()
     env = dict(os.environ, TMPDIR=str(private))
-    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli", "run", "seeds.count=2", "episodes=3",
+    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli.main", "run", "seeds.count=2", "episodes=3",
                            "n_jobs=2", "--quiet", "--db", str(tmp_path / "x.db")],
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr

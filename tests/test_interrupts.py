@@ -14,7 +14,7 @@ ARGS = ["run", "seeds.count=3", f"episodes={EPISODES}", "n_jobs=1", "--quiet"]
 
 
 def _pogo(db, *args):
-    return subprocess.Popen([sys.executable, "-m", "pogo_cli.cli", *args, "--db", str(db)],
+    return subprocess.Popen([sys.executable, "-m", "pogo_cli.cli.main", *args, "--db", str(db)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 

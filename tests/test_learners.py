@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error
-from pogo_cli.agents import AGENTS, learner, train_seed
-from pogo_cli.agents.samplers import cmaes_mean, grid_counts, grid_designs, run_study
-from pogo_cli.config import build_run_spec
-from pogo_cli.env import make_env
-from pogo_cli.schema import AGENT_NAMES
+from pogo_cli.learners import AGENTS, learner, train_seed
+from pogo_cli.learners.samplers import cmaes_mean, grid_counts, grid_designs, run_study
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.tasks.design.env import make_env
+from pogo_cli.config.schema import AGENT_NAMES
 
 #: Small budgets keep each seed well under a second (TD3: 10 random designs, then 14 updates).
 BUDGET = 24
@@ -103,7 +103,7 @@ def test_cmaes_recommends_the_mean_of_its_last_generation_in_every_dimension():
 
 
 def test_td3_recommends_its_deterministic_actor_and_counts_learning_starts():
-    from pogo_cli.agents.td3 import build_model, recommended_action
+    from pogo_cli.learners.td3 import build_model, recommended_action
 
     spec = _spec("td3")
     result = train_seed(spec, 8)
@@ -128,7 +128,7 @@ def test_agent_settings_of_another_learner_are_refused(capsys):
 
 
 def test_cmaes_restarts_ipop_when_a_run_converges_and_spends_exactly_its_budget():
-    from pogo_cli.agents.samplers import cmaes_recommendation, run_cmaes
+    from pogo_cli.learners.samplers import cmaes_recommendation, run_cmaes
 
     spec = _spec("cmaes", "reward=target", episodes=1000)
     log, runs = run_cmaes(spec, 906, make_env(spec))
@@ -174,7 +174,7 @@ def test_cmaes_without_restarts_fails_the_seed_when_its_state_overflows(cma_over
 
 def test_cmaes_restarts_ipop_when_its_state_overflows_and_spends_exactly_its_budget(
         cma_overflows_after_two_generations):
-    from pogo_cli.agents.samplers import run_cmaes
+    from pogo_cli.learners.samplers import run_cmaes
 
     spec = _spec("cmaes", episodes=60)
     log, runs = run_cmaes(spec, 3, make_env(spec))
@@ -186,7 +186,7 @@ def test_cmaes_restarts_ipop_when_its_state_overflows_and_spends_exactly_its_bud
 
 
 def test_every_learner_is_registered_once_and_the_schema_names_the_same():
-    from pogo_cli.agents import LEARNERS, learner, learns_last_episode
+    from pogo_cli.learners import LEARNERS, learner, learns_last_episode
 
     assert tuple(LEARNERS) == AGENT_NAMES
     assert [name for name in LEARNERS if learns_last_episode(name)] == ["td3"]
@@ -195,7 +195,7 @@ def test_every_learner_is_registered_once_and_the_schema_names_the_same():
         learner("dqn")
 
 
-def test_no_learner_name_appears_outside_the_agents_package():
+def test_no_learner_name_appears_outside_the_learners_package():
     import re
     from pathlib import Path
 
@@ -205,7 +205,7 @@ def test_no_learner_name_appears_outside_the_agents_package():
     other_meaning = ('init="sobol"', '"cmaes")')
     offenders = []
     for path in root.rglob("*.py"):
-        if "agents" in path.relative_to(root).parts or path.name == "schema.py":
+        if "learners" in path.relative_to(root).parts or path.name == "schema.py":
             continue  # the registry, and the config models it registers
         for number, line in enumerate(path.read_text().splitlines(), 1):
             if re.search(rf"""["']({names})["']""", line) and not any(o in line for o in other_meaning):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from clihelp import run_cli
-from pogo_cli.metrics import GroundTruthError
+from pogo_cli.core.metrics import GroundTruthError
 from pogo_cli.reports.learners import (LEARNER_COLUMNS, LearnerExperiment, SeedTrace, learner_row,
                                        regret_bands, runtime_ecdf)
 from presets import STORED_TD3

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pogo_cli import metrics
+from pogo_cli.core import metrics
 
 OPT = 0.12
 VALUES = [0.05, 0.10, 0.08, 0.1188, 0.11999, 0.12]

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import pytest
 
-from pogo_cli.spec import stored_identity_hash, upgrade_stored_config
+from pogo_cli.experiments.spec import stored_identity_hash, upgrade_stored_config
 from pogo_cli.store import migrate
 from pogo_cli.store.db import make_engine, resolve_url
-from pogo_cli.sweep import stored_sweep_hash
+from pogo_cli.experiments.sweep import stored_sweep_hash
 
 HEAD = migrate.head_revision()
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
@@ -162,7 +162,9 @@ def _optimum_hash(config: dict) -> str:
     """The hash today's pogo stores an optimum of this stored config under."""
     from pydantic import TypeAdapter
 
-    from pogo_cli import schema, truth
+    from pogo_cli.config import schema
+
+    from pogo_cli.tasks.design import truth
 
     sections = {key: schema.validate_section(model, config[key], key).model_dump(mode="json")
                 for key, model in (("space", schema.SpaceConfig), ("model", schema.ModelConfig),
@@ -184,7 +186,7 @@ def test_release_database_upgrades_with_every_row_and_todays_hashes(tmp_path, as
         hashes = {row_id: h for row_id, (_, h) in after["stored"]["experiments"].items()}
         assert hashes[2] == hashlib.sha256(f"{hashes[1]}:duplicate:2".encode()).hexdigest()
     # Optima (0.3.0 made two) are found under the hash today's pogo looks them up by.
-    from pogo_cli import truth
+    from pogo_cli.tasks.design import truth
 
     optima = after["stored"]["optima"]
     assert len(optima) == {"pogo-0.3.0.db": 2, "pogo-0.4.0.db": 1, "pogo-0.5.0.db": 1,
@@ -258,7 +260,7 @@ def _field(config: dict, path: tuple):
     """Today's schema field (pydantic FieldInfo) of the key at ``path``, if there is one."""
     import typing
 
-    from pogo_cli import schema
+    from pogo_cli.config import schema
 
     def options(union):  # Annotated[Union[...], discriminator]; a member may be Annotated[model, Tag]
         members = [typing.get_args(m)[0] if typing.get_origin(m) is typing.Annotated else m

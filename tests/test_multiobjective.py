@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli import front, pareto
-from pogo_cli.config import build_run_spec, load_problem
-from pogo_cli.rewards import Objective, Reward
+from pogo_cli.tasks.design import front
+from pogo_cli.core import pareto
+from pogo_cli.config.loader import build_run_spec, load_problem
+from pogo_cli.core.rewards import Objective, Reward
 from pogo_cli.store import Store
 
 
@@ -50,7 +51,7 @@ def test_bad_objectives_are_one_line_usage_errors(capsys, override, message):
 @pytest.fixture(scope="module")
 def mo_db(tmp_path_factory):
     db = str(tmp_path_factory.mktemp("mo") / "mo.db")
-    from pogo_cli.cli import main
+    from pogo_cli.cli.main import main
 
     for agent in ("nsga2", "motpe", "random"):
         with pytest.raises(SystemExit) as done:
@@ -78,7 +79,7 @@ def test_each_episode_stores_its_objectives_as_the_outcomes_they_name(mo_db):
 
 
 def test_a_seed_is_reproducible_and_nsga2_evolves_its_population():
-    from pogo_cli.agents import train_seed
+    from pogo_cli.learners import train_seed
 
     spec = build_run_spec(["reward=height-energy", "agent=nsga2", "agent.population_size=8", "seeds.count=1",
                            "episodes=40"])

@@ -21,7 +21,7 @@ def test_wheel_carries_conf_and_migrations_and_finds_them(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target",
                     str(target), str(wheel)], check=True, capture_output=True)
     # Run from an unrelated directory: nothing may be looked up from the cwd.
-    code = ("import pogo_cli.resources as r, pogo_cli.config as c; "
+    code = ("import pogo_cli.resources as r, pogo_cli.config.loader as c; "
             "print(r.config_dir()); print(r.migrations_dir()); "
             "print(c.compose(['model=paper_table'])['model']['gravity'])")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,

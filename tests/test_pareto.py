@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from pogo_cli import pareto
+from pogo_cli.core import pareto
 
 MAX, MIN = "maximize", "minimize"
 # Height (m, maximised) and energy (J, minimised), the mix the CLI sees.

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL, PAPER_TABLE, command
-from pogo_cli import schema
-from pogo_cli.config import compose, validate
+from pogo_cli.config import schema
+from pogo_cli.config.loader import compose, validate
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL, command, model
-from pogo_cli import schema
+from pogo_cli.config import schema
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import Simulator

@@ -15,7 +15,7 @@ import pytest
 
 from clihelp import assert_usage_error, run_cli
 
-POGO = [sys.executable, "-m", "pogo_cli.cli"]
+POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
 TINY = ("agent=random", "episodes=3", "seeds.count=1", "n_jobs=1", "--quiet")
 
 
@@ -87,7 +87,7 @@ def test_no_client_traceback_at_exit_on_any_connect_failure(tmp_path):
     assert run.stderr.count("\n") == 1 and "Traceback" not in run.stderr, run.stderr
     assert not (tmp_path / "x.db").exists()
     script = ("from pogo_cli.errors import RuntimeFault\n"
-              "from pogo_cli.launchers.dask import connect\n"
+              "from pogo_cli.experiments.launchers.dask import connect\n"
               "try:\n    connect('tls://127.0.0.1:%d', 1)\n"
               "except RuntimeFault as exc:\n    print(exc)\n" % port)
     direct = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
@@ -179,7 +179,7 @@ def test_the_allowed_combinations_still_validate(capsys):
 
 
 def test_any_sampler_constructor_error_is_a_usage_error_before_the_database(capsys, tmp_path, monkeypatch):
-    from pogo_cli.agents import samplers
+    from pogo_cli.learners import samplers
 
     def refuse(settings, *args, **kwargs):
         raise ValueError("a setting\nthis Optuna refuses")

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from clihelp import run_cli
-from pogo_cli.config import build_run_spec, load_problem
+from pogo_cli.config.loader import build_run_spec, load_problem
 from pogo_cli.physics.outcomes import NAMES, Outcomes
-from pogo_cli.problem import DesignProblem
-from pogo_cli.rewards import Reward
-from pogo_cli.truth import truth_hash, truth_identity
+from pogo_cli.tasks.design.problem import DesignProblem
+from pogo_cli.core.rewards import Reward
+from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 
 
 def test_the_problem_is_built_once_from_the_config_and_keyed_as_optima_are():

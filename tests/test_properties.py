@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from clihelp import run_cli
-from pogo_cli.config import _leaf_keys, compose, validate
+from pogo_cli.config.loader import _leaf_keys, compose, validate
 from pogo_cli.errors import UsageError
 
 KEYS = sorted(_leaf_keys(compose([]))) + ["space", "reward", "model", "agent", "command", "nope",

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config import load
+from pogo_cli.config.loader import load
 from pogo_cli.reports import build
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum, truth_spec
 
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The max-height optimum of the narrow space (README), above every reward a sampler can find.
@@ -29,8 +29,8 @@ NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.1168289503
 
 def _train(db: Path, *runs: list[str]) -> None:
     """Tiny random-search experiments, stored in ``db`` (ids 1, 2, ... in order)."""
-    from pogo_cli import orchestrate
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.experiments import orchestrate
+    from pogo_cli.config.loader import build_run_spec
     from pogo_cli.store import Store
 
     store = Store.open(str(db))
@@ -130,7 +130,7 @@ def _fake_find_optimum(spec, **_):
 
 
 def test_optimum_multirun_one_block_per_problem(capsys, tmp_path, monkeypatch):
-    from pogo_cli import truth
+    from pogo_cli.tasks.design import truth
 
     monkeypatch.setattr(truth, "find_optimum", _fake_find_optimum)
     monkeypatch.setattr(truth, "METHOD", "fake")  # the fake is the search whose results are reused
@@ -171,7 +171,7 @@ def test_optimum_multirun_one_block_per_problem(capsys, tmp_path, monkeypatch):
 
 
 def test_optimum_multirun_validates_every_problem_before_any_work(capsys, tmp_path, monkeypatch):
-    from pogo_cli import truth
+    from pogo_cli.tasks.design import truth
 
     def fail(*_args, **_kwargs):
         raise AssertionError("no problem may be solved")
@@ -389,7 +389,7 @@ def test_all_names_what_the_learners_leave_out_once(judged_db, capsys, tmp_path)
      "+space.mass.unit=kg"],
 ])
 def test_the_optimum_command_of_a_stored_config_composes_its_problem(overrides):
-    from pogo_cli.config import compose, validate
+    from pogo_cli.config.loader import compose, validate
 
     config = validate(compose(overrides)).model_dump(mode="json")
     command = build.ReportData(load([]), None).optimum_command(config)

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli import pareto
-from pogo_cli.cli import main
-from pogo_cli.config import load
+from pogo_cli.core import pareto
+from pogo_cli.cli.main import main
+from pogo_cli.config.loader import load
 from pogo_cli.reports import build, figures
 from pogo_cli.reports.pareto import (PARETO_COLUMNS, REGRET_FLOOR, ParetoExperiment, ParetoSeed,
                                      checkpoints, pareto_row, reference_text, regret_bands)
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum, truth_spec
 
 DIRECTIONS = ("maximize", "minimize")
 NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
@@ -78,7 +78,7 @@ def test_more_objectives_draw_a_projection_without_lines():
 
 
 def test_a_multi_objective_reward_off_its_preset_gets_a_command_that_composes_it():
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     config = load(["space=narrow", "reward=height-energy"]).model_dump(mode="json")
     config["reward"]["objectives"][1]["reference"] = 0.7
@@ -106,7 +106,7 @@ def dbs(tmp_path_factory):
     """{"front": MO experiments 1 (random) and 2 (nsga2) and their reference front, "nofront": the
     same without the front, "mixed": the front's database plus 3, a TD3 narrow-height experiment
     (2 seeds x 4 episodes, with a hand-made optimum), and 4, a broad random one without a front}."""
-    from pogo_cli import front
+    from pogo_cli.tasks.design import front
 
     root = tmp_path_factory.mktemp("pareto")
     paths = {name: root / f"{name}.db" for name in ("front", "nofront", "mixed")}
@@ -137,7 +137,7 @@ def dbs(tmp_path_factory):
 
 def _by_hand(db):
     """Per MO experiment of ``db``: its stored config, each seed's objectives and the stored front."""
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
     from pogo_cli.store import Store
 
     store = Store.open_existing(str(db))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.config import load
+from pogo_cli.config.loader import load
 from pogo_cli.reports import build as reports
 from pogo_cli.reports import tables
 
@@ -21,7 +21,7 @@ def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("reports") / "fixture.db"
     store = fixture_db.build(path)
     fixture_db.add_controller(store)  # the control figures
-    from pogo_cli.sweep import run_sweep, sweep_spec
+    from pogo_cli.experiments.sweep import run_sweep, sweep_spec
 
     for space in ("narrow", "broad"):
         run_sweep(sweep_spec([f"space={space}"], 11), store)

@@ -6,8 +6,8 @@ import pytest
 
 import fixture_db
 from clihelp import run_cli
-from pogo_cli.config import load
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.config.loader import load
+from pogo_cli.tasks.design.truth import Optimum, truth_spec
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +75,9 @@ def test_nothing_is_mixed_across_models(capsys, tmp_path):
     import numpy as np
     from datetime import datetime, timezone
 
-    from pogo_cli.config import build_run_spec
+    from pogo_cli.config.loader import build_run_spec
     from pogo_cli.reports.build import ReportData
-    from pogo_cli.results import SeedResult
+    from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store
 
     path = tmp_path / "m.db"

@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli import schema
-from pogo_cli.config import GROUPS, build_run_spec, compose, group_options, validate
+from pogo_cli.config import schema
+from pogo_cli.config.loader import GROUPS, build_run_spec, compose, group_options, validate
 
 
 def _sections(model):
@@ -107,7 +107,7 @@ def test_config_show_refuses_bad_overrides(capsys):
 
 def _complete(words: str, cword: int) -> list[str]:
     env = dict(os.environ, _POGO_COMPLETE="complete_bash", COMP_WORDS=words, COMP_CWORD=str(cword))
-    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli"], env=env, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-m", "pogo_cli.cli.main"], env=env, capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0 and done.stderr == "", done.stderr
     return done.stdout.split()

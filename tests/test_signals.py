@@ -138,7 +138,7 @@ def test_workers_are_spawned_with_sigint_blocked(tmp_path):
     script.write_text(textwrap.dedent("""
         import os, signal, time
         from joblib import Parallel, delayed
-        from pogo_cli.launchers.local import _spawn_workers_deaf_to_sigint
+        from pogo_cli.experiments.launchers.local import _spawn_workers_deaf_to_sigint
 
         def blocked(_):
             return signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set())
@@ -159,7 +159,7 @@ def test_stopping_workers_after_an_interrupted_import_imports_nothing(tmp_path):
     script = tmp_path / "stop.py"
     script.write_text(textwrap.dedent("""
         import sys
-        from pogo_cli import orchestrate
+        from pogo_cli.experiments import orchestrate
 
         orchestrate.shutdown_workers()
         print("joblib.externals.loky.reusable_executor" in sys.modules)

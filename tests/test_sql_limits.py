@@ -16,9 +16,9 @@ import pytest
 import fixture_db
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.store import readonly
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum, truth_spec
 
-POGO = [sys.executable, "-m", "pogo_cli.cli"]
+POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
 READ_ONLY = " is not allowed (pogo sql is read-only)\n"
 
 
@@ -117,7 +117,7 @@ def test_a_huge_zeroblob_is_refused_quickly_and_small(db, tmp_path):
     # ru_maxrss would start at this (large) test process's size.
     peak_file = tmp_path / "peak"
     # main(argv) ends with sys.exit, so the finally runs (the console script leaves by os._exit).
-    wrapper = ("from pogo_cli.cli import main\n"
+    wrapper = ("from pogo_cli.cli.main import main\n"
                "try:\n"
                f"    main(['sql', 'SELECT zeroblob(200000000)', '--db', {str(db)!r}])\n"
                "finally:\n"

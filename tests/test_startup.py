@@ -19,7 +19,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pogo_cli import config, evaluate
+from pogo_cli.config import loader as config
+
+from pogo_cli.cli import simulate as evaluate
 from pogo_cli.errors import UsageError
 from pogo_cli.output import render_rows
 from pogo_cli.resources import config_dir
@@ -186,7 +188,7 @@ def test_output_is_the_same_with_and_without_the_cache(tmp_path, capsys, monkeyp
 
 
 def test_a_cache_hit_imports_no_hydra(tmp_path):
-    code = ("import sys; from pogo_cli import config; config.load(['space=broad']); "
+    code = ("import sys; from pogo_cli.config import loader; loader.load(['space=broad']); "
             "print(sorted({'hydra', 'omegaconf'} & set(sys.modules)))")
     env = dict(os.environ, POGO_CACHE_DIR=str(tmp_path / "c"))
     said = [subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO, capture_output=True, text=True,
@@ -239,7 +241,7 @@ def _read(reader, path, model):
 
 @functools.lru_cache(maxsize=None)
 def _model(*overrides):
-    from pogo_cli.schema import validate
+    from pogo_cli.config.schema import validate
 
     return validate(config._hydra_compose(list(overrides))).model
 

@@ -15,12 +15,12 @@ import pytest
 from sqlalchemy import text
 
 from clihelp import run_cli
-from pogo_cli.config import build_run_spec
+from pogo_cli.config.loader import build_run_spec
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.results import SeedResult
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
-from pogo_cli.sweep import sweep_spec
-from pogo_cli.truth import Optimum, truth_spec
+from pogo_cli.experiments.sweep import sweep_spec
+from pogo_cli.tasks.design.truth import Optimum, truth_spec
 
 REFUSAL = "no writes here"
 
@@ -164,10 +164,10 @@ def test_pogo_sweep_that_cannot_be_stored(capsys, stored):
 
 
 def test_pogo_optimum_that_cannot_be_stored(capsys, stored, monkeypatch):
-    import pogo_cli.truth
+    import pogo_cli.tasks.design.truth
 
     path, store, _ = stored
-    monkeypatch.setattr(pogo_cli.truth, "find_optimum", lambda spec, **_: _optimum(0.9))  # no search
+    monkeypatch.setattr(pogo_cli.tasks.design.truth, "find_optimum", lambda spec, **_: _optimum(0.9))  # no search
     _refuse(path, "optima")
     before = _tables(path)
     err = _one_line_fault(capsys, "optimum", "space=broad", "--db", str(path))

@@ -72,7 +72,7 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
     import json
 
     from pogo_cli.store import Store
-    from pogo_cli.truth import Optimum, offer_optimum, truth_spec
+    from pogo_cli.tasks.design.truth import Optimum, offer_optimum, truth_spec
 
     db = str(tmp_path / "t.db")
     code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "21", "--format", "json",

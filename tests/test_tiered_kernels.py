@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.config import load_problem
+from pogo_cli.config.loader import load_problem
 from pogo_cli.physics import jit
 from pogo_cli.physics import simulator as S
 from pogo_cli.physics.params import Design
@@ -39,7 +39,7 @@ import numpy as np
 from pogo_cli.physics import jit
 jit.INTERPRETED_DESIGNS = jit.INTERPRETED_STEPS = 10 ** 9
 from presets import COMMAND, MODEL
-from pogo_cli.config import load_problem
+from pogo_cli.config.loader import load_problem
 from pogo_cli.physics import simulator as S
 from pogo_cli.physics.params import Design
 ks, zs = np.array(json.loads(sys.argv[1])), np.array(json.loads(sys.argv[2]))
@@ -49,7 +49,7 @@ jump = sim.simulate(Design(float(ks[1]), float(zs[1])))
 problem = load_problem(["space=codesign"])
 unit = np.random.default_rng(3).uniform(0.0, 1.0, (int(sys.argv[3]), problem.space.dim))
 codesign = problem.evaluate(problem.space.to_designs(unit)).values
-from pogo_cli.config import load
+from pogo_cli.config.loader import load
 from pogo_cli.control.rollouts import evaluate_sequences
 from pogo_cli.control.task import ControlTask
 task = ControlTask.from_config(load(["task=control", "control=crawlab"]))
@@ -87,7 +87,7 @@ def test_the_python_tier_gives_the_compiled_kernels_bits(python_tier):
     codesign = problem.evaluate(problem.space.to_designs(python_tier["unit"])).values
     assert np.array_equal(codesign, python_tier["codesign"], equal_nan=True)
     # The control task's kernels (the limit rule, the trajectory, the batch rollouts) too.
-    from pogo_cli.config import load
+    from pogo_cli.config.loader import load
     from pogo_cli.control.rollouts import evaluate_sequences
     from pogo_cli.control.task import ControlTask
 

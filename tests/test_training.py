@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.agents import train_seed
-from pogo_cli.agents.td3 import build_model
-from pogo_cli.config import build_run_spec
-from pogo_cli.env import make_env
+from pogo_cli.learners import train_seed
+from pogo_cli.learners.td3 import build_model
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
@@ -97,7 +97,7 @@ def test_same_seed_gives_identical_episodes():
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     """2 seeds x 150 episodes of broad/target on 2 workers into a fresh database."""
-    from pogo_cli.cli import main
+    from pogo_cli.cli.main import main
 
     path = tmp_path_factory.mktemp("run") / "small.db"
     with pytest.raises(SystemExit) as info:
@@ -224,8 +224,8 @@ def test_a_failing_worker_keeps_what_was_committed(tmp_path):
     from datetime import datetime, timezone
 
     from pogo_cli.errors import RuntimeFault
-    from pogo_cli.orchestrate import run_experiment
-    from pogo_cli.results import SeedResult
+    from pogo_cli.experiments.orchestrate import run_experiment
+    from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store
 
     spec = build_run_spec(["seeds.count=2", "episodes=3"])

@@ -11,10 +11,10 @@ import sqlite3
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config import build_run_spec, group_options, load, show
+from pogo_cli.config.loader import build_run_spec, group_options, load, show
 from pogo_cli.control.task import ControlTask
-from pogo_cli.evaluate import evaluate_actions
-from pogo_cli.sweep import sweep_spec
+from pogo_cli.cli.simulate import evaluate_actions
+from pogo_cli.experiments.sweep import sweep_spec
 
 PRESETS = group_options("control")
 
@@ -99,7 +99,7 @@ def test_crawlab_control_experiments_keep_their_0_8_0_hashes(overrides):
     if spec.codesign is not None:
         assert spec.codesign.config_hash == "eb7279d81f8036b263314bc3b9c1a635cbcce54518a57f5c8dc68ab913caaa7a"
     # A stored config (no control.model: its model is the effective one) reads back as the same.
-    from pogo_cli.spec import stored_identity_hash
+    from pogo_cli.experiments.spec import stored_identity_hash
 
     assert stored_identity_hash(spec.identity) == spec.config_hash
     assert ControlTask.from_stored(spec.identity).model == spec.control.model

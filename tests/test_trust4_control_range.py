@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config import build_run_spec, load
+from pogo_cli.config.loader import build_run_spec, load
 from pogo_cli.control.task import ControlTask
 from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.params import Design

@@ -20,7 +20,7 @@ import pytest
 
 from clihelp import run_cli
 from pogo_cli.store import Store
-from pogo_cli.truth import METHOD, Optimum, truth_spec
+from pogo_cli.tasks.design.truth import METHOD, Optimum, truth_spec
 
 HOLD = """
 import sqlite3, sys

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config import build_run_spec
-from pogo_cli.spec import stored_identity_hash
+from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import stored_identity_hash
 
 ASSETS = Path(__file__).parent / "assets"
 #: narrow with its variables in the other order (zeta first): the same box, another action.
@@ -136,7 +136,7 @@ def test_the_smallest_budgets_with_an_update_are_taken():
 
 
 def test_the_alternating_chunks_are_what_its_loop_spends():
-    from pogo_cli.schema import alternating_training_chunks
+    from pogo_cli.config.schema import alternating_training_chunks
 
     assert alternating_training_chunks(1200, 300, 300) == [300, 300, 300]
     assert alternating_training_chunks(1300, 300, 300) == [300, 300, 100]

@@ -9,7 +9,7 @@ import pytest
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.physics.simulator import Simulator
 from pogo_cli.physics.params import Design
-from pogo_cli.truth import find_optimum, truth_spec
+from pogo_cli.tasks.design.truth import find_optimum, truth_spec
 
 FIXED_COMMAND_OPTIMUM = 0.116829  # SPEC.md: narrow, reference model, the paper's command
 

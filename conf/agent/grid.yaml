@@ -1,4 +1,4 @@
-# A budget-matched grid (pogo_cli.agents.samplers): per variable as
+# A budget-matched grid (pogo_cli.learners.samplers): per variable as
 # equal a number of evenly spaced values (both bounds included) as the
 # budget allows, the product at most `episodes`; the trial seed shuffles the
 # order in which the grid is visited. Evaluations left over after the last

@@ -1,7 +1,7 @@
 # stable-baselines3 TD3 as in the paper's Table I (SPEC.md). Every setting is written
 # out: SB3 2.3+ changed the defaults (batch 256, [256, 256]), so nothing is left to them.
 name: td3
-# fused: the same update as SB3's, computed with less overhead (pogo_cli/agents/fused_td3.py);
+# fused: the same update as SB3's, computed with less overhead (pogo_cli/learners/fused_td3.py);
 # statistically SB3's on the paper's four cases, 100 seeds each (README "TD3 backends").
 # sb3: stable-baselines3's own TD3.train, the reference.
 backend: fused

@@ -33,7 +33,7 @@ import numpy as np
 
 from pogo_cli.codesign.budget import BudgetedEnv, StepLedger, rollout, stop_at
 from pogo_cli.physics.outcomes import NAMES
-from pogo_cli.results import Recommendation, SeedResult
+from pogo_cli.core.results import Recommendation, SeedResult
 
 
 # -- the distribution's update rule (no torch: tested by hand) --------------------
@@ -179,7 +179,7 @@ def _learn(model, ledger: StepLedger, steps: int) -> None:
 
 
 def _controller(spec, env, seed: int, total_steps: int):
-    from pogo_cli.agents.controllers import build_controller
+    from pogo_cli.learners.controllers import build_controller
 
     return build_controller(spec.agent, env, seed, total_steps)
 
@@ -199,7 +199,7 @@ def _switch_design(model, env: BudgetedEnv, problem, design) -> None:
 def choose_design(problem, designer, predict, ledger: StepLedger, current, evaluations: int, seed: int):
     """A fresh design learner (``designer``, an agent config) spends ``evaluations`` rollouts of the
     frozen controller (``predict``), the current design first; returns the best design it saw."""
-    from pogo_cli.agents.designers import search_designs
+    from pogo_cli.learners.designers import search_designs
 
     evaluated = []
 
@@ -358,7 +358,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     """One seed of ``spec``'s co-design method on its budget; one torch thread."""
     import torch
 
-    from pogo_cli.agents.td3 import denormals_flushed
+    from pogo_cli.learners.td3 import denormals_flushed
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -372,7 +372,7 @@ def train_seed(spec, seed: int) -> SeedResult:
 
 
 def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
-    from pogo_cli.agents.controllers import SAMPLE_SERIES
+    from pogo_cli.learners.controllers import SAMPLE_SERIES
 
     problem = spec.codesign
     a = ledger.arrays()

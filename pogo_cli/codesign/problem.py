@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pogo_cli.control.task import ControlTask
-from pogo_cli.design import DesignSpace
+from pogo_cli.core.space import DesignSpace
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
 ON_BOUND = 1e-3
@@ -60,7 +60,7 @@ class CodesignProblem:
 
     @classmethod
     def from_stored(cls, config: dict, order=None) -> "CodesignProblem":
-        """The problem of a stored co-design experiment's config (pogo_cli.spec's upgrade applied).
+        """The problem of a stored co-design experiment's config (pogo_cli.experiments.spec's upgrade applied).
 
         ``order``: the variables' names in the experiment's order (its experiment_variables
         positions). A JSON mapping's keys need not come back in the order they were stored
@@ -125,6 +125,6 @@ class CodesignProblem:
 
     @property
     def config_hash(self) -> str:
-        from pogo_cli.problem import canonical_hash
+        from pogo_cli.tasks.design.problem import canonical_hash
 
         return canonical_hash(self.truth_identity)

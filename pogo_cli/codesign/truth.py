@@ -328,8 +328,8 @@ def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:
     the control task (the same number with control=pogo)."""
     from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
-    from pogo_cli.problem import DesignProblem
-    from pogo_cli.truth import stored_or_found as design_optimum
+    from pogo_cli.tasks.design.problem import DesignProblem
+    from pogo_cli.tasks.design.truth import stored_or_found as design_optimum
 
     optimum, _, _ = design_optimum(DesignProblem.from_config(cfg), store)
     values = np.array([optimum.design[name] for name in cfg.space.variables], dtype=float)

@@ -26,7 +26,7 @@ from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
-from pogo_cli.rewards import Reward
+from pogo_cli.core.rewards import Reward
 
 REWARDS = ("max_height", "height", "efficiency", "apex")
 
@@ -146,7 +146,7 @@ class ControlTask:
 
     @classmethod
     def from_stored(cls, config: dict) -> "ControlTask":
-        """The task of a stored control experiment's config (pogo_cli.spec's upgrade applied)."""
+        """The task of a stored control experiment's config (pogo_cli.experiments.spec's upgrade applied)."""
         return cls.from_config(_validated_stored(config))
 
     # -- the grid -------------------------------------------------------------
@@ -335,7 +335,7 @@ class ControlTask:
     @property
     def config_hash(self) -> str:
         """The hash the task's trajectory optimum is stored under."""
-        from pogo_cli.problem import canonical_hash
+        from pogo_cli.tasks.design.problem import canonical_hash
 
         return canonical_hash(self.truth_identity)
 
@@ -384,8 +384,8 @@ def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[st
 def _validated_stored(config: dict):
     """A stored experiment config validated as today's schema (placeholders for the keys an
     identity leaves out)."""
-    from pogo_cli import schema
-    from pogo_cli.spec import CODESIGN_BEFORE_0_8, upgrade_stored_config
+    from pogo_cli.config import schema
+    from pogo_cli.experiments.spec import CODESIGN_BEFORE_0_8, upgrade_stored_config
 
     config = upgrade_stored_config(config)
     config.setdefault("codesign", dict(CODESIGN_BEFORE_0_8))

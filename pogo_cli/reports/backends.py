@@ -53,7 +53,7 @@ def backends_table(experiments: pd.DataFrame, learned: pd.DataFrame, runs: pd.Da
     """
     from scipy.stats import ks_2samp
 
-    from pogo_cli.agents import reference_backend
+    from pogo_cli.learners import reference_backend
 
     groups: dict[str, dict[str, list]] = {}
     for _, exp in experiments.iterrows():

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 import pandas as pd
 
-from pogo_cli.agents import LEARNERS, learns_last_episode
+from pogo_cli.learners import LEARNERS, learns_last_episode
 from pogo_cli.errors import RuntimeFault, UsageError
 
 SPACES = ("narrow", "broad")
@@ -50,7 +50,7 @@ class ReportData:
     """Lazily loaded report inputs: the validated config of the report's overrides, and a store
     (may be None).
 
-    ``config`` is a ``schema.PogoConfig`` (:func:`pogo_cli.config.load`, composed once by the
+    ``config`` is a ``schema.PogoConfig`` (:func:`pogo_cli.config.loader.load`, composed once by the
     caller): its model and command draw the command figures and pick the sweep.
     ``overrides`` are the words it was composed from, used only to write the commands that
     hints name (``pogo optimum space=codesign model=paper_table``). ``warn`` gets each note
@@ -85,7 +85,7 @@ class ReportData:
     @cached_property
     def problem(self):
         """The design problem of the report's config (its model and command draw the command figures)."""
-        from pogo_cli.problem import DesignProblem
+        from pogo_cli.tasks.design.problem import DesignProblem
 
         return DesignProblem.from_config(self.config)
 
@@ -181,7 +181,7 @@ class ReportData:
         same space, and of the co-designed open-loop command (``space=codesign``'s stored optimum),
         each as an episode of the experiment's control task; a note for each not stored."""
         from pogo_cli.control.task import _validated_stored
-        from pogo_cli.problem import DesignProblem
+        from pogo_cli.tasks.design.problem import DesignProblem
 
         store = self._require_store("codesign")
         cfg = _validated_stored(exp.config)
@@ -235,7 +235,7 @@ class ReportData:
         Only these get the paper's published values and appear in its figures,
         so other models, spaces or learners are never mixed in.
         """
-        from pogo_cli.config import load
+        from pogo_cli.config.loader import load
 
         keys = ("space", "reward", "model", "command", "agent", "env")
         presets = {}
@@ -296,13 +296,13 @@ class ReportData:
 
     def optimum_of(self, config: dict):
         """The stored optimum of an experiment's (space, model, command, reward), or None."""
-        from pogo_cli.truth import truth_hash, truth_identity
+        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 
         store = self._require_store("optima")
         identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
         found = store.find_optimum(truth_hash(identity))
         if found is not None:
-            from pogo_cli.problem import DesignProblem
+            from pogo_cli.tasks.design.problem import DesignProblem
 
             self._note_if_stale(lambda: DesignProblem.from_stored(config), found)
         return found
@@ -312,7 +312,7 @@ class ReportData:
         its stored value: found with older physics (before 0.9's grazing contacts), so regrets
         against it are off by that much. ``problem_of`` builds its DesignProblem."""
         from pogo_cli.errors import UsageError
-        from pogo_cli.truth import current_value, is_stale
+        from pogo_cli.tasks.design.truth import current_value, is_stale
 
         try:
             problem = problem_of()
@@ -335,7 +335,7 @@ class ReportData:
         A key these overrides set replaces the report's override of it (the
         report's `space=narrow` does not reach the co-design optimum's `space=codesign`).
         """
-        from pogo_cli.truth import truth_spec
+        from pogo_cli.tasks.design.truth import truth_spec
 
         mine = {_override_key(o) for o in overrides}
         merged = [*overrides, *(o for o in self.overrides if _override_key(o) not in mine)]
@@ -360,7 +360,7 @@ class ReportData:
         experiments have no single optimum: they are judged by ``--table pareto``.
         """
         from pogo_cli.reports.learners import LearnerExperiment, SeedTrace
-        from pogo_cli.truth import truth_hash, truth_identity
+        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 
         exps = self.experiments
         if exps.empty:
@@ -418,7 +418,7 @@ class ReportData:
         import numpy as np
 
         from pogo_cli.physics.outcomes import UNITS
-        from pogo_cli.problem import DesignProblem
+        from pogo_cli.tasks.design.problem import DesignProblem
         from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed
 
         exps = self.experiments
@@ -541,7 +541,7 @@ class ReportData:
         key overrides; the command is checked to compose exactly that problem
         (None where no such command is found).
         """
-        from pogo_cli.truth import truth_hash, truth_identity, truth_spec
+        from pogo_cli.tasks.design.truth import truth_hash, truth_identity, truth_spec
 
         try:
             want = truth_hash(truth_identity(config["space"], config["model"], config["command"],
@@ -559,7 +559,7 @@ class ReportData:
         optimum of a controller experiment's ``task`` (control.task.ControlTask) of this stored
         config: its model and control presets with the keys that differ, checked to compose exactly
         that task (None where no such command is found)."""
-        from pogo_cli.config import load
+        from pogo_cli.config.loader import load
         from pogo_cli.control.task import ControlTask
 
         try:
@@ -573,7 +573,7 @@ class ReportData:
 
     def _preset_overrides(self, group: str, section) -> list[str]:
         """Overrides that give a config group this stored section: its preset, then keys that differ."""
-        from pogo_cli.config import default_choice, group_options, load
+        from pogo_cli.config.loader import default_choice, group_options, load
 
         cache = self.__dict__.setdefault("_presets", {})
         if group not in cache:
@@ -612,7 +612,7 @@ class ReportData:
 
 def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
     """The jump of a stored experiment's problem at one spring constant (N/m) and damping ratio."""
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     return DesignProblem.from_stored(config).simulate_rod(spring_k, zeta)
 
@@ -823,8 +823,8 @@ def _is_codesign(config) -> bool:
 def _with_space(cfg, space: str):
     """The design problem of ``cfg``'s model, command and reward on another space preset
     (conf/space/<space>.yaml)."""
-    from pogo_cli import config as config_module
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.config import loader as config_module
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     dump = cfg.model_dump(mode="json")
     return DesignProblem.from_stored({"space": config_module.compose([f"space={space}"])["space"],
@@ -886,7 +886,7 @@ def _stutter_rollout(data, exp):
     """The stutter command at its design optimum over the experiment's space, as an episode of its
     control task (None where that optimum is not stored)."""
     from pogo_cli.control.task import _validated_stored
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     cfg = _validated_stored(exp.config)
     problem = DesignProblem.from_config(cfg)

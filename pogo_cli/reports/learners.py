@@ -2,8 +2,8 @@
 
 Input: each seed's rewards in evaluation order and its recommendation's
 reward, plus the stored optimum of the experiment's (space, model, command,
-reward). Definitions are those of :mod:`pogo_cli.metrics` (Ax's traces,
-COCO's aRT); a regret below zero raises :class:`~pogo_cli.metrics.GroundTruthError`.
+reward). Definitions are those of :mod:`pogo_cli.core.metrics` (Ax's traces,
+COCO's aRT); a regret below zero raises :class:`~pogo_cli.core.metrics.GroundTruthError`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pogo_cli import metrics
+from pogo_cli.core import metrics
 
 #: Relative regrets a seed must reach (1 %, 0.1 %, 0.01 % of the optimum).
 TARGETS = (1e-2, 1e-3, 1e-4)

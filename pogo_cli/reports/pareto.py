@@ -3,7 +3,7 @@
 Input: each seed's objective values in evaluation order (one column per
 objective, in the objectives' units) and the stored reference front of the
 experiment's (space, model, command, reward). The indicators are those of
-:mod:`pogo_cli.pareto`: hypervolume against the reward's reference point, its
+:mod:`pogo_cli.core.pareto`: hypervolume against the reward's reference point, its
 regret relative to the reference front's hypervolume, and IGD+ (each
 objective divided by the reference front's range). Unlike a single optimum,
 a reference front is an approximation: a learner may beat it, which shows as
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pogo_cli import pareto
+from pogo_cli.core import pareto
 
 #: Relative hypervolume regret drawn for a seed at (or past) the reference front: log axes cannot show <= 0.
 REGRET_FLOOR = 1e-9

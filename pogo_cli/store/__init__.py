@@ -15,7 +15,7 @@ import pandas as pd
 from sqlalchemy import func, insert, select
 
 from pogo_cli import __version__
-from pogo_cli.results import SeedResult
+from pogo_cli.core.results import SeedResult
 from pogo_cli.store import migrate
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
@@ -548,7 +548,7 @@ class Store:
         design is a mapping read by name, since PostgreSQL's JSONB keeps its
         keys in its own order, not in the order they were written.
         """
-        from pogo_cli.truth import Optimum
+        from pogo_cli.tasks.design.truth import Optimum
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == config_hash)).first()
@@ -580,7 +580,7 @@ class Store:
 
     def find_front(self, problem):
         """The stored reference front (a front.ReferenceFront) of a multi-objective problem, or None."""
-        from pogo_cli.front import ReferenceFront
+        from pogo_cli.tasks.design.front import ReferenceFront
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()

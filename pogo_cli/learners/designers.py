@@ -21,13 +21,13 @@ def search_designs(settings, space, evaluate, current, evaluations: int, seed: i
     if settings.name == "td3":
         _one_step_td3(settings, space, evaluate, current, evaluations, seed)
     elif settings.name == "grid":
-        from pogo_cli.agents.samplers import grid_designs
+        from pogo_cli.learners.samplers import grid_designs
 
         evaluate(current)
         for design in grid_designs(space, evaluations - 1, seed) if evaluations > 1 else ():
             evaluate(design)
     else:
-        from pogo_cli.agents.samplers import _distributions, _new_study, _quiet_optuna, make_sampler
+        from pogo_cli.learners.samplers import _distributions, _new_study, _quiet_optuna, make_sampler
 
         distributions = _distributions(space)
         with warnings.catch_warnings():
@@ -42,7 +42,7 @@ def search_designs(settings, space, evaluate, current, evaluations: int, seed: i
 def _one_step_td3(settings, space, evaluate, current, evaluations: int, seed: int) -> None:
     """A fresh one-step TD3 (each episode one design, as the paper's): the current design is
     evaluated first, outside it (its replay holds only its own actions), then TD3 picks the rest."""
-    from pogo_cli.agents.td3 import build_model
+    from pogo_cli.learners.td3 import build_model
 
     class OneStep(gym.Env):
         def __init__(self):

@@ -1,6 +1,6 @@
 """TD3 (stable-baselines3) with the paper's Table I settings (SPEC.md).
 
-The settings are the validated ``agent`` config (``pogo_cli.schema.TD3Config``);
+The settings are the validated ``agent`` config (``pogo_cli.config.schema.TD3Config``);
 torch and SB3 are imported only when a seed is trained, inside the worker.
 """
 
@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from pogo_cli.agents.recording import EpisodeLog, recommend
-from pogo_cli.results import SeedResult
+from pogo_cli.learners.recording import EpisodeLog, recommend
+from pogo_cli.core.results import SeedResult
 
 def model_class(backend: str):
     """The TD3 class of ``agent.backend``: SB3's own (``sb3``) or its fused-update subclass (``fused``)."""
@@ -22,7 +22,7 @@ def model_class(backend: str):
 
         return TD3
     if backend == "fused":
-        from pogo_cli.agents.fused_td3 import FusedTD3
+        from pogo_cli.learners.fused_td3 import FusedTD3
 
         return FusedTD3
     raise ValueError(f"unknown TD3 backend {backend!r} (known: sb3, fused)")
@@ -155,7 +155,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     """
     import torch
 
-    from pogo_cli.env import make_env
+    from pogo_cli.tasks.design.env import make_env
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """Experiments: which seeds to train, resume, progress, storing. The parent is the only database writer.
 
-The launchers (pogo_cli.launchers) decide where seeds train.
+The launchers (pogo_cli.experiments.launchers) decide where seeds train.
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ import pandas as pd
 
 from pogo_cli import signals
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.results import SeedFailure
+from pogo_cli.core.results import SeedFailure
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` with the spec's launcher (local loky workers or a Dask cluster)."""
-    from pogo_cli.launchers import run_seeds as launch
+    from pogo_cli.experiments.launchers import run_seeds as launch
 
     return launch(spec, seeds)
 
@@ -27,7 +27,7 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
 def shutdown_workers() -> None:
     """Stop the local launcher's idle worker pool (a no-op if it never started)."""
     try:
-        from pogo_cli.launchers.local import shutdown_workers as stop
+        from pogo_cli.experiments.launchers.local import shutdown_workers as stop
     except ImportError:  # an interrupt cut the launcher's own import short: it started nothing
         return
     stop()
@@ -95,7 +95,7 @@ def _note_former_defaults(spec, store) -> None:
     would otherwise start afresh without a word)."""
     import sys
 
-    from pogo_cli.spec import former_default_hashes
+    from pogo_cli.experiments.spec import former_default_hashes
 
     for override, config_hash, release in former_default_hashes(spec):
         found = store.find_experiment(config_hash)
@@ -200,7 +200,7 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     Several objectives: per experiment, each seed's non-dominated evaluations
     (their number, and their hypervolume against the reward's reference point).
     """
-    from pogo_cli.agents import learns_last_episode
+    from pogo_cli.learners import learns_last_episode
 
     codesign = [(o, s) for o, s in zip(outcomes, specs) if getattr(s, "codesign", None) is not None]
     controllers = [(o, s) for o, s in zip(outcomes, specs) if s.task == "control" and
@@ -243,7 +243,7 @@ def _codesign_summary(store, outcome, spec) -> tuple[tuple[str, ...], list[tuple
 
 
 def _front_summary(store, outcome, spec) -> tuple:
-    from pogo_cli import pareto
+    from pogo_cli.core import pareto
 
     reward = spec.problem.reward
     long = store.episode_values([outcome.experiment_id], kinds=["objective"], finished_only=True)

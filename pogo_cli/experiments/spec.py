@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from pogo_cli.design import DesignSpace
-from pogo_cli.problem import DesignProblem
+from pogo_cli.core.space import DesignSpace
+from pogo_cli.tasks.design.problem import DesignProblem
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.rewards import Reward
+from pogo_cli.core.rewards import Reward
 
 OBSERVATIONS = ("sums", "series")
 
@@ -118,7 +118,7 @@ def hash_identity(identity: dict[str, Any]) -> str:
     what every experiment stored before the key existed ran, so their hashes
     stay and they resume (migration 0008_td3_backend).
     """
-    from pogo_cli.agents import reference_backend
+    from pogo_cli.learners import reference_backend
 
     agent = identity.get("agent")
     if isinstance(agent, dict) and "backend" in agent and isinstance(agent.get("name"), str) \
@@ -220,7 +220,7 @@ class RunSpec:
 def _fixed_design_space(cfg, task) -> DesignSpace:
     """A controller's "space": the one design it controls (bounds equal to its value), stored as
     its experiment's variables and named after the control preset."""
-    from pogo_cli.design import DesignVariable
+    from pogo_cli.core.space import DesignVariable
 
     k, z = task.model.spring_k, task.model.zeta
     return DesignSpace(f"control-{cfg.control.name}", (DesignVariable("spring_k", "model.spring_k", k, k, "N/m"),
@@ -271,7 +271,7 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         config.setdefault("control", dict(CONTROL_BEFORE_0_7))
     agent = config.get("agent")
     if isinstance(agent, dict) and isinstance(agent.get("name"), str):
-        from pogo_cli.agents import reference_backend
+        from pogo_cli.learners import reference_backend
 
         backend = reference_backend(agent["name"])
         if backend is not None:  # before 0.6 every learner with backends ran its reference one
@@ -285,7 +285,7 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     Stored configs are identities (no n_jobs, no seeds.count); those keys are
     filled with placeholders, which the identity drops again.
     """
-    from pogo_cli import schema
+    from pogo_cli.config import schema
     from pogo_cli.errors import UsageError
 
     config = upgrade_stored_config(stored)

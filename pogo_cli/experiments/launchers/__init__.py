@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 from typing import Iterable, Iterator
 
-LAUNCHERS = {"local": "pogo_cli.launchers.local", "dask": "pogo_cli.launchers.dask"}
+LAUNCHERS = {"local": "pogo_cli.experiments.launchers.local", "dask": "pogo_cli.experiments.launchers.dask"}
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:

@@ -1,6 +1,6 @@
 """Learners behind one protocol, each registered once, here.
 
-A learner is a config model (its section of ``pogo_cli.schema``'s agent
+A learner is a config model (its section of ``pogo_cli.config.schema``'s agent
 union, told apart by ``name``), a module with ``train_seed(spec, seed) ->
 SeedResult`` (and optionally ``check_settings(settings)``, run at
 validation), and the rule for which design counts as what it learned:
@@ -39,19 +39,19 @@ class Learner:
     #: key existed ran (migration 0008), and what other backends are compared against.
     backends: tuple[str, ...] = ()
     #: The tasks it learns: ``design`` (a design per episode) and/or ``control`` (a controller on
-    #: ControlEnv, pogo_cli.agents.controllers).
+    #: ControlEnv, pogo_cli.learners.controllers).
     tasks: tuple[str, ...] = ("design",)
 
 
 LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
-    Learner("td3", "pogo_cli.agents.td3", "last-episode", paper_hyperparameters=True, backends=("sb3", "fused"),
+    Learner("td3", "pogo_cli.learners.td3", "last-episode", paper_hyperparameters=True, backends=("sb3", "fused"),
             tasks=("design", "control")),
     # Controllers only: trained on ControlEnv; what they learned is their policy's rollout.
-    Learner("sac", "pogo_cli.agents.controllers", "rollout", backends=("sb3",), tasks=("control",)),
-    Learner("ppo", "pogo_cli.agents.controllers", "rollout", tasks=("control",)),
+    Learner("sac", "pogo_cli.learners.controllers", "rollout", backends=("sb3",), tasks=("control",)),
+    Learner("ppo", "pogo_cli.learners.controllers", "rollout", tasks=("control",)),
     # Samplers; those marked multi_objective also take several objectives, and what they
     # learn is then their front.
-    *(Learner(name, "pogo_cli.agents.samplers", "recommendation", multi_objective=several)
+    *(Learner(name, "pogo_cli.learners.samplers", "recommendation", multi_objective=several)
       for name, several in (("random", True), ("sobol", True), ("grid", True), ("cmaes", False),
                             ("tpe", False), ("gp", False), ("nsga2", True), ("motpe", True))),
 )}
@@ -97,12 +97,12 @@ def learns_last_episode(name: str) -> bool:
 def train_seed(spec, seed: int):
     """Train one seed of ``spec`` with its agent; returns a SeedResult (never touches the DB).
 
-    A control task's seed trains a controller (pogo_cli.agents.controllers), whatever the agent.
+    A control task's seed trains a controller (pogo_cli.learners.controllers), whatever the agent.
     """
     if getattr(spec, "codesign", None) is not None:
         return importlib.import_module("pogo_cli.codesign").train_seed(spec, seed)
     if getattr(spec, "task", "design") == "control":
-        return importlib.import_module("pogo_cli.agents.controllers").train_seed(spec, seed)
+        return importlib.import_module("pogo_cli.learners.controllers").train_seed(spec, seed)
     return importlib.import_module(AGENTS[spec.agent_name]).train_seed(spec, seed)
 
 

@@ -34,7 +34,7 @@ app = typer.Typer(
 def _complete_overrides(ctx: typer.Context, incomplete: str) -> list[str]:
     """Shell completion of overrides: group options after ``group=``, else the keys of the
     config that the group choices already on the command line compose."""
-    from pogo_cli.config import completions
+    from pogo_cli.config.loader import completions
 
     try:
         # Typer passes no args to the callback; click has parsed the words before this one.
@@ -111,7 +111,8 @@ def simulate(
 
       pogo simulate --actions trajectory.csv --spring-k 3605 --zeta 0 control=pogo
     """
-    from pogo_cli import config, evaluate
+    from pogo_cli.config import loader as config
+    from pogo_cli.cli import simulate as evaluate
     from pogo_cli.output import render_rows
 
     overrides = config.load(overrides or [], replay=actions is not None)  # composed and validated once
@@ -175,7 +176,9 @@ def run(
 
       pogo run task=control codesign=alternating seeds.count=10
     """
-    from pogo_cli import config, launchers, orchestrate
+    from pogo_cli.config import loader as config
+    from pogo_cli.experiments import launchers
+    from pogo_cli.experiments import orchestrate
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
     from pogo_cli.store.db import display_url
@@ -260,8 +263,8 @@ def sweep(
 
       pogo sweep space=broad --resolution 101 model=paper_table
     """
-    from pogo_cli import config
-    from pogo_cli import sweep as sweeps
+    from pogo_cli.config import loader as config
+    from pogo_cli.experiments import sweep as sweeps
     from pogo_cli.store import Store
 
     spec = sweeps.sweep_spec(config.load(overrides or []), resolution)
@@ -336,7 +339,9 @@ def optimum(
     """
     import shlex
 
-    from pogo_cli import config, truth
+    from pogo_cli.config import loader as config
+
+    from pogo_cli.tasks.design import truth
     from pogo_cli.store import Store
 
     overrides = overrides or []
@@ -682,7 +687,7 @@ def report(
     def warn(message: str) -> None:
         sys.stderr.write(message + "\n")
 
-    from pogo_cli.config import load
+    from pogo_cli.config.loader import load
 
     store = Store.open_existing(db)
     words = list(overrides or [])
@@ -764,7 +769,7 @@ def config_show(overrides: OverridesArg = None) -> None:
 
     Example: pogo config show space=broad reward=target agent.learning_rate=3e-4
     """
-    from pogo_cli import config
+    from pogo_cli.config import loader as config
 
     sys.stdout.write(config.show(overrides or []))
 

@@ -7,13 +7,13 @@ from datetime import datetime, timezone
 import numpy as np
 
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
-from pogo_cli.results import Recommendation, SeedResult
+from pogo_cli.core.results import Recommendation, SeedResult
 
 
 class EpisodeLog:
     """Preallocated arrays for ``episodes`` evaluations of ``dim`` design variables.
 
-    ``add`` takes the ``info`` dict of :meth:`pogo_cli.env.DesignEnv.evaluate`
+    ``add`` takes the ``info`` dict of :meth:`pogo_cli.tasks.design.env.DesignEnv.evaluate`
     (or of ``step``); ``result`` checks that exactly the budget was spent.
     """
 

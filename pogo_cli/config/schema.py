@@ -323,7 +323,7 @@ class TD3Config(_Section):
 
     name: Literal["td3"]
     # How the gradient step is computed: SB3's own TD3.train ("sb3", the reference) or the
-    # same update fused (pogo_cli/agents/fused_td3.py). Part of the experiment's identity.
+    # same update fused (pogo_cli/learners/fused_td3.py). Part of the experiment's identity.
     backend: Literal["sb3", "fused"]
     learning_rate: Real = Field(gt=0.0, le=1.0)
     learning_starts: Int = Field(ge=0, le=10_000_000)
@@ -505,7 +505,7 @@ class MOTPEConfig(_Section):
 AgentConfig = Annotated[Union[TD3Config, SACConfig, PPOConfig, RandomConfig, SobolConfig, GridConfig,
                               CmaEsConfig, TPEConfig, GPConfig, NSGA2Config, MOTPEConfig],
                         Field(discriminator="name")]
-#: The agent names the union accepts (pogo_cli.agents registers what each one is).
+#: The agent names the union accepts (pogo_cli.learners registers what each one is).
 AGENT_NAMES = tuple(get_args(model.model_fields["name"].annotation)[0]
                     for model in get_args(get_args(AgentConfig)[0]))
 
@@ -685,7 +685,7 @@ class AlternatingCodesign(_CodesignMethod):
     def _design_learner(cls, data: Any) -> Any:
         # Before the designer's own keys are checked: `codesign.designer.name=ppo` on a design
         # learner's keys would otherwise report PPO's first missing key.
-        from pogo_cli.agents import LEARNERS
+        from pogo_cli.learners import LEARNERS
 
         designer = data.get("designer") if isinstance(data, Mapping) else None
         name = designer.get("name") if isinstance(designer, Mapping) else None
@@ -795,7 +795,7 @@ class PogoConfig(_Section):
         if self.name is not None and _unsafe_file_name(self.name):  # reports name files after it
             raise UsageError(f"name: must be usable in a file name (no /, \\ or control "
                              f"characters), got {self.name!r}")
-        from pogo_cli.agents import learner
+        from pogo_cli.learners import learner
 
         if self.codesign.name != "none":
             self._check_codesign()
@@ -908,7 +908,7 @@ class PogoConfig(_Section):
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run
         or a config is shown, not by the commands that only evaluate designs)."""
-        from pogo_cli.agents import learner
+        from pogo_cli.learners import learner
 
         several = isinstance(self.reward, ParetoReward)
         if several and not learner(self.agent.name).multi_objective:

@@ -24,9 +24,9 @@ from functools import cached_property
 
 import numpy as np
 
-from pogo_cli import pareto
+from pogo_cli.core import pareto
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.problem import DesignProblem
+from pogo_cli.tasks.design.problem import DesignProblem
 
 #: Resolution of the dense grid of a 2-D space (401 x 401 = 160,801 designs).
 GRID_RESOLUTION = 401

@@ -6,7 +6,7 @@ one) and stops the study after its last point, which ask-and-tell turns into
 an error.
 
 Every learner here evaluates exactly its budget (``spec.episodes``) of designs
-on the same :class:`~pogo_cli.env.DesignEnv` TD3 uses (same simulator, bounds
+on the same :class:`~pogo_cli.tasks.design.env.DesignEnv` TD3 uses (same simulator, bounds
 and reward), one trial per episode, and is seeded from the trial seed, so a
 seed is reproducible. Designs are sampled in the variables' own units, each
 variable a ``FloatDistribution(low, high)``.
@@ -28,8 +28,8 @@ from operator import mul
 
 import numpy as np
 
-from pogo_cli.agents.recording import EpisodeLog, recommend
-from pogo_cli.results import SeedResult
+from pogo_cli.learners.recording import EpisodeLog, recommend
+from pogo_cli.core.results import SeedResult
 
 
 def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
@@ -61,7 +61,7 @@ def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
 
 
 def make_sampler(settings, space, budget: int, seed: int, popsize: int | None = None):
-    """The Optuna sampler of an agent config (``pogo_cli.schema``), seeded with ``seed``.
+    """The Optuna sampler of an agent config (``pogo_cli.config.schema``), seeded with ``seed``.
 
     ``popsize``: CMA-ES's population for this run (a restart's), else the config's.
     """
@@ -295,7 +295,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     import torch
 
     torch.set_num_threads(1)  # GPSampler fits its GP with torch
-    from pogo_cli.env import make_env
+    from pogo_cli.tasks.design.env import make_env
 
     t0 = time.perf_counter()
     env = make_env(spec)

@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from pogo_cli.design import DesignSpace
+from pogo_cli.core.space import DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
-from pogo_cli.rewards import Reward
+from pogo_cli.core.rewards import Reward
 
 
 def canonical_hash(identity: Any) -> str:
@@ -55,8 +55,8 @@ class DesignProblem:
     @classmethod
     def from_stored(cls, config: dict) -> "DesignProblem":
         """From a stored experiment's (normalised) config: its space, model, command and reward."""
-        from pogo_cli import schema
-        from pogo_cli.spec import upgrade_stored_config
+        from pogo_cli.config import schema
+        from pogo_cli.experiments.spec import upgrade_stored_config
 
         config = upgrade_stored_config(config)
         sections = {"space": schema.SpaceConfig, "model": schema.ModelConfig,

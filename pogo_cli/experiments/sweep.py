@@ -10,12 +10,12 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.config import resolved
-from pogo_cli.design import DesignSpace
+from pogo_cli.config.loader import resolved
+from pogo_cli.core.space import DesignSpace
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.problem import DesignProblem
+from pogo_cli.tasks.design.problem import DesignProblem
 
 DEFAULT_RESOLUTION = 201
 
@@ -157,7 +157,7 @@ def sweep_and_refine(spec: SweepSpec, store) -> SweepOutcome:
     """``pogo sweep``: the stored (or evaluated) grid, its best design refined by Nelder-Mead,
     and that design offered as the ground truth of the max-height problem: the optima
     table keeps one optimum per problem, the best candidate found by any method."""
-    from pogo_cli.truth import Optimum, offer_optimum
+    from pogo_cli.tasks.design.truth import Optimum, offer_optimum
 
     result = run_sweep(spec, store)
     grid_best = result.best()
@@ -174,8 +174,8 @@ def sweep_and_refine(spec: SweepSpec, store) -> SweepOutcome:
 
 def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
-    from pogo_cli import schema
-    from pogo_cli.spec import upgrade_stored_config
+    from pogo_cli.config import schema
+    from pogo_cli.experiments.spec import upgrade_stored_config
 
     stored = upgrade_stored_config(stored)
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from pogo_cli.problem import DesignProblem
+from pogo_cli.tasks.design.problem import DesignProblem
 
 
 class DesignEnv(gym.Env):

@@ -20,7 +20,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
-from pogo_cli.results import Recommendation, SeedResult
+from pogo_cli.core.results import Recommendation, SeedResult
 
 #: The rollout series a seed stores: per 1 ms sample, and per control period.
 SAMPLE_SERIES = ("t", "x", "xdot", "x_a", "xdot_a")
@@ -32,7 +32,7 @@ def build_controller(settings, env, seed: int, total_steps: int):
     from stable_baselines3.common.logger import Logger
 
     if settings.name == "td3":
-        from pogo_cli.agents.td3 import build_model
+        from pogo_cli.learners.td3 import build_model
 
         # The replay buffer never needs more than the budget's transitions: the same learning.
         model = build_model(settings.model_copy(update={"buffer_size": min(settings.buffer_size or total_steps,
@@ -140,7 +140,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     """Train one controller for ``spec.episodes`` episodes on the spec's control task; one torch thread."""
     import torch
 
-    from pogo_cli.agents.td3 import denormals_flushed
+    from pogo_cli.learners.td3 import denormals_flushed
     from pogo_cli.control.env import ControlEnv
 
     torch.set_num_threads(1)

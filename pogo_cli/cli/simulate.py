@@ -35,10 +35,10 @@ def _problem(overrides: Sequence[str]):
     """
     from dataclasses import replace
 
-    from pogo_cli.config import resolved
-    from pogo_cli.design import DesignSpace, DesignVariable
-    from pogo_cli.problem import DesignProblem
-    from pogo_cli.schema import SPRING_K_MAX, ZETA_MAX
+    from pogo_cli.config.loader import resolved
+    from pogo_cli.core.space import DesignSpace, DesignVariable
+    from pogo_cli.tasks.design.problem import DesignProblem
+    from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX
 
     cfg = resolved(overrides)
     rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
@@ -60,7 +60,7 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
     Keys: ``spring_k``, ``zeta``, ``max_height`` (m), ``sums`` (eq. 4's four,
     DESIGN.md's JSON contract), then every other outcome (physics.outcomes).
     """
-    from pogo_cli.schema import validate_design
+    from pogo_cli.config.schema import validate_design
 
     cfg, problem = _problem(overrides)
     design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
@@ -152,7 +152,7 @@ def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | Non
         return None
     ks, zs = values[0::2].copy(), values[1::2].copy()
     if model is not None:
-        from pogo_cli.schema import SPRING_K_MAX, ZETA_MAX, check_cost
+        from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX, check_cost
 
         # NaN fails every comparison, inf the upper bounds: as schema.DesignInput refuses them.
         if not ((ks >= 0.0) & (ks <= SPRING_K_MAX) & (zs >= 0.0) & (zs <= ZETA_MAX)).all():
@@ -167,7 +167,7 @@ def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | Non
 
 def _read_designs_by_row(path: Path, text: str, model) -> tuple[np.ndarray, np.ndarray]:
     """The designs file checked row by row: the first bad row's line number and what is wrong."""
-    from pogo_cli.schema import validate_design
+    from pogo_cli.config.schema import validate_design
 
     reader = csv.reader(io.StringIO(text, newline=""))
     try:
@@ -236,7 +236,7 @@ _DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|in
 
 def read_actions(path: Path) -> np.ndarray:
     """Acceleration commands (m/s^2) from a UTF-8 CSV with a column ``accel``, one row per period."""
-    from pogo_cli.config import _printable
+    from pogo_cli.config.loader import _printable
 
     try:
         if path.is_dir():
@@ -311,10 +311,10 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     more or fewer is an error, except fewer whose episode control.landings
     ends before they run out.
     """
-    from pogo_cli.config import resolved
+    from pogo_cli.config.loader import resolved
     from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.params import Design
-    from pogo_cli.schema import validate_design
+    from pogo_cli.config.schema import validate_design
 
     cfg = resolved(overrides)
     commands = read_actions(path)

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.problem import DesignProblem, canonical_hash
+from pogo_cli.tasks.design.problem import DesignProblem, canonical_hash
 
 METHOD = "differential_evolution+nelder-mead x4"
 #: A stored optimum whose design simulates today to a reward further than this (relative) from its
@@ -39,7 +39,7 @@ def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dic
 def truth_spec(config) -> DesignProblem:
     """The design problem of a validated config (or of override strings, loaded whole as every
     command does)."""
-    from pogo_cli.config import resolved
+    from pogo_cli.config.loader import resolved
 
     return DesignProblem.from_config(resolved(config))
 
@@ -182,7 +182,7 @@ def ground_truth(problem: DesignProblem, store, *, refresh: bool = False):
     """The ground truth of ``problem`` and its status (see :func:`stored_or_found`): an Optimum
     for one reward, a front.ReferenceFront for several objectives."""
     if problem.reward.multi_objective:
-        from pogo_cli import front
+        from pogo_cli.tasks.design import front
 
         return front.stored_or_found(problem, store, refresh=refresh)
     found, _, status = stored_or_found(problem, store, refresh=refresh)

@@ -18,7 +18,7 @@ from pogo_cli.physics.params import ModelParams
 from pogo_cli.resources import config_dir
 
 if TYPE_CHECKING:
-    from pogo_cli.spec import RunSpec
+    from pogo_cli.experiments.spec import RunSpec
 
 #: Config groups and the directory they live in under conf/.
 GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign")
@@ -323,7 +323,7 @@ def _hydra_message(exc: Exception, overrides: Sequence[str] = ()) -> str:
 
 def validate(cfg: dict[str, Any]):
     """The composed config validated by the one schema (``schema.PogoConfig``)."""
-    from pogo_cli import schema
+    from pogo_cli.config import schema
 
     return schema.validate(cfg)
 
@@ -341,7 +341,7 @@ def physics_preset(overrides: Sequence[str] = ()) -> tuple[ModelParams, CommandP
 
 def spec_from_config(cfg: dict[str, Any]) -> "RunSpec":
     """Validate a composed config into a frozen RunSpec; a UsageError names the bad key."""
-    from pogo_cli.spec import RunSpec
+    from pogo_cli.experiments.spec import RunSpec
 
     return RunSpec.from_config(validate(cfg))
 
@@ -442,7 +442,7 @@ def refuse_unread_by_designer(overrides: Sequence[str], valid) -> None:
     stored experiments keep their hashes)."""
     if valid.codesign.name != "alternating":
         return
-    from pogo_cli.agents import unread_by_designer
+    from pogo_cli.learners import unread_by_designer
 
     name = valid.codesign.designer.name
     unread = unread_by_designer(name)
@@ -507,7 +507,7 @@ def refuse_unused_by_control(overrides: Sequence[str], valid) -> None:
 def resolved(config_or_overrides):
     """A validated config as is; override strings loaded (:func:`load`). Library functions take
     either, so the CLI composes once at its entry and passes the config down."""
-    from pogo_cli.schema import PogoConfig
+    from pogo_cli.config.schema import PogoConfig
 
     if isinstance(config_or_overrides, PogoConfig):
         return config_or_overrides
@@ -516,14 +516,14 @@ def resolved(config_or_overrides):
 
 def load_problem(overrides: Sequence[str] = ()):
     """The design problem (``problem.DesignProblem``) of these overrides (or of a validated config)."""
-    from pogo_cli.problem import DesignProblem
+    from pogo_cli.tasks.design.problem import DesignProblem
 
     return DesignProblem.from_config(resolved(overrides))
 
 
 def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
     """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
-    from pogo_cli.spec import RunSpec
+    from pogo_cli.experiments.spec import RunSpec
 
     cfg = load(overrides)
     check_learner(cfg)
@@ -560,9 +560,9 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
 
 
 def check_learner(cfg) -> None:
-    """The validated config's learner constructed once (pogo_cli.agents.check_learner), and
+    """The validated config's learner constructed once (pogo_cli.learners.check_learner), and
     able to learn its reward's objectives."""
-    from pogo_cli.agents import check_learner as check
+    from pogo_cli.learners import check_learner as check
 
     cfg.check_learner_objectives()
     check(cfg.agent)

@@ -2,7 +2,7 @@
 
 A normalised action in [-1, 1]^d maps onto an (d,) design (each variable in
 its own unit), and a design sets the model and command parameters it
-targets. Built from the validated ``space`` config (pogo_cli.schema); no
+targets. Built from the validated ``space`` config (pogo_cli.config.schema); no
 validation here.
 """
 
