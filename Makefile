@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-slow test-all bench clean postgres
+.PHONY: run test test-slow test-all bench docs clean postgres
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,5 +33,9 @@ test-all: test test-slow
 bench: $(STAMP)
 	$(PY) -m benchmarks
 
+## The documentation site (mkdocs-material) into site/; --strict fails on any broken link or API page.
+docs: $(STAMP)
+	$(PY) -m mkdocs build --strict -d site
+
 clean:
-	rm -rf $(VENV) build dist *.egg-info
+	rm -rf $(VENV) build dist site *.egg-info

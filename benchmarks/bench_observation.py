@@ -5,7 +5,8 @@ the original's exact set-up (`env.observation=series`, PyTorch's default
 init for its 4004 inputs), pogo's default (`sums` with `agent.init_obs_dim=4004`),
 and `sums` with PyTorch's default scale for 4 inputs. Prints the learned
 designs' spread and the cost per seed; the first two should agree, the third
-spreads wider (SPEC.md). Slow: about 3 minutes per series seed per worker.
+spreads wider (docs/study.md, "Why the original agents converged so tightly").
+Slow: about 3 minutes per series seed per worker.
 Set POGO_BENCH_SEEDS (default 4) to change how many.
 """
 

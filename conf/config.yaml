@@ -29,5 +29,5 @@ n_jobs: 2          # parallel worker processes
 
 env:
   # sums: the paper's eq. 4 observation (4 numbers). series: the original code's
-  # whole 4 x 1001 time series (slow; same learning dynamics, see README).
+  # whole 4 x 1001 time series (slow; same learning dynamics, see docs/results/td3.md).
   observation: sums

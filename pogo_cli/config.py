@@ -459,7 +459,7 @@ def refuse_shadowed_by_control(overrides: Sequence[str], valid, composed: dict[s
     """Refuse ``model.<key>=...`` where the control preset's ``control.model`` sets that key and the
     control task reads it (task=control, or a replay: ``pogo simulate --actions``).
 
-    control.model wins over model there (README, "Control presets"), so the override would never
+    control.model wins over model there (docs/results/control.md, "Presets"), so the override would never
     be used; the message names the key to set instead. The preset's own value (``composed``, the
     config before control.model is merged, holds the override's) changes nothing, and is allowed.
     """

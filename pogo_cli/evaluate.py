@@ -15,11 +15,11 @@ from pogo_cli.physics.outcomes import NAMES, UNITS as UNITS_OF
 
 #: The design columns of `pogo simulate`; every outcome follows them.
 DESIGN_COLUMNS = ("spring_k", "zeta")
-#: Outcome columns: DESIGN.md's contract first (max height, the four sums), then the others
+#: Outcome columns: the contract of docs/usage/simulate.md first (max height, the four sums), then the others
 #: in physics.outcomes' order.
 OUTCOME_COLUMNS = ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
                    *(n for n in NAMES if n not in ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot")))
-#: Output columns of a design evaluation (DESIGN.md section 3, outcomes added).
+#: Output columns of a design evaluation (docs/usage/simulate.md, outcomes added).
 COLUMNS = (*DESIGN_COLUMNS, *OUTCOME_COLUMNS)
 #: Unit of each output column ("" for dimensionless).
 UNITS = {"spring_k": "N/m", "zeta": "", **{n: UNITS_OF[n] for n in OUTCOME_COLUMNS}}
@@ -58,7 +58,7 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
     """Simulate one design (spring_k in N/m, zeta dimensionless): every outcome by name.
 
     Keys: ``spring_k``, ``zeta``, ``max_height`` (m), ``sums`` (eq. 4's four,
-    DESIGN.md's JSON contract), then every other outcome (physics.outcomes).
+    the JSON contract of docs/usage/simulate.md), then every other outcome (physics.outcomes).
     """
     from pogo_cli.schema import validate_design
 
@@ -70,7 +70,7 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
 
 
 def _result(spring_k: float, zeta: float, outcomes: dict) -> dict:
-    """The design and its outcomes in DESIGN.md's JSON contract (the four sums as ``sums``)."""
+    """The design and its outcomes in docs/usage/simulate.md's JSON contract (the four sums as ``sums``)."""
     result = {"spring_k": spring_k, "zeta": zeta, "max_height": outcomes["max_height"],
               "sums": [outcomes[n] for n in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]}
     result.update((n, outcomes[n]) for n in OUTCOME_COLUMNS if n not in result and not n.startswith("sum_"))

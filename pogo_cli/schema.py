@@ -6,7 +6,7 @@ strict (a string is not a number, a bool is not an integer), NaN and infinity
 are refused, unknown keys are refused, and every number has a range: the
 range in which the simulator is accurate to 1e-8 m at a bounded cost, or in
 which the learner is meaningful. The numeric ranges are written once, in
-:data:`RANGES`-style constants below, and the README's table is checked
+:data:`RANGES`-style constants below, and docs/configuration.md's table is checked
 against them by a test.
 
 :func:`validate` turns a composed config (a plain mapping) into a frozen
@@ -669,7 +669,7 @@ class _CodesignMethod(_Section):
 
 
 class AlternatingCodesign(_CodesignMethod):
-    """The authors' follow-up loop (SPEC.md): a controller trains on the current design; every
+    """The authors' follow-up loop (docs/study.md): a controller trains on the current design; every
     ``design_every`` of its env steps a fresh design learner (``designer``, any of pogo's design
     learners) spends ``designer_evaluations`` deterministic rollouts of the frozen controller
     choosing the next design."""
@@ -768,7 +768,7 @@ class PogoConfig(_Section):
     @model_validator(mode="before")
     @classmethod
     def _control_physics(cls, data: Any) -> Any:
-        # task=control: control.model's keys win over model's (README, "Control presets");
+        # task=control: control.model's keys win over model's (docs/results/control.md, "Presets");
         # the design task never reads them. Merged before validation, so every check and
         # every dump of a control experiment sees the model its episodes simulate.
         if isinstance(data, Mapping) and data.get("task") == "control":

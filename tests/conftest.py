@@ -4,13 +4,14 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED = REPO.parent / "shared"
+#: Test data kept in the repository (tests/data/README.md).
+DATA = REPO / "tests" / "data"
 
 
 @pytest.fixture(scope="session")
 def reference_rows():
-    """Rows of ../shared/reference/heights.csv as floats."""
-    path = SHARED / "reference" / "heights.csv"
+    """Rows of tests/data/reference_heights.csv as floats (docs/study.md, "Reference heights")."""
+    path = DATA / "reference_heights.csv"
     with open(path, newline="") as handle:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
 

@@ -10,7 +10,7 @@ from pogo_cli.physics.simulator import Simulator
 
 from clihelp import assert_usage_error, run_cli
 
-#: The outcomes after DESIGN.md's columns, in physics.outcomes' order.
+#: The outcomes after the contract's columns (docs/usage/simulate.md), in physics.outcomes' order.
 OTHERS = "apex_time,energy,peak_power,max_compression,command_energy"
 
 
@@ -19,7 +19,7 @@ def test_json_output_matches_the_library(capsys):
                              "--format", "json")
     assert code == 0 and err == ""
     data = json.loads(out)
-    # DESIGN.md's keys first, then every other outcome (issue 15).
+    # The contract's keys first (docs/usage/simulate.md), then every other outcome (issue 15).
     assert list(data) == ["spring_k", "zeta", "max_height", "sums", "apex_time", "energy", "peak_power",
                           "max_compression", "command_energy"]
     jump = Simulator(MODEL, COMMAND).simulate(Design(3600.0, 0.0075))

@@ -153,5 +153,5 @@ def test_the_papers_four_experiments_give_release_0_2_0s_episodes(capsys, tmp_pa
     assert len(now) == len(before) == 120
     assert now[:100] == before[:100]  # the random designs: bit-identical on any machine
     # The trained ones: bit-identical on one machine; torch kernels may differ in the last
-    # bits on another CPU (SPEC.md), far below this tolerance after 20 updates.
+    # bits on another CPU (docs/study.md, "Hardware facts"), far below this tolerance after 20 updates.
     np.testing.assert_allclose(np.array(now[100:]), np.array(before[100:]), rtol=1e-6, atol=1e-12)

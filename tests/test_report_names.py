@@ -22,7 +22,7 @@ from pogo_cli.reports import build
 from pogo_cli.truth import Optimum, truth_spec
 
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
-#: The max-height optimum of the narrow space (README), above every reward a sampler can find.
+#: The max-height optimum of the narrow space (docs/usage/optimum.md), above every reward a sampler can find.
 NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
                       0.11682895036833298, "hand", 10, 0.5)
 

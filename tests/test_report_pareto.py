@@ -260,7 +260,8 @@ def test_the_regret_figure_ends_at_the_tables_regret(dbs, capsys, tmp_path):
 
 
 def test_one_experiments_pareto_figure_by_its_documented_name(dbs, capsys, tmp_path):
-    # README: `pogo report --figure pareto-codesign-height-energy-nsga2`; here the narrow space's.
+    # docs/results/pareto.md: `pogo report --figure pareto-codesign-height-energy-nsga2`;
+    # here the narrow space's.
     db = str(dbs["front"])
     code, out, err = run_cli(capsys, "report", "--figure", "pareto-narrow-height-energy-nsga2", "--out",
                              str(tmp_path), "--db", db)

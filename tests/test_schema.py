@@ -128,7 +128,7 @@ def test_completion_can_be_installed(capsys):
     assert code == 0 and "--install-completion" in out and "--show-completion" in out
 
 
-README = __import__("pathlib").Path(__file__).resolve().parent.parent / "README.md"
+CONFIGURATION = __import__("pathlib").Path(__file__).resolve().parent.parent / "docs" / "configuration.md"
 
 
 def _field(dotted):
@@ -150,10 +150,10 @@ def _field(dotted):
     return low, high
 
 
-def test_the_readme_range_table_is_the_schema():
+def test_the_docs_range_table_is_the_schema():
     import re
 
-    section = README.read_text().split("### Accepted ranges")[1].split("**At the edges.**")[0]
+    section = CONFIGURATION.read_text().split("## Accepted ranges")[1].split("**At the edges.**")[0]
     checked = 0
     for line in section.splitlines():
         match = re.match(r"^\| (.+?) \| ([\[(])([^,]+), ([^\]]+)\]", line)

@@ -7,14 +7,16 @@ import pytest
 import fixture_db
 from clihelp import assert_usage_error, run_cli
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+REPO = Path(__file__).resolve().parent.parent
+#: The README and the docs pages, whose `pogo sql "..."` examples must run.
+DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("sql") / "fixture.db"
     store = fixture_db.build(path)
-    fixture_db.add_controller(store)  # v_rollout_values (a README example)
+    fixture_db.add_controller(store)  # v_rollout_values (an example in docs/usage/sql.md)
     store.close()
     return path
 
@@ -124,9 +126,10 @@ def test_missing_and_foreign_files(capsys, tmp_path):
     assert_usage_error(capsys, "sql", "SELECT 1", "--timeout", "0", contains="--timeout")
 
 
-def test_readme_example_queries_run(db, capsys):
-    queries = re.findall(r'^pogo sql "(.+)"$', README.read_text(), flags=re.M)
-    assert len(queries) >= 3
+def test_readme_and_docs_example_queries_run(db, capsys):
+    queries = [query for page in DOCS
+               for query in re.findall(r'^pogo sql "(.+)"$', page.read_text(), flags=re.M)]
+    assert len(queries) >= 8
     for query in queries:
         code, out, err = run_cli(capsys, "sql", query, "--db", str(db))
         assert code == 0, (query, err)

@@ -33,7 +33,7 @@ def test_best_design_matches_a_direct_search(capsys, tmp_path, space, k_range, z
     refined = result["refined"]
     assert refined["max_height"] >= grid["max_height"]
     assert k_range[0] <= refined["spring_k"] <= k_range[1] and z_range[0] <= refined["zeta"] <= z_range[1]
-    # SPEC.md: best heights any original run saw, narrow 0.11683 m, broad 0.11382 m.
+    # docs/study.md: best heights any original run saw, narrow 0.11683 m, broad 0.11382 m.
     assert refined["max_height"] == pytest.approx({"narrow": 0.11683, "broad": 0.11382}[space], abs=3e-5)
     conn = sqlite3.connect(db)
     assert conn.execute("SELECT count(*) FROM sweep_points").fetchone() == (201 * 201,)

@@ -1,7 +1,7 @@
 """TD3 backends: the fused update against autograd and SB3's TD3, identity, migration 0008.
 
 The 100-seed statistical equivalence of the two backends on the paper's four
-cases is a result run (README, "TD3 backends"); these tests check the
+cases is a result run (docs/results/td3.md, "TD3 backends"); these tests check the
 mathematics update by update.
 """
 

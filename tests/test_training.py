@@ -203,7 +203,7 @@ def test_multirun_runs_each_combination(tmp_path, capsys):
 def test_one_full_seed_reaches_the_originals_design():
     """Seed 1042, narrow space, max height, 1000 episodes: the original's learned design."""
     result = train_seed(build_run_spec([]), 1042)
-    # Original 100 seeds: k 3617 +- 38 N/m, height 0.11645 +- 0.00082 m (SPEC.md).
+    # Original 100 seeds: k 3617 +- 38 N/m, height 0.11645 +- 0.00082 m (docs/study.md).
     assert result.spring_k[-1] == pytest.approx(3617, rel=0.03)
     assert result.height[-1] > 0.1155
     assert result.zeta[-1] < 0.002

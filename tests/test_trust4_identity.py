@@ -80,7 +80,7 @@ def test_a_run_in_another_variable_order_starts_its_own_experiment(tmp_path, cap
     ("td3", "buffer_size=5", "td3: its replay holds the codesign.designer_evaluations designs of one update"),
 ])
 def test_a_designer_key_the_designer_does_not_read_is_refused(capsys, tmp_path, designer, key, why):
-    # The paper's one-step TD3 designer (README): one random design, then TD3.
+    # The paper's one-step TD3 designer (docs/results/codesign.md): one random design, then TD3.
     one_step = ["codesign.designer.learning_starts=1"] if designer == "td3" else []
     err = assert_usage_error(capsys, "run", "task=control", "codesign=alternating",
                              f"agent@codesign.designer={designer}", *one_step, f"codesign.designer.{key}",

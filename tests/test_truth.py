@@ -11,7 +11,7 @@ from pogo_cli.physics.simulator import Simulator
 from pogo_cli.physics.params import Design
 from pogo_cli.truth import find_optimum, truth_spec
 
-FIXED_COMMAND_OPTIMUM = 0.116829  # SPEC.md: narrow, reference model, the paper's command
+FIXED_COMMAND_OPTIMUM = 0.116829  # docs/study.md: narrow, reference model, the paper's command
 
 
 def test_narrow_and_broad_match_the_known_ground_truth():

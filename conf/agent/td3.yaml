@@ -1,8 +1,8 @@
-# stable-baselines3 TD3 as in the paper's Table I (SPEC.md). Every setting is written
+# stable-baselines3 TD3 as in the paper's Table I (docs/study.md, "TD3 settings"). Every setting is written
 # out: SB3 2.3+ changed the defaults (batch 256, [256, 256]), so nothing is left to them.
 name: td3
 # fused: the same update as SB3's, computed with less overhead (pogo_cli/agents/fused_td3.py);
-# statistically SB3's on the paper's four cases, 100 seeds each (README "TD3 backends").
+# statistically SB3's on the paper's four cases, 100 seeds each (docs/results/td3.md, "TD3 backends").
 # sb3: stable-baselines3's own TD3.train, the reference.
 backend: fused
 learning_rate: 0.001
@@ -21,5 +21,5 @@ net_arch: [400, 300]          # actor and both critics
 # Initialise the first layers as if the observation had this many inputs
 # (fan_in 4004 for the actor, 4006 for each critic), like the original code,
 # whose observation was the whole 4 x 1001 series. null: PyTorch's default for
-# the real input size. See README "Why the original agents converged tightly".
+# the real input size. See docs/study.md, "Why the original agents converged so tightly".
 init_obs_dim: 4004

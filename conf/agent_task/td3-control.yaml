@@ -1,6 +1,6 @@
 # @package agent
 # TD3 as a step-level controller: stable-baselines3's defaults for continuous control (what the
-# authors' follow-up code used, SPEC.md), with a learning start of 5 % of a 100-episode budget.
+# authors' follow-up code used, docs/study.md), with a learning start of 5 % of a 100-episode budget.
 # Chosen by task=control agent=td3 (config.yaml: agent_task).
 learning_starts: 500          # env steps of uniform random actions first
 batch_size: 256

@@ -1,5 +1,5 @@
 # @package _global_
-# Concurrent design as the authors' follow-up code did it (SPEC.md): the controller (agent, TD3 by
+# Concurrent design as the authors' follow-up code did it (docs/study.md): the controller (agent, TD3 by
 # default) trains on the current design; every design_every of its env steps a fresh design
 # learner (codesign.designer, any design agent: `agent@codesign.designer=td3
 # codesign.designer.learning_starts=1` for the paper's one-step TD3, its first 10 % random as the

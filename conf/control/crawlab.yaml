@@ -1,5 +1,5 @@
 # @package _global_
-# The authors' follow-up controller settings (SPEC.md, "The learned controller"), on pogo's
+# The authors' follow-up controller settings (docs/study.md, "The learned controller"), on pogo's
 # converged physics instead of their 10 ms explicit Euler steps: a linear spring, g = 9.81 m/s^2,
 # A = 10 m/s^2, V = 1.0 m/s, 400 steps of 10 ms ending after two landings, the rod height as the
 # reward of every step, the rod starting at rest on its static compression and the actuator at

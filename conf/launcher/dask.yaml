@@ -1,5 +1,5 @@
 # Seeds as futures on an existing Dask distributed cluster: start a scheduler
-# and workers (README "Many machines"), then
+# and workers (docs/usage/cluster.md), then
 #   pogo run launcher=dask launcher.address=tcp://HOST:8786
 # The parent process stays the only database writer; n_jobs is not used (the
 # cluster's workers are). Each seed is one task; a seed whose task kills its

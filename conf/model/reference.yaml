@@ -1,4 +1,4 @@
-# The parameter set behind the paper's results (SPEC.md): inclined rig, fast actuator.
+# The parameter set behind the paper's results (docs/study.md): inclined rig, fast actuator.
 spring_k: 5760.0             # N/m, alpha: the nominal design (a design variable sets it per design)
 zeta: 0.01                   # damping ratio, nominal
 rod_mass: 0.175              # kg, m_l

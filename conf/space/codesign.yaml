@@ -1,5 +1,5 @@
 # Concurrent design: the mechanism (spring, damper) and its control (the stutter
-# command's pause and strokes) chosen together. See README "Concurrent design"
+# command's pause and strokes) chosen together. See docs/configuration.md, "Design spaces"
 # for the reason behind each bound.
 name: codesign
 spring_k:

@@ -1,4 +1,4 @@
-# Nominal 5760 N/m and zeta 0.01, +-100 % (SPEC.md: the paper's +-0.9 cannot give its narrow results).
+# Nominal 5760 N/m and zeta 0.01, +-100 % (docs/study.md: the paper's +-0.9 cannot give its narrow results).
 # Each variable: the model or command key it sets, its bounds and unit; the
 # order is the order of the action's components.
 name: narrow

@@ -5,7 +5,7 @@ keeps everything else of SB3 (the learn loop, rollout collection, replay
 buffer, networks and their initialisation, ``predict``) and computes the same
 gradient step with less overhead. On this machine one SB3 update of Table I's
 nets costs 8-10 ms, while its large matrix products need about 1.5 ms
-(SPEC.md, "Hardware facts"); the rest was:
+(docs/study.md, "Hardware facts"); the rest was:
 
 - autograd's graph and Adam's per-parameter Python loop. Here each network's
   parameters, gradients and targets live in one flat buffer (the modules'
@@ -29,7 +29,7 @@ nets costs 8-10 ms, while its large matrix products need about 1.5 ms
 
 The mathematics is SB3's: ``tests/test_td3_backends.py`` checks gradients
 against autograd, parameters against SB3's over hundreds of updates, and the
-learned designs over 100 seeds per paper case (README, "TD3 backends").
+learned designs over 100 seeds per paper case (docs/results/td3.md, "TD3 backends").
 """
 
 from __future__ import annotations

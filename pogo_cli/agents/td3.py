@@ -1,4 +1,4 @@
-"""TD3 (stable-baselines3) with the paper's Table I settings (SPEC.md).
+"""TD3 (stable-baselines3) with the paper's Table I settings (docs/study.md).
 
 The settings are the validated ``agent`` config (``pogo_cli.schema.TD3Config``);
 torch and SB3 are imported only when a seed is trained, inside the worker.

@@ -7,7 +7,7 @@ the evaluation start (not spent: it is the number the report judges, not a
 learning step). torch and SB3 are imported only here, inside a worker; the
 worker never touches the database.
 
-- ``alternating`` (the authors' follow-up, SPEC.md): the controller trains on
+- ``alternating`` (the authors' follow-up, docs/study.md): the controller trains on
   the current design; every ``design_every`` training steps a fresh design
   learner spends ``designer_evaluations`` rollouts of the frozen controller,
   the current design enqueued first, and the best design it saw becomes the

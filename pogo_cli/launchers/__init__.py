@@ -1,4 +1,4 @@
-"""Launchers: "train these seeds, yield their results as they finish" (DESIGN.md section 4).
+"""Launchers: "train these seeds, yield their results as they finish" (docs/architecture.md).
 
 ``local`` runs seeds on loky worker processes of this machine, ``dask`` as
 futures on a Dask distributed cluster. Both yield SeedResults (or, for a

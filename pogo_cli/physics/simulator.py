@@ -1,4 +1,4 @@
-"""Event-aware simulator of the pogo stick (paper eq. 1-2 with SPEC.md's stop semantics).
+"""Event-aware simulator of the pogo stick (paper eq. 1-2 with the original's stop semantics, docs/study.md).
 
 The rod's motion has three regimes, and only one of them needs numerical
 integration:

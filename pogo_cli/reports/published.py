@@ -1,8 +1,8 @@
-"""Published numbers to compare against, embedded so reports never need ../shared at run time.
+"""Published numbers to compare against, embedded so reports need no outside file at run time.
 
 LEARNED_PARAMS: the paper's Table II (spring constant in N/m, damping ratio),
 and the learned designs' heights (m) of the original code's 100-seed runs
-(the paper prints no heights; these come from the authors' run logs, SPEC.md).
+(the paper prints no heights; these come from the authors' run logs, docs/study.md).
 """
 
 # (space, reward) -> (k mean, k std, zeta mean, zeta std, height mean, height std)

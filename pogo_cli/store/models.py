@@ -1,4 +1,4 @@
-"""SQLAlchemy 2 models of pogo's tables (DESIGN.md section 3).
+"""SQLAlchemy 2 models of pogo's tables (docs/storage.md).
 
 The schema itself is created by Alembic migrations (migrations/versions);
 these models are how pogo reads and writes it. Keep them in step with the
