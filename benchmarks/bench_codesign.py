@@ -42,7 +42,7 @@ def run() -> dict:
     from pogo_cli.learners.controllers import build_controller
     from pogo_cli.codesign.budget import BudgetedEnv, StepLedger
     from pogo_cli.codesign.methods import DesignAsActionEnv
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.control.env import ControlEnv
     from pogo_cli.physics import jit
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.timing import best_of
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator, simulate_designs

@@ -25,7 +25,7 @@ SETUPS = {
 
 
 def run() -> dict:
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment, summarize
     from pogo_cli.store import Store
 

@@ -36,7 +36,7 @@ def run() -> None:
     import torch
 
     from pogo_cli.learners import train_seed
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     torch.set_num_threads(1)
     print(f"{'space':<9} {'learner':<7} {'evaluations':>11} {'s/seed':>8} {'us/eval':>9} "

@@ -50,7 +50,7 @@ if not where.startswith(tree + os.sep):
     raise SystemExit(f"bench_storage: imported pogo_cli from {where}, not from {tree}")
 
 import numpy as np
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
 from pogo_cli.experiments.sweep import run_sweep, sweep_spec

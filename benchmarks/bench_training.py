@@ -44,7 +44,7 @@ def _bare_seeds(seeds, episodes):
     import torch
 
     from pogo_cli.learners.td3 import build_model
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     torch.set_num_threads(1)
     settings = build_run_spec([f"episodes={episodes}"]).agent
@@ -60,7 +60,7 @@ def _bare_worker(seeds, episodes, queue):
 
 
 def _pogo_seeds(seeds_count, n_jobs, episodes):
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment
     from pogo_cli.store import Store
 
@@ -96,7 +96,7 @@ def run() -> dict:
     bare_pair = 2 * len(SEEDS) / bare_pair_wall
     pogo_pair = 2 * len(SEEDS) / _pogo_seeds(2 * len(SEEDS), 2, EPISODES)
 
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     backend = build_run_spec([]).agent.backend
     print(f"episodes per seed:                              {EPISODES}")

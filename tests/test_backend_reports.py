@@ -18,7 +18,8 @@ from clihelp import run_cli
 from pogo_cli.config.loader import load
 from pogo_cli.reports import build
 from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import METHOD, Optimum, truth_spec
+from pogo_cli.tasks.design.truth import METHOD, Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 CODESIGN = {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008, "stroke_up": 0.008}
 
@@ -31,13 +32,13 @@ def databases(tmp_path_factory, pg_server):
 
     path = tmp_path_factory.mktemp("backends") / "reports.db"
     store = fixture_db.build(path)
-    store.write_optimum(truth_spec(["space=narrow"]),
+    store.write_optimum(load_problem(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
     # Under the search's own method name and with its design's own height, so that `pogo optimum`
     # reuses it (no 30 s search; one whose design does not give its value is searched again).
     from pogo_cli.tasks.design.truth import current_value
 
-    codesign = truth_spec(["space=codesign"])
+    codesign = load_problem(["space=codesign"])
     store.write_optimum(codesign, current_value(codesign, Optimum(dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
     store.close()
     from pogo_cli.experiments import sweep as sweeps
@@ -45,7 +46,7 @@ def databases(tmp_path_factory, pg_server):
     from pogo_cli.tasks.design import front
 
     from pogo_cli.experiments import orchestrate
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     store = Store.open(str(path))
     for space in ("narrow", "broad"):
@@ -54,7 +55,7 @@ def databases(tmp_path_factory, pg_server):
         mo = ["space=narrow", "reward=height-energy"]
         orchestrate.run_experiment(build_run_spec([*mo, "agent=random", "seeds.count=2", "episodes=10",
                                                    "n_jobs=1"]), store, progress=False)
-        problem = truth_spec(mo)
+        problem = load_problem(mo)
         store.write_front(problem, front.find_reference_front(problem, points=2, grid=21, popsize=5, maxiter=5))
         # narrow-height-td3's twin on the other TD3 backend: the backends table.
         other = "sb3" if load([]).agent.backend == "fused" else "fused"

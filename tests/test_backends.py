@@ -17,7 +17,7 @@ from sqlalchemy import inspect, select, text
 
 from clihelp import run_cli
 from pogo_cli.learners import train_seed
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store, migrate

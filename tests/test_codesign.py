@@ -11,7 +11,8 @@ from clihelp import assert_usage_error, run_cli
 from pogo_cli.learners import train_seed
 from pogo_cli.codesign.budget import BudgetExceeded, BudgetedEnv, StepLedger, rollout
 from pogo_cli.codesign.methods import DesignAsActionEnv, choose_design, distribution_step
-from pogo_cli.config.loader import build_run_spec, load
+from pogo_cli.config.loader import load
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.control.env import ControlEnv
 from pogo_cli.errors import UsageError
 

@@ -2,7 +2,9 @@ import os
 
 import pytest
 
-from pogo_cli.config.loader import build_run_spec, expand_multirun
+from pogo_cli.config.loader import expand_multirun
+
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.experiments.spec import trial_seeds
 
 from clihelp import assert_usage_error

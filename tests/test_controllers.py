@@ -7,7 +7,7 @@ import pytest
 
 from clihelp import run_cli
 from pogo_cli.learners import train_seed
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 
 #: Small budgets: 6 episodes of 100 steps; learning starts after 200 steps.
 EPISODES = 6

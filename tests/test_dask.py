@@ -71,7 +71,7 @@ def kill_one_seed(spec, seed):
 def test_a_seed_that_kills_its_workers_is_reported_and_the_others_land(cluster, tmp_path):
     from functools import partial
 
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.errors import RuntimeFault
     from pogo_cli.experiments.launchers.dask import run_seeds
     from pogo_cli.experiments.orchestrate import run_experiment
@@ -95,7 +95,7 @@ def test_a_seed_that_kills_its_workers_is_reported_and_the_others_land(cluster, 
 
 def test_a_seed_that_arrives_twice_is_stored_once(tmp_path):
     from pogo_cli.learners import train_seed
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment
     from pogo_cli.store import Store
 

@@ -9,7 +9,7 @@ import pytest
 
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.learners.td3 import build_model
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from presets import COMMAND, MODEL
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator

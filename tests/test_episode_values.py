@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import text
 
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store

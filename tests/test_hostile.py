@@ -15,7 +15,8 @@ import pytest
 import fixture_db
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.experiments import orchestrate
-from pogo_cli.config.loader import build_run_spec, expand_multirun
+from pogo_cli.config.loader import expand_multirun
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store

@@ -8,7 +8,7 @@ import pytest
 
 from clihelp import run_cli
 from pogo_cli import __version__
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.experiments.spec import stored_identity_hash
 from presets import STORED_TD3
 
@@ -102,7 +102,7 @@ def test_upgrade_rehashes_sweeps_so_an_identical_sweep_is_reused(upgraded, capsy
 
 
 def test_negative_zero_is_the_same_experiment_as_zero():
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     assert (build_run_spec(["space.spring_k.low=-0.0"]).config_hash
             == build_run_spec(["space.spring_k.low=0.0"]).config_hash == build_run_spec([]).config_hash)

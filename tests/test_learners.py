@@ -7,7 +7,7 @@ import pytest
 from clihelp import assert_usage_error
 from pogo_cli.learners import AGENTS, learner, train_seed
 from pogo_cli.learners.samplers import cmaes_mean, grid_counts, grid_designs, run_study
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
 from pogo_cli.config.schema import AGENT_NAMES
 

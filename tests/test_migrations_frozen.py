@@ -24,7 +24,8 @@ from pathlib import Path
 
 import pytest
 
-from pogo_cli.experiments.spec import stored_identity_hash, upgrade_stored_config
+from pogo_cli.config.stored_configs import upgrade_stored_config
+from pogo_cli.experiments.spec import stored_identity_hash
 from pogo_cli.store import migrate
 from pogo_cli.store.db import make_engine, resolve_url
 from pogo_cli.experiments.sweep import stored_sweep_hash
@@ -186,14 +187,14 @@ def test_release_database_upgrades_with_every_row_and_todays_hashes(tmp_path, as
         hashes = {row_id: h for row_id, (_, h) in after["stored"]["experiments"].items()}
         assert hashes[2] == hashlib.sha256(f"{hashes[1]}:duplicate:2".encode()).hexdigest()
     # Optima (0.3.0 made two) are found under the hash today's pogo looks them up by.
-    from pogo_cli.tasks.design import truth
+    from pogo_cli.config import loader
 
     optima = after["stored"]["optima"]
     assert len(optima) == {"pogo-0.3.0.db": 2, "pogo-0.4.0.db": 1, "pogo-0.5.0.db": 1,
                             "pogo-0.6.0.db": 1}.get(asset, 0)
     for config, config_hash in optima.values():
         assert config_hash == _optimum_hash(config)
-        assert config_hash == truth.truth_spec([f"space={config['space']['name']}"]).config_hash
+        assert config_hash == loader.load_problem([f"space={config['space']['name']}"]).config_hash
 
 
 # -- many stored configs, valid today or not ---------------------------------------------

@@ -10,7 +10,8 @@ import pytest
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.tasks.design import front
 from pogo_cli.core import pareto
-from pogo_cli.config.loader import build_run_spec, load_problem
+from pogo_cli.config.loader import load_problem
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.core.rewards import Objective, Reward
 from pogo_cli.store import Store
 

@@ -19,7 +19,8 @@ import pytest
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.config.loader import load
 from pogo_cli.reports import build
-from pogo_cli.tasks.design.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The max-height optimum of the narrow space (docs/usage/optimum.md), above every reward a sampler can find.
@@ -30,7 +31,7 @@ NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.1168289503
 def _train(db: Path, *runs: list[str]) -> None:
     """Tiny random-search experiments, stored in ``db`` (ids 1, 2, ... in order)."""
     from pogo_cli.experiments import orchestrate
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     store = Store.open(str(db))
@@ -232,7 +233,7 @@ def codesign_only_db(tmp_path):
 
     db = tmp_path / "c.db"
     store = Store.open(str(db))
-    store.write_optimum(truth_spec(["space=codesign"]),
+    store.write_optimum(load_problem(["space=codesign"]),
                         Optimum({"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
                                  "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
     store.close()
@@ -338,7 +339,7 @@ def judged_db(samplers_db, tmp_path):
     db = tmp_path / "judged.db"
     shutil.copy(samplers_db, db)
     store = Store.open(str(db))
-    store.write_optimum(truth_spec(["space=narrow"]), NARROW_BEST)
+    store.write_optimum(load_problem(["space=narrow"]), NARROW_BEST)
     store.close()
     return db
 
@@ -395,4 +396,4 @@ def test_the_optimum_command_of_a_stored_config_composes_its_problem(overrides):
     command = build.ReportData(load([]), None).optimum_command(config)
     words = shlex.split(command)
     assert words[:2] == ["pogo", "optimum"]
-    assert truth_spec(words[2:]).config_hash == truth_spec(overrides).config_hash
+    assert load_problem(words[2:]).config_hash == load_problem(overrides).config_hash

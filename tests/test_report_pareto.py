@@ -18,7 +18,9 @@ from pogo_cli.config.loader import load
 from pogo_cli.reports import build, figures
 from pogo_cli.reports.pareto import (PARETO_COLUMNS, REGRET_FLOOR, ParetoExperiment, ParetoSeed,
                                      checkpoints, pareto_row, reference_text, regret_bands)
-from pogo_cli.tasks.design.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.config.loader import load_problem as load_problem
+from pogo_cli.config import stored_configs
 
 DIRECTIONS = ("maximize", "minimize")
 NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
@@ -84,7 +86,7 @@ def test_a_multi_objective_reward_off_its_preset_gets_a_command_that_composes_it
     config["reward"]["objectives"][1]["reference"] = 0.7
     command = build.ReportData(load([]), None).optimum_command(config)
     assert command is not None and command.startswith("pogo optimum space=narrow reward=height-energy ")
-    assert truth_spec(shlex.split(command)[2:]).config_hash == DesignProblem.from_stored(config).config_hash
+    assert load_problem(shlex.split(command)[2:]).config_hash == stored_configs.design_problem(config).config_hash
 
 
 def test_report_data_takes_the_validated_config():
@@ -130,7 +132,7 @@ def dbs(tmp_path_factory):
     from pogo_cli.store import Store
 
     store = Store.open(mixed)
-    store.write_optimum(truth_spec(["space=narrow"]), NARROW_BEST)
+    store.write_optimum(load_problem(["space=narrow"]), NARROW_BEST)
     store.close()
     return paths
 
@@ -146,7 +148,7 @@ def _by_hand(db):
         long = store.episode_values(kinds=["objective"], finished_only=True)
         found = {}
         for _, exp in exps[exps.reward == "height-energy"].iterrows():
-            problem = DesignProblem.from_stored(exp.config)
+            problem = stored_configs.design_problem(exp.config)
             mine = long[long.experiment_id == exp.id]
             seeds = {int(run): g.pivot(index="episode", columns="name", values="value")[["height", "energy"]]
                      .to_numpy() for run, g in mine.groupby("run_id")}

@@ -7,7 +7,8 @@ import pytest
 import fixture_db
 from clihelp import run_cli
 from pogo_cli.config.loader import load
-from pogo_cli.tasks.design.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +16,7 @@ def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("designs") / "fixture.db"
     store = fixture_db.build(path)
     # A hand-made optimum for the narrow space with the max-height reward only.
-    store.write_optimum(truth_spec(["space=narrow"]),
+    store.write_optimum(load_problem(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
     store.close()
     return path
@@ -59,9 +60,9 @@ def test_codesign_jump_needs_both_optima_and_names_the_command(db, capsys, tmp_p
 def test_codesign_jump_draws_the_co_designed_command_against_the_papers(capsys, tmp_path):
     path = tmp_path / "o.db"
     store = fixture_db.build(path)
-    store.write_optimum(truth_spec(["space=narrow"]),
+    store.write_optimum(load_problem(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
-    store.write_optimum(truth_spec(["space=codesign"]),
+    store.write_optimum(load_problem(["space=codesign"]),
                         Optimum({"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
                                  "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
     store.close()
@@ -75,7 +76,7 @@ def test_nothing_is_mixed_across_models(capsys, tmp_path):
     import numpy as np
     from datetime import datetime, timezone
 
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.reports.build import ReportData
     from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store

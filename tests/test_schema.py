@@ -9,7 +9,8 @@ import yaml
 
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.config import schema
-from pogo_cli.config.loader import GROUPS, build_run_spec, compose, group_options, validate
+from pogo_cli.config.loader import GROUPS, compose, group_options, validate
+from pogo_cli.experiments.spec import build_run_spec
 
 
 def _sections(model):

@@ -16,7 +16,8 @@ import pytest
 import fixture_db
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.store import readonly
-from pogo_cli.tasks.design.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
 READ_ONLY = " is not allowed (pogo sql is read-only)\n"
@@ -24,7 +25,7 @@ READ_ONLY = " is not allowed (pogo sql is read-only)\n"
 
 def _build(url):
     store = fixture_db.build(url)
-    store.write_optimum(truth_spec(["space=narrow"]),
+    store.write_optimum(load_problem(["space=narrow"]),
                         Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
     store.close()
     return url

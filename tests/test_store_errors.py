@@ -15,12 +15,13 @@ import pytest
 from sqlalchemy import text
 
 from clihelp import run_cli
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
 from pogo_cli.experiments.sweep import sweep_spec
-from pogo_cli.tasks.design.truth import Optimum, truth_spec
+from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 REFUSAL = "no writes here"
 
@@ -58,14 +59,14 @@ def stored(tmp_path):
     assert store.write_seed(record.id, _result(1042))
     small = sweep_spec(["space=narrow"], 2)
     store.write_sweep(small, [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0], [0.1, 0.2, 0.3, 0.4], 0.1)
-    store.write_optimum(truth_spec(["space=narrow"]), _optimum(0.5))
+    store.write_optimum(load_problem(["space=narrow"]), _optimum(0.5))
     yield path, store, record
     store.close()
 
 
 def test_every_write_is_one_line_naming_it_and_stores_nothing(stored):
     path, store, record = stored
-    narrow = truth_spec(["space=narrow"])
+    narrow = load_problem(["space=narrow"])
     writes = [
         ("experiments", "INSERT", lambda: store.open_experiment(build_run_spec(["space=broad", "episodes=3"])),
          "experiment broad-height-td3: could not be stored (IntegrityError: no writes here); "
@@ -76,7 +77,7 @@ def test_every_write_is_one_line_naming_it_and_stores_nothing(stored):
                                                        [0.1] * 9, 0.1),
          "sweep of space narrow at resolution 3: could not be stored (IntegrityError: no writes here); "
          "nothing of it was stored"),
-        ("optima", "INSERT", lambda: store.write_optimum(truth_spec(["space=broad"]), _optimum(0.5)),
+        ("optima", "INSERT", lambda: store.write_optimum(load_problem(["space=broad"]), _optimum(0.5)),
          "optimum of space broad (reward height): could not be stored (IntegrityError: no writes here); "
          "nothing of it was stored"),
         ("optima", "UPDATE", lambda: store.replace_optimum(narrow, _optimum(0.9)),

@@ -72,7 +72,8 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
     import json
 
     from pogo_cli.store import Store
-    from pogo_cli.tasks.design.truth import Optimum, offer_optimum, truth_spec
+    from pogo_cli.tasks.design.truth import Optimum, offer_optimum
+    from pogo_cli.config.loader import load_problem as load_problem
 
     db = str(tmp_path / "t.db")
     code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "21", "--format", "json",
@@ -86,7 +87,7 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
     code, out, err = run_cli(capsys, "report", "--table", "learners", "--format", "json", "--db", db)
     assert code == 0, err
     assert json.loads(out)[0]["optimum"] == swept["refined"]["max_height"]
-    problem = truth_spec(["space=narrow"])
+    problem = load_problem(["space=narrow"])
     store = Store.open(db)
     try:
         stored = store.find_optimum(problem.config_hash, problem.names)

@@ -10,7 +10,7 @@ import pytest
 from presets import COMMAND, MODEL
 from pogo_cli.learners import train_seed
 from pogo_cli.learners.td3 import build_model
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator

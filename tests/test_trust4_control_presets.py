@@ -11,10 +11,12 @@ import sqlite3
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config.loader import build_run_spec, group_options, load, show
+from pogo_cli.config.loader import group_options, load, show
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.control.task import ControlTask
 from pogo_cli.cli.simulate import evaluate_actions
 from pogo_cli.experiments.sweep import sweep_spec
+from pogo_cli.config import stored_configs
 
 PRESETS = group_options("control")
 
@@ -102,7 +104,7 @@ def test_crawlab_control_experiments_keep_their_0_8_0_hashes(overrides):
     from pogo_cli.experiments.spec import stored_identity_hash
 
     assert stored_identity_hash(spec.identity) == spec.config_hash
-    assert ControlTask.from_stored(spec.identity).model == spec.control.model
+    assert stored_configs.control_task(spec.identity).model == spec.control.model
 
 
 def test_control_model_wins_and_a_shadowed_model_override_is_refused(capsys):

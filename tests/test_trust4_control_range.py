@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config.loader import build_run_spec, load
+from pogo_cli.config.loader import load
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.control.task import ControlTask
 from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.params import Design

@@ -20,7 +20,8 @@ import pytest
 
 from clihelp import run_cli
 from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import METHOD, Optimum, truth_spec
+from pogo_cli.tasks.design.truth import METHOD, Optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 HOLD = """
 import sqlite3, sys
@@ -105,7 +106,7 @@ def _make_writable(path) -> None:
 def unwritable(tmp_path):
     """A pogo database holding the optimum of space=narrow that cannot be written: (path, strerror)."""
     path = tmp_path / "frozen.db"
-    spec = truth_spec(["space=narrow"])
+    spec = load_problem(["space=narrow"])
     # Stored with its design's height as simulated today, so that it is reused as it is.
     found = spec.evaluate(np.array([[3605.3, 0.0]]))
     height, value = float(found.heights[0]), float(spec.rewards(found)[0])

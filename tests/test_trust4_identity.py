@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.config.loader import build_run_spec
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.experiments.spec import stored_identity_hash
 
 ASSETS = Path(__file__).parent / "assets"

@@ -88,7 +88,7 @@ def test_design_reports_on_a_database_of_controllers_say_what_it_holds(tmp_path,
 
 
 def test_a_design_database_without_td3_runs_says_of_the_design_task(tmp_path, capsys):
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     store = Store.open(str(tmp_path / "r.db"))
     try:
@@ -162,7 +162,7 @@ def test_learned_designs_leave_controllers_out(db_url):
     finally:
         store.close()
     # The three design experiments' 3 seeds each, at their last episode; not the controller's 2.
-    from pogo_cli.config.loader import build_run_spec
+    from pogo_cli.experiments.spec import build_run_spec
 
     seeds = build_run_spec(["seeds.count=3"]).seeds
     expected = [(exp, seed, fixture_db.EPISODES - 1, k) for exp, last in enumerate(fixture_db.LAST.values(), start=1)

@@ -9,24 +9,25 @@ import pytest
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.physics.simulator import Simulator
 from pogo_cli.physics.params import Design
-from pogo_cli.tasks.design.truth import find_optimum, truth_spec
+from pogo_cli.tasks.design.truth import find_optimum
+from pogo_cli.config.loader import load_problem as load_problem
 
 FIXED_COMMAND_OPTIMUM = 0.116829  # docs/study.md: narrow, reference model, the paper's command
 
 
 def test_narrow_and_broad_match_the_known_ground_truth():
-    narrow = find_optimum(truth_spec(["space=narrow"]))
+    narrow = find_optimum(load_problem(["space=narrow"]))
     assert narrow.height == pytest.approx(FIXED_COMMAND_OPTIMUM, abs=1e-6)
     assert narrow.design["spring_k"] == pytest.approx(3605.3, abs=2.0)
     assert narrow.design["zeta"] == pytest.approx(0.0, abs=1e-6)
-    broad = find_optimum(truth_spec(["space=broad"]))
+    broad = find_optimum(load_problem(["space=broad"]))
     # 0.9 meets the stop where the broad optimum's rod grazes it: 0.8 gave 0.11383875 m there.
     assert broad.height == pytest.approx(0.1138381, abs=1e-7)
     assert broad.design["zeta"] == pytest.approx(0.0075, abs=1e-9)
 
 
 def test_the_one_variable_space_agrees_with_a_dense_scan():
-    spec = truth_spec(["space=spring"])
+    spec = load_problem(["space=spring"])
     found = find_optimum(spec)
     sim = Simulator(spec.model, spec.command)
     ks = np.linspace(0.0, 11520.0, 20001)
@@ -38,13 +39,13 @@ def test_the_one_variable_space_agrees_with_a_dense_scan():
 
 
 def test_the_target_reward_reaches_one():
-    found = find_optimum(truth_spec(["space=narrow", "reward=target"]))
+    found = find_optimum(load_problem(["space=narrow", "reward=target"]))
     assert found.value == pytest.approx(1.0, abs=1e-7)
     assert found.height == pytest.approx(0.1, abs=1e-8)
 
 
 def test_codesign_beats_the_fixed_command_and_random_search():
-    spec = truth_spec(["space=codesign"])
+    spec = load_problem(["space=codesign"])
     found = find_optimum(spec)
     assert found.height > FIXED_COMMAND_OPTIMUM + 0.01
     rng = np.random.default_rng(0)
@@ -98,7 +99,7 @@ def test_refresh_replaces_a_worse_stored_optimum_and_keeps_a_better_one(capsys, 
     db = str(tmp_path / "o.db")
     assert run_cli(capsys, "optimum", "space=spring", "--db", db)[0] == 0
     # A worse design with its own true height (a corrupted value would be stale, not worse).
-    worse = truth_spec(["space=spring"]).evaluate(np.array([[3000.0]])).heights[0]
+    worse = load_problem(["space=spring"]).evaluate(np.array([[3000.0]])).heights[0]
     with sqlite3.connect(db) as conn:
         true_value = conn.execute("SELECT value FROM optima").fetchone()[0]
         conn.execute("UPDATE optima SET design = ?, value = ?, height = ?",

@@ -177,8 +177,8 @@ def run(
       pogo run task=control codesign=alternating seeds.count=10
     """
     from pogo_cli.config import loader as config
-    from pogo_cli.experiments import launchers
-    from pogo_cli.experiments import orchestrate
+    from pogo_cli.experiments import launchers, orchestrate
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.output import render_rows
     from pogo_cli.store import Store
     from pogo_cli.store.db import display_url
@@ -186,7 +186,7 @@ def run(
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides) if multirun else [overrides]
     # validate all before any work
-    specs = config.validate_combinations("run", overrides, override_sets, config.build_run_spec)
+    specs = config.validate_combinations("run", overrides, override_sets, build_run_spec)
     launchers.preflight(specs)  # a Dask scheduler that does not answer: before the database exists
     store = Store.open(db)
     where = display_url(store.url).removeprefix("sqlite:///")  # a server's password as ***
@@ -347,7 +347,7 @@ def optimum(
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
     cfgs = config.validate_combinations("optimum", overrides, override_sets, config.load)  # all before any work
-    specs = [cfg if cfg.task == "control" else truth.truth_spec(cfg) for cfg in cfgs]
+    specs = [cfg if cfg.task == "control" else config.load_problem(cfg) for cfg in cfgs]
     opened = Store.open(db)
     store = opened if opened.read_only is None else _ReuseOnly(opened)
     results = []

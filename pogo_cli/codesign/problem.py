@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pogo_cli.control.task import ControlTask
+from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.space import DesignSpace
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
@@ -57,23 +58,6 @@ class CodesignProblem:
         """From a validated ``schema.PogoConfig`` with ``task=control`` and a codesign method."""
         return cls(DesignSpace.from_config(cfg.space), ControlTask.from_config(cfg), cfg.codesign.name,
                    cfg.codesign)
-
-    @classmethod
-    def from_stored(cls, config: dict, order=None) -> "CodesignProblem":
-        """The problem of a stored co-design experiment's config (pogo_cli.experiments.spec's upgrade applied).
-
-        ``order``: the variables' names in the experiment's order (its experiment_variables
-        positions). A JSON mapping's keys need not come back in the order they were stored
-        (PostgreSQL's JSONB sorts them), and the order is the normalised design's.
-        """
-        from pogo_cli.control.task import _validated_stored
-
-        problem = cls.from_config(_validated_stored(config))
-        if order is not None and list(order) != list(problem.names):
-            by_name = {v.name: v for v in problem.space.variables}
-            space = DesignSpace(problem.space.name, tuple(by_name[name] for name in order))
-            problem = cls(space, problem.base, problem.method, problem.settings)
-        return problem
 
     @property
     def dim(self) -> int:
@@ -125,6 +109,4 @@ class CodesignProblem:
 
     @property
     def config_hash(self) -> str:
-        from pogo_cli.tasks.design.problem import canonical_hash
-
-        return canonical_hash(self.truth_identity)
+        return identity_hash(self.truth_identity)

@@ -17,9 +17,6 @@ from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.resources import config_dir
 
-if TYPE_CHECKING:
-    from pogo_cli.experiments.spec import RunSpec
-
 #: Config groups and the directory they live in under conf/.
 GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign")
 
@@ -110,7 +107,7 @@ def _cache_key(overrides: list[str]) -> str | None:
                 files.append([path.relative_to(root).as_posix(), hashlib.sha256(data).hexdigest()])
         identity = {"format": CACHE_FORMAT, "pogo": __version__, "conf": str(root), "files": files,
                     "hydra": _hydra_fingerprint(), "overrides": overrides}
-        return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+        return identity_hash(identity)
     except Exception:  # the cache must never be why a command fails
         return None
 
@@ -339,13 +336,6 @@ def physics_preset(overrides: Sequence[str] = ()) -> tuple[ModelParams, CommandP
     return physics_from_config(compose(overrides))
 
 
-def spec_from_config(cfg: dict[str, Any]) -> "RunSpec":
-    """Validate a composed config into a frozen RunSpec; a UsageError names the bad key."""
-    from pogo_cli.experiments.spec import RunSpec
-
-    return RunSpec.from_config(validate(cfg))
-
-
 def show(overrides: Sequence[str] = ()) -> str:
     """The resolved, validated config as YAML (every float exact, so it reads back as the same config)."""
     import yaml
@@ -519,15 +509,6 @@ def load_problem(overrides: Sequence[str] = ()):
     from pogo_cli.tasks.design.problem import DesignProblem
 
     return DesignProblem.from_config(resolved(overrides))
-
-
-def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
-    """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
-    from pogo_cli.experiments.spec import RunSpec
-
-    cfg = load(overrides)
-    check_learner(cfg)
-    return RunSpec.from_config(cfg)
 
 
 def refuse_shadowed(overrides: Sequence[str], valid) -> None:

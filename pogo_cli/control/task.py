@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pogo_cli.control import actuator
+from pogo_cli.core.identity import identity_hash
 from pogo_cli.control.rollouts import ballistic_apex  # one definition for the kernel and the env
 from pogo_cli.physics import jit
 from pogo_cli.physics.command import CommandParams
@@ -143,11 +144,6 @@ class ControlTask:
         check_settings(model, self.settings)
         identity = {**self.identity, "model": {**self.identity["model"], **{k: float(v) for k, v in values.items()}}}
         return replace(self, model=model, identity=identity)
-
-    @classmethod
-    def from_stored(cls, config: dict) -> "ControlTask":
-        """The task of a stored control experiment's config (pogo_cli.experiments.spec's upgrade applied)."""
-        return cls.from_config(_validated_stored(config))
 
     # -- the grid -------------------------------------------------------------
 
@@ -335,9 +331,7 @@ class ControlTask:
     @property
     def config_hash(self) -> str:
         """The hash the task's trajectory optimum is stored under."""
-        from pogo_cli.tasks.design.problem import canonical_hash
-
-        return canonical_hash(self.truth_identity)
+        return identity_hash(self.truth_identity)
 
     def evaluate(self, commands) -> Outcomes:
         """Outcomes of one command sequence (one row), as for a design."""
@@ -379,18 +373,3 @@ def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[st
                          f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
                          f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower control.horizon, "
                          "model.spring_k or model.zeta")
-
-
-def _validated_stored(config: dict):
-    """A stored experiment config validated as today's schema (placeholders for the keys an
-    identity leaves out)."""
-    from pogo_cli.config import schema
-    from pogo_cli.experiments.spec import CODESIGN_BEFORE_0_8, upgrade_stored_config
-
-    config = upgrade_stored_config(config)
-    config.setdefault("codesign", dict(CODESIGN_BEFORE_0_8))
-    config.setdefault("n_jobs", 1)
-    config.setdefault("launcher", {"name": "local"})
-    if isinstance(config.get("seeds"), dict):
-        config["seeds"].setdefault("count", 1)
-    return schema.validate(config)

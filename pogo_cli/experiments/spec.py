@@ -6,15 +6,18 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
+from pogo_cli.core.identity import EXPERIMENT, identity_hash
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.tasks.design.problem import DesignProblem
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.core.rewards import Reward
+from pogo_cli.config.loader import check_learner, load, validate
+from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
 
 OBSERVATIONS = ("sums", "series")
 
@@ -22,18 +25,6 @@ OBSERVATIONS = ("sums", "series")
 #: experiment's identity: rerunning with more seeds or workers, or on a Dask
 #: cluster instead of this machine, resumes it.
 NON_IDENTITY_KEYS = (("n_jobs",), ("seeds", "count"), ("launcher",))
-
-
-#: The control section given to experiments stored before it existed (0.6 and older; all of
-#: them design experiments, which never read it): conf/control/pogo.yaml as 0.7 ships it.
-CONTROL_BEFORE_0_7 = {"name": "pogo", "dt": 0.01, "horizon": 1.0, "travel": 0.008, "actuator_start": 0.0,
-                      "actuator_start_training": "fixed", "rod_start": "rest", "landings": None,
-                      "reward": "max_height", "height_scale": 0.1, "observe_design": False}
-
-
-#: The codesign section of experiments stored before it existed (0.7 and older): none. Their
-#: stored configs keep no key (no migration); readers fill it in, and no identity includes it.
-CODESIGN_BEFORE_0_8 = {"name": "none"}
 
 
 def trial_seeds(base: int, count: int) -> tuple[int, ...]:
@@ -91,12 +82,10 @@ def former_default_hashes(spec) -> list[tuple[str, str, str]]:
     for key, before, release in CHANGED_AGENT_DEFAULTS:
         if isinstance(agent, dict) and key in agent and agent[key] != before:
             old = {**spec.identity, "agent": {**agent, key: before}}
-            found.append((f"agent.{key}={before}", hash_identity(old), release))
+            found.append((f"agent.{key}={before}", experiment_hash(old), release))
     return found
 
 
-#: The identity key of a space's variable order, present only when the order is not canonical.
-SPACE_ORDER_KEY = "space_order"
 
 
 def canonical_variable_order(variables) -> tuple[str, ...]:
@@ -111,8 +100,8 @@ def canonical_variable_order(variables) -> tuple[str, ...]:
     return tuple(v.name for v in sorted(variables, key=lambda v: (not v.target.startswith("model."), v.target)))
 
 
-def hash_identity(identity: dict[str, Any]) -> str:
-    """sha256 of an identity config as canonical JSON.
+def experiment_hash(identity: dict[str, Any]) -> str:
+    """The identity hash (core.identity, experiment form) of an experiment's identity config.
 
     ``agent.backend`` is left out when it is the learner's reference backend:
     what every experiment stored before the key existed ran, so their hashes
@@ -124,8 +113,7 @@ def hash_identity(identity: dict[str, Any]) -> str:
     if isinstance(agent, dict) and "backend" in agent and isinstance(agent.get("name"), str) \
             and agent["backend"] == reference_backend(agent["name"]):
         identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "backend"}}
-    text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+    return identity_hash(identity, EXPERIMENT)
 
 
 @dataclass(frozen=True)
@@ -210,7 +198,7 @@ class RunSpec:
     @cached_property
     def config_hash(self) -> str:
         """sha256 of the identity config (canonical JSON)."""
-        return hash_identity(self.identity)
+        return experiment_hash(self.identity)
 
     @cached_property
     def seeds(self) -> tuple[int, ...]:
@@ -233,50 +221,6 @@ def _control_task(cfg):
     from pogo_cli.control.task import ControlTask
 
     return ControlTask.from_config(cfg)
-
-
-#: Units of the two variables of releases before 0.3.0, whose spaces held only bounds.
-_LEGACY_VARIABLES = {"spring_k": ("model.spring_k", "N/m"), "zeta": ("model.zeta", "-")}
-#: The nominal design the presets give since 0.3.0 (the model's spring_k and zeta).
-_LEGACY_NOMINAL = {"spring_k": 5760.0, "zeta": 0.01}
-
-
-def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
-    """A stored config in this release's format (a copy; older formats are converted).
-
-    0.1.0 and 0.2.0 spaces were ``{name, spring_k: {low, high}, zeta: {low, high}}``
-    and the model had no nominal design; both variables were always designed,
-    so the nominal values never entered a result.
-    """
-    config = json.loads(json.dumps(stored))
-    space = config.get("space")
-    order = config.pop(SPACE_ORDER_KEY, None) if isinstance(config, dict) else None
-    if isinstance(space, dict) and isinstance(order, list) and set(order) == set(space) - {"name"}:
-        # The stored JSON has no key order (sorted, or JSONB): the action order is put back.
-        space = config["space"] = {**({"name": space["name"]} if "name" in space else {}),
-                                   **{name: space[name] for name in order}}
-    if isinstance(space, dict):
-        for name, (target, unit) in _LEGACY_VARIABLES.items():
-            variable = space.get(name)
-            if isinstance(variable, dict) and "target" not in variable:
-                space[name] = {"target": target, "low": variable.get("low"),
-                               "high": variable.get("high"), "unit": unit}
-    model = config.get("model")
-    if isinstance(model, dict):
-        for key, value in _LEGACY_NOMINAL.items():
-            model.setdefault(key, value)
-    if isinstance(config, dict) and "agent" in config and "task" not in config:
-        # An experiment stored before 0.7 (migration 0009_control_task): every one designed.
-        config["task"] = "design"
-        config.setdefault("control", dict(CONTROL_BEFORE_0_7))
-    agent = config.get("agent")
-    if isinstance(agent, dict) and isinstance(agent.get("name"), str):
-        from pogo_cli.learners import reference_backend
-
-        backend = reference_backend(agent["name"])
-        if backend is not None:  # before 0.6 every learner with backends ran its reference one
-            agent.setdefault("backend", backend)
-    return config
 
 
 def stored_identity_hash(stored: dict[str, Any]) -> str | None:
@@ -311,3 +255,15 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     if spec.name != name:
         return None
     return spec.config_hash
+
+
+def spec_from_config(cfg: dict[str, Any]) -> "RunSpec":
+    """Validate a composed config into a frozen RunSpec; a UsageError names the bad key."""
+    return RunSpec.from_config(validate(cfg))
+
+
+def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
+    """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
+    cfg = load(overrides)
+    check_learner(cfg)
+    return RunSpec.from_config(cfg)

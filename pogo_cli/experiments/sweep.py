@@ -11,6 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from pogo_cli.config.loader import resolved
+from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
@@ -33,12 +34,7 @@ class SweepSpec:
 
     @property
     def config_hash(self) -> str:
-        return sweep_hash(self.identity)
-
-
-def sweep_hash(identity: dict) -> str:
-    """sha256 of a sweep's normalised identity (canonical JSON)."""
-    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+        return identity_hash(self.identity)
 
 
 def sweep_identity(space: dict, model: dict, command: dict, resolution: int) -> dict:
@@ -175,7 +171,7 @@ def sweep_and_refine(spec: SweepSpec, store) -> SweepOutcome:
 def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
     from pogo_cli.config import schema
-    from pogo_cli.experiments.spec import upgrade_stored_config
+    from pogo_cli.config.stored_configs import upgrade_stored_config
 
     stored = upgrade_stored_config(stored)
     try:
@@ -187,4 +183,4 @@ def stored_sweep_hash(stored: dict) -> str | None:
     resolution = stored.get("resolution")
     if isinstance(resolution, bool) or not isinstance(resolution, int):
         return None
-    return sweep_hash(sweep_identity(dump["space"], dump["model"], dump["command"], resolution))
+    return identity_hash(sweep_identity(dump["space"], dump["model"], dump["command"], resolution))

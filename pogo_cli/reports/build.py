@@ -19,6 +19,7 @@ import pandas as pd
 
 from pogo_cli.learners import LEARNERS, learns_last_episode
 from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.config import stored_configs
 
 SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
@@ -180,11 +181,10 @@ class ReportData:
         max height m, return) of the fixed stutter command at its stored design optimum over the
         same space, and of the co-designed open-loop command (``space=codesign``'s stored optimum),
         each as an episode of the experiment's control task; a note for each not stored."""
-        from pogo_cli.control.task import _validated_stored
         from pogo_cli.tasks.design.problem import DesignProblem
 
         store = self._require_store("codesign")
-        cfg = _validated_stored(exp.config)
+        cfg = stored_configs.validated(exp.config)
         out = []
         for space, label in ((None, f"stutter command, optimum of space={exp.problem.space.name}"),
                              ("codesign", "co-designed open-loop command, optimum of space=codesign")):
@@ -304,7 +304,7 @@ class ReportData:
         if found is not None:
             from pogo_cli.tasks.design.problem import DesignProblem
 
-            self._note_if_stale(lambda: DesignProblem.from_stored(config), found)
+            self._note_if_stale(lambda: stored_configs.design_problem(config), found)
         return found
 
     def _note_if_stale(self, problem_of, found) -> None:
@@ -335,11 +335,11 @@ class ReportData:
         A key these overrides set replaces the report's override of it (the
         report's `space=narrow` does not reach the co-design optimum's `space=codesign`).
         """
-        from pogo_cli.tasks.design.truth import truth_spec
+        from pogo_cli.config.loader import load_problem as load_problem
 
         mine = {_override_key(o) for o in overrides}
         merged = [*overrides, *(o for o in self.overrides if _override_key(o) not in mine)]
-        spec = truth_spec(merged)
+        spec = load_problem(merged)
         found = self._require_store(what).find_optimum(spec.config_hash, spec.space.names)
         if found is None:
             raise MissingData(f"{what}: no stored optimum of {' '.join(overrides)}; run "
@@ -428,7 +428,7 @@ class ReportData:
         store = self._require_store("pareto")
         judged, missing, fronts = [], {}, {}
         for _, exp in exps.iterrows():
-            problem = DesignProblem.from_stored(_config(exp))
+            problem = stored_configs.design_problem(_config(exp))
             key = problem.config_hash
             if key not in fronts:
                 fronts[key] = store.find_front(problem)
@@ -541,14 +541,15 @@ class ReportData:
         key overrides; the command is checked to compose exactly that problem
         (None where no such command is found).
         """
-        from pogo_cli.tasks.design.truth import truth_hash, truth_identity, truth_spec
+        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
+        from pogo_cli.config.loader import load_problem as load_problem
 
         try:
             want = truth_hash(truth_identity(config["space"], config["model"], config["command"],
                                              config["reward"]))
             overrides = [o for group in ("space", "reward", "model", "command")
                          for o in self._preset_overrides(group, config[group])]
-            if truth_spec(overrides).config_hash == want:
+            if load_problem(overrides).config_hash == want:
                 return shlex.join(["pogo", "optimum", *overrides])
         except (UsageError, KeyError, TypeError):
             pass
@@ -614,7 +615,7 @@ def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
     """The jump of a stored experiment's problem at one spring constant (N/m) and damping ratio."""
     from pogo_cli.tasks.design.problem import DesignProblem
 
-    return DesignProblem.from_stored(config).simulate_rod(spring_k, zeta)
+    return stored_configs.design_problem(config).simulate_rod(spring_k, zeta)
 
 
 def _config(experiment) -> dict:
@@ -827,7 +828,7 @@ def _with_space(cfg, space: str):
     from pogo_cli.tasks.design.problem import DesignProblem
 
     dump = cfg.model_dump(mode="json")
-    return DesignProblem.from_stored({"space": config_module.compose([f"space={space}"])["space"],
+    return stored_configs.design_problem({"space": config_module.compose([f"space={space}"])["space"],
                                       "model": dump["model"], "command": dump["command"], "reward": dump["reward"]})
 
 
@@ -885,10 +886,9 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
 def _stutter_rollout(data, exp):
     """The stutter command at its design optimum over the experiment's space, as an episode of its
     control task (None where that optimum is not stored)."""
-    from pogo_cli.control.task import _validated_stored
     from pogo_cli.tasks.design.problem import DesignProblem
 
-    cfg = _validated_stored(exp.config)
+    cfg = stored_configs.validated(exp.config)
     problem = DesignProblem.from_config(cfg)
     found = data._require_store("codesign").find_optimum(problem.config_hash, problem.names)
     return None if found is None else _stutter_on(exp, problem, found)

@@ -32,6 +32,7 @@ import pandas as pd
 
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.reports.control import replays
+from pogo_cli.config import stored_configs
 
 TIE = 1e-12
 SMOOTHING_EPISODES = 10
@@ -93,7 +94,7 @@ def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
     variables = store.experiment_variables()
     for _, exp in experiments.iterrows():
         config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
-        problem = CodesignProblem.from_stored(config, variable_order(variables, exp.id))
+        problem = stored_configs.codesign_problem(config, variable_order(variables, exp.id))
         mine = runs[runs.experiment_id == exp.id].sort_values("seed")
         rec = recommended[(recommended.experiment_id == exp.id) & (recommended.kind == "variable")]
         designs = np.array([[rec[(rec.seed == s) & (rec.name == n)].value.iloc[0] for n in problem.names]

@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.config import stored_configs
 
 
 class BeatenOptimum(RuntimeFault):
@@ -66,10 +67,10 @@ class ControllerExperiment:
 
 def control_task_of(config: dict):
     """The ControlTask and stutter command of a stored control experiment's config."""
-    from pogo_cli.control.task import ControlTask, _validated_stored
+    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
 
-    cfg = _validated_stored(config)
+    cfg = stored_configs.validated(config)
     return ControlTask.from_config(cfg), CommandParams(**cfg.command.model_dump())
 
 

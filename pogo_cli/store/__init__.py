@@ -23,6 +23,7 @@ from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engi
                                writing)
 from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable, RolloutValues,
                                    OptimumPoint, OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
+from pogo_cli.config import stored_configs
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -661,7 +662,7 @@ class Store:
             if config.get("task") != "control" or config.get("codesign", {}).get("name", "none") != "none":
                 continue  # a co-design run's rollout is on its own final design (codesign_results)
             try:
-                if ControlTask.from_stored(config).config_hash != task.config_hash:
+                if stored_configs.control_task(config).config_hash != task.config_hash:
                     continue
             except (UsageError, KeyError, TypeError, ValueError):
                 continue  # a config today's pogo no longer reads is not this task's
@@ -757,7 +758,7 @@ class Store:
                 continue
             try:
                 order = variable_order(variables, exp.id)
-                if CodesignProblem.from_stored(config, order).config_hash != problem.config_hash:
+                if stored_configs.codesign_problem(config, order).config_hash != problem.config_hash:
                     continue
             except (UsageError, KeyError, TypeError, ValueError):
                 continue

@@ -20,17 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.core.rewards import Reward
-
-
-def canonical_hash(identity: Any) -> str:
-    """sha256 of ``identity`` as canonical JSON (sorted keys): what identifies a problem's optimum."""
-    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -52,26 +48,10 @@ class DesignProblem:
                    CommandParams(**cfg.command.model_dump()), Reward.from_config(cfg.reward),
                    {key: dump[key] for key in ("space", "model", "command", "reward")})
 
-    @classmethod
-    def from_stored(cls, config: dict) -> "DesignProblem":
-        """From a stored experiment's (normalised) config: its space, model, command and reward."""
-        from pogo_cli.config import schema
-        from pogo_cli.experiments.spec import upgrade_stored_config
-
-        config = upgrade_stored_config(config)
-        sections = {"space": schema.SpaceConfig, "model": schema.ModelConfig,
-                    "command": schema.CommandConfig}
-        valid = {key: schema.validate_section(model, config[key], key) for key, model in sections.items()}
-        reward = schema.validate_reward(config["reward"])
-        return cls(DesignSpace.from_config(valid["space"]), ModelParams(**valid["model"].model_dump()),
-                   CommandParams(**valid["command"].model_dump()), Reward.from_config(reward),
-                   {**{k: v.model_dump(mode="json") for k, v in valid.items()},
-                    "reward": reward.model_dump(mode="json")})
-
     @property
     def config_hash(self) -> str:
         """The problem's identity hash: its optimum is stored under it."""
-        return canonical_hash(self.identity)
+        return identity_hash(self.identity)
 
     @property
     def names(self) -> tuple[str, ...]:

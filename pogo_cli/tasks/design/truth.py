@@ -15,7 +15,8 @@ from typing import Sequence
 import numpy as np
 
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.tasks.design.problem import DesignProblem, canonical_hash
+from pogo_cli.core.identity import identity_hash
+from pogo_cli.tasks.design.problem import DesignProblem
 
 METHOD = "differential_evolution+nelder-mead x4"
 #: A stored optimum whose design simulates today to a reward further than this (relative) from its
@@ -29,19 +30,11 @@ TruthSpec = DesignProblem
 
 def truth_hash(identity: dict) -> str:
     """The hash an optimum of a problem's identity is stored under."""
-    return canonical_hash(identity)
+    return identity_hash(identity)
 
 
 def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dict:
     return {"space": space, "model": model, "command": command, "reward": reward}
-
-
-def truth_spec(config) -> DesignProblem:
-    """The design problem of a validated config (or of override strings, loaded whole as every
-    command does)."""
-    from pogo_cli.config.loader import resolved
-
-    return DesignProblem.from_config(resolved(config))
 
 
 @dataclass(frozen=True)
