@@ -456,63 +456,147 @@ def simulate_rod_outcomes(alpha, c, total_mass, mass_ratio, actuator_mass, gravi
                                       out_x, out_v)
 
 
-@jit.kernel(cache=True)
-def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta,
-                               limit, seg_starts, seg_accels, dt, n_sub, out_x, out_v):
-    """:func:`simulate_rod_outcomes` from the rod state x0 (m, -limit <= x0) and v0 (m/s) at t = 0.
+# -- the resumable step ---------------------------------------------------
+#
+# The rod's simulation is a state carried between calls: :func:`advance_rod`
+# takes it to a stop time, writing the samples it passes, and can be called
+# again for the next stretch (a controller's next period); :func:`rod_outcomes`
+# reads the outcomes so far off it without changing it. A design's simulation
+# is one call with the stop at its last sample (:func:`simulate_rod_outcomes_from`).
+#
+# Stopping never changes the result: a flight or stop piece that is still under
+# way at the stop time is left under way (its start is kept, the samples up to
+# the stop are written from it, and its energy is added when it ends, or by
+# rod_outcomes up to the stop), so the closed forms are always evaluated from the
+# piece's own start; contact steps land on the stop time anyway (it is a sample
+# time, a point of the contact grid), and the segment's command work is added
+# when the segment ends. A run stopped and resumed any number of times gives
+# the bits of one call to the last stop (tests/test_rollout_core.py).
+#
+# The state is one float64 array (integers and flags stored exactly as floats),
+# so it can be copied, carried by an env, stacked for a batch of envs and ported
+# to array libraries as it is.
 
-    The actuator starts at rest (its velocity integrates the segments from 0).
-    The max compression counts the start: a rod that starts compressed has at
-    least -x0.
-    """
-    n_samples = out_x.shape[0]
-    # Every loop pass advances to a grid point, a command switch or an event;
+#: s: start of the flight or stop piece under way, else the time reached.
+ROD_T = 0
+#: m, m/s: the rod's height and velocity at ROD_T.
+ROD_X = 1
+ROD_V = 2
+#: s: the stop time of the last call; samples are written up to it.
+ROD_T_REACHED = 3
+#: FLIGHT, CONTACT or STOP: the regime of the piece at ROD_T.
+ROD_REGIME = 4
+#: Index (into the caller's segment arrays) of the segment under way, and 1 once it has begun.
+ROD_SEG = 5
+ROD_ENTERED = 6
+#: That segment's start (s), acceleration (m/s^2) and xdot_a at its start (m/s).
+ROD_SEG_START = 7
+ROD_SEG_ACCEL = 8
+ROD_VA_SEG = 9
+#: Contact acceleration at (x, v) (m/s^2), valid while ROD_A_KNOWN is 1.
+ROD_A_CUR = 10
+ROD_A_KNOWN = 11
+#: 1 while ROD_T is contact-grid point (ROD_G_Q samples + ROD_G_R steps).
+ROD_ON_INDEX = 12
+ROD_G_Q = 13
+ROD_G_R = 14
+#: Outcome accumulators per kg of actuator (m_a applied by rod_outcomes): integral of |P| / m_a
+#: over the finished pieces (J/kg), max |P| / m_a (W/kg).
+ROD_WORK = 15
+ROD_PEAK = 16
+#: 6 entries: P / m_a (W/kg) at the start, middle and end of the contact step that set the peak,
+#: then of the step after it (zeros: none); ROD_ARMED is 1 while the step after is awaited.
+ROD_AROUND = 17
+ROD_ARMED = 23
+#: m: min x so far.
+ROD_LOW = 24
+#: J/kg: integral of |xddot_a xdot_a| over the finished segments.
+ROD_CMD_WORK = 25
+#: Samples written (from sample 0), and the index of the next one.
+ROD_WRITTEN = 26
+ROD_K_NEXT = 27
+#: Loop passes left before the run counts as stuck; 1 once it has (ROD_FAILED).
+ROD_PASSES_LEFT = 28
+ROD_FAILED = 29
+#: Length of the rod state.
+ROD_STATE_SIZE = 30
+
+
+@jit.kernel(cache=True)
+def start_rod(state, x0, v0, n_samples, n_sub):
+    """Put ``state`` (ROD_STATE_SIZE floats) at the start of a run: the rod at x0 (m, -limit <= x0)
+    and v0 (m/s) at t = 0, the actuator at rest, sample 0 counted as written (the caller writes
+    it), and a budget of loop passes for ``n_samples`` samples of ``n_sub`` contact steps."""
+    state[:] = 0.0
+    state[ROD_X] = x0
+    state[ROD_V] = v0
+    # The max compression counts the start: a rod that starts compressed has at least -x0.
+    state[ROD_LOW] = min(0.0, x0)
+    state[ROD_WRITTEN] = 1
+    state[ROD_K_NEXT] = 1
+    # Every loop pass advances to a grid point, a command switch, an event or a stop;
     # a bounded number of passes keeps a pathological design from running on.
-    passes_left = 4 * (n_samples - 1) * n_sub + 100_000
+    state[ROD_PASSES_LEFT] = 4 * (n_samples - 1) * n_sub + 100_000
+
+
+@jit.kernel(cache=True)
+def advance_rod(state, t_stop, alpha, c, total_mass, mass_ratio, gravity, beta, limit, seg_starts,
+                seg_accels, n_seg, dt, n_sub, out_x, out_v, base):
+    """Advance the rod state ``state`` (:func:`start_rod`) to ``t_stop`` (s, a sample time).
+
+    alpha in N/m, c in N s/m, total_mass in kg, mass_ratio m_a / m_t, gravity in m/s^2, beta in
+    N/m^3, limit (the compression limit) in m, dt (the sample interval) in s, n_sub contact steps
+    per sample. The actuator's acceleration is piecewise constant: the first ``n_seg`` segments
+    of ``seg_starts`` (s) and ``seg_accels`` (m/s^2); a later call may be given more of them, as
+    long as the ones already passed stay. Sample k (t = k dt) is written to ``out_x[k - base]``
+    (m) and ``out_v[k - base]`` (m/s): the window must hold every sample after the last stop up
+    to ``t_stop``. Returns False once the run has failed (the event loop stopped making progress;
+    ``state[ROD_WRITTEN]`` then counts the samples written, and the rest is meaningless).
+    """
     inv_m = 1.0 / total_mass
     h = dt / n_sub
-    t_final = (n_samples - 1) * dt
-    n_seg = seg_starts.shape[0]
-    t = 0.0
-    x = x0
-    v = v0
-    out_x[0] = x0
-    out_v[0] = v0
-    k_next = 1
-    written = 1
-    # Outcome accumulators, per kg of actuator where marked (m_a applied at the end).
-    work = 0.0       # integral of |P| / m_a, J/kg
-    peak = 0.0       # max |P| / m_a, W/kg
-    low = min(0.0, x0)  # min x, m
-    cmd_work = 0.0   # integral of |xddot_a xdot_a|, J/kg
-    va_seg = 0.0     # xdot_a at the segment's start, m/s
-    a_cur = 0.0      # contact acceleration at (x, v), valid while a_known
-    # P / m_a at the start, middle and end of the contact step that set the
-    # running peak, then of the step after it (zeros: none).
-    around = np.zeros(6)
-    armed = False
-    # Grid point of t (quotient and remainder by n_sub), valid while on_index.
-    on_index = False
-    g_q = 0
-    g_r = 0
-    for j in range(n_seg):
-        if seg_starts[j] >= t_final:
-            break
-        te = t_final
-        if j + 1 < n_seg and seg_starts[j + 1] < t_final:
-            te = seg_starts[j + 1]
-        force = -mass_ratio * seg_accels[j] - gravity
+    k_end = base + out_x.shape[0]
+    t = float(state[ROD_T])
+    x = float(state[ROD_X])
+    v = float(state[ROD_V])
+    regime = int(state[ROD_REGIME])
+    j = int(state[ROD_SEG])
+    entered = bool(state[ROD_ENTERED] != 0.0)
+    va_seg = float(state[ROD_VA_SEG])
+    a_cur = float(state[ROD_A_CUR])
+    a_known = bool(state[ROD_A_KNOWN] != 0.0)
+    on_index = bool(state[ROD_ON_INDEX] != 0.0)
+    g_q = int(state[ROD_G_Q])
+    g_r = int(state[ROD_G_R])
+    work = float(state[ROD_WORK])
+    peak = float(state[ROD_PEAK])
+    around = state[ROD_AROUND:ROD_AROUND + 6]  # a view: written in place
+    armed = bool(state[ROD_ARMED] != 0.0)
+    low = float(state[ROD_LOW])
+    cmd_work = float(state[ROD_CMD_WORK])
+    written = int(state[ROD_WRITTEN])
+    k_next = int(state[ROD_K_NEXT])
+    passes_left = int(state[ROD_PASSES_LEFT])
+    failed = bool(state[ROD_FAILED] != 0.0)
+    while not failed and j < n_seg:
         seg_start = seg_starts[j]
+        if not entered and seg_start >= t_stop:
+            break  # the next segment starts at or after the stop: the next call begins it
+        # The segment ends inside this call (te), or runs on to the stop and maybe past it.
+        ends = j + 1 < n_seg and seg_starts[j + 1] < t_stop
+        te = seg_starts[j + 1] if ends else t_stop
+        force = -mass_ratio * seg_accels[j] - gravity
         acc = seg_accels[j]
         lift = acc + gravity
-        cmd_work += _abs_linear_integral(acc * va_seg, acc * (va_seg + acc * (te - seg_start)),
-                                         te - seg_start)
-        a_known = False
-        regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
+        if not entered:
+            a_known = False
+            regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
+            entered = True
         while t < te:
             passes_left -= 1
             if passes_left < 0:
-                return written, np.nan, np.nan, np.nan, np.nan
+                failed = True
+                break
             if regime == FLIGHT:
                 a = force
                 tau = np.inf
@@ -527,12 +611,14 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                     tau = -x / v
                 landing = t + tau < te
                 t_end = t + tau if landing else te
-                while k_next < n_samples and k_next * dt <= t_end:
+                while k_next < k_end and k_next * dt <= t_end:
                     ts = k_next * dt - t
-                    out_x[k_next] = x + v * ts + 0.5 * a * ts * ts
-                    out_v[k_next] = v + a * ts
+                    out_x[k_next - base] = x + v * ts + 0.5 * a * ts * ts
+                    out_v[k_next - base] = v + a * ts
                     k_next += 1
                     written += 1
+                if not landing and not ends:
+                    break  # the parabola runs on past the stop: kept under way from its start
                 te_tau = t_end - t
                 # F_a / m_a = a + lift is constant and xdot_a linear: P is linear.
                 p0 = (a + lift) * (va_seg + acc * (t - seg_start))
@@ -558,18 +644,21 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                         tau = -v * total_mass / drive
                 leaving = t + tau < te
                 t_end = t + tau if leaving else te
-                while k_next < n_samples and k_next * dt <= t_end:
+                while k_next < k_end and k_next * dt <= t_end:
                     ts = k_next * dt - t
-                    out_x[k_next] = -limit
+                    out_x[k_next - base] = -limit
                     if not moving:
-                        out_v[k_next] = v
+                        out_v[k_next - base] = v
                     elif c > 0.0:
                         v_inf = drive / c
-                        out_v[k_next] = v_inf + (v - v_inf) * math.exp(-c * inv_m * ts)
+                        out_v[k_next - base] = v_inf + (v - v_inf) * math.exp(-c * inv_m * ts)
                     else:
-                        out_v[k_next] = v + drive * inv_m * ts
+                        out_v[k_next - base] = v + drive * inv_m * ts
                     k_next += 1
                     written += 1
+                low = -limit
+                if not leaving and not ends:
+                    break  # resting on the stop past the stop time: kept under way from its start
                 te_tau = t_end - t
                 # xddot = max(a, 0): a0 e^(-c t / m_t) while moving (exact), else 0.
                 xdd0 = 0.0
@@ -581,7 +670,6 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                                      te_tau, h)
                 work += w
                 peak = max(peak, top)
-                low = -limit
                 if leaving:
                     v = 0.0
                 elif moving:
@@ -684,9 +772,9 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
                     on_index = on_grid
                     if on_grid and g_r == 0:
                         k = g_q
-                        if k < n_samples:
-                            out_x[k] = x
-                            out_v[k] = v
+                        if k < k_end:
+                            out_x[k - base] = x
+                            out_v[k - base] = v
                             if k >= k_next:
                                 written += k - k_next + 1
                                 k_next = k + 1
@@ -696,14 +784,118 @@ def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuato
             on_index = False
             a_known = False
             regime = _classify(x, v, force, alpha, beta, c, inv_m, limit)
-        if j + 1 < n_seg:
-            # As JumpCommand's segment_velocities: xdot_a is continuous across switches.
-            va_seg = va_seg + acc * (seg_starts[j + 1] - seg_starts[j])
-    peak = max(peak, max(_vertex(around[0], around[1], around[2]),
-                         _vertex(around[3], around[4], around[5])))
-    # max(low, -limit): the dip estimate never goes below the stop, which caps x.
+        if failed or not ends:
+            break  # stopped inside segment j (the stop time, or a failure)
+        # Segment j is over: its command work, exact (xddot_a constant, xdot_a linear).
+        cmd_work += _abs_linear_integral(acc * va_seg, acc * (va_seg + acc * (te - seg_start)),
+                                         te - seg_start)
+        # As JumpCommand's segment_velocities: xdot_a is continuous across switches.
+        va_seg = va_seg + acc * (seg_starts[j + 1] - seg_starts[j])
+        j += 1
+        entered = False
+    state[ROD_T] = t
+    state[ROD_X] = x
+    state[ROD_V] = v
+    state[ROD_T_REACHED] = t_stop
+    state[ROD_REGIME] = regime
+    state[ROD_SEG] = j
+    state[ROD_ENTERED] = 1.0 if entered else 0.0
+    if entered:
+        state[ROD_SEG_START] = seg_starts[j]
+        state[ROD_SEG_ACCEL] = seg_accels[j]
+    state[ROD_VA_SEG] = va_seg
+    state[ROD_A_CUR] = a_cur
+    state[ROD_A_KNOWN] = 1.0 if a_known else 0.0
+    state[ROD_ON_INDEX] = 1.0 if on_index else 0.0
+    state[ROD_G_Q] = g_q
+    state[ROD_G_R] = g_r
+    state[ROD_WORK] = work
+    state[ROD_PEAK] = peak
+    state[ROD_ARMED] = 1.0 if armed else 0.0
+    state[ROD_LOW] = low
+    state[ROD_CMD_WORK] = cmd_work
+    state[ROD_WRITTEN] = written
+    state[ROD_K_NEXT] = k_next
+    state[ROD_PASSES_LEFT] = passes_left
+    state[ROD_FAILED] = 1.0 if failed else 0.0
+    return not failed
+
+
+@jit.kernel(cache=True)
+def rod_outcomes(state, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit, dt,
+                 n_sub):
+    """The outcomes of the run in ``state`` up to its last stop, ``state`` left as it is.
+
+    Units as :func:`advance_rod`, actuator_mass (m_a) in kg. Returns (written, energy in J,
+    peak power in W, max compression in m, command energy in J); NaN for a failed run. The
+    piece and the segment under way count up to the stop; the peak is refined at the vertex of
+    the steps around it; the compression is capped by the stop (the dip estimate never goes
+    below it).
+    """
+    written = int(state[ROD_WRITTEN])
+    if state[ROD_FAILED] != 0.0:
+        return written, np.nan, np.nan, np.nan, np.nan
+    work = float(state[ROD_WORK])
+    peak = float(state[ROD_PEAK])
+    low = float(state[ROD_LOW])
+    cmd_work = float(state[ROD_CMD_WORK])
+    if state[ROD_ENTERED] != 0.0:
+        t = float(state[ROD_T])
+        t_end = float(state[ROD_T_REACHED])
+        seg_start = float(state[ROD_SEG_START])
+        acc = float(state[ROD_SEG_ACCEL])
+        va_seg = float(state[ROD_VA_SEG])
+        lift = acc + gravity
+        cmd_work += _abs_linear_integral(acc * va_seg, acc * (va_seg + acc * (t_end - seg_start)),
+                                         t_end - seg_start)
+        if t < t_end:
+            # A flight or stop piece under way since t: what advance_rod adds when it ends, to t_end.
+            force = -mass_ratio * acc - gravity
+            te_tau = t_end - t
+            if int(state[ROD_REGIME]) == FLIGHT:
+                a = force
+                p0 = (a + lift) * (va_seg + acc * (t - seg_start))
+                p1 = (a + lift) * (va_seg + acc * (t_end - seg_start))
+                work += _abs_linear_integral(p0, p1, te_tau)
+                peak = max(peak, max(abs(p0), abs(p1)))
+            else:
+                v = float(state[ROD_V])
+                inv_m = 1.0 / total_mass
+                drive = alpha * limit + beta * limit * limit * limit + total_mass * force
+                xdd0 = 0.0
+                rate = 0.0
+                if drive - c * v > 0.0:
+                    xdd0 = (drive - c * v) * inv_m
+                    rate = c * inv_m
+                w, top = _stop_power(xdd0, rate, lift, va_seg + acc * (t - seg_start), acc,
+                                     te_tau, dt / n_sub)
+                work += w
+                peak = max(peak, top)
+    a = ROD_AROUND
+    peak = max(peak, max(_vertex(state[a], state[a + 1], state[a + 2]),
+                         _vertex(state[a + 3], state[a + 4], state[a + 5])))
     return (written, actuator_mass * work, actuator_mass * peak, 0.0 - max(low, -limit),
             actuator_mass * cmd_work)
+
+
+@jit.kernel(cache=True)
+def simulate_rod_outcomes_from(x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta,
+                               limit, seg_starts, seg_accels, dt, n_sub, out_x, out_v):
+    """:func:`simulate_rod_outcomes` from the rod state x0 (m, -limit <= x0) and v0 (m/s) at t = 0.
+
+    The actuator starts at rest (its velocity integrates the segments from 0).
+    The max compression counts the start: a rod that starts compressed has at
+    least -x0. One :func:`advance_rod` to the last sample, then :func:`rod_outcomes`.
+    """
+    n_samples = out_x.shape[0]
+    state = np.empty(ROD_STATE_SIZE)
+    start_rod(state, x0, v0, n_samples, n_sub)
+    out_x[0] = x0
+    out_v[0] = v0
+    advance_rod(state, (n_samples - 1) * dt, alpha, c, total_mass, mass_ratio, gravity, beta, limit,
+                seg_starts, seg_accels, seg_starts.shape[0], dt, n_sub, out_x, out_v, 0)
+    return rod_outcomes(state, alpha, c, total_mass, mass_ratio, actuator_mass, gravity, beta, limit,
+                        dt, n_sub)
 
 
 @jit.kernel(cache=True)
