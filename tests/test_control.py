@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from clihelp import assert_usage_error, run_cli
 from pogo_cli.config import load
-from pogo_cli.control import actuator
+from pogo_cli.physics import actuator
 from pogo_cli.control.env import ControlEnv
 from pogo_cli.control.task import ControlTask
 from pogo_cli.physics.params import Design

@@ -2,19 +2,20 @@
 
 Action: the actuator's acceleration command, normalised to [-1, 1] (times A),
 held for the period and passed through the actuator's limit rule
-(control.actuator). Observation (float32): the rod height x / h and velocity
+(physics.actuator). Observation (float32): the rod height x / h and velocity
 xdot / sqrt(2 g h) (h = control.height_scale), the actuator's position
 mapped from its travel [-travel, 0] to [-1, 1], its velocity / V, and the time
 / horizon; with ``control.observe_design`` also the design's spring constant
 and damping ratio normalised to [-1, 1] over the design space (the next
 issue's design-conditioned policies).
 
-Each step simulates the episode so far again with the design simulator's
-kernel (the rod's state at the period's end and the outcomes so far come out
-of the same code as for a whole episode, bit for bit; a period's simulation
-costs tens of microseconds). The episode ends (terminated) at the horizon,
-or after ``control.landings`` landings; time is observed, so the end of the
-horizon is a true end of the episode, not a truncation.
+Each step is one period of the rollout core (physics.rollout.advance_period):
+the env carries the episode's state (the rod, the actuator, the outcome
+accumulators) from step to step, so a step costs the same at every index, and
+the rod's state at the period's end and the outcomes so far are the bits of
+``ControlTask.rollout`` (the same kernel). The episode ends (terminated) at the
+horizon, or after ``control.landings`` landings; time is observed, so the end
+of the horizon is a true end of the episode, not a truncation.
 
 ``info`` at the end carries the episode's outcomes (``outcomes``), its return
 (``episode_return``, the step rewards summed left to right) and length
@@ -30,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 from pogo_cli.control.task import ControlTask
+from pogo_cli.physics import rollout as core
 from pogo_cli.physics.outcomes import NAMES
 
 
@@ -68,16 +70,16 @@ class ControlEnv(gym.Env):
             low[5:], high[5:] = -1.0, 1.0
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self._buffers = task.segment_buffers()
+        self._spp = task.samples_per_step
+        self._sample_interval = float(task.model.sample_interval)
+        # The episode's state (physics.rollout's layout), its segment buffer, the period's
+        # samples and the outcome row: allocated once, carried from step to step.
+        self._state = np.zeros(core.STATE_SIZE)
+        self._segs = core.segment_buffers(task.steps)
+        self._window = np.empty((2, self._spp + 1))
+        self._row = np.full(len(NAMES), np.nan)
+        self._params = task.rollout_params
         self._k = 0
-        self._n_seg = 0
-        self._position = 0.0
-        self._velocity = 0.0
-        self._x = 0.0
-        self._xdot = 0.0
-        self._landings = 0
-        self._return = 0.0
-        self._row = None
         self._done = True
 
     def set_task(self, task: ControlTask, design_unit=None) -> None:
@@ -108,8 +110,9 @@ class ControlEnv(gym.Env):
         still records what it spent)."""
         if self._done or self._k == 0:
             return None
-        return {"outcomes": {name: float(v) for name, v in zip(NAMES, self._row)},
-                "episode_return": self._return, "episode_steps": self._k}
+        row = core.outcome_values(self._state, self._params)
+        return {"outcomes": {name: float(v) for name, v in zip(NAMES, row)},
+                "episode_return": float(self._state[core.RETURN]), "episode_steps": self._k}
 
     # -- gymnasium --------------------------------------------------------
 
@@ -119,54 +122,60 @@ class ControlEnv(gym.Env):
         start = task.settings.actuator_start
         if self.training and task.settings.actuator_start_training == "uniform":
             start = float(self.np_random.uniform(task.travel_low, 0.0))
+        self._params = task.rollout_params
+        task.use_compiled_for(task.steps)
+        core.start_episode(self._state, self._params, float(start), task.steps, 0)
         self._k = 0
-        self._n_seg = 0
-        self._position, self._velocity = start, 0.0
-        self._x, self._xdot = task.rod_start
-        self._landings = 0
-        self._return = 0.0
-        self._row = None
         self._done = False
-        return self._observation(), {"actuator_start": start}
+        return self._observation(float(self._state[core.X_END]), float(self._state[core.V_END]), float(start),
+                                 0.0), {"actuator_start": start}
 
     def step(self, action):
         if self._done:
             raise RuntimeError("step() after the episode ended: call reset()")
         task = self.task
-        u = float(np.clip(np.asarray(action, dtype=np.float64).ravel()[0], -1.0, 1.0)) * task.accel_max
-        self._n_seg, self._position, self._velocity = task.advance(
-            self._position, self._velocity, u, self._k, self._buffers, self._n_seg)
-        xs, vs, row = task.simulate(self._buffers, self._n_seg, self._k + 1)
-        self._landings += task.landed(xs, self._k)
+        if isinstance(action, np.ndarray) and action.ndim == 1 and action.size:
+            a = float(action[0])  # a policy's (1,) array: no numpy call on the way (a step is ~10 us)
+        else:
+            a = float(np.asarray(action, dtype=np.float64).ravel()[0])
+        u = min(max(a, -1.0), 1.0) * task.accel_max  # np.clip's value, NaN included
+        state = self._state
+        reward = core.advance_period(state, self._params, self._segs, u, self._window, self._row)
+        x, xdot, x_a, xdot_a, landings, done, episode_return, failed = state[_INFO].tolist()
+        if failed:
+            self._done = True
+            raise task.failure(state)
         self._k += 1
-        self._row = row
-        self._x, self._xdot = float(xs[-1]), float(vs[-1])
-        landings = task.settings.landings
-        terminated = self._k >= task.steps or (landings is not None and self._landings >= landings)
-        reward = task.step_reward(self._x, terminated, row, self._xdot)
-        self._return += reward  # left to right, as Rollout.episode_return
-        info = {"command": u, "x": self._x, "xdot": self._xdot, "x_a": self._position,
-                "xdot_a": self._velocity, "t": task.step_start(self._k), "landings": self._landings}
+        info = {"command": u, "x": x, "xdot": xdot, "x_a": x_a, "xdot_a": xdot_a,
+                "t": (self._k * self._spp) * self._sample_interval,  # task.step_start(k)
+                "landings": int(landings)}
+        terminated = bool(done)
         if terminated:
             self._done = True
-            info["outcomes"] = {name: float(v) for name, v in zip(NAMES, row)}
-            info["episode_return"] = self._return
+            info["outcomes"] = {name: float(v) for name, v in zip(NAMES, self._row)}
+            info["episode_return"] = episode_return
             info["episode_steps"] = self._k
-        return self._observation(), float(reward), terminated, False, info
+        return self._observation(x, xdot, x_a, xdot_a), float(reward), terminated, False, info
 
     # -- helpers ------------------------------------------------------------
 
-    def _observation(self) -> np.ndarray:
+    def _observation(self, x: float, xdot: float, x_a: float, xdot_a: float) -> np.ndarray:
         task = self.task
         travel = task.settings.travel
-        state = np.array([self._x / self._height_scale, self._xdot / self._velocity_scale,
-                          2.0 * (self._position + travel) / travel - 1.0,
-                          self._velocity / task.velocity_max,
-                          task.step_start(self._k) / task.settings.horizon], dtype=np.float32)
+        state = np.array([x / self._height_scale, xdot / self._velocity_scale,
+                          2.0 * (x_a + travel) / travel - 1.0,
+                          xdot_a / task.velocity_max,
+                          (self._k * self._spp) * self._sample_interval / task.settings.horizon],
+                         dtype=np.float32)
         # Rounding to float32 must not leave the declared bounds.
         state[2:4] = np.clip(state[2:4], -1.0, 1.0)
         state[4] = min(max(state[4], 0.0), 1.0)
         return np.concatenate([state, self._design_obs]) if self._design_obs.size else state
+
+
+#: The state entries a step reports (physics.rollout's layout), in the order step() reads them.
+_INFO = np.array([core.X_END, core.V_END, core.ACT_X, core.ACT_V, core.LANDINGS, core.DONE, core.RETURN,
+                  core.sim.ROD_FAILED])
 
 
 def _unit(value: float, low: float, high: float) -> float:

@@ -5,30 +5,30 @@ to the design task: built once from the validated config, one identity, and
 :meth:`ControlTask.rollout` is the one way a command sequence is simulated
 (``ControlEnv``, ``pogo simulate --actions``, the trajectory optimum).
 
-Each control period's command goes through the actuator's limit rule
-(control.actuator), which gives exact piecewise-constant segments; the rod is
-then simulated by the design simulator's own kernel and outcome code
-(physics.simulator.simulate_trajectory), on the same 1 ms samples, events
-located, no Euler steps. No torch, SQL or Hydra here.
+Every path runs the one rollout core, physics.rollout: each control period's
+command goes through the actuator's limit rule (physics.actuator), which gives
+exact piecewise-constant segments, and the rod is advanced by the design
+simulator's own resumable step and outcome code (physics.simulator.advance_rod),
+on the same 1 ms samples, events located, no Euler steps. No torch, SQL or
+Hydra here.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
-from pogo_cli.control import actuator
-from pogo_cli.control.rollouts import ballistic_apex  # one definition for the kernel and the env
-from pogo_cli.physics import jit
+from pogo_cli.physics import actuator, jit
+from pogo_cli.physics import rollout as core
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.rollout import REWARDS, ballistic_apex  # noqa: F401  (one table, one apex)
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.rewards import Reward
-
-REWARDS = ("max_height", "height", "efficiency", "apex")
 
 
 @dataclass(frozen=True)
@@ -201,76 +201,72 @@ class ControlTask:
 
     # -- simulation ---------------------------------------------------------
 
-    def segment_buffers(self, steps: int | None = None) -> tuple[np.ndarray, ...]:
-        """Empty (starts, accels, velocities, positions) buffers for ``steps`` periods' segments."""
-        n = (self.steps if steps is None else steps) * actuator.MAX_PHASES + 1
-        return tuple(np.empty(n) for _ in range(4))
-
-    def advance(self, position: float, velocity: float, command: float, k: int, buffers, n_seg: int):
-        """Apply command (m/s^2) in period k from the actuator at (position m, velocity m/s):
-        (new segment count, x_a m, xdot_a m/s at the period's end)."""
-        starts, accels, vels, poss = buffers
-        return actuator.advance_actuator(float(position), float(velocity), float(command),
-                                         self.step_start(k), self.step_start(k + 1) - self.step_start(k),
-                                         self.accel_max, self.velocity_max, self.travel_low, 0.0,
-                                         starts, accels, vels, poss, int(n_seg))
-
-    def simulate(self, buffers, n_seg: int, steps: int):
-        """The rod over the first ``steps`` periods of the segments: (x, xdot samples, outcome row).
-
-        A simulation that cannot finish raises physics.simulator.SimulationError.
-        """
-        from pogo_cli.physics import simulator
+    @property
+    def n_sub(self) -> int:
+        """RK4 contact steps per 1 ms sample for this design (physics.stepping)."""
+        from pogo_cli.physics import stepping
 
         p = self.model
-        n_samples = steps * self.samples_per_step + 1
-        xs, vs = np.full((2, n_samples), np.nan)
-        row = np.empty(len(NAMES))
-        starts, accels, vels, poss = (b[:n_seg] for b in buffers)
-        x0, v0 = self.rod_start
         c = Design(p.spring_k, p.zeta).damping_coefficient(p)
-        n_sub = simulator.stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic,
-                                            p.compression_limit, p.sample_interval, self.min_substeps)
-        jit.use_for(1, n_sub * (n_samples - 1))
+        return stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic, p.compression_limit,
+                                 p.sample_interval, self.min_substeps)
 
-        written = simulator.simulate_trajectory(
-            float(x0), float(v0), float(p.spring_k), c, p.total_mass, p.actuator_mass / p.total_mass,
-            float(p.actuator_mass), p.gravity, p.spring_cubic, p.compression_limit, starts, accels, vels,
-            poss, p.sample_interval, n_sub, xs, vs, row)
-        # Every sample is written (the kernel's contact step never passes over a sample, even
-        # after a switch one rounding below it; tests/test_trust4_control_range.py): a short or
-        # NaN result is a fault, named in one line.
-        if written != n_samples or np.isnan(xs).any():
-            where = f"stopped at sample {written} of {n_samples}" if written != n_samples else \
-                f"left sample {int(np.flatnonzero(np.isnan(xs))[0])} of {n_samples} unwritten"
-            raise simulator.SimulationError(
-                f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation {where}")
-        return xs, vs, row
+    @cached_property
+    def rollout_params(self) -> np.ndarray:
+        """The rollout core's parameter array (physics.rollout.make_params) of this task: the
+        design, the actuator's limits, the grid, the evaluation's rod start, reward and landings.
+        Read-only: every rollout of the task shares it."""
+        p = self.model
+        x0, v0 = self.rod_start
+        params = core.make_params(
+            spring_k=float(p.spring_k), damping=Design(p.spring_k, p.zeta).damping_coefficient(p),
+            total_mass=p.total_mass, actuator_mass=float(p.actuator_mass), gravity=p.gravity,
+            spring_cubic=p.spring_cubic, compression_limit=p.compression_limit,
+            sample_interval=p.sample_interval, n_sub=self.n_sub, samples_per_step=self.samples_per_step,
+            accel_max=self.accel_max, velocity_max=self.velocity_max, travel_low=self.travel_low,
+            travel_high=0.0, x0=float(x0), v0=float(v0), reward=self.settings.reward,
+            landings=self.settings.landings)
+        params.flags.writeable = False
+        return params
+
+    def use_compiled_for(self, steps: int, episodes: int = 1) -> None:
+        """Tell the kernels' tiers (physics.jit) about ``episodes`` episodes of ``steps`` periods."""
+        jit.use_for(episodes, episodes * self.n_sub * steps * self.samples_per_step)
 
     def landed(self, x: np.ndarray, k: int) -> int:
-        """Landings (a 1 ms sample above the ground followed by one on it) inside period k."""
+        """Landings (a 1 ms sample above the ground followed by one on it) inside period k of the
+        samples ``x`` (m): the rule the rollout core counts by."""
         spp = self.samples_per_step
         piece = x[k * spp:(k + 1) * spp + 1]
         return int(np.count_nonzero((piece[:-1] > 0.0) & (piece[1:] <= 0.0)))
 
     def step_reward(self, x_end: float, last: bool, row: np.ndarray, v_end: float = 0.0) -> float:
-        """The reward of one period: the rod height (m) at its end (``height``), or the episode's
-        judged outcome at its last period (``max_height`` in m, ``efficiency`` in m/J, ``apex``:
-        the max height or the ballistic apex of the flight it ends in, in m; ``v_end`` m/s is the
-        rod's velocity at the period's end)."""
-        if self.settings.reward == "height":
-            return float(x_end)
-        if not last:
-            return 0.0
-        if self.settings.reward == "apex":
-            return max(float(row[0]), ballistic_apex(float(x_end), float(v_end), self.model.gravity)) + 0.0
-        return self.reward().value({name: float(v) for name, v in zip(NAMES, row)})
+        """The reward of one period, as the rollout core gives it (physics.rollout.period_reward):
+        the rod height (m) at its end (``height``), or the episode's judged outcome at its last
+        period (``max_height`` in m, ``efficiency`` in m/J, ``apex``: the max height or the
+        ballistic apex of the flight it ends in, in m; ``v_end`` m/s is the rod's velocity at
+        the period's end)."""
+        state = np.zeros(core.STATE_SIZE)
+        state[core.X_END], state[core.V_END], state[core.DONE] = x_end, v_end, 1.0 if last else 0.0
+        return float(core.period_reward(state, self.rollout_params, np.asarray(row, dtype=np.float64)))
+
+    def failure(self, state: np.ndarray) -> "Exception":
+        """The SimulationError of an episode whose simulation failed (one line naming the design)."""
+        from pogo_cli.physics import simulator
+
+        p = self.model
+        written = int(state[simulator.ROD_WRITTEN])
+        n_samples = int(state[core.PERIOD]) * self.samples_per_step + 1
+        where = f"stopped at sample {written} of {n_samples}" if written != n_samples else "gave NaN"
+        return simulator.SimulationError(
+            f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation {where}")
 
     def rollout(self, commands, actuator_start: float | None = None) -> Rollout:
         """Simulate a command sequence (m/s^2, one per period; at most ``steps``).
 
         The episode ends after the last command, or earlier after ``landings``
         landings, exactly as ControlEnv's episode with the same actions.
+        A simulation that cannot finish raises physics.simulator.SimulationError.
         """
         commands = np.asarray(commands, dtype=np.float64).ravel()
         if commands.shape[0] > self.steps:
@@ -279,12 +275,8 @@ class ControlTask:
             raise ValueError("every command must be a finite acceleration")
         commands = np.clip(commands, -self.accel_max, self.accel_max)
         start = self.settings.actuator_start if actuator_start is None else float(actuator_start)
-        buffers = self.segment_buffers(commands.shape[0])
-        steps = commands.shape[0]
-        n_seg, _, _ = actuator.applied_segments(commands, self.period_starts(steps), float(start),
-                                                self.accel_max, self.velocity_max, self.travel_low, 0.0,
-                                                *buffers)
-        return self._episode(buffers, n_seg, steps, commands)
+        segs = core.segment_buffers(commands.shape[0])
+        return self._episode(segs, 0, commands, float(start))
 
     def stutter_rollout(self, command: CommandParams) -> Rollout:
         """The paper's fixed command (physics.command; its switches need not fall on the control
@@ -292,37 +284,42 @@ class ControlTask:
         ``control=pogo`` its outcomes are the design simulator's, bit for bit."""
         from pogo_cli.physics import simulator
 
-        buffers = self.segment_buffers(max(self.steps, simulator.COMMAND_MAX_SEGMENTS))
-        p = self.model
+        segs = np.empty((4, max(self.steps * actuator.MAX_PHASES + 1, simulator.COMMAND_MAX_SEGMENTS)))
         n_seg = simulator.command_segments(float(command.stroke_down), float(command.stroke_up),
-                                           float(command.pause), self.accel_max, self.velocity_max,
-                                           *buffers)
-        return self._episode(buffers, n_seg, self.steps, np.full(self.steps, np.nan))
+                                           float(command.pause), self.accel_max, self.velocity_max, *segs)
+        return self._episode(segs, int(n_seg), np.full(self.steps, np.nan), 0.0)
 
-    def _episode(self, buffers, n_seg: int, steps: int, commands: np.ndarray) -> Rollout:
-        """The episode of these segments over ``steps`` periods (ended early by the landings)."""
-        xs, vs, row = self.simulate(buffers, n_seg, steps)
-        if self.settings.landings is not None:
-            count = 0
-            for k in range(steps):
-                count += self.landed(xs, k)
-                if count >= self.settings.landings:
-                    if k + 1 < steps:
-                        steps = k + 1
-                        n_seg = int(np.searchsorted(buffers[0][:n_seg], self.step_start(steps), "left"))
-                        xs, vs, row = self.simulate(buffers, n_seg, steps)
-                    break
-        spp = self.samples_per_step
-        rewards = np.array([self.step_reward(xs[(k + 1) * spp], k + 1 == steps, row, vs[(k + 1) * spp])
-                            for k in range(steps)])
-        t = np.arange(xs.shape[0]) * self.model.sample_interval
-        x_a, xdot_a = np.empty((2, xs.shape[0]))
+    def _episode(self, segs: np.ndarray, fixed_segments: int, commands: np.ndarray, start: float) -> Rollout:
+        """The episode of ``commands`` (or of the ``fixed_segments`` in ``segs``) through the
+        rollout core, ended early by the landings."""
         from pogo_cli.physics import simulator
 
-        starts, accels, vels, poss = (b[:n_seg] for b in buffers)
+        steps = commands.shape[0]
+        spp = self.samples_per_step
+        self.use_compiled_for(steps)
+        state = np.empty(core.STATE_SIZE)
+        samples = np.full((2, steps * spp + 1), np.nan)
+        rewards = np.empty(steps)
+        row = np.full(len(NAMES), np.nan)
+        core.start_episode(state, self.rollout_params, start, steps, fixed_segments)
+        steps = int(core.run_episode(state, self.rollout_params, segs, commands, samples[0], samples[1],
+                                     rewards, row))
+        n_samples = steps * spp + 1
+        xs, vs = samples[0, :n_samples], samples[1, :n_samples]
+        # Every sample is written (the kernel's contact step never passes over a sample, even
+        # after a switch one rounding below it; tests/test_trust4_control_range.py): a failed
+        # or NaN result is a fault, named in one line.
+        if state[simulator.ROD_FAILED] != 0.0 or np.isnan(xs).any():
+            raise self.failure(state)
+        n_seg = int(state[core.N_SEG])
+        if fixed_segments:  # the fixed command's segments that began before the episode's end
+            n_seg = int(np.searchsorted(segs[0, :n_seg], self.step_start(steps), "left"))
+        starts, accels, vels, poss = (b[:n_seg] for b in segs)
+        t = np.arange(n_samples) * self.model.sample_interval
+        x_a, xdot_a = np.empty((2, n_samples))
         simulator.sample_actuator(starts, accels, vels, poss, n_seg, self.model.sample_interval, x_a, xdot_a)
-        return Rollout(t, xs, vs, x_a, xdot_a, commands[:steps].copy(), starts.copy(), accels.copy(),
-                       rewards, row)
+        return Rollout(t, xs.copy(), vs.copy(), x_a, xdot_a, commands[:steps].copy(), starts.copy(),
+                       accels.copy(), rewards[:steps].copy(), row)
 
     @property
     def truth_identity(self) -> dict:

@@ -1289,7 +1289,7 @@ def simulate_trajectory(x0, v0, alpha, c, total_mass, mass_ratio, actuator_mass,
     The trajectory is piecewise-constant acceleration: segments from
     ``seg_starts`` (s) with ``seg_accels`` (m/s^2), and the actuator's
     velocity (m/s) and position (m) at each start (continuous: a controller's
-    applied command, control.actuator). The rod starts at (x0 m, v0 m/s),
+    applied command, physics.actuator). The rod starts at (x0 m, v0 m/s),
     the actuator at rest; the run ends at (len(out_x) - 1) dt. Units and
     outcomes as :func:`simulate_design` (the same integrator and outcome
     code); returns the number of samples written.
