@@ -123,7 +123,9 @@ class ControlEnv(gym.Env):
         if self.training and task.settings.actuator_start_training == "uniform":
             start = float(self.np_random.uniform(task.travel_low, 0.0))
         self._params = task.rollout_params
-        task.use_compiled_for(task.steps)
+        # Each step was one simulation for the kernels' tiers (physics.jit) before the core: an
+        # episode of more than INTERPRETED_DESIGNS steps still runs compiled.
+        task.use_compiled_for(task.steps, designs=task.steps)
         core.start_episode(self._state, self._params, float(start), task.steps, 0)
         self._k = 0
         self._done = False
@@ -162,15 +164,13 @@ class ControlEnv(gym.Env):
     def _observation(self, x: float, xdot: float, x_a: float, xdot_a: float) -> np.ndarray:
         task = self.task
         travel = task.settings.travel
-        state = np.array([x / self._height_scale, xdot / self._velocity_scale,
-                          2.0 * (x_a + travel) / travel - 1.0,
-                          xdot_a / task.velocity_max,
-                          (self._k * self._spp) * self._sample_interval / task.settings.horizon],
-                         dtype=np.float32)
-        # Rounding to float32 must not leave the declared bounds.
-        state[2:4] = np.clip(state[2:4], -1.0, 1.0)
-        state[4] = min(max(state[4], 0.0), 1.0)
-        return np.concatenate([state, self._design_obs]) if self._design_obs.size else state
+        # Clipped before the cast to float32 (so rounding cannot leave the declared bounds): the
+        # same values as casting first and clipping after, in one numpy call (a step is ~10 us).
+        position = min(max(2.0 * (x_a + travel) / travel - 1.0, -1.0), 1.0)
+        velocity = min(max(xdot_a / task.velocity_max, -1.0), 1.0)
+        time = min(max((self._k * self._spp) * self._sample_interval / task.settings.horizon, 0.0), 1.0)
+        return np.array([x / self._height_scale, xdot / self._velocity_scale, position, velocity, time,
+                         *self._design_obs.tolist()], dtype=np.float32)
 
 
 #: The state entries a step reports (physics.rollout's layout), in the order step() reads them.

@@ -229,9 +229,10 @@ class ControlTask:
         params.flags.writeable = False
         return params
 
-    def use_compiled_for(self, steps: int, episodes: int = 1) -> None:
-        """Tell the kernels' tiers (physics.jit) about ``episodes`` episodes of ``steps`` periods."""
-        jit.use_for(episodes, episodes * self.n_sub * steps * self.samples_per_step)
+    def use_compiled_for(self, steps: int, designs: int = 1) -> None:
+        """Tell the kernels' tiers (physics.jit) about an episode of ``steps`` periods, counted as
+        ``designs`` simulations (an env counts each of its steps as one, as it always has)."""
+        jit.use_for(designs, self.n_sub * steps * self.samples_per_step)
 
     def landed(self, x: np.ndarray, k: int) -> int:
         """Landings (a 1 ms sample above the ground followed by one on it) inside period k of the
