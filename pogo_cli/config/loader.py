@@ -12,6 +12,7 @@ import os
 import re
 from typing import TYPE_CHECKING, Any, Sequence
 
+from pogo_cli.core.identity import identity_hash
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
