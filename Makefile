@@ -19,8 +19,13 @@ run: $(STAMP)
 postgres:
 	sh scripts/ensure-postgres
 
-## All fast tests (a few minutes on 2 cores), SQLite and a real PostgreSQL server.
-test: $(STAMP) postgres
+## The checks of the code itself: ruff, and the layers as an import-linter contract (.importlinter).
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
+
+## The lint, then all fast tests (a few minutes on 2 cores), SQLite and a real PostgreSQL server.
+test: $(STAMP) postgres lint
 	$(PY) -m pytest -q
 
 ## Slow tests (training end to end); CI runs these too.

@@ -38,18 +38,18 @@ def _episodes(env, actions) -> None:
 def run() -> dict:
     import torch
 
-    from pogo_cli.learners import train_seed
-    from pogo_cli.learners.controllers import build_controller
     from pogo_cli.codesign.budget import BudgetedEnv, StepLedger
     from pogo_cli.codesign.methods import DesignAsActionEnv
+    from pogo_cli.experiments.launchers import train_seed
     from pogo_cli.experiments.spec import build_run_spec
-    from pogo_cli.control.env import ControlEnv
+    from pogo_cli.learners.controllers import build_controller
     from pogo_cli.physics import jit
+    from pogo_cli.tasks.control.env import ControlEnv
 
     jit.compile_kernels()
     torch.set_num_threads(1)
     spec = build_run_spec(["task=control", "codesign=as-action", f"codesign.steps={STEPS}"])
-    problem = spec.codesign
+    problem = spec.task
     task = problem.base
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (5, task.steps, 1)).astype(np.float32)

@@ -78,9 +78,9 @@ def step_times(overrides, indices, episodes: int = 3, seed: int = 0) -> dict[int
     index i is the mean of the steps i-2..i+2 inside the episode: one 10 us step is too short to
     time alone on a shared machine. Uses only the env's public API, so it runs on older trees too."""
     from pogo_cli.config import load
-    from pogo_cli.control.env import ControlEnv
-    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics import jit
+    from pogo_cli.tasks.control.env import ControlEnv
+    from pogo_cli.tasks.control.task import ControlTask
 
     jit.compile_kernels()
     task = ControlTask.from_config(load(list(overrides)))
@@ -145,8 +145,8 @@ def _train(agent: str, env, steps: int) -> float:
     """Wall time (s) of ``steps`` env steps of the control preset's learner (SB3, one torch thread)."""
     import torch
 
-    from pogo_cli.learners.controllers import build_controller
     from pogo_cli.config.loader import load
+    from pogo_cli.learners.controllers import build_controller
 
     torch.set_num_threads(1)
     settings = load(["task=control", f"agent={agent}"]).agent
@@ -158,13 +158,13 @@ def _train(agent: str, env, steps: int) -> float:
 
 def run() -> dict:
     from pogo_cli.config.loader import load
-    from pogo_cli.control.env import ControlEnv
-    from pogo_cli.control.rollouts import evaluate_sequences
-    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics import jit
     from pogo_cli.physics.command import CommandParams
     from pogo_cli.physics.params import Design
     from pogo_cli.physics.simulator import Simulator
+    from pogo_cli.tasks.control.env import ControlEnv
+    from pogo_cli.tasks.control.rollouts import evaluate_sequences
+    from pogo_cli.tasks.control.task import ControlTask
 
     jit.compile_kernels()
     cfg = load(["task=control"])

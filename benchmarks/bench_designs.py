@@ -12,9 +12,9 @@ import numpy as np
 
 from benchmarks.timing import best_of
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator, simulate_designs
+from pogo_cli.tasks.design.env import make_env
 
 
 def run() -> dict:

@@ -18,8 +18,8 @@ SEEDS = int(os.environ.get("POGO_BENCH_SEEDS", "8"))
 
 
 def _seeds_per_minute(overrides: list[str]) -> float:
-    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment, shutdown_workers
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     spec = build_run_spec([f"episodes={EPISODES}", f"seeds.count={SEEDS}", *overrides])

@@ -25,8 +25,8 @@ SETUPS = {
 
 
 def run() -> dict:
-    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment, summarize
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     seeds = int(os.environ.get("POGO_BENCH_SEEDS", "4"))

@@ -23,10 +23,10 @@ EPISODES = 1000
 
 
 def _build(path: str) -> float:
-    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.core.results import SeedResult
-    from pogo_cli.store import Store
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.sweep import run_sweep, sweep_spec
+    from pogo_cli.store import Store
 
     store = Store.open(path)
     rng = np.random.default_rng(0)

@@ -35,7 +35,7 @@ def _bare_per_evaluation(spec, designs: np.ndarray) -> float:
 def run() -> None:
     import torch
 
-    from pogo_cli.learners import train_seed
+    from pogo_cli.experiments.launchers import train_seed
     from pogo_cli.experiments.spec import build_run_spec
 
     torch.set_num_threads(1)

@@ -24,7 +24,6 @@ from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged, simulate_naive
 from pogo_cli.physics.simulator import Simulator
 
-
 #: The last commit whose simulator computed the height and sums only (release
 #: 0.4.1): the baseline of the row "outcomes: per-design cost against height-only".
 #: Pinned, so the row keeps measuring the same thing once the outcomes are committed.
@@ -120,7 +119,8 @@ def run() -> dict:
         edges[label] = best_of(lambda: sim.simulate(Design(k, z)), repeats=5)
     naive_designs = designs[:6]
     naive = best_of(lambda: [simulate_naive(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
-    converged = best_of(lambda: [simulate_converged(d, model, command) for d in naive_designs], repeats=1) / len(naive_designs)
+    converged = best_of(lambda: [simulate_converged(d, model, command) for d in naive_designs],
+                        repeats=1) / len(naive_designs)
 
     results = {
         "single_us": single * 1e6,

@@ -29,8 +29,8 @@ SEEDS = (1042, 7671, 163)
 
 
 def _warm_model(backend: str, seed: int = 1):
-    from pogo_cli.learners.td3 import build_model
     from pogo_cli.experiments.spec import build_run_spec
+    from pogo_cli.learners.td3 import build_model
     from pogo_cli.tasks.design.env import make_env
 
     spec = build_run_spec(["episodes=1000", f"agent.backend={backend}"])
@@ -100,8 +100,8 @@ def _compiled_update() -> tuple[float, float]:
 
 
 def _seed_walls(backend: str) -> float:
-    from pogo_cli.learners.td3 import train_seed
     from pogo_cli.experiments.spec import build_run_spec
+    from pogo_cli.learners.td3 import train_seed
 
     spec = build_run_spec(["episodes=1000", f"agent.backend={backend}"])
     train_seed(spec, 5)  # once-per-process start-up is not a per-seed cost

@@ -43,8 +43,8 @@ def _bare_seeds(seeds, episodes):
     """Train bare SB3 TD3 for each seed; returns wall seconds."""
     import torch
 
-    from pogo_cli.learners.td3 import build_model
     from pogo_cli.experiments.spec import build_run_spec
+    from pogo_cli.learners.td3 import build_model
 
     torch.set_num_threads(1)
     settings = build_run_spec([f"episodes={episodes}"]).agent
@@ -60,8 +60,8 @@ def _bare_worker(seeds, episodes, queue):
 
 
 def _pogo_seeds(seeds_count, n_jobs, episodes):
-    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.orchestrate import run_experiment
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,8 +6,8 @@ from datetime import datetime, timedelta, timezone
 
 import numpy as np
 
-from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.core.results import SeedResult
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.store import Store
 
 EPISODES = 5
@@ -49,14 +49,14 @@ def add_controller(store, *overrides: str) -> None:
     """A hand-made controller experiment (real rollouts of CONTROL_COMMANDS, made-up training
     episodes) and a trajectory optimum above both rollouts (a bang-bang pumping sequence);
     ``overrides`` go to its config (``control.reward=height``)."""
-    from pogo_cli.control.truth import TrajectoryOptimum
-    from pogo_cli.physics.outcomes import NAMES
     from pogo_cli.core.results import Recommendation
+    from pogo_cli.physics.outcomes import NAMES
+    from pogo_cli.tasks.control.truth import TrajectoryOptimum
 
     # A PPO rollout (n_steps) that fits the 3 episodes of 100 steps: pogo refuses one that never updates.
     spec = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "seeds.count=2",
                            f"episodes={CONTROL_EPISODES}", *overrides])
-    task = spec.control
+    task = spec.task
     record = store.open_experiment(spec)
     t0 = datetime(2026, 1, 1, tzinfo=timezone.utc)
     n = CONTROL_EPISODES

@@ -13,13 +13,14 @@ import json
 import numpy as np
 import pytest
 
-import fixture_db
-from clihelp import run_cli
 from pogo_cli.config.loader import load
+from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.reports import build
 from pogo_cli.store import Store
 from pogo_cli.tasks.design.truth import METHOD, Optimum
-from pogo_cli.config.loader import load_problem as load_problem
+
+import fixture_db
+from clihelp import run_cli
 
 CODESIGN = {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008, "stroke_up": 0.008}
 
@@ -41,12 +42,10 @@ def databases(tmp_path_factory, pg_server):
     codesign = load_problem(["space=codesign"])
     store.write_optimum(codesign, current_value(codesign, Optimum(dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
     store.close()
-    from pogo_cli.experiments import sweep as sweeps
-
-    from pogo_cli.tasks.design import front
-
     from pogo_cli.experiments import orchestrate
+    from pogo_cli.experiments import sweep as sweeps
     from pogo_cli.experiments.spec import build_run_spec
+    from pogo_cli.tasks.design import front
 
     store = Store.open(str(path))
     for space in ("narrow", "broad"):
@@ -63,7 +62,7 @@ def databases(tmp_path_factory, pg_server):
                                                    f"episodes={fixture_db.EPISODES}", "n_jobs=1",
                                                    f"name=narrow-height-td3-{other}"]), store, progress=False)
         # A controller and its trajectory optimum: the controllers table and the control figures.
-        from pogo_cli.control.truth import find_trajectory_optimum
+        from pogo_cli.tasks.control.truth import find_trajectory_optimum
 
         control = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",
                                   "agent.n_epochs=2", "episodes=3", "seeds.count=2", "n_jobs=1"])
@@ -73,8 +72,9 @@ def databases(tmp_path_factory, pg_server):
             period_evaluations=800))
         # A co-design experiment and its joint optimum (which weighs the stored results): the
         # codesign table and figures.
-        from pogo_cli.codesign.truth import stored_or_found as joint_optimum
         from test_codesign import method_overrides
+
+        from pogo_cli.tasks.codesign.truth import stored_or_found as joint_optimum
 
         codesign = build_run_spec([*method_overrides("as-action"), "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(codesign, store, progress=False)

@@ -10,18 +10,18 @@ import sys
 from datetime import datetime, timezone
 
 import numpy as np
-
-from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 import pytest
 from sqlalchemy import inspect, select, text
 
-from clihelp import run_cli
-from pogo_cli.learners import train_seed
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.results import SeedResult
+from pogo_cli.errors import RuntimeFault
+from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.store import Store, migrate
 from pogo_cli.store.copy import TABLES, table_counts
+
+from clihelp import run_cli
 
 HEAD = migrate.head_revision()
 POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
@@ -208,7 +208,8 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
     assert _all_rows(back) == original
     # Every view decodes the stored bytes alike on both servers, bit for bit.
     for view, key in (("v_episodes", "run_id, episode"), ("v_episode_values", "run_id, episode, kind, name"),
-                      ("v_design_values", "run_id, episode, position"), ("episode_designs", "run_id, episode, variable"),
+                      ("v_design_values", "run_id, episode, position"),
+                      ("episode_designs", "run_id, episode, variable"),
                       ("v_learned_designs", "run_id"), ("v_recommendations", "run_id"),
                       ("recommendation_designs", "run_id, variable"), ("v_rollout_values", "run_id, kind, name, idx")):
         assert _view_rows(pg_url, view, key) == _view_rows(source, view, key), view
@@ -233,6 +234,7 @@ def test_db_copy_refuses_a_destination_with_data_and_changes_nothing(tmp_path, c
     assert err == (f"pogo: error: sqlite:///{target}: the destination already holds pogo data; "
                    "db copy writes only into an empty database\n")
     assert (tmp_path / "b.db").read_bytes() == before
-    assert run_cli(capsys, "db", "copy", source, source)[2] == "pogo: error: db copy: SRC and DST are the same database\n"
+    assert run_cli(capsys, "db", "copy", source, source)[2] == ("pogo: error: db copy: "
+                                                                "SRC and DST are the same database\n")
     assert run_cli(capsys, "db", "copy", str(tmp_path / "none.db"), target)[2].endswith(
         "none.db: no pogo database there to copy\n")

@@ -4,11 +4,11 @@ import sys
 
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
 from clihelp import assert_usage_error, run_cli
+from presets import COMMAND, MODEL
 
 #: The outcomes after the contract's columns (docs/usage/simulate.md), in physics.outcomes' order.
 OTHERS = "apex_time,energy,peak_power,max_compression,command_energy"

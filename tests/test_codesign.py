@@ -7,14 +7,15 @@ import sqlite3
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
-from pogo_cli.learners import train_seed
-from pogo_cli.codesign.budget import BudgetExceeded, BudgetedEnv, StepLedger, rollout
+from pogo_cli.codesign.budget import BudgetedEnv, BudgetExceeded, StepLedger, rollout
 from pogo_cli.codesign.methods import DesignAsActionEnv, choose_design, distribution_step
 from pogo_cli.config.loader import load
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.control.env import ControlEnv
 from pogo_cli.errors import UsageError
+from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.tasks.control.env import ControlEnv
+
+from clihelp import assert_usage_error, run_cli
 
 #: Small, fast settings per controller learner, and small budgets per method (env steps).
 FAST = {"td3": ["agent.learning_starts=100", "agent.batch_size=32", "agent.net_arch=[32,32]"],
@@ -83,7 +84,7 @@ def test_the_ledger_refuses_to_overspend_and_records_cut_episodes():
     ledger = StepLedger(150, 2)
     spec = _spec("nested")
     design = np.array([5760.0, 0.01])
-    env = BudgetedEnv(ControlEnv(spec.codesign.task(design)), ledger, design)
+    env = BudgetedEnv(ControlEnv(spec.task.task(design)), ledger, design)
     env.reset(seed=0)
     for _ in range(100):
         env.step(np.array([0.5]))
@@ -98,10 +99,10 @@ def test_the_ledger_refuses_to_overspend_and_records_cut_episodes():
     arrays = ledger.arrays()
     assert arrays["steps"].tolist() == [100.0, 50.0] and arrays["ends"].tolist() == [100.0, 150.0]
     # The cut episode's outcomes are its first 50 periods' (a rollout of those commands).
-    cut = spec.codesign.task(design).rollout(np.full(50, -0.5 * 63.2))
+    cut = spec.task.task(design).rollout(np.full(50, -0.5 * 63.2))
     np.testing.assert_array_equal(arrays["outcomes"][1], cut.outcome_values)
     with pytest.raises(BudgetExceeded):
-        rollout(lambda obs: np.array([0.0]), ControlEnv(spec.codesign.task(design)), ledger, design)
+        rollout(lambda obs: np.array([0.0]), ControlEnv(spec.task.task(design)), ledger, design)
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -119,10 +120,10 @@ def test_every_method_spends_exactly_the_same_budget_and_is_reproducible_per_see
         np.testing.assert_array_equal(a[2], b[2])
     np.testing.assert_array_equal(first.recommendation.design, again.recommendation.design)
     # The final design is inside the space and its stored rollout replays on it.
-    space = spec.codesign.space
+    space = spec.task.space
     assert np.all(first.recommendation.design >= space.lows) and np.all(first.recommendation.design <= space.highs)
     series = {name: values for _, name, values in first.rollout}
-    replay = spec.codesign.task(first.recommendation.design).rollout(series["command"])
+    replay = spec.task.task(first.recommendation.design).rollout(series["command"])
     np.testing.assert_array_equal(replay.x, series["x"])
     assert first.recommendation.reward == replay.episode_return
 
@@ -131,11 +132,11 @@ def test_every_method_spends_exactly_the_same_budget_and_is_reproducible_per_see
 
 def test_alternating_design_update_evaluates_the_current_design_first_and_keeps_the_best():
     spec = _spec("alternating")
-    problem = spec.codesign
+    problem = spec.task
     ledger = StepLedger(1000, 2)
     current = np.array([5760.0, 0.01])
     push = lambda observation: np.array([1.0]) if observation[4] < 0.1 else np.array([-1.0])  # noqa: E731
-    chosen = choose_design(problem, spec.codesign.settings.designer, push, ledger, current, 4, seed=3)
+    chosen = choose_design(problem, spec.task.settings.designer, push, ledger, current, 4, seed=3)
     arrays = ledger.arrays()
     assert ledger.spent == 400 and arrays["phases"].tolist() == [1.0] * 4
     np.testing.assert_array_equal(arrays["designs"][0], current)
@@ -218,7 +219,7 @@ def test_as_action_cut_right_after_its_design_step_records_the_step():
 
 def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
     spec = _spec("as-action")
-    env = DesignAsActionEnv(spec.codesign)
+    env = DesignAsActionEnv(spec.task)
     observation, _ = env.reset(seed=0)
     assert observation[-1] == 1.0 and np.all(observation[-3:-1] == 0.0)
     observation, reward, terminated, _, info = env.step(np.array([0.3, 1.0, -1.0]))
@@ -233,11 +234,11 @@ def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
         if terminated:
             break
     assert steps == 101 and info["episode_steps"] == 101
-    expected = spec.codesign.task([11520.0, 0.0]).rollout(np.full(100, 0.5 * 63.2))
+    expected = spec.task.task([11520.0, 0.0]).rollout(np.full(100, 0.5 * 63.2))
     assert info["episode_return"] == expected.episode_return
     from gymnasium.utils.env_checker import check_env
 
-    check_env(DesignAsActionEnv(spec.codesign), skip_render_check=True)
+    check_env(DesignAsActionEnv(spec.task), skip_render_check=True)
 
 
 # -- config ---------------------------------------------------------------------------------
@@ -245,9 +246,11 @@ def test_design_as_action_maps_the_first_action_to_the_design_and_counts_it():
 def test_codesign_config_rules(capsys):
     with pytest.raises(UsageError, match="codesign: alternating learns a controller with the design; add task=control"):
         load(["codesign=alternating"])
-    with pytest.raises(UsageError, match="codesign: distribution learns a controller with the design; add task=control"):
+    with pytest.raises(UsageError,
+                       match="codesign: distribution learns a controller with the design; add task=control"):
         load(["codesign=distribution"])  # said before its PPO is refused for the design task
-    with pytest.raises(UsageError, match=r"control.observe_design: codesign=distribution trains one design-conditioned"):
+    with pytest.raises(UsageError,
+                       match=r"control.observe_design: codesign=distribution trains one design-conditioned"):
         load(["task=control", "codesign=distribution", "control.observe_design=false"])
     with pytest.raises(UsageError, match=r"codesign.design_every: 29500 training steps, then 10 rollouts"):
         load(["task=control", "codesign=alternating", "codesign.design_every=29500"])
@@ -263,7 +266,8 @@ def test_codesign_config_rules(capsys):
         load(["task=control", "codesign=as-action", "codesign.steps=50"])
     with pytest.raises(UsageError, match=r"codesign.designer.name: ppo trains controllers"):
         load(["task=control", "codesign=alternating", "agent@codesign.designer=ppo"])
-    with pytest.raises(UsageError, match=r"^codesign.designer.name: sac trains controllers, not designs; use one of td3"):
+    with pytest.raises(UsageError,
+                       match=r"^codesign.designer.name: sac trains controllers, not designs; use one of td3"):
         load(["task=control", "codesign=alternating", "codesign.designer.name=sac"])  # not its first missing key
     with pytest.raises(UsageError, match=r"codesign.designer.popsize"):
         load(["task=control", "codesign=alternating", "codesign.designer.popsize=-1"])

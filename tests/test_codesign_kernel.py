@@ -16,11 +16,12 @@ import numba
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.config.loader import load_problem
 from pogo_cli.physics import simulator as S
 from pogo_cli.physics.command import CommandParams, JumpCommand
 from pogo_cli.physics.outcomes import NAMES
+
+from presets import COMMAND, MODEL
 
 # Every model key a design may set (not the grid), with ranges that include
 # coasting moves (a low velocity limit) and stiff, damped and soft rods.

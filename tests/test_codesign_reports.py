@@ -5,15 +5,16 @@ import json
 
 import numpy as np
 import pytest
+from test_codesign import method_overrides
+
+from pogo_cli.config.loader import load
+from pogo_cli.store import Store
+from pogo_cli.tasks.codesign.problem import CodesignProblem
+from pogo_cli.tasks.codesign.truth import JointOptimum, find_joint_optimum, stored_or_found
+from pogo_cli.tasks.design.problem import DesignProblem
+from pogo_cli.tasks.design.truth import Optimum
 
 from clihelp import run_cli
-from pogo_cli.codesign.problem import CodesignProblem
-from pogo_cli.codesign.truth import JointOptimum, find_joint_optimum, stored_or_found
-from pogo_cli.config.loader import load
-from pogo_cli.tasks.design.problem import DesignProblem
-from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import Optimum
-from test_codesign import method_overrides
 
 SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polish_evaluations=4, finalists=2,
              outer_restarts=2, restarts=2, max_restarts=2, cma_evaluations=0, de_evaluations=400,
@@ -36,7 +37,7 @@ def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bound
     narrow = CodesignProblem.from_config(load(["task=control", "codesign=nested"]))
     assert narrow.bounds_hit([11520.0, 0.02]) == ["spring_k high (11520 N/m)", "zeta high (0.02)"]
     # Better than the stutter on its own best design, and than the nominal design's optimum.
-    from pogo_cli.control.truth import find_trajectory_optimum
+    from pogo_cli.tasks.control.truth import find_trajectory_optimum
 
     nominal = find_trajectory_optimum(problem.task([5760.0]), restarts=1, max_restarts=1, de_evaluations=1000,
                                       switch_evaluations=0, period_evaluations=0)

@@ -3,10 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, command, model
 from pogo_cli.config import schema
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.command import JumpCommand
+
+from presets import COMMAND, MODEL, command, model
 
 REF = MODEL
 PAUSE = 0.75 / 11.13

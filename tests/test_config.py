@@ -3,9 +3,7 @@ import os
 import pytest
 
 from pogo_cli.config.loader import expand_multirun
-
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.experiments.spec import trial_seeds
+from pogo_cli.experiments.spec import build_run_spec, trial_seeds
 
 from clihelp import assert_usage_error
 
@@ -60,7 +58,8 @@ def test_multirun_expands_the_cartesian_product():
 @pytest.mark.parametrize("overrides,contains", [
     (["space=wide"], "space=wide: unknown space (valid: broad, codesign, narrow, spring)"),
     (["reward=speed"], "reward=speed: unknown reward (valid: efficiency, height, height-energy, power, target)"),
-    (["agent=dqn"], "agent=dqn: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, ppo, random, sac, sobol, td3, tpe)"),
+    (["agent=dqn"], "agent=dqn: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, ppo, random, sac, sobol, "
+                    "td3, tpe)"),
     (["foo=1"], "foo: unknown config key"),
     (["+foo=1"], "foo: unknown config key"),
     (["agent.lr=1"], "agent.lr: unknown config key"),

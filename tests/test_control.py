@@ -13,13 +13,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from clihelp import assert_usage_error, run_cli
 from pogo_cli.config.loader import load
 from pogo_cli.physics import actuator
-from pogo_cli.control.env import ControlEnv
-from pogo_cli.control.task import ControlTask
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged_segments
+from pogo_cli.tasks.control.env import ControlEnv
+from pogo_cli.tasks.control.task import ControlTask
+
+from clihelp import assert_usage_error, run_cli
 
 A, V, LOW, HIGH = 63.2, 2.0, -0.008, 0.0
 

@@ -6,9 +6,10 @@ import sqlite3
 import numpy as np
 import pytest
 
-from clihelp import run_cli
-from pogo_cli.control import truth
 from pogo_cli.store import Store
+from pogo_cli.tasks.control import truth
+
+from clihelp import run_cli
 
 EPISODES = 4
 PPO = ["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2",
@@ -99,9 +100,10 @@ def test_design_reports_leave_controllers_out(control_db, capsys):
 
 
 def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_path, monkeypatch):
-    import fixture_db
     from pogo_cli.config.loader import load
-    from pogo_cli.control.task import ControlTask
+    from pogo_cli.tasks.control.task import ControlTask
+
+    import fixture_db
 
     db = tmp_path / "weak.db"
     fixture_store = fixture_db.build(db)

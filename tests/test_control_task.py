@@ -10,9 +10,10 @@ import shutil
 import sqlite3
 from pathlib import Path
 
-from clihelp import run_cli
-from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.config.stored_configs import CONTROL_BEFORE_0_7
+from pogo_cli.experiments.spec import build_run_spec
+
+from clihelp import run_cli
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.6.0.db"
 

@@ -1,18 +1,19 @@
-"""The control task's ground truth: the best open-loop command sequence (pogo_cli.control.truth)."""
+"""The control task's ground truth: the best open-loop command sequence (pogo_cli.tasks.control.truth)."""
 
 import json
 
 import numpy as np
 import pytest
 
+from pogo_cli.config.loader import load
+from pogo_cli.physics.params import Design
+from pogo_cli.tasks.control import truth
+from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.task import ControlTask
+
+import truth_budgets
 from clihelp import run_cli
 from presets import COMMAND
-import truth_budgets
-from pogo_cli.config.loader import load
-from pogo_cli.control import truth
-from pogo_cli.control.rollouts import evaluate_sequences
-from pogo_cli.control.task import ControlTask
-from pogo_cli.physics.params import Design
 
 
 def _task(*overrides, design=None):
@@ -203,7 +204,7 @@ def test_apex_counts_the_flight_the_episode_ends_in():
     assert rollout.episode_return == expected
     assert evaluate_sequences(task, commands[None, :])[0][0] == expected
     # By hand: a rod 0.3 m up, rising at 0.2 m/s, peaks 0.2^2 / (2 g) higher; a falling one does not.
-    from pogo_cli.control.task import ballistic_apex
+    from pogo_cli.tasks.control.task import ballistic_apex
 
     assert ballistic_apex(0.3, 0.2, 9.8) == 0.3 + 0.04 / 19.6
     assert ballistic_apex(0.3, -0.2, 9.8) == 0.3 and ballistic_apex(-0.001, 0.2, 9.8) == -0.001

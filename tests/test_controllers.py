@@ -5,9 +5,10 @@ import sqlite3
 import numpy as np
 import pytest
 
-from clihelp import run_cli
-from pogo_cli.learners import train_seed
+from pogo_cli.experiments.launchers import train_seed
 from pogo_cli.experiments.spec import build_run_spec
+
+from clihelp import run_cli
 
 #: Small budgets: 6 episodes of 100 steps; learning starts after 200 steps.
 EPISODES = 6
@@ -41,7 +42,7 @@ def test_the_stored_rollout_is_the_final_policy_replayed_from_the_evaluation_sta
     spec = _spec("td3")
     result = train_seed(spec, 3)
     series = {name: values for _, name, values in result.rollout}
-    rollout = spec.control.rollout(series["command"])
+    rollout = spec.task.rollout(series["command"])
     assert np.array_equal(rollout.x, series["x"]) and np.array_equal(rollout.xdot_a, series["xdot_a"])
     assert np.array_equal(rollout.rewards, series["reward"])
     assert series["t"].tolist() == (np.arange(1001) * 0.001).tolist()

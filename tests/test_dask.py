@@ -71,10 +71,10 @@ def kill_one_seed(spec, seed):
 def test_a_seed_that_kills_its_workers_is_reported_and_the_others_land(cluster, tmp_path):
     from functools import partial
 
-    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.errors import RuntimeFault
     from pogo_cli.experiments.launchers.dask import run_seeds
     from pogo_cli.experiments.orchestrate import run_experiment
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     spec = build_run_spec(["agent=random", "seeds.count=4", "episodes=10", "launcher=dask",
@@ -94,9 +94,9 @@ def test_a_seed_that_kills_its_workers_is_reported_and_the_others_land(cluster, 
 
 
 def test_a_seed_that_arrives_twice_is_stored_once(tmp_path):
-    from pogo_cli.learners import train_seed
-    from pogo_cli.experiments.spec import build_run_spec
+    from pogo_cli.experiments.launchers import train_seed
     from pogo_cli.experiments.orchestrate import run_experiment
+    from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.store import Store
 
     spec = build_run_spec(["agent=random", "seeds.count=2", "episodes=10"])

@@ -7,13 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
-from pogo_cli.learners.td3 import build_model
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.tasks.design.env import make_env
+from pogo_cli.learners.td3 import build_model
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import simulate_designs
+from pogo_cli.tasks.design.env import make_env
+
+from clihelp import assert_usage_error, run_cli
 from presets import STORED_TD3
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.2.0.db"
@@ -44,7 +45,8 @@ def test_a_variable_can_be_added_and_bounds_changed_from_the_command_line():
      "space.t.target: model.duration sets the simulation grid, not the design"),
     (["space.zeta.low=0.02"], "space.zeta: low and high are both 0.02: an empty range"),
     (["space.zeta.low=0.03"], "space.zeta: low (0.03) is greater than high (0.02)"),
-    (["space.spring_k.high=2e6"], "space.spring_k.high: must be <= 1000000.0, got 2000000.0 (the range of model.spring_k)"),
+    (["space.spring_k.high=2e6"],
+     "space.spring_k.high: must be <= 1000000.0, got 2000000.0 (the range of model.spring_k)"),
     (["space=spring", "~space.spring_k"], "space: no design variables"),
     (["+space.k2={target:model.spring_k,low:0,high:1,unit:N/m}"],
      "space.k2: sets model.spring_k like space.spring_k"),

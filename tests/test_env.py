@@ -3,11 +3,12 @@ import warnings
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.tasks.design.env import make_env
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
+from pogo_cli.tasks.design.env import make_env
+
+from presets import COMMAND, MODEL
 
 
 @pytest.fixture(scope="module")

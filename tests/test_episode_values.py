@@ -18,9 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import text
 
+from pogo_cli.core.results import SeedResult
 from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
-from pogo_cli.core.results import SeedResult
 from pogo_cli.store import Store
 from pogo_cli.store.models import EPISODES_PER_CHUNK
 
@@ -36,7 +36,6 @@ def _bits(values) -> list[bytes]:
 
 def _result(seed: int, values: np.ndarray) -> SeedResult:
     """A seed whose every stored quantity is ``values`` shifted (n episodes)."""
-    n = len(values)
     outcomes = np.column_stack([np.roll(values, j) for j in range(len(OUTCOME_NAMES))])
     sums = outcomes[:, [OUTCOME_NAMES.index(s) for s in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]]
     height = outcomes[:, OUTCOME_NAMES.index("max_height")]

@@ -14,11 +14,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged_outcomes, simulate_converged_segments
 from pogo_cli.physics.simulator import Simulator
+
+from presets import COMMAND, MODEL
 
 LINEAR = replace(MODEL, spring_cubic=0.0)
 K = 5760.0

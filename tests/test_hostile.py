@@ -12,14 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pogo_cli.config.loader import expand_multirun
+from pogo_cli.core.results import SeedResult
+from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.experiments import orchestrate
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.store import Store
+
 import fixture_db
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.experiments import orchestrate
-from pogo_cli.config.loader import expand_multirun
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.core.results import SeedResult
-from pogo_cli.store import Store
 
 LONG = "a" * 300
 
@@ -185,9 +186,11 @@ def test_glob_sweeps_choose_group_options():
     assert expand_multirun(["space=glob(n*)", "episodes=range(1,3)"]) == [
         ["space=narrow", "episodes=1"], ["space=narrow", "episodes=2"]]
     with pytest.raises(UsageError, match=r"^episodes=glob\(\*\): glob\(\) chooses options of a config "
-                                         r"group \(model, command, space, reward, agent, launcher, control, task, codesign\), and episodes is not one$"):
+                                         r"group \(model, command, space, reward, agent, launcher, control, task, "
+                                         r"codesign\), and episodes is not one$"):
         expand_multirun(["episodes=glob(*)"])
-    with pytest.raises(UsageError, match=r"^space=glob\(z\*\): matches no space \(valid: broad, codesign, narrow, spring\)$"):
+    with pytest.raises(UsageError, match=r"^space=glob\(z\*\): matches no space "
+                                         r"\(valid: broad, codesign, narrow, spring\)$"):
         expand_multirun(["space=glob(z*)"])
 
 

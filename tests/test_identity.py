@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from clihelp import run_cli
 from pogo_cli import __version__
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.experiments.spec import stored_identity_hash
+from pogo_cli.experiments.spec import build_run_spec, stored_identity_hash
+
+from clihelp import run_cli
 from presets import STORED_TD3
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.1.0.db"

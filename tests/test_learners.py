@@ -4,12 +4,14 @@ and recommends what issue 9 says (best seen, CMA-ES's mean, TD3's deterministic 
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error
-from pogo_cli.learners import AGENTS, learner, train_seed
-from pogo_cli.learners.samplers import cmaes_mean, grid_counts, grid_designs, run_study
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.tasks.design.env import make_env
 from pogo_cli.config.schema import AGENT_NAMES
+from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.learners import AGENTS, learner
+from pogo_cli.learners.samplers import cmaes_mean, grid_counts, grid_designs, run_study
+from pogo_cli.tasks.design.env import make_env
+
+from clihelp import assert_usage_error
 
 #: Small budgets keep each seed well under a second (TD3: 10 random designs, then 14 updates).
 BUDGET = 24

@@ -6,10 +6,17 @@ import sqlite3
 import numpy as np
 import pytest
 
-from clihelp import run_cli
 from pogo_cli.core.metrics import GroundTruthError
-from pogo_cli.reports.learners import (LEARNER_COLUMNS, LearnerExperiment, SeedTrace, learner_row,
-                                       regret_bands, runtime_ecdf)
+from pogo_cli.reports.learners import (
+    LEARNER_COLUMNS,
+    LearnerExperiment,
+    SeedTrace,
+    learner_row,
+    regret_bands,
+    runtime_ecdf,
+)
+
+from clihelp import run_cli
 from presets import STORED_TD3
 
 

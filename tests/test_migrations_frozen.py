@@ -26,9 +26,9 @@ import pytest
 
 from pogo_cli.config.stored_configs import upgrade_stored_config
 from pogo_cli.experiments.spec import stored_identity_hash
+from pogo_cli.experiments.sweep import stored_sweep_hash
 from pogo_cli.store import migrate
 from pogo_cli.store.db import make_engine, resolve_url
-from pogo_cli.experiments.sweep import stored_sweep_hash
 
 HEAD = migrate.head_revision()
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
@@ -164,7 +164,6 @@ def _optimum_hash(config: dict) -> str:
     from pydantic import TypeAdapter
 
     from pogo_cli.config import schema
-
     from pogo_cli.tasks.design import truth
 
     sections = {key: schema.validate_section(model, config[key], key).model_dump(mode="json")

@@ -7,13 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
-from pogo_cli.tasks.design import front
-from pogo_cli.core import pareto
 from pogo_cli.config.loader import load_problem
-from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.core import pareto
 from pogo_cli.core.rewards import Objective, Reward
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.store import Store
+from pogo_cli.tasks.design import front
+
+from clihelp import assert_usage_error, run_cli
 
 
 def test_the_preset_lists_its_objectives_with_directions_and_reference_point():
@@ -42,7 +43,8 @@ def test_a_learner_of_one_reward_is_refused_with_the_ones_that_take_several(caps
 @pytest.mark.parametrize("override, message", [
     ("reward.objectives.1.name=height", "reward.objectives: each objective needs its own name; 'height' is repeated"),
     ("reward.objectives.1.outcome=max_height", "each objective needs its own outcome; 'max_height' is repeated"),
-    ("reward.objectives.1.direction=up", "reward.objectives.1.direction: must be one of 'maximize' or 'minimize', got 'up'"),
+    ("reward.objectives.1.direction=up",
+     "reward.objectives.1.direction: must be one of 'maximize' or 'minimize', got 'up'"),
     ("reward.objectives.0.outcome=lift", "reward.objectives.0.outcome: must be one of 'max_height'"),
 ])
 def test_bad_objectives_are_one_line_usage_errors(capsys, override, message):
@@ -80,7 +82,7 @@ def test_each_episode_stores_its_objectives_as_the_outcomes_they_name(mo_db):
 
 
 def test_a_seed_is_reproducible_and_nsga2_evolves_its_population():
-    from pogo_cli.learners import train_seed
+    from pogo_cli.experiments.launchers import train_seed
 
     spec = build_run_spec(["reward=height-energy", "agent=nsga2", "agent.population_size=8", "seeds.count=1",
                            "episodes=40"])

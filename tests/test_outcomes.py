@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, command, model
 from pogo_cli.physics.outcomes import NAMES, OUTCOMES, SUM_NAMES, UNITS, Outcomes
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import command_energy_closed_form, simulate_converged_outcomes
 from pogo_cli.physics.simulator import Simulator, simulate_designs, simulate_outcomes
+
+from presets import COMMAND, MODEL, command, model
 
 CODESIGN = command(pause=0.0533, stroke_down=0.008, stroke_up=0.008)
 # A co-designed command where the actuator's power changes sign during contact

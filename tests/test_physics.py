@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, PAPER_TABLE, command
 from pogo_cli.config import schema
 from pogo_cli.config.loader import compose, validate
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
 from pogo_cli.physics.simulator import Simulator
+
+from presets import COMMAND, MODEL, PAPER_TABLE, command
 
 SIM = Simulator(MODEL, COMMAND)
 SPACES = {"narrow": ((0.0, 11520.0), (0.0, 0.02)), "broad": ((576.0, 10944.0), (0.0075, 0.1425))}

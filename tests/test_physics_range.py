@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL, command, model
 from pogo_cli.config import schema
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged
@@ -11,6 +10,7 @@ from pogo_cli.physics.simulator import Simulator
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS, MAX_CONTACT_STEPS, contact_steps
 
 from clihelp import assert_usage_error, run_cli
+from presets import COMMAND, MODEL, command, model
 
 K_MAX, Z_MAX = schema.SPRING_K_MAX, schema.ZETA_MAX
 

@@ -6,14 +6,14 @@ import pickle
 import numpy as np
 import pytest
 
-from clihelp import run_cli
+from pogo_cli.config import stored_configs
 from pogo_cli.config.loader import load_problem
+from pogo_cli.core.rewards import Reward
 from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.physics.outcomes import NAMES, Outcomes
-from pogo_cli.tasks.design.problem import DesignProblem
-from pogo_cli.core.rewards import Reward
 from pogo_cli.tasks.design.truth import truth_hash, truth_identity
-from pogo_cli.config import stored_configs
+
+from clihelp import run_cli
 
 
 def test_the_problem_is_built_once_from_the_config_and_keyed_as_optima_are():
@@ -24,7 +24,7 @@ def test_the_problem_is_built_once_from_the_config_and_keyed_as_optima_are():
     # The hash optima have been stored under since 0.3.0: stored ground truths stay found.
     assert problem.config_hash == truth_hash(truth_identity(identity["space"], identity["model"],
                                                             identity["command"], identity["reward"]))
-    assert build_run_spec(["space=codesign", "reward=target"]).problem == problem
+    assert build_run_spec(["space=codesign", "reward=target"]).task == problem
 
 
 def test_one_design_and_a_batch_give_the_same_outcomes_bit_for_bit():
@@ -89,7 +89,7 @@ def test_a_problem_crosses_to_a_worker_without_its_simulators():
 
 def test_a_stored_config_gives_back_its_problem():
     spec = build_run_spec(["space=broad", "reward=target"])
-    assert stored_configs.design_problem(spec.identity) == spec.problem
+    assert stored_configs.design_problem(spec.identity) == spec.task
 
 
 def test_a_problem_whose_optimum_is_zero_is_reported_without_relative_regret(capsys, tmp_path):

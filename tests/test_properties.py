@@ -6,9 +6,10 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from clihelp import run_cli
 from pogo_cli.config.loader import _leaf_keys, compose, validate
 from pogo_cli.errors import UsageError
+
+from clihelp import run_cli
 
 KEYS = sorted(_leaf_keys(compose([]))) + ["space", "reward", "model", "agent", "command", "nope",
                                           "model.nope", "seeds"]

@@ -16,11 +16,12 @@ from pathlib import Path
 
 import pytest
 
-from clihelp import assert_usage_error, run_cli
 from pogo_cli.config.loader import load
+from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.reports import build
 from pogo_cli.tasks.design.truth import Optimum
-from pogo_cli.config.loader import load_problem as load_problem
+
+from clihelp import assert_usage_error, run_cli
 
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The max-height optimum of the narrow space (docs/usage/optimum.md), above every reward a sampler can find.
@@ -284,9 +285,9 @@ def test_samplers_only_database_says_there_are_no_td3_runs_of_the_papers_cases(s
 
 
 def test_td3_runs_that_are_no_paper_case_draw_no_empty_height_vs_time(capsys, tmp_path):
-    import fixture_db
-
     from pogo_cli.store import Store
+
+    import fixture_db
 
     store = fixture_db.build(tmp_path / "f.db")
     store.close()

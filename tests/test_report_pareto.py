@@ -11,16 +11,25 @@ from functools import partial
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
-from pogo_cli.core import pareto
 from pogo_cli.cli.main import main
-from pogo_cli.config.loader import load
-from pogo_cli.reports import build, figures
-from pogo_cli.reports.pareto import (PARETO_COLUMNS, REGRET_FLOOR, ParetoExperiment, ParetoSeed,
-                                     checkpoints, pareto_row, reference_text, regret_bands)
-from pogo_cli.tasks.design.truth import Optimum
-from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.config import stored_configs
+from pogo_cli.config.loader import load
+from pogo_cli.config.loader import load_problem as load_problem
+from pogo_cli.core import pareto
+from pogo_cli.reports import build, figures
+from pogo_cli.reports.pareto import (
+    PARETO_COLUMNS,
+    REGRET_FLOOR,
+    ParetoExperiment,
+    ParetoSeed,
+    checkpoints,
+    pareto_row,
+    reference_text,
+    regret_bands,
+)
+from pogo_cli.tasks.design.truth import Optimum
+
+from clihelp import assert_usage_error, run_cli
 
 DIRECTIONS = ("maximize", "minimize")
 NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
@@ -80,7 +89,6 @@ def test_more_objectives_draw_a_projection_without_lines():
 
 
 def test_a_multi_objective_reward_off_its_preset_gets_a_command_that_composes_it():
-    from pogo_cli.tasks.design.problem import DesignProblem
 
     config = load(["space=narrow", "reward=height-energy"]).model_dump(mode="json")
     config["reward"]["objectives"][1]["reference"] = 0.7
@@ -139,7 +147,6 @@ def dbs(tmp_path_factory):
 
 def _by_hand(db):
     """Per MO experiment of ``db``: its stored config, each seed's objectives and the stored front."""
-    from pogo_cli.tasks.design.problem import DesignProblem
     from pogo_cli.store import Store
 
     store = Store.open_existing(str(db))

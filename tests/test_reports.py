@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.config.loader import load
 from pogo_cli.reports import build as reports
 from pogo_cli.reports import tables
 
 import fixture_db
 from clihelp import assert_usage_error, run_cli
+from presets import COMMAND, MODEL
 
 
 @pytest.fixture(scope="module")
@@ -224,7 +224,8 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
 @pytest.mark.parametrize("args,contains", [
     ((), "give exactly one of --table NAME, --figure NAME or --all"),
     (("--table", "learned-params", "--all"), "give exactly one"),
-    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, model-params, learned-designs, learners, pareto, backends, controllers, codesign)"),
+    (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, "
+                               "model-params, learned-designs, learners, pareto, backends, controllers, codesign)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

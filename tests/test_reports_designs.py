@@ -4,11 +4,12 @@ import math
 
 import pytest
 
+from pogo_cli.config.loader import load
+from pogo_cli.config.loader import load_problem as load_problem
+from pogo_cli.tasks.design.truth import Optimum
+
 import fixture_db
 from clihelp import run_cli
-from pogo_cli.config.loader import load
-from pogo_cli.tasks.design.truth import Optimum
-from pogo_cli.config.loader import load_problem as load_problem
 
 
 @pytest.fixture(scope="module")
@@ -73,12 +74,13 @@ def test_codesign_jump_draws_the_co_designed_command_against_the_papers(capsys, 
 
 
 def test_nothing_is_mixed_across_models(capsys, tmp_path):
-    import numpy as np
     from datetime import datetime, timezone
 
+    import numpy as np
+
+    from pogo_cli.core.results import SeedResult
     from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.reports.build import ReportData
-    from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store
 
     path = tmp_path / "m.db"

@@ -19,17 +19,17 @@ physics.rollout's period kernel. Here:
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.config.loader import load
-from pogo_cli.control.env import ControlEnv
-from pogo_cli.control.rollouts import evaluate_sequences
-from pogo_cli.control.task import ControlTask
-from pogo_cli.physics import actuator, jit
+from pogo_cli.physics import actuator, jit, simulator, stepping
 from pogo_cli.physics import rollout as core
-from pogo_cli.physics import simulator, stepping
 from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
+from pogo_cli.tasks.control.env import ControlEnv
+from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.task import ControlTask
+
+from presets import COMMAND, MODEL
 
 #: Agreement asked of the core and the old approach: 1e-12 m for heights, 1e-12 relative otherwise.
 TOLERANCE = 1e-12
@@ -78,7 +78,8 @@ def _resimulated(task: ControlTask, commands: np.ndarray):
         def simulate(n_seg, end):
             xs, vs = np.full((2, end * spp + 1), np.nan)
             row = np.empty(len(NAMES))
-            simulator.simulate_trajectory(float(x0), float(v0), *physics, *(b[:n_seg] for b in buffers),
+            simulator.simulate_trajectory(float(x0), float(v0), *physics,
+                                          *(b[:n_seg] for b in buffers),  # noqa: B023 (called in this pass)
                                           p.sample_interval, task.n_sub, xs, vs, row)
             return xs, vs, row
 

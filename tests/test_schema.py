@@ -7,10 +7,11 @@ import sys
 import pytest
 import yaml
 
-from clihelp import assert_usage_error, run_cli
 from pogo_cli.config import schema
 from pogo_cli.config.loader import GROUPS, compose, group_options, validate
 from pogo_cli.experiments.spec import build_run_spec
+
+from clihelp import assert_usage_error, run_cli
 
 
 def _sections(model):

@@ -6,18 +6,18 @@ functions that act outside the query refused by name.
 """
 
 import json
-import os
 import subprocess
 import sys
 import time
 
 import pytest
 
-import fixture_db
-from clihelp import assert_usage_error, run_cli
+from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.store import readonly
 from pogo_cli.tasks.design.truth import Optimum
-from pogo_cli.config.loader import load_problem as load_problem
+
+import fixture_db
+from clihelp import assert_usage_error, run_cli
 
 POGO = [sys.executable, "-m", "pogo_cli.cli.main"]
 READ_ONLY = " is not allowed (pogo sql is read-only)\n"

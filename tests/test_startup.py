@@ -19,9 +19,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pogo_cli.config import loader as config
-
 from pogo_cli.cli import simulate as evaluate
+from pogo_cli.config import loader as config
 from pogo_cli.errors import UsageError
 from pogo_cli.output import render_rows
 from pogo_cli.resources import config_dir

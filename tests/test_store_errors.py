@@ -14,14 +14,15 @@ import numpy as np
 import pytest
 from sqlalchemy import text
 
-from clihelp import run_cli
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.errors import RuntimeFault
-from pogo_cli.core.results import SeedResult
-from pogo_cli.store import Store
-from pogo_cli.experiments.sweep import sweep_spec
-from pogo_cli.tasks.design.truth import Optimum
 from pogo_cli.config.loader import load_problem as load_problem
+from pogo_cli.core.results import SeedResult
+from pogo_cli.errors import RuntimeFault
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.experiments.sweep import sweep_spec
+from pogo_cli.store import Store
+from pogo_cli.tasks.design.truth import Optimum
+
+from clihelp import run_cli
 
 REFUSAL = "no writes here"
 

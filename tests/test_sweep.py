@@ -4,11 +4,11 @@ import sqlite3
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
 from clihelp import assert_usage_error, run_cli
+from presets import COMMAND, MODEL
 
 
 @pytest.mark.parametrize("space,k_range,z_range", [
@@ -71,9 +71,9 @@ def test_sweep_usage_errors(capsys, tmp_path, args, contains):
 def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
     import json
 
+    from pogo_cli.config.loader import load_problem as load_problem
     from pogo_cli.store import Store
     from pogo_cli.tasks.design.truth import Optimum, offer_optimum
-    from pogo_cli.config.loader import load_problem as load_problem
 
     db = str(tmp_path / "t.db")
     code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "21", "--format", "json",

@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 import torch
 
-from clihelp import assert_usage_error, run_cli
+from pogo_cli.config.stored_configs import CONTROL_BEFORE_0_7
+from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.learners.fused_td3 import FusedTD3, _FlatMLP, _FusedAdam
 from pogo_cli.learners.td3 import build_model, denormals_flushed, train_seed
-from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.design.env import make_env
-from pogo_cli.config.stored_configs import CONTROL_BEFORE_0_7
+
+from clihelp import assert_usage_error, run_cli
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.5.0.db"
 

@@ -12,11 +12,12 @@ import sys
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
 from pogo_cli.config.loader import load_problem
 from pogo_cli.physics import jit
 from pogo_cli.physics import simulator as S
 from pogo_cli.physics.params import Design
+
+from presets import COMMAND, MODEL
 
 N_FIXED = 24
 N_CODESIGN = 8
@@ -50,8 +51,8 @@ problem = load_problem(["space=codesign"])
 unit = np.random.default_rng(3).uniform(0.0, 1.0, (int(sys.argv[3]), problem.space.dim))
 codesign = problem.evaluate(problem.space.to_designs(unit)).values
 from pogo_cli.config.loader import load
-from pogo_cli.control.rollouts import evaluate_sequences
-from pogo_cli.control.task import ControlTask
+from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.task import ControlTask
 task = ControlTask.from_config(load(["task=control", "control=crawlab"]))
 commands = np.random.default_rng(5).uniform(-1.5, 1.5, (3, task.steps)) * task.accel_max
 rollout = task.rollout(commands[0])
@@ -88,8 +89,8 @@ def test_the_python_tier_gives_the_compiled_kernels_bits(python_tier):
     assert np.array_equal(codesign, python_tier["codesign"], equal_nan=True)
     # The control task's kernels (the limit rule, the trajectory, the batch rollouts) too.
     from pogo_cli.config.loader import load
-    from pogo_cli.control.rollouts import evaluate_sequences
-    from pogo_cli.control.task import ControlTask
+    from pogo_cli.tasks.control.rollouts import evaluate_sequences
+    from pogo_cli.tasks.control.task import ControlTask
 
     task = ControlTask.from_config(load(["task=control", "control=crawlab"]))
     rollout = task.rollout(python_tier["control_commands"][0])

@@ -7,15 +7,15 @@ import sqlite3
 import numpy as np
 import pytest
 
-from presets import COMMAND, MODEL
-from pogo_cli.learners import train_seed
-from pogo_cli.learners.td3 import build_model
+from pogo_cli.experiments.launchers import train_seed
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.tasks.design.env import make_env
+from pogo_cli.learners.td3 import build_model
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
+from pogo_cli.tasks.design.env import make_env
 
 from clihelp import run_cli
+from presets import COMMAND, MODEL
 
 SMALL = ["seeds.count=2", "episodes=150"]
 
@@ -139,11 +139,11 @@ def test_stored_rewards_and_heights_recompute(small_run, capsys):
     rows = _rows(small_run, "SELECT spring_k, zeta, height, reward, sum_x, sum_xdot, sum_xa, sum_xadot "
                             "FROM episodes")
     sim = Simulator(MODEL, COMMAND)
-    for k, z, h, r, *sums in rows[::10]:
+    for k, z, h, _r, *sums in rows[::10]:
         jump = sim.simulate(Design(k, z))
         assert h == jump.max_height
         assert sums == [float(s) for s in jump.sums]
-    for k, z, h, r, *_ in rows:
+    for _k, _z, h, r, *_ in rows:
         assert r == 1.0 / (abs(h - 0.1) / 0.1 + 1.0)
     k, z, h = rows[-1][:3]
     code, out, _ = run_cli(capsys, "simulate", "--spring-k", repr(k), "--zeta", repr(z), "--format", "json")
@@ -223,9 +223,9 @@ def test_series_observation_trains_with_the_originals_input_size():
 def test_a_failing_worker_keeps_what_was_committed(tmp_path):
     from datetime import datetime, timezone
 
+    from pogo_cli.core.results import SeedResult
     from pogo_cli.errors import RuntimeFault
     from pogo_cli.experiments.orchestrate import run_experiment
-    from pogo_cli.core.results import SeedResult
     from pogo_cli.store import Store
 
     spec = build_run_spec(["seeds.count=2", "episodes=3"])

@@ -10,13 +10,14 @@ import sqlite3
 
 import pytest
 
-from clihelp import assert_usage_error, run_cli
+from pogo_cli.cli.simulate import evaluate_actions
+from pogo_cli.config import stored_configs
 from pogo_cli.config.loader import group_options, load, show
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.control.task import ControlTask
-from pogo_cli.cli.simulate import evaluate_actions
 from pogo_cli.experiments.sweep import sweep_spec
-from pogo_cli.config import stored_configs
+from pogo_cli.tasks.control.task import ControlTask
+
+from clihelp import assert_usage_error, run_cli
 
 PRESETS = group_options("control")
 
@@ -97,14 +98,15 @@ def test_crawlab_control_experiments_keep_their_0_8_0_hashes(overrides):
     assert "model" not in spec.identity["control"]
     assert spec.config["model"]["gravity"] == 9.81 and spec.config["model"]["spring_cubic"] == 0.0
     # The trajectory optimum is stored under 0.8.0's hash too.
-    assert spec.control.config_hash == "517172326e28b8b23dff4dcfc7a04efa2ca3f1dae017a431e2489e10a393909b"
-    if spec.codesign is not None:
-        assert spec.codesign.config_hash == "eb7279d81f8036b263314bc3b9c1a635cbcce54518a57f5c8dc68ab913caaa7a"
+    control = getattr(spec.task, "base", spec.task)  # co-design's control task on the nominal design
+    assert control.config_hash == "517172326e28b8b23dff4dcfc7a04efa2ca3f1dae017a431e2489e10a393909b"
+    if spec.task is not control:
+        assert spec.task.config_hash == "eb7279d81f8036b263314bc3b9c1a635cbcce54518a57f5c8dc68ab913caaa7a"
     # A stored config (no control.model: its model is the effective one) reads back as the same.
     from pogo_cli.experiments.spec import stored_identity_hash
 
     assert stored_identity_hash(spec.identity) == spec.config_hash
-    assert stored_configs.control_task(spec.identity).model == spec.control.model
+    assert stored_configs.control_task(spec.identity).model == control.model
 
 
 def test_control_model_wins_and_a_shadowed_model_override_is_refused(capsys):

@@ -14,13 +14,14 @@ import json
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
 from pogo_cli.config.loader import load
 from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.control.task import ControlTask
 from pogo_cli.physics import simulator as sim
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.scipy_reference import simulate_converged_segments
+from pogo_cli.tasks.control.task import ControlTask
+
+from clihelp import assert_usage_error, run_cli
 
 FAIL = [63.2, -63.2, 63.2, 63.2, 63.2]
 
@@ -125,7 +126,7 @@ def test_run_task_control_at_the_budgets_boundary(capsys, tmp_path):
 def test_a_codesign_spaces_bounds_at_the_budgets_boundary(capsys, tmp_path):
     space = ("space.spring_k.high=1e6",)
     spec = build_run_spec(["task=control", "codesign=as-action", *space, f"space.zeta.high={INSIDE}", *LONG])
-    assert spec.codesign is not None
+    assert spec.kind.summary == "joint"  # a co-design experiment
     db = tmp_path / "never.db"
     assert_usage_error(capsys, "run", "task=control", "codesign=as-action", *space, f"space.zeta.high={OUTSIDE}",
                        *LONG, "--db", str(db),

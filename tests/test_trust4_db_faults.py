@@ -18,10 +18,11 @@ import time
 import numpy as np
 import pytest
 
-from clihelp import run_cli
+from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.store import Store
 from pogo_cli.tasks.design.truth import METHOD, Optimum
-from pogo_cli.config.loader import load_problem as load_problem
+
+from clihelp import run_cli
 
 HOLD = """
 import sqlite3, sys

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from pogo_cli.experiments.spec import build_run_spec, stored_identity_hash
+
 from clihelp import assert_usage_error, run_cli
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.experiments.spec import stored_identity_hash
 
 ASSETS = Path(__file__).parent / "assets"
 #: narrow with its variables in the other order (zeta first): the same box, another action.
@@ -92,7 +92,7 @@ def test_a_designer_key_the_designer_does_not_read_is_refused(capsys, tmp_path, 
     # The keys it reads are taken, and the preset's own value of an unread one stays.
     spec = build_run_spec(["task=control", "codesign=alternating", "agent@codesign.designer=gp",
                            "codesign.designer.n_startup_trials=2"])
-    assert spec.codesign.settings.designer.max_evaluations == 100
+    assert spec.task.settings.designer.max_evaluations == 100
 
 
 # -- a budget that leaves a controller without an update -------------------------------

@@ -16,11 +16,12 @@ import pytest
 import yaml
 from pydantic import BaseModel, ValidationError, model_validator
 
-from clihelp import assert_usage_error, run_cli
 from pogo_cli.config import loader as config
-from pogo_cli.experiments.spec import build_run_spec
-from pogo_cli.control.task import ControlTask
 from pogo_cli.config.schema import format_error
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.tasks.control.task import ControlTask
+
+from clihelp import assert_usage_error, run_cli
 
 # -- validators' errors: dotted, without pydantic's words --------------------------------------
 

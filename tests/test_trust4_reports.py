@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 from sqlalchemy import text
 
+from pogo_cli.errors import RuntimeFault
+from pogo_cli.store import Store, migrate
+from pogo_cli.store.db import make_engine, resolve_url
+
 import fixture_db
 from clihelp import run_cli
-from pogo_cli.errors import RuntimeFault
-from pogo_cli.store import Store
-from pogo_cli.store import migrate
-from pogo_cli.store.db import make_engine, resolve_url
 
 ASSETS = Path(__file__).parent / "assets"
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"

@@ -5,10 +5,11 @@ import shutil
 import sqlite3
 from pathlib import Path
 
+from pogo_cli.experiments.spec import stored_identity_hash
+from pogo_cli.tasks.control import truth
+
 import truth_budgets
 from clihelp import run_cli
-from pogo_cli.control import truth
-from pogo_cli.experiments.spec import stored_identity_hash
 
 ASSET = Path(__file__).parent / "assets" / "pogo-0.8.0.db"
 

@@ -6,11 +6,12 @@ import sqlite3
 import numpy as np
 import pytest
 
-from clihelp import assert_usage_error, run_cli
-from pogo_cli.physics.simulator import Simulator
-from pogo_cli.physics.params import Design
-from pogo_cli.tasks.design.truth import find_optimum
 from pogo_cli.config.loader import load_problem as load_problem
+from pogo_cli.physics.params import Design
+from pogo_cli.physics.simulator import Simulator
+from pogo_cli.tasks.design.truth import find_optimum
+
+from clihelp import assert_usage_error, run_cli
 
 FIXED_COMMAND_OPTIMUM = 0.116829  # docs/study.md: narrow, reference model, the paper's command
 

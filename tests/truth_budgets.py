@@ -2,7 +2,7 @@
 
 from contextlib import contextmanager
 
-from pogo_cli.control import truth
+from pogo_cli.tasks.control import truth
 
 #: find_trajectory_optimum's keywords: two quick restarts of every stage.
 TRAJECTORY = dict(restarts=2, max_restarts=2, de_evaluations=600, switch_evaluations=100,

@@ -12,7 +12,6 @@ import math
 import os
 import signal
 import sys
-from enum import Enum
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -85,10 +84,16 @@ def _format_option(allowed: tuple[str, ...], what: str = "Output format"):
 
 @app.command()
 def simulate(
-    spring_k: Annotated[Optional[float], typer.Option("--spring-k", help="Spring constant alpha in N/m (>= 0).")] = None,
+    spring_k: Annotated[Optional[float], typer.Option("--spring-k",
+                                                      help="Spring constant alpha in N/m (>= 0).")] = None,
     zeta: Annotated[Optional[float], typer.Option("--zeta", help="Damping ratio zeta (>= 0).")] = None,
-    designs: Annotated[Optional[Path], typer.Option("--designs", help="CSV file with columns spring_k,zeta; one output row per design.")] = None,
-    actions: Annotated[Optional[Path], typer.Option("--actions", help="CSV file with a column accel: one acceleration command (m/s^2) per control period (control.dt), replayed through the actuator's limits on one design.")] = None,
+    designs: Annotated[Optional[Path], typer.Option("--designs",
+                                                    help="CSV file with columns spring_k,zeta; "
+                                                         "one output row per design.")] = None,
+    actions: Annotated[Optional[Path], typer.Option("--actions",
+                                                    help="CSV file with a column accel: one acceleration command "
+                                                         "(m/s^2) per control period (control.dt), replayed "
+                                                         "through the actuator's limits on one design.")] = None,
     fmt: Annotated[str, _format_option(("text", "json", "csv"))] = "text",
     overrides: OverridesArg = None,
 ) -> None:
@@ -111,8 +116,8 @@ def simulate(
 
       pogo simulate --actions trajectory.csv --spring-k 3605 --zeta 0 control=pogo
     """
-    from pogo_cli.config import loader as config
     from pogo_cli.cli import simulate as evaluate
+    from pogo_cli.config import loader as config
     from pogo_cli.output import render_rows
 
     overrides = config.load(overrides or [], replay=actions is not None)  # composed and validated once
@@ -154,7 +159,9 @@ DbOption = Annotated[
 def run(
     overrides: OverridesArg = None,
     db: DbOption = None,
-    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Run the Cartesian product of comma lists (space=narrow,broad).")] = False,
+    multirun: Annotated[bool, typer.Option("--multirun", "-m",
+                                           help="Run the Cartesian product of comma lists "
+                                                "(space=narrow,broad).")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Train agents (one per seed) and store every episode in the database.
@@ -306,7 +313,9 @@ def optimum(
     db: DbOption = None,
     fmt: Annotated[str, _format_option(("text", "json"))] = "text",
     refresh: Annotated[bool, typer.Option("--refresh", help="Search again; keep whichever optimum is better.")] = False,
-    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Every problem of the Cartesian product of comma lists (space=narrow,broad).")] = False,
+    multirun: Annotated[bool, typer.Option("--multirun", "-m",
+                                           help="Every problem of the Cartesian product of comma lists "
+                                                "(space=narrow,broad).")] = False,
 ) -> None:
     """Find and store the ground truth of a design space: the design with the best reward.
 
@@ -340,9 +349,8 @@ def optimum(
     import shlex
 
     from pogo_cli.config import loader as config
-
-    from pogo_cli.tasks.design import truth
     from pogo_cli.store import Store
+    from pogo_cli.tasks.design import truth
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
@@ -356,7 +364,7 @@ def optimum(
             raise opened.read_only_fault("--refresh searches again and stores what it finds")
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
             if getattr(spec, "task", None) == "control" and spec.codesign.name != "none":
-                from pogo_cli.codesign.truth import ground_truth as joint_truth
+                from pogo_cli.tasks.codesign.truth import ground_truth as joint_truth
 
                 found = joint_truth(spec, store, refresh=refresh)
                 if fmt is Format.json:
@@ -370,7 +378,7 @@ def optimum(
                 sys.stdout.flush()
                 continue
             if getattr(spec, "task", None) == "control":
-                from pogo_cli.control.truth import ground_truth as control_truth
+                from pogo_cli.tasks.control.truth import ground_truth as control_truth
 
                 found = control_truth(spec, store, refresh=refresh)
                 if fmt is Format.json:
@@ -502,7 +510,7 @@ def _truth_extras(found) -> dict:
 
 def _truth_lines(found, width: int) -> list[str]:
     """The text lines every control and joint optimum shares: its uncertainty and how it ends."""
-    from pogo_cli.control.truth import AGREEING
+    from pogo_cli.tasks.control.truth import AGREEING
 
     best = found.optimum
     if best.restart_values and math.isfinite(best.uncertainty):
@@ -603,7 +611,7 @@ def _optimum_text(spec, found, status: str) -> str:
         lines.append(f"{name.ljust(width)}  {value:.9g}{unit}")
     lines.append(f"{'max_height'.ljust(width)}  {found.height:.9g} m")
     lines.append(f"{'reward'.ljust(width)}  {found.value:.9g}")
-    from pogo_cli.codesign.problem import bounds_hit
+    from pogo_cli.tasks.codesign.problem import bounds_hit
 
     hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
     if hit:  # e.g. space=codesign's spring_k: heights still rise past it
@@ -614,11 +622,15 @@ def _optimum_text(spec, found, status: str) -> str:
 @app.command()
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table", help="learned-params, hyperparameters, model-params, learned-designs, learners, pareto, backends, controllers or codesign.")] = None,
+    table: Annotated[Optional[str], typer.Option("--table",
+                                                 help="learned-params, hyperparameters, model-params, "
+                                                      "learned-designs, learners, pareto, backends, controllers "
+                                                      "or codesign.")] = None,
     figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
-    out: Annotated[Path, typer.Option("--out", help="Directory for figures and --all output.")] = Path("results/figures"),
+    out: Annotated[Path, typer.Option("--out",
+                                      help="Directory for figures and --all output.")] = Path("results/figures"),
     db: DbOption = None,
 ) -> None:
     """Regenerate the paper's tables and figures from the database.
@@ -692,7 +704,7 @@ def report(
     store = Store.open_existing(db)
     words = list(overrides or [])
     data = build.ReportData(load(words), store, warn=warn, overrides=words)  # composed once, here
-    data.physics  # validate overrides before any drawing
+    _ = data.physics  # validate overrides before any drawing
     if table:
         sys.stdout.write(build.render_table(build.table(table, data), fmt.value))
     elif figure:
@@ -756,7 +768,8 @@ def sql(
     sys.stdout.write(render_rows(columns, rows, fmt.value, keep_nonfinite=True))
 
 
-config_app = typer.Typer(help="The resolved config.\n\nExample: pogo config show space=broad reward=target", no_args_is_help=True)
+config_app = typer.Typer(help="The resolved config.\n\nExample: pogo config show space=broad reward=target",
+                         no_args_is_help=True)
 app.add_typer(config_app, name="config")
 
 
@@ -774,7 +787,9 @@ def config_show(overrides: OverridesArg = None) -> None:
     sys.stdout.write(config.show(overrides or []))
 
 
-db_app = typer.Typer(help="Database schema: upgrade to this pogo's schema, or show the current revision.\n\nExample: pogo db upgrade --db results/pogo.db", no_args_is_help=True)
+db_app = typer.Typer(help="Database schema: upgrade to this pogo's schema, or show the current revision.\n\n"
+                          "Example: pogo db upgrade --db results/pogo.db",
+                     no_args_is_help=True)
 app.add_typer(db_app, name="db")
 
 

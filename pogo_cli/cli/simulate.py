@@ -11,7 +11,8 @@ from typing import Sequence
 import numpy as np
 
 from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.physics.outcomes import NAMES, UNITS as UNITS_OF
+from pogo_cli.physics.outcomes import NAMES
+from pogo_cli.physics.outcomes import UNITS as UNITS_OF
 
 #: The design columns of `pogo simulate`; every outcome follows them.
 DESIGN_COLUMNS = ("spring_k", "zeta")
@@ -36,9 +37,9 @@ def _problem(overrides: Sequence[str]):
     from dataclasses import replace
 
     from pogo_cli.config.loader import resolved
+    from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX
     from pogo_cli.core.space import DesignSpace, DesignVariable
     from pogo_cli.tasks.design.problem import DesignProblem
-    from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX
 
     cfg = resolved(overrides)
     rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
@@ -305,16 +306,16 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     """Replay a command sequence (``read_actions``) on one design with the control settings.
 
     The design is (spring_k N/m, zeta), else the model's nominal one. The
-    commands go through the actuator's limit rule (pogo_cli.control); the keys
+    commands go through the actuator's limit rule (pogo_cli.tasks.control); the keys
     are :func:`evaluate_design`'s, so a replayed trajectory and a design print
     alike. The file gives one command per control.horizon / control.dt period:
     more or fewer is an error, except fewer whose episode control.landings
     ends before they run out.
     """
     from pogo_cli.config.loader import resolved
-    from pogo_cli.control.task import ControlTask
-    from pogo_cli.physics.params import Design
     from pogo_cli.config.schema import validate_design
+    from pogo_cli.physics.params import Design
+    from pogo_cli.tasks.control.task import ControlTask
 
     cfg = resolved(overrides)
     commands = read_actions(path)

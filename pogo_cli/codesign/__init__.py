@@ -8,9 +8,3 @@ the design and the open-loop trajectory. No SQL here; torch only inside a seed.
 
 METHOD_NAMES = ("alternating", "distribution", "nested", "as-action")
 
-
-def train_seed(spec, seed: int):
-    """Train one seed of a co-design experiment (pogo_cli.codesign.methods)."""
-    from pogo_cli.codesign.methods import train_seed as train
-
-    return train(spec, seed)

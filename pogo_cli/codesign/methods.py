@@ -32,9 +32,8 @@ import gymnasium as gym
 import numpy as np
 
 from pogo_cli.codesign.budget import BudgetedEnv, StepLedger, rollout, stop_at
-from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.core.results import Recommendation, SeedResult
-
+from pogo_cli.physics.outcomes import NAMES
 
 # -- the distribution's update rule (no torch: tested by hand) --------------------
 
@@ -86,7 +85,7 @@ class DesignAsActionEnv(gym.Env):
 
     def __init__(self, problem, *, training: bool = False):
         super().__init__()
-        from pogo_cli.control.env import ControlEnv
+        from pogo_cli.tasks.control.env import ControlEnv
 
         self.problem = problem
         self.control = ControlEnv(problem.base, training=training, design_unit=np.zeros(problem.dim))
@@ -157,7 +156,7 @@ class DesignAsActionEnv(gym.Env):
 
 
 def _control_env(problem, design, *, training: bool):
-    from pogo_cli.control.env import ControlEnv
+    from pogo_cli.tasks.control.env import ControlEnv
 
     return ControlEnv(problem.task(design), training=training, design_unit=problem.unit(design))
 
@@ -215,7 +214,7 @@ def choose_design(problem, designer, predict, ledger: StepLedger, current, evalu
 
 
 def train_alternating(spec, seed: int, ledger: StepLedger):
-    problem = spec.codesign
+    problem = spec.task
     s = problem.settings
     design = problem.design(np.zeros(problem.dim))
     ledger.current = lambda: design
@@ -240,7 +239,7 @@ def train_alternating(spec, seed: int, ledger: StepLedger):
 # -- distribution -------------------------------------------------------------------
 
 def train_distribution(spec, seed: int, ledger: StepLedger):
-    problem = spec.codesign
+    problem = spec.task
     s = problem.settings
     rng = np.random.default_rng(seed)
     state = {"mean": np.zeros(problem.dim), "log_std": np.full(problem.dim, math.log(s.init_std)),
@@ -276,7 +275,7 @@ def train_distribution(spec, seed: int, ledger: StepLedger):
 def train_nested(spec, seed: int, ledger: StepLedger):
     from cmaes import CMA
 
-    problem = spec.codesign
+    problem = spec.task
     s = problem.settings
     popsize = s.popsize or 4 + int(3 * math.log(problem.dim))
     rng = np.random.default_rng(seed)
@@ -316,7 +315,7 @@ def train_nested(spec, seed: int, ledger: StepLedger):
 # -- design as action ---------------------------------------------------------------
 
 def train_as_action(spec, seed: int, ledger: StepLedger):
-    problem = spec.codesign
+    problem = spec.task
     base = DesignAsActionEnv(problem, training=True)
     env = BudgetedEnv(base, ledger, base.current_design)
     model = _controller(spec, env, seed, problem.budget)
@@ -338,7 +337,7 @@ def final_measurement(spec, design, predict):
     """The final controller on the final design, deterministic, from the evaluation start (not spent):
     (the design (d,), the replayed ``control.task.Rollout``). As-action's design is the policy's
     own first action."""
-    problem = spec.codesign
+    problem = spec.task
     if problem.method == "as-action":
         env = DesignAsActionEnv(problem)
         info = rollout(predict, env, None, None)
@@ -363,7 +362,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
-    problem = spec.codesign
+    problem = spec.task
     ledger = StepLedger(problem.budget, problem.dim)
     with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):  # as every TD3 seed trains
         design, predict, _ = METHODS[problem.method](spec, seed, ledger)
@@ -374,7 +373,7 @@ def train_seed(spec, seed: int) -> SeedResult:
 def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
     from pogo_cli.learners.controllers import SAMPLE_SERIES
 
-    problem = spec.codesign
+    problem = spec.task
     a = ledger.arrays()
     n = ledger.episodes
     names = problem.names

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import re
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
 from pogo_cli.core.identity import identity_hash
 from pogo_cli.errors import UsageError
@@ -48,7 +48,8 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
 
 
 def _hydra_compose(overrides: list[str]) -> dict[str, Any]:
-    from hydra import compose as hydra_compose, initialize_config_dir
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
     from hydra.errors import HydraException, MissingConfigException, OverrideParseException
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
@@ -94,7 +95,6 @@ def _cache_key(overrides: list[str]) -> str | None:
         if any(_uncacheable(item) for item in overrides):
             return None
         import hashlib
-        import json
 
         from pogo_cli import __version__
 

@@ -21,8 +21,19 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Mapping, Optional, Union, get_args
 
-from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, TypeAdapter,
-                      ValidationError, field_validator, model_validator)
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from pogo_cli.errors import UsageError
@@ -261,7 +272,8 @@ class ParetoReward(_Section):
     for the Pareto front, and the report measures it by hypervolume and IGD+."""
 
     name: RewardName
-    objectives: Annotated[tuple[ObjectiveConfig, ...], BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v),
+    objectives: Annotated[tuple[ObjectiveConfig, ...],
+                          BeforeValidator(lambda v: tuple(v) if isinstance(v, list) else v),
                           Field(min_length=2, max_length=8)]
 
     @model_validator(mode="after")
@@ -519,7 +531,8 @@ class LocalLauncher(_Section):
 #: A Dask scheduler address pogo can reach: tcp://HOST:PORT, HOST a name, an IPv4
 #: address or a bracketed IPv6 address ([::1]); ucx:// too where distributed-ucxx is installed.
 DASK_ADDRESS = r"^(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://(?P<rest>\S+)$"
-_HOSTNAME = r"(?=.{1,253}$)[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?(?:\.[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?)*\.?"
+_HOSTNAME = (r"(?=.{1,253}$)[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?"
+             r"(?:\.[A-Za-z0-9_](?:[A-Za-z0-9_-]{0,61}[A-Za-z0-9_])?)*\.?")
 
 
 def dask_address_problem(address: str) -> str | None:
@@ -599,7 +612,7 @@ class EnvConfig(_Section):
 
 
 class ControlConfig(_Section):
-    """The step-level control task (pogo_cli.control): a policy drives the actuator every ``dt`` s.
+    """The step-level control task (pogo_cli.tasks.control): a policy drives the actuator every ``dt`` s.
 
     The actuator's limits A and V are the model's (actuator_max_accel,
     actuator_max_velocity); its travel is x_a in [-travel, 0] m.
@@ -806,8 +819,8 @@ class PogoConfig(_Section):
             raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
                              f"takes agent={able}")
         if self.task == "control":
-            from pogo_cli.control.task import ControlSettings, check_settings
             from pogo_cli.physics.params import ModelParams
+            from pogo_cli.tasks.control.task import ControlSettings, check_settings
 
             check_settings(ModelParams(**self.model.model_dump()), ControlSettings.from_config(self.control))
             self._check_controller_updates()
@@ -826,8 +839,8 @@ class PogoConfig(_Section):
                 raise UsageError(f"space.{name}: sets {variable.target}, a command key; codesign={method} "
                                  "designs the model (its controller replaces the command): use a space of "
                                  "model keys, e.g. space=narrow")
-        from pogo_cli.control.task import ControlSettings, check_settings
         from pogo_cli.physics.params import ModelParams
+        from pogo_cli.tasks.control.task import ControlSettings, check_settings
 
         settings = ControlSettings.from_config(self.control)
         steps = int(round(settings.horizon / settings.dt))

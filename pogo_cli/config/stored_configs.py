@@ -12,14 +12,14 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from pogo_cli.codesign.problem import CodesignProblem
 from pogo_cli.config import schema
-from pogo_cli.control.task import ControlTask
+from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.learners import reference_backend
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.core.rewards import Reward
+from pogo_cli.tasks.codesign.problem import CodesignProblem
+from pogo_cli.tasks.control.task import ControlTask
 from pogo_cli.tasks.design.problem import DesignProblem
 
 #: The identity key of a space's variable order, present only when the order is not canonical.

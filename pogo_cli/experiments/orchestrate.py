@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 
 from pogo_cli import signals
-from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.results import SeedFailure
+from pogo_cli.errors import RuntimeFault
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
@@ -62,8 +62,14 @@ class _Progress:
     def __enter__(self):
         if self.enabled:
             from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                       TimeElapsedColumn, TimeRemainingColumn)
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
 
             self._progress = Progress(
                 TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -202,12 +208,11 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     """
     from pogo_cli.learners import learns_last_episode
 
-    codesign = [(o, s) for o, s in zip(outcomes, specs) if getattr(s, "codesign", None) is not None]
-    controllers = [(o, s) for o, s in zip(outcomes, specs) if s.task == "control" and
-                   getattr(s, "codesign", None) is None]
-    designs = [(o, s) for o, s in zip(outcomes, specs) if s.task != "control"]
-    single = [(o, s) for o, s in designs if not s.problem.reward.multi_objective]
-    several = [(o, s) for o, s in designs if s.problem.reward.multi_objective]
+    codesign = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "joint"]
+    controllers = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "controllers"]
+    designs = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "designs"]
+    single = [(o, s) for o, s in designs if not s.reward.multi_objective]
+    several = [(o, s) for o, s in designs if s.reward.multi_objective]
     blocks = []
     for outcome, spec in codesign:  # one block each: their spaces' variables differ
         blocks.append(_codesign_summary(store, outcome, spec))
@@ -215,7 +220,7 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
         blocks.append((CONTROL_SUMMARY_COLUMNS, _control_summary(store, [o for o, _ in controllers])))
     if single or (not several and not controllers and not codesign):
         # A controller's learned design is the one it was given; its rollout is its recommendation.
-        last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name) and s.task == "design"]
+        last = [o.experiment_id for o, s in single if learns_last_episode(s.agent_name)]
         others = [o.experiment_id for o, s in single if o.experiment_id not in last]
         frame = pd.concat([store.learned_designs(last), store.recommended_designs(others)])
         blocks.append((SUMMARY_COLUMNS, summarize(frame)))
@@ -227,7 +232,7 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
 def _codesign_summary(store, outcome, spec) -> tuple[tuple[str, ...], list[tuple]]:
     """A co-design experiment's final designs (mean and std over seeds, ddof=0, per variable) and
     the final controller's max height on them (m)."""
-    names = spec.codesign.names
+    names = spec.space.names
     runs = store.finished_runs()
     mine = runs[runs.experiment_id == outcome.experiment_id]
     values = store.recommendation_frame([outcome.experiment_id])
@@ -245,7 +250,7 @@ def _codesign_summary(store, outcome, spec) -> tuple[tuple[str, ...], list[tuple
 def _front_summary(store, outcome, spec) -> tuple:
     from pogo_cli.core import pareto
 
-    reward = spec.problem.reward
+    reward = spec.reward
     long = store.episode_values([outcome.experiment_id], kinds=["objective"], finished_only=True)
     sizes, volumes = [], []
     for _, run in long.groupby("run_id"):

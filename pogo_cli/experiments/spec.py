@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -10,14 +9,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from pogo_cli.core.identity import EXPERIMENT, identity_hash
-from pogo_cli.core.space import DesignSpace
-from pogo_cli.tasks.design.problem import DesignProblem
-from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import ModelParams
-from pogo_cli.core.rewards import Reward
 from pogo_cli.config.loader import check_learner, load, validate
 from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
+from pogo_cli.core.identity import EXPERIMENT, identity_hash
+from pogo_cli.core.rewards import Reward
+from pogo_cli.core.space import DesignSpace
+from pogo_cli.core.task import Task, TaskKind
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ModelParams
+from pogo_cli.tasks import build_task
 
 OBSERVATIONS = ("sums", "series")
 
@@ -125,12 +125,10 @@ class RunSpec:
     """
 
     name: str
-    space: DesignSpace
-    reward: Reward
+    #: The experiment's task (pogo_cli.tasks): a DesignProblem, a ControlTask or a CodesignProblem.
+    task: Task = field(repr=False, compare=False)
     agent_name: str
     agent: Any  # the agent's validated settings, e.g. schema.TD3Config
-    model: ModelParams
-    command: CommandParams
     observation: str
     episodes: int  # evaluations per seed: ``episodes``, or the learner's smaller cap
     seed_base: int
@@ -138,11 +136,6 @@ class RunSpec:
     n_jobs: int
     launcher: Any = field(repr=False)  # schema.LocalLauncher or DaskLauncher
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
-    problem: Any = field(repr=False, compare=False, default=None)  # problem.DesignProblem
-    task: str = "design"  # "design", or "control" (a controller on ``control``)
-    control: Any = field(repr=False, compare=False, default=None)  # control.task.ControlTask
-    #: A concurrent-design method's problem (codesign.problem.CodesignProblem); None: no co-design.
-    codesign: Any = field(repr=False, compare=False, default=None)
 
     @classmethod
     def from_config(cls, cfg) -> "RunSpec":
@@ -150,33 +143,42 @@ class RunSpec:
         name = cfg.experiment_name
         normalised = cfg.model_dump(mode="json")
         normalised["name"] = name
-        control = _control_task(cfg)
-        codesign = None
-        if cfg.codesign.name != "none":
-            from pogo_cli.codesign.problem import CodesignProblem
-
-            codesign = CodesignProblem.from_config(cfg)
-        space = DesignSpace.from_config(cfg.space) if control is None or codesign is not None \
-            else _fixed_design_space(cfg, control)
-        reward = Reward(cfg.reward.name, getattr(cfg.reward, "target_height", None)) if control is None \
-            else Reward(cfg.control.reward)
+        task = build_task(cfg)
         return cls(
             name=name,
-            space=space,
-            reward=reward,
+            task=task,
             agent_name=cfg.agent.name, agent=cfg.agent,
-            model=ModelParams(**cfg.model.model_dump()),
-            command=CommandParams(**cfg.command.model_dump()),
             observation=cfg.env.observation,
             # A co-design seed's budget is env steps; its episodes (what progress counts) follow.
-            episodes=cfg.budget if codesign is None else max(1, cfg.codesign.steps // control.steps),
+            episodes=cfg.budget if task.kind.budget == "episodes" else max(1, cfg.codesign.steps // task.episode_steps),
             seed_base=cfg.seeds.base, seed_count=cfg.seeds.count, n_jobs=cfg.n_jobs, launcher=cfg.launcher,
             config_json=json.dumps(normalised, sort_keys=True),
-            problem=DesignProblem.from_config(cfg),
-            task=cfg.task,
-            control=control,
-            codesign=codesign,
         )
+
+    @property
+    def kind(self) -> TaskKind:
+        """The task's registry entry (pogo_cli.tasks.TASKS)."""
+        return self.task.kind
+
+    @property
+    def space(self) -> DesignSpace:
+        """The design variables its experiment stores (the task's)."""
+        return self.task.space
+
+    @property
+    def reward(self) -> Reward:
+        """The reward that judges its episodes (the task's)."""
+        return self.task.reward
+
+    @cached_property
+    def model(self) -> ModelParams:
+        """The model of its config (for the control task, with the control preset's keys over it)."""
+        return ModelParams(**self.config["model"])
+
+    @cached_property
+    def command(self) -> CommandParams:
+        """The stutter command of its config."""
+        return CommandParams(**self.config["command"])
 
     @property
     def config(self) -> dict[str, Any]:
@@ -203,24 +205,6 @@ class RunSpec:
     @cached_property
     def seeds(self) -> tuple[int, ...]:
         return trial_seeds(self.seed_base, self.seed_count)
-
-
-def _fixed_design_space(cfg, task) -> DesignSpace:
-    """A controller's "space": the one design it controls (bounds equal to its value), stored as
-    its experiment's variables and named after the control preset."""
-    from pogo_cli.core.space import DesignVariable
-
-    k, z = task.model.spring_k, task.model.zeta
-    return DesignSpace(f"control-{cfg.control.name}", (DesignVariable("spring_k", "model.spring_k", k, k, "N/m"),
-                                                        DesignVariable("zeta", "model.zeta", z, z, "-")))
-
-
-def _control_task(cfg):
-    if cfg.task != "control":
-        return None
-    from pogo_cli.control.task import ControlTask
-
-    return ControlTask.from_config(cfg)
 
 
 def stored_identity_hash(stored: dict[str, Any]) -> str | None:

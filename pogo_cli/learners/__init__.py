@@ -95,14 +95,9 @@ def learns_last_episode(name: str) -> bool:
 
 
 def train_seed(spec, seed: int):
-    """Train one seed of ``spec`` with its agent; returns a SeedResult (never touches the DB).
-
-    A control task's seed trains a controller (pogo_cli.learners.controllers), whatever the agent.
-    """
-    if getattr(spec, "codesign", None) is not None:
-        return importlib.import_module("pogo_cli.codesign").train_seed(spec, seed)
-    if getattr(spec, "task", "design") == "control":
-        return importlib.import_module("pogo_cli.learners.controllers").train_seed(spec, seed)
+    """Train one seed of a design-task ``spec`` with its agent's module; returns a SeedResult
+    (never touches the DB). The control task's seeds train in pogo_cli.learners.controllers, and
+    co-design's in pogo_cli.codesign.methods: pogo_cli.tasks.TASKS names each kind's trainer."""
     return importlib.import_module(AGENTS[spec.agent_name]).train_seed(spec, seed)
 
 

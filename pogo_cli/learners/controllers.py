@@ -19,8 +19,8 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.core.results import Recommendation, SeedResult
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 
 #: The rollout series a seed stores: per 1 ms sample, and per control period.
 SAMPLE_SERIES = ("t", "x", "xdot", "x_a", "xdot_a")
@@ -112,7 +112,7 @@ def _recorder_class():
 def evaluation_rollout(model, task):
     """The trained policy, deterministic, from the evaluation start: a ``control.task.Rollout``
     (the commands it chose, replayed by ``ControlTask.rollout``: the same simulation)."""
-    from pogo_cli.control.env import ControlEnv
+    from pogo_cli.tasks.control.env import ControlEnv
 
     env = ControlEnv(task, design_bounds=_design_bounds(task))
     observation, _ = env.reset(seed=0)
@@ -141,11 +141,11 @@ def train_seed(spec, seed: int) -> SeedResult:
     import torch
 
     from pogo_cli.learners.td3 import denormals_flushed
-    from pogo_cli.control.env import ControlEnv
+    from pogo_cli.tasks.control.env import ControlEnv
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    task = spec.control
+    task = spec.task
     env = ControlEnv(task, training=True, design_bounds=_design_bounds(task))
     total_steps = spec.episodes * task.steps
     model = build_controller(spec.agent, env, seed, total_steps)

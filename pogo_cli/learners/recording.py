@@ -6,8 +6,8 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.core.results import Recommendation, SeedResult
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 
 
 class EpisodeLog:

@@ -28,8 +28,8 @@ from operator import mul
 
 import numpy as np
 
-from pogo_cli.learners.recording import EpisodeLog, recommend
 from pogo_cli.core.results import SeedResult
+from pogo_cli.learners.recording import EpisodeLog, recommend
 
 
 def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
@@ -143,7 +143,7 @@ def grid_designs(space, budget: int, seed: int) -> np.ndarray:
 
 def run_grid(spec, seed: int, env):
     """The grid learner: every budget-matched grid point once, then random designs to the budget."""
-    log = EpisodeLog(spec.episodes, spec.space.dim, tuple(o.name for o in spec.problem.reward.objectives))
+    log = EpisodeLog(spec.episodes, spec.space.dim, tuple(o.name for o in spec.reward.objectives))
     for design in grid_designs(spec.space, spec.episodes, seed):
         log.add(env.evaluate(design))
     return log
@@ -189,7 +189,7 @@ def _new_study(sampler, directions=("maximize",)):
 
 def run_study(spec, seed: int, env):
     """Ask-and-tell ``spec.episodes`` trials; returns (EpisodeLog, study, sampler)."""
-    space, budget, reward = spec.space, spec.episodes, spec.problem.reward
+    space, budget, reward = spec.space, spec.episodes, spec.reward
     distributions = _distributions(space)
     log = EpisodeLog(budget, space.dim, tuple(o.name for o in reward.objectives))
     with warnings.catch_warnings():
@@ -307,7 +307,7 @@ def train_seed(spec, seed: int) -> SeedResult:
         design = cmaes_recommendation(runs)
     else:
         log, _, _ = run_study(spec, seed, env)
-    if spec.problem.reward.multi_objective:  # what it learned is its front: no one design
+    if spec.reward.multi_objective:  # what it learned is its front: no one design
         return log.result(seed, spec.space.names, time.perf_counter() - t0, None)
     if design is None:
         design = log.design[log.best()]

@@ -12,8 +12,9 @@ import time
 
 import numpy as np
 
-from pogo_cli.learners.recording import EpisodeLog, recommend
 from pogo_cli.core.results import SeedResult
+from pogo_cli.learners.recording import EpisodeLog, recommend
+
 
 def model_class(backend: str):
     """The TD3 class of ``agent.backend``: SB3's own (``sb3``) or its fused-update subclass (``fused``)."""

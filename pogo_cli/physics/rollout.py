@@ -25,7 +25,7 @@ The paper's fixed command (its switches off the control grid) is an episode
 too: its segments are given at the start (``fixed_segments``), and the
 periods only step the rod.
 
-Imports nothing from pogo_cli.control (this is the physics layer): the
+Imports nothing from pogo_cli.tasks.control (this is the physics layer): the
 control task builds the parameter array (:func:`make_params`).
 """
 

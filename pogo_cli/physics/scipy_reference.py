@@ -263,7 +263,7 @@ def simulate_converged_outcomes(design: Design, params: ModelParams, command: Co
     low = 0.0
     t, x, v = 0.0, 0.0, 0.0
     fa_crossed = None  # ((mode, segment), direction) of an F_a sign change that ended the last piece
-    for seg_start, seg_end, j in bounds:
+    for _seg_start, seg_end, j in bounds:
         a_cmd = float(cmd.segment_accels[j])
         t_j, v_j = float(cmd.segment_starts[j]), float(cmd.segment_velocities[j])
         free = -m_a / m_t * a_cmd - g

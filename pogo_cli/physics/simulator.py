@@ -47,11 +47,10 @@ call after installation pays for compilation.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-
-import math
 
 import numpy as np
 

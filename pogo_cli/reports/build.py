@@ -17,9 +17,9 @@ from typing import Callable, Sequence
 
 import pandas as pd
 
-from pogo_cli.learners import LEARNERS, learns_last_episode
-from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.config import stored_configs
+from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.learners import LEARNERS, learns_last_episode
 
 SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
@@ -302,7 +302,6 @@ class ReportData:
         identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
         found = store.find_optimum(truth_hash(identity))
         if found is not None:
-            from pogo_cli.tasks.design.problem import DesignProblem
 
             self._note_if_stale(lambda: stored_configs.design_problem(config), found)
         return found
@@ -418,7 +417,6 @@ class ReportData:
         import numpy as np
 
         from pogo_cli.physics.outcomes import UNITS
-        from pogo_cli.tasks.design.problem import DesignProblem
         from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed
 
         exps = self.experiments
@@ -541,8 +539,8 @@ class ReportData:
         key overrides; the command is checked to compose exactly that problem
         (None where no such command is found).
         """
-        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
         from pogo_cli.config.loader import load_problem as load_problem
+        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 
         try:
             want = truth_hash(truth_identity(config["space"], config["model"], config["command"],
@@ -561,7 +559,7 @@ class ReportData:
         config: its model and control presets with the keys that differ, checked to compose exactly
         that task (None where no such command is found)."""
         from pogo_cli.config.loader import load
-        from pogo_cli.control.task import ControlTask
+        from pogo_cli.tasks.control.task import ControlTask
 
         try:
             overrides = ["task=control", *self._preset_overrides("model", config["model"]),
@@ -613,7 +611,6 @@ class ReportData:
 
 def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
     """The jump of a stored experiment's problem at one spring constant (N/m) and damping ratio."""
-    from pogo_cli.tasks.design.problem import DesignProblem
 
     return stored_configs.design_problem(config).simulate_rod(spring_k, zeta)
 
@@ -825,7 +822,6 @@ def _with_space(cfg, space: str):
     """The design problem of ``cfg``'s model, command and reward on another space preset
     (conf/space/<space>.yaml)."""
     from pogo_cli.config import loader as config_module
-    from pogo_cli.tasks.design.problem import DesignProblem
 
     dump = cfg.model_dump(mode="json")
     return stored_configs.design_problem({"space": config_module.compose([f"space={space}"])["space"],
@@ -872,7 +868,8 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
             rollouts = {}
             for exp in case:
                 rollout, seed = codesign.best_final_rollout(data._require_store(name), exp)
-                rollouts[f"{labels[exp.experiment_id]}, best seed {seed} ({rollout.outcomes['max_height']:.4f} m)"] = rollout
+                rollouts[f"{labels[exp.experiment_id]}, best seed {seed} "
+                         f"({rollout.outcomes['max_height']:.4f} m)"] = rollout
             design = first.optimum.design
             best = problem.task(design).rollout(first.optimum.commands)
             rollouts[f"joint optimum ({best.outcomes['max_height']:.4f} m)"] = best
@@ -1023,8 +1020,6 @@ def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
 
 
 def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
-    from pogo_cli.physics.params import Design
-    from pogo_cli.physics.simulator import Simulator
     from pogo_cli.reports import figures
 
     if name == "jump-command":

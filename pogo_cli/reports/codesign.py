@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pogo_cli.config import stored_configs
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.reports.control import replays
-from pogo_cli.config import stored_configs
 
 TIE = 1e-12
 SMOOTHING_EPISODES = 10
@@ -79,7 +79,6 @@ def is_codesign(config) -> bool:
 
 def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
     """Every co-design experiment of ``experiments`` (rows of store.experiments()) with its data."""
-    from pogo_cli.codesign.problem import CodesignProblem
     from pogo_cli.store import variable_order
 
     out = []
@@ -188,7 +187,8 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "regret_std": np.nan,
                      "relative_regret_median": regret / optimum.value if optimum is not None else np.nan,
                      "steps_to_1pct": np.nan, "seeds_within_1pct": 0, "steps_to_0.1pct": np.nan,
-                     "seeds_within_0.1pct": 0, "steps_to_stutter": np.nan, "seeds_above_stutter": 0, "optimum_height": optimum.height if optimum is not None else np.nan,
+                     "seeds_within_0.1pct": 0, "steps_to_stutter": np.nan, "seeds_above_stutter": 0,
+                     "optimum_height": optimum.height if optimum is not None else np.nan,
                      "optimum_bounded_by": "; ".join(optimum.bounded_by(experiments[0].problem)) or "-"
                      if optimum is not None else "-", "s_per_seed": np.nan})
     frame = pd.DataFrame(rows, columns=columns)

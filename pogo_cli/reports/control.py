@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pogo_cli.errors import RuntimeFault
 from pogo_cli.config import stored_configs
+from pogo_cli.errors import RuntimeFault
 
 
 class BeatenOptimum(RuntimeFault):
@@ -67,8 +67,8 @@ class ControllerExperiment:
 
 def control_task_of(config: dict):
     """The ControlTask and stutter command of a stored control experiment's config."""
-    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
+    from pogo_cli.tasks.control.task import ControlTask
 
     cfg = stored_configs.validated(config)
     return ControlTask.from_config(cfg), CommandParams(**cfg.command.model_dump())
@@ -152,8 +152,8 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
         relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
         # The exploring policy's last SMOOTHING_EPISODES training episodes, per seed, then averaged.
         training = exp.curves.groupby("run_id").max_height.apply(lambda h: h.iloc[-SMOOTHING_EPISODES:].mean())
-        rows.append((exp.experiment_id, exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta, len(exp.seeds),
-                     exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
+        rows.append((exp.experiment_id, exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta,
+                     len(exp.seeds), exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
                      float(np.mean(regret)), float(np.std(regret)), return_unit(exp.task),
                      float(np.median(relative)),
                      float(training.mean()), exp.optimum.height, *_at_optimum(exp.optimum, regret), stutter,

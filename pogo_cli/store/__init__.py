@@ -15,15 +15,36 @@ import pandas as pd
 from sqlalchemy import func, insert, select
 
 from pogo_cli import __version__
-from pogo_cli.core.results import SeedResult
-from pogo_cli.store import migrate
-from pogo_cli.errors import RuntimeFault, UsageError
-from pogo_cli.store.db import (is_sqlite_memory, make_engine, make_readonly_engine, release_sqlite,
-                               require_writable, resolve_url, session_scope, sqlite_path, sqlite_unwritable,
-                               writing)
-from pogo_cli.store.models import (EPISODES_PER_CHUNK, EpisodeValues, Experiment, ExperimentVariable, RolloutValues,
-                                   OptimumPoint, OptimumRow, RecommendationValue, Run, Sweep, SweepPoint)
 from pogo_cli.config import stored_configs
+from pogo_cli.core.results import SeedResult
+from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.store import migrate
+from pogo_cli.store.db import (
+    is_sqlite_memory,
+    make_engine,
+    make_readonly_engine,
+    release_sqlite,
+    require_writable,
+    resolve_url,
+    session_scope,
+    sqlite_path,
+    sqlite_unwritable,
+    writing,
+)
+from pogo_cli.store.models import (
+    EPISODES_PER_CHUNK,
+    EpisodeValues,
+    Experiment,
+    ExperimentVariable,
+    OptimumPoint,
+    OptimumRow,
+    RecommendationValue,
+    RolloutValues,
+    Run,
+    Sweep,
+    SweepPoint,
+)
+
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
@@ -38,7 +59,7 @@ def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
 
 
 def _require_finite(result: SeedResult) -> None:
-    for kind, name, values in result.stored_values():
+    for _kind, name, values in result.stored_values():
         values = np.asarray(values, dtype=float)
         if not np.isfinite(values).all():
             episode = int(np.argwhere(~np.isfinite(values))[0][0])
@@ -617,7 +638,8 @@ class Store:
                       config=problem.identity, design={}, height=float(best_first),
                       value=float(front.hypervolume), method=front.method, evaluations=int(front.evaluations),
                       wall_s=float(front.wall_s), created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what, "nothing of it was stored" + ("; the stored front is kept" if replace else "")) as conn:
+        with writing(self.engine, what,
+                     "nothing of it was stored" + ("; the stored front is kept" if replace else "")) as conn:
             if replace:
                 conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
             optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
@@ -633,7 +655,7 @@ class Store:
 
     def find_trajectory_optimum(self, task):
         """The stored trajectory optimum (control.truth.TrajectoryOptimum) of a control task, or None."""
-        from pogo_cli.control.truth import TrajectoryOptimum
+        from pogo_cli.tasks.control.truth import TrajectoryOptimum
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == task.config_hash)).first()
@@ -653,8 +675,6 @@ class Store:
     def controller_commands(self, task) -> list[tuple[str, int, np.ndarray]]:
         """(experiment name, seed, commands in m/s^2) of every stored evaluation rollout of a
         controller on ``task`` (the same trajectory-optimum identity)."""
-        from pogo_cli.control.task import ControlTask
-
         found = []
         experiments = self.experiments()
         for _, exp in experiments.iterrows():
@@ -686,7 +706,8 @@ class Store:
                       height=float(optimum.height), value=float(optimum.value), method=optimum.method,
                       evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
                       created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what, "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
+        with writing(self.engine, what,
+                     "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
             if replace:
                 conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == task.config_hash))
             optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
@@ -700,7 +721,7 @@ class Store:
 
     def find_joint_optimum(self, problem):
         """The stored joint optimum (codesign.truth.JointOptimum) of a co-design problem, or None."""
-        from pogo_cli.codesign.truth import JointOptimum
+        from pogo_cli.tasks.codesign.truth import JointOptimum
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()
@@ -733,7 +754,8 @@ class Store:
                       height=float(optimum.height), value=float(optimum.value), method=optimum.method[:100],
                       evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
                       created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what, "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
+        with writing(self.engine, what,
+                     "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
             if replace:
                 conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
             optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
@@ -748,8 +770,6 @@ class Store:
     def codesign_results(self, problem) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
         """(experiment name, seed, final design (d,), final rollout's commands m/s^2) of every stored
         co-design run of ``problem`` (the same joint-optimum identity, any method)."""
-        from pogo_cli.codesign.problem import CodesignProblem
-
         found = []
         variables = self.experiment_variables()
         for _, exp in self.experiments().iterrows():

@@ -12,8 +12,18 @@ from sqlalchemy import func, insert, select, text
 
 from pogo_cli.errors import UsageError
 from pogo_cli.store.db import display_url, writing
-from pogo_cli.store.models import (EpisodeValues, Experiment, ExperimentVariable, OptimumPoint,
-                                   OptimumRow, RecommendationValue, RolloutValues, Run, Sweep, SweepPoint)
+from pogo_cli.store.models import (
+    EpisodeValues,
+    Experiment,
+    ExperimentVariable,
+    OptimumPoint,
+    OptimumRow,
+    RecommendationValue,
+    RolloutValues,
+    Run,
+    Sweep,
+    SweepPoint,
+)
 
 #: Tables in an order in which every row's references exist before it (chunk_positions is
 #: the schema's own, filled by its migration on both sides).

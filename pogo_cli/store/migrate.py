@@ -21,8 +21,7 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import (display_url, is_locked, locked_fault, readonly_connect, require_writable,
-                               sqlite_path)
+from pogo_cli.store.db import display_url, is_locked, locked_fault, readonly_connect, require_writable, sqlite_path
 
 VERSION_TABLE = "pogo_schema_version"
 

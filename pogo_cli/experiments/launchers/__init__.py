@@ -14,6 +14,14 @@ from typing import Iterable, Iterator
 LAUNCHERS = {"local": "pogo_cli.experiments.launchers.local", "dask": "pogo_cli.experiments.launchers.dask"}
 
 
+def train_seed(spec, seed: int):
+    """Train one seed of ``spec`` on this process (a worker's job): its task kind names the module
+    that trains it (pogo_cli.tasks.TASKS). Never touches the database."""
+    from pogo_cli.tasks import trainer
+
+    return trainer(spec.kind).train_seed(spec, seed)
+
+
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` of ``spec`` with its launcher; yields SeedResult / SeedFailure as they finish."""
     return importlib.import_module(LAUNCHERS[spec.launcher.name]).run_seeds(spec, seeds)

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 from typing import Callable, Iterable, Iterator
 
-from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.results import SeedFailure
+from pogo_cli.errors import RuntimeFault
 
 
 def train_on_worker(spec, seed: int):
     """The task: one seed, trained on a Dask worker (torch with one thread, like a loky worker)."""
-    from pogo_cli.learners import train_seed
+    from pogo_cli.experiments.launchers import train_seed
 
     return train_seed(spec, seed)
 

@@ -14,7 +14,7 @@ def train_in_worker(spec, seed, parent_pid):
         # (it reports what is stored and joblib then stops the workers).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Imported in the worker so the parent never loads torch for scheduling.
-    from pogo_cli.learners import train_seed
+    from pogo_cli.experiments.launchers import train_seed
 
     return train_seed(spec, seed)
 

@@ -72,4 +72,4 @@ class DesignEnv(gym.Env):
 
 def make_env(spec) -> DesignEnv:
     """The environment of a RunSpec."""
-    return DesignEnv(spec.problem, spec.observation)
+    return DesignEnv(spec.task, spec.observation)

@@ -13,20 +13,19 @@ No torch, SQL or Hydra here.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from pogo_cli.core.identity import identity_hash
+from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
+from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
-from pogo_cli.core.rewards import Reward
+from pogo_cli.tasks import TASKS
 
 
 @dataclass(frozen=True)
@@ -47,6 +46,11 @@ class DesignProblem:
         return cls(DesignSpace.from_config(cfg.space), ModelParams(**cfg.model.model_dump()),
                    CommandParams(**cfg.command.model_dump()), Reward.from_config(cfg.reward),
                    {key: dump[key] for key in ("space", "model", "command", "reward")})
+
+    @property
+    def kind(self) -> TaskKind:
+        """The design task's registry entry."""
+        return TASKS["design"]
 
     @property
     def config_hash(self) -> str:

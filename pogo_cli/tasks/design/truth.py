@@ -14,8 +14,8 @@ from typing import Sequence
 
 import numpy as np
 
-from pogo_cli.errors import RuntimeFault
 from pogo_cli.core.identity import identity_hash
+from pogo_cli.errors import RuntimeFault
 from pogo_cli.tasks.design.problem import DesignProblem
 
 METHOD = "differential_evolution+nelder-mead x4"

@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pogo_cli.control.rollouts import evaluate_sequences
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.tasks.control.rollouts import evaluate_sequences
 
 #: Stored with every optimum this search finds; an optimum stored by an older search (another
 #: method) is searched again rather than reused.
@@ -452,8 +452,8 @@ class ControlGroundTruth:
 def ground_truth(cfg, store, *, refresh: bool = False) -> ControlGroundTruth:
     """`pogo optimum task=control`: the stored or found trajectory optimum of a validated config's
     control task, with the stutter command (the config's ``command``) on the same task."""
-    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
+    from pogo_cli.tasks.control.task import ControlTask
 
     task = ControlTask.from_config(cfg)
     found, status = stored_or_found(task, store, refresh=refresh)

@@ -14,9 +14,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pogo_cli.control.task import ControlTask
 from pogo_cli.core.identity import identity_hash
+from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
+from pogo_cli.core.task import TaskKind
+from pogo_cli.physics.outcomes import Outcomes
+from pogo_cli.tasks import TASKS
+from pogo_cli.tasks.control.task import ControlTask
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
 ON_BOUND = 1e-3
@@ -58,6 +62,27 @@ class CodesignProblem:
         """From a validated ``schema.PogoConfig`` with ``task=control`` and a codesign method."""
         return cls(DesignSpace.from_config(cfg.space), ControlTask.from_config(cfg), cfg.codesign.name,
                    cfg.codesign)
+
+    @property
+    def kind(self) -> TaskKind:
+        """Concurrent design's registry entry."""
+        return TASKS["codesign"]
+
+    @property
+    def identity(self) -> dict:
+        """The control task's identity (model, control) with the space it designs over."""
+        return {**self.base.identity, "space": self.truth_identity["space"]}
+
+    @property
+    def reward(self) -> Reward:
+        """The control task's reward, on every design."""
+        return self.base.reward
+
+    def evaluate(self, batch) -> Outcomes:
+        """Outcomes of (design, command sequence) pairs: each design (d values in the variables'
+        units) with its commands (m/s^2 per period) on the control task, one row per pair."""
+        rows = [self.task(design).evaluate(commands).values[0] for design, commands in batch]
+        return Outcomes(np.array(rows).reshape(len(rows), -1))
 
     @property
     def dim(self) -> int:

@@ -30,9 +30,9 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from pogo_cli.control.task import ControlTask
 from pogo_cli.physics import rollout as core
 from pogo_cli.physics.outcomes import NAMES
+from pogo_cli.tasks.control.task import ControlTask
 
 
 class ControlEnv(gym.Env):

@@ -21,15 +21,18 @@ from functools import cached_property
 
 import numpy as np
 
+from pogo_cli.core.identity import identity_hash
+from pogo_cli.core.rewards import Reward
+from pogo_cli.core.space import DesignSpace, DesignVariable
+from pogo_cli.core.task import TaskKind
 from pogo_cli.physics import actuator, jit
 from pogo_cli.physics import rollout as core
-from pogo_cli.core.identity import identity_hash
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.rollout import REWARDS, ballistic_apex  # noqa: F401  (one table, one apex)
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
-from pogo_cli.core.rewards import Reward
+from pogo_cli.tasks import TASKS
 
 
 @dataclass(frozen=True)
@@ -191,9 +194,23 @@ class ControlTask:
         static = -p.total_mass * p.gravity / p.spring_k
         return max(static, -p.compression_limit), 0.0
 
+    @property
+    def kind(self) -> TaskKind:
+        """The control task's registry entry."""
+        return TASKS["control"]
+
+    @property
     def reward(self) -> Reward:
-        """The design reward that judges an episode's outcomes (max height, or height per joule)."""
-        return Reward("efficiency" if self.settings.reward == "efficiency" else "height")
+        """The reward that judges an episode (``control.reward``: its rewards are per period)."""
+        return Reward(self.settings.reward)
+
+    @property
+    def space(self) -> DesignSpace:
+        """A controller's "space": the one design it controls (each variable's bounds equal to its
+        value), stored as its experiment's variables and named after the control preset."""
+        k, z = self.model.spring_k, self.model.zeta
+        return DesignSpace(f"control-{self.settings.name}", (DesignVariable("spring_k", "model.spring_k", k, k, "N/m"),
+                                                             DesignVariable("zeta", "model.zeta", z, z, "-")))
 
     # -- simulation ---------------------------------------------------------
 

@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pogo_cli.control import truth as trajectory
-from pogo_cli.control.rollouts import evaluate_sequences
-from pogo_cli.control.truth import find_trajectory_optimum
+from pogo_cli.tasks.control import truth as trajectory
+from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.truth import find_trajectory_optimum
 
 METHOD = "de design x de bang-bang + polish, restarts"
 
@@ -311,7 +311,7 @@ class CodesignGroundTruth:
 def ground_truth(cfg, store, *, refresh: bool = False, **budgets) -> CodesignGroundTruth:
     """`pogo optimum task=control codesign=...`: the stored or found joint optimum of a validated
     config's co-design problem, with the stutter command's best design on the same space."""
-    from pogo_cli.codesign.problem import CodesignProblem
+    from pogo_cli.tasks.codesign.problem import CodesignProblem
 
     problem = CodesignProblem.from_config(cfg)
     found, status = stored_or_found(problem, store, refresh=refresh, **budgets)
@@ -326,8 +326,8 @@ def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:
     """The fixed stutter command's optimum over the config's space (the design task's ground
     truth, stored or found: ``pogo optimum space=...``), and its max height (m) as an episode of
     the control task (the same number with control=pogo)."""
-    from pogo_cli.control.task import ControlTask
     from pogo_cli.physics.command import CommandParams
+    from pogo_cli.tasks.control.task import ControlTask
     from pogo_cli.tasks.design.problem import DesignProblem
     from pogo_cli.tasks.design.truth import stored_or_found as design_optimum
 
