@@ -1,10 +1,33 @@
 """Concurrent design: the mechanism and its controller learned together (``codesign=...``).
 
-``problem``: the co-design problem (a space over model keys, the control task on
-each design); ``budget``: the equal budget of simulated env steps; ``methods``:
-alternating, distribution, nested, as-action; ``truth``: the joint optimum over
-the design and the open-loop trajectory. No SQL here; torch only inside a seed.
+The problem (a space over model keys, the control task on each design) and its joint ground
+truth are a task, ``pogo_cli.tasks.codesign``. Here are the methods that learn it, each
+registered once in :data:`CODESIGN_METHODS`: ``budget``: the equal budget of simulated env
+steps; ``methods``: alternating, distribution, nested, as-action. No SQL here; torch only
+inside a seed.
 """
 
-METHOD_NAMES = ("alternating", "distribution", "nested", "as-action")
+from __future__ import annotations
 
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class CodesignMethod:
+    """One concurrent-design method: its ``name`` (the ``codesign`` config's), the function of
+    pogo_cli.codesign.methods that trains one seed of it (``train(spec, seed, ledger) -> (design,
+    predict, info)``), and whether its final design is the policy's own first action
+    (``policy_designs``: the design is not handed to the final rollout, the policy picks it)."""
+
+    name: str
+    train: str
+    policy_designs: bool = False
+
+
+CODESIGN_METHODS: dict[str, CodesignMethod] = {method.name: method for method in (
+    CodesignMethod("alternating", "train_alternating"),
+    CodesignMethod("distribution", "train_distribution"),
+    CodesignMethod("nested", "train_nested"),
+    CodesignMethod("as-action", "train_as_action", policy_designs=True),
+)}
+METHOD_NAMES = tuple(CODESIGN_METHODS)

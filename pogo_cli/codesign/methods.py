@@ -31,6 +31,7 @@ from datetime import datetime, timezone
 import gymnasium as gym
 import numpy as np
 
+from pogo_cli.codesign import CODESIGN_METHODS
 from pogo_cli.codesign.budget import BudgetedEnv, StepLedger, rollout, stop_at
 from pogo_cli.core.results import Recommendation, SeedResult
 from pogo_cli.physics.outcomes import NAMES
@@ -327,9 +328,6 @@ def train_as_action(spec, seed: int, ledger: StepLedger):
     return None, _predictor(model), model  # its design: the final policy's first action
 
 
-METHODS = {"alternating": train_alternating, "distribution": train_distribution, "nested": train_nested,
-           "as-action": train_as_action}
-
 
 # -- one seed -------------------------------------------------------------------------
 
@@ -338,7 +336,7 @@ def final_measurement(spec, design, predict):
     (the design (d,), the replayed ``control.task.Rollout``). As-action's design is the policy's
     own first action."""
     problem = spec.task
-    if problem.method == "as-action":
+    if CODESIGN_METHODS[problem.method].policy_designs:
         env = DesignAsActionEnv(problem)
         info = rollout(predict, env, None, None)
         task = env.task
@@ -365,7 +363,8 @@ def train_seed(spec, seed: int) -> SeedResult:
     problem = spec.task
     ledger = StepLedger(problem.budget, problem.dim)
     with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):  # as every TD3 seed trains
-        design, predict, _ = METHODS[problem.method](spec, seed, ledger)
+        train = globals()[CODESIGN_METHODS[problem.method].train]
+        design, predict, _ = train(spec, seed, ledger)
     design, replay = final_measurement(spec, design, predict)
     return _seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0)
 

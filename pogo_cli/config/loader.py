@@ -17,6 +17,7 @@ from pogo_cli.errors import UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.resources import config_dir
+from pogo_cli.tasks import task_kind
 
 #: Config groups and the directory they live in under conf/.
 GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign")
@@ -361,14 +362,9 @@ def show(overrides: Sequence[str] = ()) -> str:
     # the printed config reads back as this one, and says which keys the preset sets.
     dumped["control"]["model"] = dict(valid.control.model)
     # Show only what the task reads, as `pogo run` refuses an override of the rest
-    # (refuse_unused_by_control): so the printed config reads back as this one.
-    if valid.task == "control":
-        codesign = valid.codesign.name != "none"
-        for section in UNUSED_BY_CONTROL:
-            if not (codesign and section == "space"):
-                dumped.pop(section, None)
-        if codesign:  # its budget is codesign.steps
-            dumped.pop("episodes", None)
+    # (refuse_unused): so the printed config reads back as this one.
+    for section in task_kind(valid).unused:
+        dumped.pop(section, None)
     return yaml.dump(dumped, Dumper=Dumper, sort_keys=False)
 
 
@@ -421,7 +417,7 @@ def load(overrides: Sequence[str] = (), *, replay: bool = False):
     cfg = validate(composed)
     if not replay:
         refuse_shadowed(overrides, cfg)
-    refuse_unused_by_control(overrides, cfg)
+    refuse_unused(overrides, cfg)
     refuse_unread_by_designer(overrides, cfg)
     refuse_shadowed_by_control(overrides, cfg, composed, replay)
     return cfg
@@ -431,7 +427,7 @@ def refuse_unread_by_designer(overrides: Sequence[str], valid) -> None:
     """Refuse an override of a designer key that codesign=alternating's designer does not read: it
     would change the experiment's identity and nothing else (the preset's value is kept, so
     stored experiments keep their hashes)."""
-    if valid.codesign.name != "alternating":
+    if getattr(valid.codesign, "designer", None) is None:  # the method has no designer
         return
     from pogo_cli.learners import unread_by_designer
 
@@ -454,7 +450,7 @@ def refuse_shadowed_by_control(overrides: Sequence[str], valid, composed: dict[s
     be used; the message names the key to set instead. The preset's own value (``composed``, the
     config before control.model is merged, holds the override's) changes nothing, and is allowed.
     """
-    if valid.task != "control" and not replay:
+    if not task_kind(valid).controls and not replay:
         return
     preset = valid.control.model
     model = composed.get("model") if isinstance(composed.get("model"), dict) else {}
@@ -470,29 +466,15 @@ def refuse_shadowed_by_control(overrides: Sequence[str], valid, composed: dict[s
                              f"set control.model.{name}=... instead")
 
 
-#: Sections the control task does not read (its design is the model's, its reward control.reward).
-UNUSED_BY_CONTROL = ("space", "reward", "env")
-
-
-def refuse_unused_by_control(overrides: Sequence[str], valid) -> None:
-    """With task=control, refuse an override of a section it never reads: it would change the
-    experiment's identity and nothing else."""
-    if valid.task != "control":
-        return
-    codesign = valid.codesign.name != "none"
+def refuse_unused(overrides: Sequence[str], valid) -> None:
+    """Refuse an override of a config section the task never reads (its TaskKind's ``unused``):
+    it would change the experiment's identity and nothing else."""
+    unused = task_kind(valid).unused
     for item in overrides:
         key = item.partition("=")[0].lstrip("+~")
         section = key.partition(".")[0]
-        if codesign and "=" in item and key == "episodes":
-            raise UsageError("episodes: not used by codesign (its budget is codesign.steps, in env steps); "
-                             "drop it")
-        if codesign and section == "space":  # a co-design method searches the space
-            continue
-        if "=" in item and section in UNUSED_BY_CONTROL:
-            what = {"space": "its design is model.spring_k and model.zeta",
-                    "reward": "its reward is control.reward",
-                    "env": "its env is ControlEnv (control.*)"}[section]
-            raise UsageError(f"{_short(key)}: not used by task=control ({what}); drop it")
+        if "=" in item and section in unused:
+            raise UsageError(f"{_short(key)}: {unused[section]}; drop it")
 
 
 def resolved(config_or_overrides):
@@ -519,7 +501,7 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
     would be part of the config and so of the experiment's identity: the
     same experiment under another name (issue 14).
     """
-    if valid.task == "control" and valid.codesign.name == "none":  # one design: no space searched
+    if not task_kind(valid).searches_space:  # one design: no space searched
         return
     targets = {variable.target: name for name, variable in valid.space.variables.items()}
     shadowed = [(item, item.partition("=")[0].lstrip("+")) for item in overrides

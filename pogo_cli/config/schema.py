@@ -39,6 +39,7 @@ from pydantic_core import PydanticCustomError
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
+from pogo_cli.tasks import TASKS, is_codesign, task_kind
 
 
 def _integral(value: Any) -> Any:
@@ -673,12 +674,36 @@ class NoCodesign(_Section):
 
     name: Literal["none"]
 
+    def controller_budget(self, cfg: "PogoConfig", steps: int) -> tuple[int, int, str, str]:
+        """(a controller's training steps, its longest uninterrupted chunk, where they come from,
+        how to raise them) for the controller-update check: here ``episodes`` whole episodes."""
+        budget = cfg.budget * steps
+        return budget, budget, f"the budget of {budget} env steps (episodes={cfg.budget} x {steps} steps)", \
+            "raise episodes"
+
+    def longest_rollout(self, chunk: int) -> int:
+        """The longest PPO rollout that fits a training chunk: SB3 collects a whole rollout past the
+        control task's budget."""
+        return chunk
+
 
 class _CodesignMethod(_Section):
     """What every concurrent-design method shares: its budget of simulated env steps per seed
     (every env step of training and every step of a design-evaluation rollout counts)."""
 
     steps: Int = Field(ge=1, le=100_000_000)
+
+    def check(self, cfg: "PogoConfig", steps: int) -> None:
+        """The method's own rules on a config whose episodes take ``steps`` env steps."""
+
+    def controller_budget(self, cfg: "PogoConfig", steps: int) -> tuple[int, int, str, str]:
+        """As :meth:`NoCodesign.controller_budget`: here the whole ``codesign.steps``."""
+        return self.steps, self.steps, f"the budget of codesign.steps={self.steps} env steps", "raise codesign.steps"
+
+    def longest_rollout(self, chunk: int) -> int:
+        """A co-design ledger stops a rollout at its chunk's last step, before the rollout is
+        stored: one step short of the chunk."""
+        return chunk - 1
 
 
 class AlternatingCodesign(_CodesignMethod):
@@ -702,10 +727,33 @@ class AlternatingCodesign(_CodesignMethod):
 
         designer = data.get("designer") if isinstance(data, Mapping) else None
         name = designer.get("name") if isinstance(designer, Mapping) else None
-        if isinstance(name, str) and name in LEARNERS and "design" not in LEARNERS[name].tasks:
-            able = ", ".join(n for n in AGENT_NAMES if "design" in LEARNERS[n].tasks)
+        designs = TASKS["design"].learner_task  # what a learner of designs says it learns
+        if isinstance(name, str) and name in LEARNERS and designs not in LEARNERS[name].tasks:
+            able = ", ".join(n for n in AGENT_NAMES if designs in LEARNERS[n].tasks)
             raise _keyed("designer.name", f"{name} trains controllers, not designs; use one of {able}")
         return data
+
+    def check(self, cfg: "PogoConfig", steps: int) -> None:
+        c = self
+        if c.designer_evaluations * steps >= c.steps:
+            raise UsageError(f"codesign.designer_evaluations: {c.designer_evaluations} rollouts of "
+                             f"{steps} steps leave no training in codesign.steps ({c.steps})")
+        if c.steps - min(c.design_every, c.steps) <= c.designer_evaluations * steps:
+            raise UsageError(f"codesign.design_every: {c.design_every} training steps, then "
+                             f"{c.designer_evaluations} rollouts of {steps} steps, leave no room in codesign.steps "
+                             f"({c.steps}) for a design update with training after it")
+        starts = getattr(c.designer, "learning_starts", None)  # TD3's random designs per update
+        if starts is not None and starts >= c.designer_evaluations - 1:
+            raise UsageError(f"codesign.designer.learning_starts: {starts} random designs "
+                             f"of the {c.designer_evaluations - 1} TD3 chooses per update leave it nothing to "
+                             f"learn; set it below {c.designer_evaluations - 1}")
+
+    def controller_budget(self, cfg: "PogoConfig", steps: int) -> tuple[int, int, str, str]:
+        chunks = alternating_training_chunks(self.steps, self.design_every, self.designer_evaluations * steps)
+        budget, chunk = sum(chunks), max(chunks)
+        where = (f"the controller's {budget} training steps of codesign.steps={self.steps} "
+                 f"(in chunks of at most {chunk}: codesign.design_every)")
+        return budget, chunk, where, "raise codesign.steps or codesign.design_every"
 
 
 class DistributionCodesign(_CodesignMethod):
@@ -725,6 +773,11 @@ class DistributionCodesign(_CodesignMethod):
             raise _keyed("min_std", f"must be <= init_std ({self.init_std!r}), got {self.min_std!r}")
         return self
 
+    def check(self, cfg: "PogoConfig", steps: int) -> None:
+        if not cfg.control.observe_design:
+            raise UsageError("control.observe_design: codesign=distribution trains one design-conditioned policy; "
+                             "it must observe the design (true)")
+
 
 class NestedCodesign(_CodesignMethod):
     """The classical baseline: an outer CMA-ES over the normalised design; each candidate gets a
@@ -734,6 +787,15 @@ class NestedCodesign(_CodesignMethod):
     inner_steps: Int = Field(ge=1, le=100_000_000)
     popsize: Optional[Int] = Field(ge=2, le=10_000)  # None: 4 + floor(3 ln d)
     sigma0: Real = Field(gt=0.0, le=10.0)             # normalised design units
+
+    def check(self, cfg: "PogoConfig", steps: int) -> None:
+        if self.inner_steps + steps > self.steps:
+            raise UsageError(f"codesign.inner_steps: {self.inner_steps} training steps and one "
+                             f"{steps}-step evaluation exceed codesign.steps ({self.steps})")
+
+    def controller_budget(self, cfg: "PogoConfig", steps: int) -> tuple[int, int, str, str]:
+        where = f"each candidate's codesign.inner_steps={self.inner_steps} training steps"
+        return self.inner_steps, self.inner_steps, where, "raise codesign.inner_steps"
 
 
 class AsActionCodesign(_CodesignMethod):
@@ -784,7 +846,7 @@ class PogoConfig(_Section):
         # task=control: control.model's keys win over model's (docs/results/control.md, "Presets");
         # the design task never reads them. Merged before validation, so every check and
         # every dump of a control experiment sees the model its episodes simulate.
-        if isinstance(data, Mapping) and data.get("task") == "control":
+        if isinstance(data, Mapping) and task_kind(data).controls:
             control, model = data.get("control"), data.get("model")
             if isinstance(control, Mapping) and isinstance(model, Mapping) \
                     and isinstance(control.get("model"), Mapping):
@@ -796,7 +858,7 @@ class PogoConfig(_Section):
     def control_model(self) -> ModelConfig:
         """The model the control task simulates: ``model`` with ``control.model`` over it
         (``model`` itself for task=control, where they are already merged)."""
-        if not self.control.model or self.task == "control":
+        if not self.control.model or task_kind(self).controls:
             return self.model
         return ModelConfig.model_validate({**self.model.model_dump(), **self.control.model})
 
@@ -810,15 +872,16 @@ class PogoConfig(_Section):
                              f"characters), got {self.name!r}")
         from pogo_cli.learners import learner
 
-        if self.codesign.name != "none":
+        kind = task_kind(self)
+        if is_codesign(self):
             self._check_codesign()
         tasks = learner(self.agent.name).tasks
-        if self.task not in tasks:
-            able = ", ".join(n for n in AGENT_NAMES if self.task in learner(n).tasks)
+        if kind.learner_task not in tasks:
+            able = ", ".join(n for n in AGENT_NAMES if kind.learner_task in learner(n).tasks)
             what = "trains a controller" if tasks == ("control",) else "searches designs"
             raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
                              f"takes agent={able}")
-        if self.task == "control":
+        if kind.controls:
             from pogo_cli.physics.params import ModelParams
             from pogo_cli.tasks.control.task import ControlSettings, check_settings
 
@@ -832,7 +895,7 @@ class PogoConfig(_Section):
         """A co-design method needs the control task, a space of model keys, and a budget of at
         least one episode; the space's worst corner must fit the control horizon's step budget."""
         method = self.codesign.name
-        if self.task != "control":
+        if not task_kind({"task": self.task}).controls:
             raise UsageError(f"codesign: {method} learns a controller with the design; add task=control")
         for name, variable in self.space.variables.items():
             if not variable.target.startswith("model."):
@@ -856,25 +919,7 @@ class PogoConfig(_Section):
                 keys[key] = f"space.{name}.high"
         # The stiffest, most damped corner bounds every candidate's work over control.horizon.
         check_settings(ModelParams(**worst), settings, keys=(keys["spring_k"], keys["zeta"]))
-        if method == "nested" and self.codesign.inner_steps + steps > self.codesign.steps:
-            raise UsageError(f"codesign.inner_steps: {self.codesign.inner_steps} training steps and one "
-                             f"{steps}-step evaluation exceed codesign.steps ({self.codesign.steps})")
-        if method == "alternating":
-            c = self.codesign
-            if c.designer_evaluations * steps >= c.steps:
-                raise UsageError(f"codesign.designer_evaluations: {c.designer_evaluations} rollouts of "
-                                 f"{steps} steps leave no training in codesign.steps ({c.steps})")
-            if c.steps - min(c.design_every, c.steps) <= c.designer_evaluations * steps:
-                raise UsageError(f"codesign.design_every: {c.design_every} training steps, then "
-                                 f"{c.designer_evaluations} rollouts of {steps} steps, leave no room in codesign.steps "
-                                 f"({c.steps}) for a design update with training after it")
-            if c.designer.name == "td3" and c.designer.learning_starts >= c.designer_evaluations - 1:
-                raise UsageError(f"codesign.designer.learning_starts: {c.designer.learning_starts} random designs "
-                                 f"of the {c.designer_evaluations - 1} TD3 chooses per update leave it nothing to "
-                                 f"learn; set it below {c.designer_evaluations - 1}")
-        if method == "distribution" and not self.control.observe_design:
-            raise UsageError("control.observe_design: codesign=distribution trains one design-conditioned policy; "
-                             "it must observe the design (true)")
+        self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):
             raise UsageError(f"agent.train_freq: codesign counts its budget per env step, and {self.agent.name} "
@@ -889,31 +934,14 @@ class PogoConfig(_Section):
         if starts is None and rollout is None:
             return
         steps = int(round(self.control.horizon / self.control.dt))
-        c, name = self.codesign, self.agent.name
-        if c.name == "none":
-            budget = self.budget * steps
-            where = f"the budget of {budget} env steps (episodes={self.budget} x {steps} steps)"
-            chunk, fix = budget, "raise episodes"
-        elif c.name == "nested":
-            budget = chunk = c.inner_steps
-            where = f"each candidate's codesign.inner_steps={budget} training steps"
-            fix = "raise codesign.inner_steps"
-        elif c.name == "alternating":
-            chunks = alternating_training_chunks(c.steps, c.design_every, c.designer_evaluations * steps)
-            budget, chunk = sum(chunks), max(chunks)
-            where = (f"the controller's {budget} training steps of codesign.steps={c.steps} "
-                     f"(in chunks of at most {chunk}: codesign.design_every)")
-            fix = "raise codesign.steps or codesign.design_every"
-        else:
-            budget = chunk = c.steps
-            where = f"the budget of codesign.steps={budget} env steps"
-            fix = "raise codesign.steps"
+        name = self.agent.name
+        budget, chunk, where, fix = self.codesign.controller_budget(self, steps)
         if starts is not None and starts >= budget:
             raise UsageError(f"agent.learning_starts: {starts} random steps fill {where}, so {name} never "
                              f"updates; set it below {budget} or {fix}")
         # In the control task SB3 collects a whole rollout past the budget; a co-design ledger
         # stops it at the chunk's last step, before the rollout is stored: one step short.
-        longest = chunk if c.name == "none" else chunk - 1
+        longest = self.codesign.longest_rollout(chunk)
         if rollout is not None and rollout > longest:
             raise UsageError(f"agent.n_steps: a rollout of {rollout} steps does not fit in {where}, so "
                              f"{name} never updates; set it to at most {longest} or {fix}")
@@ -954,9 +982,9 @@ class PogoConfig(_Section):
         reward>-<agent>`` for the control task)."""
         if self.name:
             return self.name
-        if self.codesign.name != "none":
+        if is_codesign(self):
             return f"codesign-{self.codesign.name}-{self.space.name}-{self.control.name}-{self.agent.name}"
-        if self.task == "control":
+        if task_kind(self).controls:
             return f"control-{self.control.name}-{self.control.reward}-{self.agent.name}"
         return f"{self.space.name}-{self.reward.name}-{self.agent.name}"
 

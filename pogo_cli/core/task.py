@@ -33,8 +33,8 @@ class TaskKind:
     seed of an experiment. ``learner_task``: the entry of a learner's ``tasks`` that lets it learn
     this task (``design``: a design per episode; ``control``: a controller on ``ControlEnv``).
     ``truth``: the module of its ground truth (``ground_truth(cfg, store, refresh=...)``).
-    ``unused``: config sections the task never reads, each with why (an override of one is
-    refused: it would change the identity and nothing else). ``budget``: the config key that
+    ``unused``: top-level config keys the task never reads, each with the message that refuses an
+    override of one (it would change the identity and nothing else). ``budget``: the config key that
     sets a seed's budget. ``controls``: whether a controller drives the actuator (the control
     preset's ``control.model`` then sets the physics). ``searches_space``: whether its
     experiments search the design space (else they run on the model's one design).

@@ -17,7 +17,7 @@ from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import Task, TaskKind
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.tasks import build_task
+from pogo_cli.tasks import build_task, is_codesign, task_kind
 
 OBSERVATIONS = ("sums", "series")
 
@@ -58,12 +58,12 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
         for key in path[:-1]:
             node = node.get(key, {})
         node.pop(path[-1], None)
-    if identity.get("task", "design") == "design":
+    if not task_kind(identity).controls:
         # The design task simulates the fixed command: the control section never enters its
         # results, and every experiment stored before the key existed was a design one.
         identity.pop("task", None)
         identity.pop("control", None)
-    if identity.get("codesign", {"name": "none"}) == {"name": "none"}:
+    if not is_codesign(identity):
         # No concurrent design: what every experiment stored before 0.8 was (hashes unchanged).
         identity.pop("codesign", None)
     return identity

@@ -20,8 +20,9 @@ from typing import Any
 from pogo_cli.core.task import Task, TaskKind
 
 #: Why the control task never reads a section (also co-design's, where it applies).
-_CONTROL_UNUSED = {"space": "its design is the model's", "reward": "its reward is control.reward",
-                   "env": "its env is ControlEnv (control.*)"}
+_CONTROL_UNUSED = {"space": "not used by task=control (its design is model.spring_k and model.zeta)",
+                   "reward": "not used by task=control (its reward is control.reward)",
+                   "env": "not used by task=control (its env is ControlEnv (control.*))"}
 
 TASKS: dict[str, TaskKind] = {kind.name: kind for kind in (
     TaskKind("design", "pogo_cli.tasks.design.problem:DesignProblem", trainer="pogo_cli.learners",
@@ -32,7 +33,7 @@ TASKS: dict[str, TaskKind] = {kind.name: kind for kind in (
     TaskKind("codesign", "pogo_cli.tasks.codesign.problem:CodesignProblem", trainer="pogo_cli.codesign.methods",
              learner_task="control", truth="pogo_cli.tasks.codesign.truth", label="codesign",
              unused={"reward": _CONTROL_UNUSED["reward"], "env": _CONTROL_UNUSED["env"],
-                     "episodes": "its budget is codesign.steps, in env steps"},
+                     "episodes": "not used by codesign (its budget is codesign.steps, in env steps)"},
              budget="codesign.steps", controls=True, summary="joint"),
 )}
 
