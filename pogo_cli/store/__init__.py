@@ -44,6 +44,7 @@ from pogo_cli.store.models import (
     Sweep,
     SweepPoint,
 )
+from pogo_cli.tasks import task_kind
 
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
@@ -355,7 +356,7 @@ class Store:
         A controller's or co-design run's last episode is a training episode, not a design it
         learned: left out, as the view leaves it out (migration 0010)."""
         exps = self.experiments()
-        design = exps[exps.config.map(lambda c: (c or {}).get("task", "design") == "design").astype(bool)]
+        design = exps[exps.config.map(lambda c: not task_kind(c or {}).controls).astype(bool)]
         ids = design.id.astype(int).tolist()
         if experiment_ids is not None:
             wanted = {int(i) for i in experiment_ids}
