@@ -71,7 +71,9 @@ nav:
       - Concurrent design: results/codesign.md
   - Performance: performance.md
   - The study: study.md
-  - Architecture: architecture.md
+  - Architecture:
+      - architecture.md
+      - Module map and layers: layers.md
   - API:
       - api/index.md
       - "Physics: the simulator": api/physics-simulator.md

@@ -10,14 +10,18 @@ from typing import Any, Sequence
 import numpy as np
 
 from pogo_cli.config.loader import check_learner, load, validate
+from pogo_cli.config.schema import AgentConfig, LauncherConfig
 from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
 from pogo_cli.core.identity import EXPERIMENT, identity_hash
 from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
-from pogo_cli.core.task import Task, TaskKind
+from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks import build_task, is_codesign, task_kind
+from pogo_cli.tasks.codesign.problem import CodesignProblem
+from pogo_cli.tasks.control.task import ControlTask
+from pogo_cli.tasks.design.problem import DesignProblem
 
 OBSERVATIONS = ("sums", "series")
 
@@ -126,15 +130,15 @@ class RunSpec:
 
     name: str
     #: The experiment's task (pogo_cli.tasks): a DesignProblem, a ControlTask or a CodesignProblem.
-    task: Task = field(repr=False, compare=False)
+    task: DesignProblem | ControlTask | CodesignProblem = field(repr=False, compare=False)
     agent_name: str
-    agent: Any  # the agent's validated settings, e.g. schema.TD3Config
+    agent: AgentConfig  # the agent's validated settings, e.g. schema.TD3Config
     observation: str
     episodes: int  # evaluations per seed: ``episodes``, or the learner's smaller cap
     seed_base: int
     seed_count: int
     n_jobs: int
-    launcher: Any = field(repr=False)  # schema.LocalLauncher or DaskLauncher
+    launcher: LauncherConfig = field(repr=False)
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
 
     @classmethod

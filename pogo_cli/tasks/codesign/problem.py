@@ -11,6 +11,7 @@ are in the variables' own units; the methods search the normalised box
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.tasks import TASKS
+
+if TYPE_CHECKING:  # annotations only: the config schema sits above the tasks
+    from pogo_cli.config.schema import CodesignConfig
 from pogo_cli.tasks.control.task import ControlTask
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.
@@ -55,7 +59,7 @@ class CodesignProblem:
     space: DesignSpace
     base: ControlTask
     method: str
-    settings: object = field(repr=False, compare=False)  # schema's codesign section (the method's)
+    settings: CodesignConfig = field(repr=False, compare=False)  # the method's codesign section
 
     @classmethod
     def from_config(cls, cfg) -> "CodesignProblem":
