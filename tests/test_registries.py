@@ -57,3 +57,27 @@ def test_every_config_names_one_registered_task():
     assert task_kind({"task": "control", "codesign": {"name": "none"}}).name == "control"
     assert task_kind({"task": "control", "codesign": {"name": "nested"}}).name == "codesign"
     assert [kind.name for kind in TASKS.values()] == list(TASKS)
+
+
+def test_one_reward_vocabulary_names_each_reward_once():
+    from pogo_cli.core.rewards import CONTROL_ALIASES, CONTROL_REWARDS, PER_STEP, VOCABULARY
+    from pogo_cli.physics import rollout
+
+    # The kernel's codes are the vocabulary's control rewards, in order.
+    assert rollout.REWARDS == CONTROL_REWARDS
+    assert all("control.reward" in VOCABULARY[name].keys for name in CONTROL_REWARDS)
+    # `height` means the max height; the control task's per-period height has its own name.
+    assert VOCABULARY["height"].keys == ("reward",) and VOCABULARY["step_height"].timing == PER_STEP
+    assert CONTROL_ALIASES == {"height": "step_height"}
+
+
+def test_the_old_per_step_name_is_an_alias_with_the_same_identity():
+    from pogo_cli.experiments.spec import build_run_spec
+
+    old = build_run_spec(["task=control", "control.reward=height"])
+    new = build_run_spec(["task=control", "control.reward=step_height"])
+    assert old.config == new.config and old.config["control"]["reward"] == "step_height"
+    assert old.config_hash == new.config_hash and old.name == new.name == "control-pogo-height-td3"
+    assert old.task.config_hash == new.task.config_hash
+    # The identity keeps the spelling every stored experiment was hashed with.
+    assert new.identity["control"]["reward"] == "height"

@@ -20,6 +20,6 @@ control:
   actuator_start_training: uniform
   rod_start: static
   landings: 2
-  reward: height
+  reward: step_height
   height_scale: 0.1
   observe_design: false

@@ -8,7 +8,7 @@ actuator_start: 0.0          # m, the top of the travel (the stutter command mov
 actuator_start_training: fixed
 rod_start: rest              # x = 0, xdot = 0, as the design simulation
 landings: null               # the episode runs the whole horizon
-reward: max_height           # max_height (at the end) | height (every step) | efficiency (at the end)
+reward: max_height           # max_height | efficiency | apex (at the end) | step_height (every period; old name: height)
 height_scale: 0.1            # m, the observation's unit of rod height
 observe_design: false
 model: {}                    # model keys the control task sets over model's (none: the paper's model)

@@ -15,6 +15,55 @@ import numpy as np
 
 REWARDS = ("height", "target", "efficiency")
 
+#: When a reward is paid: once, on the episode's outcomes, or at every control period.
+TERMINAL = "terminal"
+PER_STEP = "per-step"
+
+
+@dataclass(frozen=True)
+class RewardName:
+    """One name of pogo's reward vocabulary: when it is paid, its unit (of one episode's return),
+    the config key that takes it, and what it is. One name means one thing, in every task."""
+
+    name: str
+    timing: str  # TERMINAL or PER_STEP
+    unit: str
+    keys: tuple[str, ...]  # ``reward`` (the design task's section) and/or ``control.reward``
+    meaning: str
+
+
+#: Every reward name pogo accepts. The design task's ``height`` is the max height; the control
+#: task's rod height at every period's end is ``step_height`` (0.7 to 0.9 called it ``height``:
+#: that spelling is still accepted, :data:`CONTROL_ALIASES`).
+VOCABULARY: dict[str, RewardName] = {r.name: r for r in (
+    RewardName("height", TERMINAL, "m", ("reward",), "R1, the max height"),
+    RewardName("target", TERMINAL, "-", ("reward",), "R2 = 1 / (|R1 - x_s| / x_s + 1), a target height x_s"),
+    RewardName("efficiency", TERMINAL, "m/J", ("reward", "control.reward"),
+               "the max height per joule of actuator energy (0 for none spent)"),
+    RewardName("max_height", TERMINAL, "m", ("control.reward",), "the max height, paid at the last period"),
+    RewardName("step_height", PER_STEP, "m summed over periods", ("control.reward",),
+               "the rod height at every period's end (a sum of heights, not a height)"),
+    RewardName("apex", TERMINAL, "m", ("control.reward",),
+               "the max height, or the ballistic apex of the flight the episode ends in"),
+)}
+#: The control task's rewards (``control.reward``), in the rollout kernel's code order.
+CONTROL_REWARDS = ("max_height", "step_height", "efficiency", "apex")
+#: Old spellings of ``control.reward``, read as today's name.
+CONTROL_ALIASES = {"height": "step_height"}
+#: The spelling an identity (an experiment's hash, a trajectory optimum's hash, a default
+#: experiment name) keeps: the one every stored experiment was hashed with, so they resume.
+IDENTITY_SPELLING = {"step_height": "height"}
+
+
+def control_reward_unit(name: str) -> str:
+    """The unit of a control reward's episode return (and so of its regret)."""
+    return VOCABULARY[name].unit
+
+
+def identity_spelling(name: str) -> str:
+    """The spelling of reward ``name`` inside identities (see :data:`IDENTITY_SPELLING`)."""
+    return IDENTITY_SPELLING.get(name, name)
+
 
 @dataclass(frozen=True)
 class Objective:

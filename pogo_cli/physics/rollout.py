@@ -41,14 +41,17 @@ from pogo_cli.physics.outcomes import NAMES
 prange = range
 jit.compiled_name(globals(), "prange", lambda: __import__("numba").prange)
 
-#: The control task's rewards (control.reward); a reward's kernel code is its index here.
-REWARDS = ("max_height", "height", "efficiency", "apex")
+#: The control task's rewards (control.reward; core.rewards.CONTROL_REWARDS, which states each
+#: one's meaning and unit, names the same in the same order); a reward's kernel code is its
+#: index here. Physics imports nothing above it, so the names are written here and checked
+#: equal there by a test.
+REWARDS = ("max_height", "step_height", "efficiency", "apex")
 #: Kernel code of each reward.
 REWARD_CODES = {name: code for code, name in enumerate(REWARDS)}
 #: The max height (m) at the episode's last period, 0 before.
 REWARD_MAX_HEIGHT = REWARD_CODES["max_height"]
 #: The rod height (m) at every period's end.
-REWARD_HEIGHT = REWARD_CODES["height"]
+REWARD_STEP_HEIGHT = REWARD_CODES["step_height"]
 #: The max height per joule of actuator energy (m/J) at the last period (0 for no energy).
 REWARD_EFFICIENCY = REWARD_CODES["efficiency"]
 #: The max height or the ballistic apex of the flight the episode ends in (m), at the last period.
@@ -216,7 +219,7 @@ def period_reward(state, params, row):
     """The reward (its unit, REWARDS) of the period just done, given whether it ended the episode
     (``state[DONE]``) and, if so, the episode's outcomes in ``row``."""
     code = int(params[P_REWARD])
-    if code == REWARD_HEIGHT:
+    if code == REWARD_STEP_HEIGHT:
         return state[X_END]
     if state[DONE] == 0.0:
         return 0.0

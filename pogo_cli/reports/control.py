@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pogo_cli.core.rewards import control_reward_unit
 from pogo_cli.config import stored_configs
 from pogo_cli.errors import RuntimeFault
 
@@ -54,7 +55,7 @@ class ControllerExperiment:
     heights: np.ndarray  # (seeds,) their max heights (m)
     wall_s: np.ndarray  # (seeds,)
     curves: pd.DataFrame  # run_id, episode, steps (cumulative env steps), max_height
-    optimum: object  # control.truth.TrajectoryOptimum or None
+    optimum: object  # core.truth.GroundTruth (kind trajectory) or None
     #: The `pogo optimum ... --refresh` command that searches this task's optimum again (None:
     #: none composes exactly its task; the message then says "with the experiment's overrides").
     refresh: str | None = None
@@ -96,7 +97,7 @@ def load_controllers(store, experiments: pd.DataFrame) -> list[ControllerExperim
             int(exp.id), str(exp["name"]), str(exp.agent), task, command, mine.seed.to_numpy(),
             mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
             mine.wall_s.to_numpy(float), wide[["run_id", "episode", "steps", "max_height"]],
-            store.find_trajectory_optimum(task)))
+            store.find_truth("trajectory", task.config_hash, steps=task.steps)))
     return out
 
 
@@ -120,15 +121,9 @@ CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", "spring_k", "ze
                        "optimum_uncertainty", "seeds_at_optimum", "stutter_height", "s_per_seed")
 
 
-#: The unit of a control reward's return (and so of its regret), by ``control.reward``: the max
-#: height at the end (m), the rod height at each period's end summed over the episode's periods
-#: (a sum of heights, not a height), the height per joule at the end (m/J).
-RETURN_UNITS = {"max_height": "m", "height": "m summed over periods", "efficiency": "m/J", "apex": "m"}
-
-
 def return_unit(task) -> str:
-    """The unit of a ControlTask's episode return (RETURN_UNITS)."""
-    return RETURN_UNITS[task.settings.reward]
+    """The unit of a ControlTask's episode return, and so of its regret (core.rewards.VOCABULARY)."""
+    return control_reward_unit(task.settings.reward)
 
 
 def _at_optimum(optimum, regret: np.ndarray) -> tuple[float, object]:

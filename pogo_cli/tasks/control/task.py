@@ -22,7 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from pogo_cli.core.identity import identity_hash
-from pogo_cli.core.rewards import Reward
+from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace, DesignVariable
 from pogo_cli.core.task import TaskKind
 from pogo_cli.physics import actuator, jit
@@ -136,8 +136,10 @@ class ControlTask:
         settings = ControlSettings.from_config(cfg.control)
         check_settings(model, settings)
         dump = cfg.model_dump(mode="json")  # control.model is never dumped: the identity is 0.8.0's
+        # The reward's identity spelling (core.rewards.IDENTITY_SPELLING): stored optima keep their hashes.
+        control = {**dump["control"], "reward": identity_spelling(dump["control"]["reward"])}
         identity = {"model": {**effective.model_dump(mode="json"), "spring_k": model.spring_k, "zeta": model.zeta},
-                    "control": dump["control"]}
+                    "control": control}
         return cls(model, settings, identity)
 
     def with_model(self, **values: float) -> "ControlTask":
