@@ -13,7 +13,7 @@ from pogo_cli.config.loader import check_learner, load, validate
 from pogo_cli.config.schema import AgentConfig, LauncherConfig
 from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
 from pogo_cli.core.identity import EXPERIMENT, identity_hash
-from pogo_cli.core.rewards import Reward
+from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.command import CommandParams
@@ -67,6 +67,9 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
         # results, and every experiment stored before the key existed was a design one.
         identity.pop("task", None)
         identity.pop("control", None)
+    control = identity.get("control")
+    if isinstance(control, dict) and isinstance(control.get("reward"), str):
+        control["reward"] = identity_spelling(control["reward"])  # the spelling stored hashes used
     if not is_codesign(identity):
         # No concurrent design: what every experiment stored before 0.8 was (hashes unchanged).
         identity.pop("codesign", None)
