@@ -81,3 +81,13 @@ def test_the_old_per_step_name_is_an_alias_with_the_same_identity():
     assert old.task.config_hash == new.task.config_hash
     # The identity keeps the spelling every stored experiment was hashed with.
     assert new.identity["control"]["reward"] == "height"
+
+
+def test_one_identity_hash():
+    """Experiments, ground truths and sweeps are hashed by core.identity alone (the config cache's
+    file digests are contents, not identities)."""
+    users = sorted(path.relative_to(PACKAGE).as_posix() for path in PACKAGE.rglob("*.py")
+                   if "hashlib" in path.read_text())
+    assert users == ["config/loader.py", "core/identity.py"]
+    loader = (PACKAGE / "config" / "loader.py").read_text()
+    assert loader.count("hashlib.sha256(") == 1 and "hashlib.sha256(data)" in loader
