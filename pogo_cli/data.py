@@ -12,12 +12,12 @@ from __future__ import annotations
 import pandas as pd
 
 from pogo_cli.errors import UsageError
+from pogo_cli.store import V_EPISODES_COLUMNS
 
-#: v_episodes' columns: the experiment and seed, the design, height and reward, and every outcome.
-EPISODE_COLUMNS = ["experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
-                   "episode", "spring_k", "zeta", "height", "reward", "sum_x", "sum_xdot",
-                   "sum_xa", "sum_xadot", "apex_time", "energy", "peak_power", "max_compression",
-                   "command_energy"]
+#: load_episodes' columns: the experiment and seed, the design, height and reward, and every
+#: outcome of the registry (physics.outcomes; Store.episodes' columns): v_episodes' columns, then
+#: any outcome added after that view was frozen (migration 0007).
+EPISODE_COLUMNS = list(V_EPISODES_COLUMNS)
 
 
 def _store(db):
@@ -34,9 +34,10 @@ def load_episodes(db: str | None = None, experiment: str | None = None) -> pd.Da
 
     Columns: experiment_id, experiment (name), space, reward_name, agent,
     run_id, seed, episode (0-based), spring_k (N/m), zeta, height (m), reward,
-    the four sums sum_x (m), sum_xdot (m/s), sum_xa (m), sum_xadot (m/s), and the
-    outcomes apex_time (s), energy (J), peak_power (W), max_compression (m) and
-    command_energy (J) (NaN for episodes stored before 0.5, which recorded none).
+    the four sums sum_x (m), sum_xdot (m/s), sum_xa (m), sum_xadot (m/s), then every other
+    outcome of physics.outcomes in its order and unit (UNITS): apex_time (s), energy (J),
+    peak_power (W), max_compression (m), command_energy (J), ... (NaN for an episode stored
+    without it: before 0.5, or before the outcome was added).
     Every variable of every episode, long form: ``Store.episode_values``.
     ``db``: path or URL (default: $POGO_DB, else results/pogo.db);
     ``experiment``: only that experiment's name.

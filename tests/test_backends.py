@@ -196,10 +196,15 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
     assert run_cli(capsys, "optimum", "--db", source)[0] == 0
     code, out, err = run_cli(capsys, "db", "copy", source, pg_url)
     assert code == 0, err
-    # 8 runs x (variables + 10 outcomes + reward (+ a controller's episode steps)), each run's 8 episodes
-    # one chunk; a controller's rollout: 5 series of 1001 samples (16 chunks) and 2 of 100 periods (2).
-    assert out == ("copied 4 experiments, 11 experiment_variables, 8 runs, 112 episode_values, "
-                   "110 recommendation_values, 168 rollout_values, 1 sweeps, 25 sweep_points, 1 optima, "
+    # 8 runs x (variables + every outcome + reward (+ a controller's episode steps)), each run's 8
+    # episodes one chunk: 4 narrow runs (2 variables), 2 codesign (5), 2 controllers (2, + steps); a
+    # recommendation the same without the steps. A controller's rollout: 5 series of 1001 samples (16
+    # chunks) and 2 of 100 periods (2).
+    n = len(OUTCOME_NAMES)
+    chunks = 4 * (2 + n + 1) + 2 * (5 + n + 1) + 2 * (2 + n + 1 + 1)
+    recommended = 4 * (2 + n + 1) + 2 * (5 + n + 1) + 2 * (2 + n + 1)
+    assert out == (f"copied 4 experiments, 11 experiment_variables, 8 runs, {chunks} episode_values, "
+                   f"{recommended} recommendation_values, 168 rollout_values, 1 sweeps, 25 sweep_points, 1 optima, "
                    "0 optimum_points\n")
     back = str(tmp_path / "back.db")
     assert run_cli(capsys, "db", "copy", pg_url, back)[0] == 0
@@ -213,9 +218,9 @@ def test_db_copy_sqlite_to_postgresql_and_back_keeps_every_row(tmp_path, pg_url,
                       ("v_learned_designs", "run_id"), ("v_recommendations", "run_id"),
                       ("recommendation_designs", "run_id, variable"), ("v_rollout_values", "run_id, kind, name, idx")):
         assert _view_rows(pg_url, view, key) == _view_rows(source, view, key), view
-    # 4 narrow runs x 8 episodes x (2 variables + 10 outcomes + reward), 2 codesign runs x 8 x (5 + 11),
-    # 2 controller runs x 8 x (2 + 11 + steps).
-    assert len(_view_rows(source, "v_episode_values", "run_id")) == 4 * 8 * 13 + 2 * 8 * 16 + 2 * 8 * 14
+    # 4 narrow runs x 8 episodes x (2 variables + every outcome + reward), 2 codesign runs x 8 x (5 + n + 1),
+    # 2 controller runs x 8 x (2 + n + 1 + steps): one chunk each.
+    assert len(_view_rows(source, "v_episode_values", "run_id")) == 8 * chunks
     assert len(_view_rows(source, "v_rollout_values", "run_id")) == 2 * (5 * 1001 + 2 * 100)
     # New rows on the server get new ids after the copied ones.
     assert run_cli(capsys, "run", "agent=random", "seeds.count=3", "episodes=8", "n_jobs=1", "--quiet",

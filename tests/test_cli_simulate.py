@@ -4,14 +4,17 @@ import sys
 
 import pytest
 
+from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.physics.params import Design
 from pogo_cli.physics.simulator import Simulator
 
-from clihelp import assert_usage_error, run_cli
+from clihelp import assert_simulate_text, assert_usage_error, run_cli
 from presets import COMMAND, MODEL
 
-#: The outcomes after the contract's columns (docs/usage/simulate.md), in physics.outcomes' order.
-OTHERS = "apex_time,energy,peak_power,max_compression,command_energy"
+#: The contract's outcome columns (docs/usage/simulate.md): the max height and eq. 4's four sums.
+CONTRACT = ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot")
+#: The outcomes after the contract's columns: every other one of the registry, in its order.
+OTHERS = ",".join(name for name in NAMES if name not in CONTRACT)
 
 
 def test_json_output_matches_the_library(capsys):
@@ -20,13 +23,12 @@ def test_json_output_matches_the_library(capsys):
     assert code == 0 and err == ""
     data = json.loads(out)
     # The contract's keys first (docs/usage/simulate.md), then every other outcome (issue 15).
-    assert list(data) == ["spring_k", "zeta", "max_height", "sums", "apex_time", "energy", "peak_power",
-                          "max_compression", "command_energy"]
+    assert list(data) == ["spring_k", "zeta", "max_height", "sums", *OTHERS.split(",")]
     jump = Simulator(MODEL, COMMAND).simulate(Design(3600.0, 0.0075))
     assert data["spring_k"] == 3600.0 and data["zeta"] == 0.0075
     assert data["max_height"] == jump.max_height
     assert data["sums"] == [float(s) for s in jump.sums]
-    for name in ("apex_time", "energy", "peak_power", "max_compression", "command_energy"):
+    for name in OTHERS.split(","):
         assert data[name] == jump.outcomes[name]
     assert data["max_height"] == pytest.approx(0.11348221, abs=1e-8)
 
@@ -34,26 +36,27 @@ def test_json_output_matches_the_library(capsys):
 def test_text_output_is_exact(capsys):
     code, out, _ = run_cli(capsys, "simulate", "--spring-k", "3600", "--zeta", "0.0075")
     assert code == 0
-    assert out == (
-        "spring_k         3600 N/m\n"
-        "zeta             0.0075\n"
-        "max_height       0.113482206 m\n"
-        "sum_x            55.0476455 m\n"
-        "sum_xdot         52.8293898 m/s\n"
-        "sum_xa           -0.719097669 m\n"
-        "sum_xadot        0.00712878541 m/s\n"
-        "apex_time        0.409 s\n"
-        "energy           0.44472729 J\n"
-        "peak_power       42.9299951 W\n"
-        "max_compression  0.008 m\n"
-        "command_energy   1.0142336 J\n"
-    )
+    # The golden values; the lines, their order and padding follow the registry (physics.outcomes).
+    assert_simulate_text(out, {
+        "spring_k": "3600 N/m",
+        "zeta": "0.0075",
+        "max_height": "0.113482206 m",
+        "sum_x": "55.0476455 m",
+        "sum_xdot": "52.8293898 m/s",
+        "sum_xa": "-0.719097669 m",
+        "sum_xadot": "0.00712878541 m/s",
+        "apex_time": "0.409 s",
+        "energy": "0.44472729 J",
+        "peak_power": "42.9299951 W",
+        "max_compression": "0.008 m",
+        "command_energy": "1.0142336 J",
+    })
 
 
 def test_csv_single_design(capsys):
     code, out, _ = run_cli(capsys, "simulate", "--spring-k", "3600", "--zeta", "0.0075", "--format", "csv")
     header, row, end = out.split("\n")
-    assert header == (f"spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot,{OTHERS}") and end == ""
+    assert header == ",".join(("spring_k", "zeta", *CONTRACT, OTHERS)) and end == ""
     assert row.startswith("3600.0,0.0075,0.1134822")
 
 
@@ -77,7 +80,7 @@ def test_designs_file_round_trip(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "simulate", "--designs", str(path), "--format", "csv")
     assert code == 0
     lines = out.splitlines()
-    assert lines[0] == f"spring_k,zeta,max_height,sum_x,sum_xdot,sum_xa,sum_xadot,{OTHERS}"
+    assert lines[0] == ",".join(("spring_k", "zeta", *CONTRACT, OTHERS))
     assert len(lines) == 4
     sim = Simulator(MODEL, COMMAND)
     for line, (k, z) in zip(lines[1:], [(3600.0, 0.0075), (5760.0, 0.01), (0.0, 0.0)]):
@@ -89,8 +92,7 @@ def test_designs_file_round_trip(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "simulate", "--designs", str(path), "--format", "json")
     rows = json.loads(out)
     assert [r["spring_k"] for r in rows] == [3600.0, 5760.0, 0.0]
-    assert list(rows[0]) == ["spring_k", "zeta", "max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
-                             *OTHERS.split(",")]
+    assert list(rows[0]) == ["spring_k", "zeta", *CONTRACT, *OTHERS.split(",")]
 
 
 @pytest.mark.parametrize("args,contains", [

@@ -20,7 +20,7 @@ from pogo_cli.physics.scipy_reference import simulate_converged_segments
 from pogo_cli.tasks.control.env import ControlEnv
 from pogo_cli.tasks.control.task import ControlTask
 
-from clihelp import assert_usage_error, run_cli
+from clihelp import assert_simulate_text, assert_usage_error, run_cli
 
 A, V, LOW, HIGH = 63.2, 2.0, -0.008, 0.0
 
@@ -292,19 +292,20 @@ def test_simulate_actions_text_output_is_exact(capsys, tmp_path):
     commands = [-A] * 3 + [A] * 3 + [0.0] * 4 + [A] * 4 + [-A] * 4 + [0.0] * 82
     code, out, _ = run_cli(capsys, "simulate", "--actions", str(_actions_file(tmp_path, commands)))
     assert code == 0
-    assert out == (
-        "spring_k         5760 N/m\n"
-        "zeta             0.01\n"
-        "max_height       0.0139807569 m\n"
-        "sum_x            5.65866638 m\n"
-        "sum_xdot         -0.448018978 m/s\n"
-        "sum_xa           -7.03399198 m\n"
-        "sum_xadot        -7.99602217 m/s\n"
-        "apex_time        0.162 s\n"
-        "energy           0.211601785 J\n"
-        "peak_power       6.69598238 W\n"
-        "max_compression  0.00414247508 m\n"
-        "command_energy   1.5213504 J\n")
+    # The golden values; the lines, their order and padding follow the registry (physics.outcomes).
+    assert_simulate_text(out, {
+        "spring_k": "5760 N/m",
+        "zeta": "0.01",
+        "max_height": "0.0139807569 m",
+        "sum_x": "5.65866638 m",
+        "sum_xdot": "-0.448018978 m/s",
+        "sum_xa": "-7.03399198 m",
+        "sum_xadot": "-7.99602217 m/s",
+        "apex_time": "0.162 s",
+        "energy": "0.211601785 J",
+        "peak_power": "6.69598238 W",
+        "max_compression": "0.00414247508 m",
+        "command_energy": "1.5213504 J"})
 
 
 @pytest.mark.parametrize("content, message", [

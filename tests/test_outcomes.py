@@ -83,21 +83,36 @@ def _differences(cmd, k, z):
 # -- the outcomes module ------------------------------------------------------------------------
 
 
+#: The outcomes stored data, presets and the JSON contract name since release 0.5, with their units:
+#: each must keep its name and unit (a new outcome may come anywhere after them).
+RELEASED = {"max_height": "m", "apex_time": "s", "energy": "J", "peak_power": "W", "max_compression": "m",
+            "command_energy": "J", "sum_x": "m", "sum_xdot": "m/s", "sum_xa": "m", "sum_xadot": "m/s"}
+
+
 def test_names_units_and_columns():
-    assert NAMES == ("max_height", "apex_time", "energy", "peak_power", "max_compression",
-                     "command_energy", "sum_x", "sum_xdot", "sum_xa", "sum_xadot")
-    assert [UNITS[n] for n in NAMES] == ["m", "s", "J", "W", "m", "J", "m", "m/s", "m", "m/s"]
-    assert all(meaning for _, _, meaning in OUTCOMES)
-    assert SUM_NAMES == NAMES[6:]
+    # The columns are the registry's rows, in order (the kernels write them so).
+    assert NAMES == tuple(name for name, _, _ in OUTCOMES) and len(set(NAMES)) == len(NAMES)
+    assert UNITS == {name: unit for name, unit, _ in OUTCOMES}
+    assert all(name.isidentifier() and unit and meaning for name, unit, meaning in OUTCOMES)
+    assert {name: UNITS.get(name) for name in RELEASED} == RELEASED
+    assert NAMES[0] == "max_height"  # the column heights and the stored height read
+    assert SUM_NAMES == ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")  # eq. 4's, the observation's order
+
+
+def test_every_outcome_has_a_tolerance_against_scipy():
+    # A new outcome (docs/architecture.md, "Add an outcome") is compared with the scipy reference
+    # too: give it a tolerance here, in its unit.
+    assert set(TOLERANCE) == set(NAMES)
 
 
 def test_outcomes_container():
     values = np.arange(2 * len(NAMES), dtype=float).reshape(2, len(NAMES))
     out = Outcomes(values)
+    sum_x = NAMES.index("sum_x")
     assert len(out) == 2
-    np.testing.assert_array_equal(out["energy"], values[:, 2])
+    np.testing.assert_array_equal(out["energy"], values[:, NAMES.index("energy")])
     np.testing.assert_array_equal(out.heights, values[:, 0])
-    np.testing.assert_array_equal(out.sums, values[:, 6:])
+    np.testing.assert_array_equal(out.sums, values[:, [NAMES.index(name) for name in SUM_NAMES]])
     assert out.row(1) == dict(zip(NAMES, values[1].tolist()))
     assert all(type(v) is float for v in out.row(0).values())
     np.testing.assert_array_equal(out.take([1]).values, values[1:])
@@ -106,10 +121,10 @@ def test_outcomes_container():
     assert len(Outcomes.stack([])) == 0
     with pytest.raises(KeyError, match="unknown outcome 'height'; valid: max_height, apex_time"):
         out["height"]
-    with pytest.raises(ValueError, match=r"\(n, 10\)"):
+    with pytest.raises(ValueError, match=rf"\(n, {len(NAMES)}\)"):
         Outcomes(np.zeros((2, 3)))
     out.sums[:] = -1.0  # a copy: the sums of eq. 4 cannot be changed through it
-    assert out.values[0, 6] == 6.0
+    assert out.values[0, sum_x] == float(sum_x)
 
 
 # -- against scipy ------------------------------------------------------------------------------

@@ -36,8 +36,10 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from pogo_cli.core.rewards import CONTROL_ALIASES, identity_spelling
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
+from pogo_cli.physics.outcomes import NONNEGATIVE_NAMES as OUTCOME_NONNEGATIVE
 from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
 from pogo_cli.tasks import TASKS, is_codesign, task_kind
 
@@ -264,8 +266,9 @@ class OutcomeReward(_Section):
         return self
 
 
-#: Outcomes that are never negative (a time, a compression, a max or an integral of an absolute value).
-NONNEGATIVE_OUTCOMES = ("apex_time", "energy", "peak_power", "max_compression", "command_energy")
+#: Outcomes that are never negative (a time, a compression, a max or an integral of an absolute value):
+#: the registry's (physics.outcomes).
+NONNEGATIVE_OUTCOMES = OUTCOME_NONNEGATIVE
 
 
 class ParetoReward(_Section):
@@ -627,7 +630,7 @@ class ControlConfig(_Section):
     actuator_start_training: Literal["fixed", "uniform"]  # uniform: anywhere in the travel
     rod_start: Literal["rest", "static"]                # x = 0, or the static compression -m_t g / k
     landings: Optional[Int] = Field(ge=1, le=1000)      # end after this many landings (None: never)
-    reward: Literal["max_height", "height", "efficiency", "apex"]
+    reward: Literal["max_height", "step_height", "efficiency", "apex"]  # core.rewards.CONTROL_REWARDS
     height_scale: Real = Field(gt=0.0, le=100.0)        # m, the observation's unit of rod height
     observe_design: bool                                 # append the design's normalised variables
     # Model keys (ModelConfig's names and units) that only the control task applies over
@@ -645,6 +648,12 @@ class ControlConfig(_Section):
         if isinstance(values, Mapping) and "model" not in values:
             return {**values, "model": {}}
         return values
+
+    @field_validator("reward", mode="before")
+    @classmethod
+    def _old_reward_spelling(cls, value: Any) -> Any:
+        # control.reward=height (0.7 to 0.9) is today's step_height: one name, one meaning.
+        return CONTROL_ALIASES.get(value, value) if isinstance(value, str) else value
 
     @field_validator("model", mode="before")
     @classmethod
@@ -985,7 +994,8 @@ class PogoConfig(_Section):
         if is_codesign(self):
             return f"codesign-{self.codesign.name}-{self.space.name}-{self.control.name}-{self.agent.name}"
         if task_kind(self).controls:
-            return f"control-{self.control.name}-{self.control.reward}-{self.agent.name}"
+            reward = identity_spelling(self.control.reward)  # the name stored experiments were given
+            return f"control-{self.control.name}-{reward}-{self.agent.name}"
         return f"{self.space.name}-{self.reward.name}-{self.agent.name}"
 
 

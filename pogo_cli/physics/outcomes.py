@@ -44,6 +44,11 @@ COLUMN: dict[str, int] = {name: i for i, name in enumerate(NAMES)}
 #: eq. 4's sums, in the observation's order (x, xdot, x_a, xdot_a).
 SUM_NAMES: tuple[str, ...] = ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")
 
+#: Outcomes that are never negative (a time, a compression, a max or an integral of an absolute
+#: value): a multi-objective reward that minimises one needs a hypervolume reference above 0
+#: (config.schema). A new outcome that is never negative is named here too.
+NONNEGATIVE_NAMES: tuple[str, ...] = ("apex_time", "energy", "peak_power", "max_compression", "command_energy")
+
 _SUM_COLUMNS = [COLUMN[name] for name in SUM_NAMES]
 
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pogo_cli.core.rewards import control_reward_unit
 from pogo_cli.config import stored_configs
+from pogo_cli.core.rewards import control_reward_unit
 from pogo_cli.errors import RuntimeFault
 
 
