@@ -8,17 +8,19 @@ library, so its handler is in place before any of that.
 
 from __future__ import annotations
 
+import sys
+
+from pogo_cli import signals
+
 
 def main() -> None:
-    from pogo_cli import signals
-
     signals.install()
     try:
         signals.quiet_logged_stops()
+        # The CLI (typer, click, rich) only once the handler is in place: a Ctrl-C while it is
+        # imported is then reported in one line, not as a traceback.
         from pogo_cli.cli.main import main as cli_main
     except KeyboardInterrupt as stop:  # while the CLI itself was being imported
-        import sys
-
         signals.ignore()
         name = getattr(stop, "signal_name", "SIGINT")
         sys.stderr.write(f"pogo: interrupted ({name})\n")

@@ -199,6 +199,7 @@ def _render_float_table(columns: Sequence[str], table, fmt: str, keep_nonfinite:
     writes float.__repr__); a non-finite one is blank in csv (inf/nan with ``keep_nonfinite``)
     and sends json to the row-by-row path.
     """
+    # numpy only for an array table: the CLI imports this module for `pogo --help`, never numpy.
     import numpy as np
 
     n, width = table.shape
@@ -229,6 +230,7 @@ def _repr_cells(table) -> list[str]:
     constant, a time on the 1 ms grid) formats each distinct value once;
     values are told apart by their bits, so 0.0 and -0.0 stay apart.
     """
+    # numpy only for an array table: the CLI imports this module for `pogo --help`, never numpy.
     import numpy as np
 
     n, width = table.shape

@@ -6,6 +6,8 @@ in a source checkout (editable install) they sit beside it.
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -32,9 +34,6 @@ def cache_dir() -> Path | None:
     """pogo's cache folder (composed configs): ``$POGO_CACHE_DIR``, else the user's cache
     folder (``$XDG_CACHE_HOME/pogo``, ``~/.cache/pogo``; ``%LOCALAPPDATA%\\pogo\\cache`` on
     Windows). ``POGO_CACHE_DIR=`` (empty) turns caching off: None."""
-    import os
-    import sys
-
     given = os.environ.get("POGO_CACHE_DIR")
     if given is not None:
         return Path(given) if given else None

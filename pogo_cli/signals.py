@@ -98,6 +98,8 @@ def quiet_logged_stops() -> None:
     """Give each of RERAISING_LOGGERS the handler Python's last resort would be (stderr, WARNING
     and above, the bare message), minus the records about a Stop. Idempotent. Called by the
     entry point after :func:`install`, where a Stop during the import of logging is reported."""
+    # logging only here, after install(): this module is imported before any handler is in
+    # place, and a Ctrl-C while logging is imported must be reported in one line.
     import logging
 
     for name in RERAISING_LOGGERS:

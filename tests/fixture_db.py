@@ -51,7 +51,7 @@ def add_controller(store, *overrides: str) -> None:
     ``overrides`` go to its config (``control.reward=height``)."""
     from pogo_cli.core.results import Recommendation
     from pogo_cli.physics.outcomes import NAMES
-    from pogo_cli.tasks.control.truth import TrajectoryOptimum
+    from pogo_cli.tasks.control.truth import trajectory
 
     # A PPO rollout (n_steps) that fits the 3 episodes of 100 steps: pogo refuses one that never updates.
     spec = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50", "seeds.count=2",
@@ -77,5 +77,4 @@ def add_controller(store, *overrides: str) -> None:
             rollout=series))
     pumping = np.array(([-63.2] * 6 + [63.2] * 11 + [-63.2] * 40 + [63.2] * 3 + [-63.2] * 40), dtype=float)
     best = task.rollout(pumping)
-    store.write_trajectory_optimum(task, TrajectoryOptimum(pumping, best.episode_return, best.outcomes["max_height"],
-                                                           "hand", 1, 0.1))
+    store.write_truth(trajectory(task, pumping, best.episode_return, best.outcomes["max_height"], "hand", 1, 0.1))

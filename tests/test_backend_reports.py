@@ -17,7 +17,7 @@ from pogo_cli.config.loader import load
 from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.reports import build
 from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import METHOD, Optimum
+from pogo_cli.tasks.design.truth import METHOD, optimum
 
 import fixture_db
 from clihelp import run_cli
@@ -33,14 +33,14 @@ def databases(tmp_path_factory, pg_server):
 
     path = tmp_path_factory.mktemp("backends") / "reports.db"
     store = fixture_db.build(path)
-    store.write_optimum(load_problem(["space=narrow"]),
-                        Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172, "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=narrow"]), {"spring_k": 3605.0, "zeta": 0.0}, 0.1172, 0.1172,
+                              "hand", 10, 0.5))
     # Under the search's own method name and with its design's own height, so that `pogo optimum`
     # reuses it (no 30 s search; one whose design does not give its value is searched again).
     from pogo_cli.tasks.design.truth import current_value
 
     codesign = load_problem(["space=codesign"])
-    store.write_optimum(codesign, current_value(codesign, Optimum(dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
+    store.write_truth(current_value(codesign, optimum(codesign, dict(CODESIGN), 0.0, 0.0, METHOD, 10, 0.5)))
     store.close()
     from pogo_cli.experiments import orchestrate
     from pogo_cli.experiments import sweep as sweeps
@@ -55,7 +55,7 @@ def databases(tmp_path_factory, pg_server):
         orchestrate.run_experiment(build_run_spec([*mo, "agent=random", "seeds.count=2", "episodes=10",
                                                    "n_jobs=1"]), store, progress=False)
         problem = load_problem(mo)
-        store.write_front(problem, front.find_reference_front(problem, points=2, grid=21, popsize=5, maxiter=5))
+        store.write_truth(front.find_reference_front(problem, points=2, grid=21, popsize=5, maxiter=5))
         # narrow-height-td3's twin on the other TD3 backend: the backends table.
         other = "sb3" if load([]).agent.backend == "fused" else "fused"
         orchestrate.run_experiment(build_run_spec([f"agent.backend={other}", "seeds.count=2",
@@ -67,18 +67,18 @@ def databases(tmp_path_factory, pg_server):
         control = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",
                                   "agent.n_epochs=2", "episodes=3", "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(control, store, progress=False)
-        store.write_trajectory_optimum(control.control, find_trajectory_optimum(
-            control.control, restarts=2, max_restarts=2, de_evaluations=600, switch_evaluations=100,
+        store.write_truth(find_trajectory_optimum(
+            control.task, restarts=2, max_restarts=2, de_evaluations=600, switch_evaluations=100,
             period_evaluations=800))
         # A co-design experiment and its joint optimum (which weighs the stored results): the
         # codesign table and figures.
         from test_codesign import method_overrides
 
-        from pogo_cli.tasks.codesign.truth import stored_or_found as joint_optimum
+        from pogo_cli.core.truth import stored_or_found as joint_optimum
 
         codesign = build_run_spec([*method_overrides("as-action"), "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(codesign, store, progress=False)
-        joint_optimum(codesign.codesign, store, outer_popsize=2, outer_generations=1, inner_evaluations=300,
+        joint_optimum(codesign.task, store, outer_popsize=2, outer_generations=1, inner_evaluations=300,
                       polish_evaluations=2, finalists=1, outer_restarts=1, restarts=1, max_restarts=1,
                       de_evaluations=500, switch_evaluations=50, period_evaluations=200,
                       screen_evaluations=200, screened=1)
@@ -191,10 +191,12 @@ def test_pogo_optimum_prints_the_design_in_the_spaces_order_on_both(databases, c
 def test_a_stored_design_missing_a_variable_is_a_runtime_fault():
     from pogo_cli.errors import RuntimeFault
 
-    found = Optimum({"spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0)
+    narrow = load_problem(["space=narrow"])
+    found = optimum(narrow, {"spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0)
     with pytest.raises(RuntimeFault, match=r"variables \['spring_k'\], not the space's \['spring_k', 'zeta'\]"):
         found.values(["spring_k", "zeta"])
-    assert Optimum({"zeta": 2.0, "spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0).values(["spring_k", "zeta"]) == [1.0, 2.0]
+    assert optimum(narrow, {"zeta": 2.0, "spring_k": 1.0}, 0.1, 0.1, "hand", 1, 0.0).values(["spring_k", "zeta"]) == \
+        [1.0, 2.0]
 
 
 def test_no_message_prints_a_servers_password(pg_server, tmp_path, capsys):

@@ -8,11 +8,12 @@ import pytest
 from test_codesign import method_overrides
 
 from pogo_cli.config.loader import load
+from pogo_cli.core.truth import stored_or_found
 from pogo_cli.store import Store
 from pogo_cli.tasks.codesign.problem import CodesignProblem
-from pogo_cli.tasks.codesign.truth import JointOptimum, find_joint_optimum, stored_or_found
+from pogo_cli.tasks.codesign.truth import find_joint_optimum, joint
 from pogo_cli.tasks.design.problem import DesignProblem
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum as design_optimum
 
 from clihelp import run_cli
 
@@ -21,15 +22,19 @@ SMALL = dict(outer_popsize=2, outer_generations=2, inner_evaluations=1000, polis
              switch_evaluations=50, period_evaluations=400, screen_evaluations=300, screened=2)
 
 
+def _stored_joint(store, problem):
+    return store.find_truth("joint", problem.config_hash, names=problem.names, steps=problem.episode_steps)
+
+
 def test_the_joint_optimum_beats_every_design_it_tried_and_says_when_it_is_bounded():
     cfg = load(["task=control", "codesign=nested", "space=spring"])
     problem = CodesignProblem.from_config(cfg)
     found = find_joint_optimum(problem, **SMALL)
-    task = problem.task(found.design)
+    task = problem.task(found.vector)
     replay = task.rollout(found.commands)
     assert replay.episode_return == found.value and replay.outcomes["max_height"] == found.height
-    assert 0.0 <= found.design[0] <= 11520.0
-    assert found.bounded_by(problem) == problem.bounds_hit(found.design)
+    assert 0.0 <= found.vector[0] <= 11520.0
+    assert found.bounded_by(problem) == problem.bounds_hit(found.vector)
     # On (within 0.1 % of the range of) the high bound, the optimum says it is bounded; the low bound
     # 0 N/m is the physical one and never reported.
     assert problem.bounds_hit([11520.0]) == problem.bounds_hit([11509.0]) == ["spring_k high (11520 N/m)"]
@@ -54,7 +59,7 @@ def test_the_joint_optimum_is_stored_reused_and_beaten_by_a_stored_result(tmp_pa
         again, status = stored_or_found(problem, store, **SMALL)
         assert status == "reused" and again.value == first.value
         np.testing.assert_array_equal(again.commands, first.commands)
-        np.testing.assert_array_equal(again.design, first.design)
+        np.testing.assert_array_equal(again.vector, first.vector)
         # Another method's problem (same space, model and control) shares it.
         other = CodesignProblem.from_config(load(["task=control", "codesign=as-action", "space=spring"]))
         assert other.config_hash == problem.config_hash
@@ -84,16 +89,16 @@ def codesign_db(tmp_path_factory):
         # best episode makes "within 1 %" reachable and "within 0.1 %" not.
         design = np.array([5760.0, 0.01])
         commands = np.zeros(100)
-        optimum = JointOptimum(design, commands, top * 1.005, top * 1.005,
-                               "de design x de bang-bang + polish, restarts (test)", 1, 0.0,
-                               (top * 1.005, top * 1.004), (top * 1.005, top * 1.003))
-        assert store.write_joint_optimum(problem, optimum)
+        optimum = joint(problem, design, commands, top * 1.005, top * 1.005,
+                        "de design x de bang-bang + polish, restarts (test)", 1, 0.0,
+                        (top * 1.005, top * 1.004), (top * 1.005, top * 1.003))
+        assert store.write_truth(optimum)
         narrow = DesignProblem.from_config(cfg)
         from pogo_cli.tasks.design.truth import current_value
 
         # The search's method and its design's own height: `pogo optimum` reuses it as it is.
-        store.write_optimum(narrow, current_value(narrow, Optimum({"spring_k": 3605.29, "zeta": 0.0}, 0.0, 0.0,
-                                                                  "differential_evolution+nelder-mead x4", 1, 0.0)))
+        store.write_truth(current_value(narrow, design_optimum(narrow, {"spring_k": 3605.29, "zeta": 0.0}, 0.0, 0.0,
+                                                              "differential_evolution+nelder-mead x4", 1, 0.0)))
         assert heights.max() <= top * 1.005
     finally:
         store.close()
@@ -110,7 +115,7 @@ def test_codesign_table_against_hand_computations(codesign_db, capsys):
                        "stutter command, optimum of space=narrow"]
     store = Store.open(path)
     try:
-        optimum = store.find_joint_optimum(problem)
+        optimum = _stored_joint(store, problem)
         runs = store.finished_runs()
         recs = store.recommendation_frame(runs.experiment_id.unique())
         long = store.episode_values(kinds=["outcome", "episode"], names=["max_height", "budget_spent"])
@@ -218,9 +223,9 @@ def test_a_final_rollout_above_the_joint_optimum_fails_loudly(codesign_db, capsy
     shutil.copy(path, copy)
     store = Store.open(copy)
     try:
-        stored = store.find_joint_optimum(problem)
-        low = JointOptimum(stored.design, stored.commands, 1e-6, 1e-6, stored.method, 1, 0.0)
-        store.write_joint_optimum(problem, low, replace=True)
+        stored = _stored_joint(store, problem)
+        low = joint(problem, stored.vector, stored.commands, 1e-6, 1e-6, stored.method, 1, 0.0)
+        store.write_truth(low, replace=True)
     finally:
         store.close()
     code, out, err = run_cli(capsys, "report", "--table", "codesign", "--db", copy)
@@ -233,11 +238,11 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
     assert code == 0, err
     store = Store.open(path)
     try:
-        stored = store.find_joint_optimum(problem)
+        stored = _stored_joint(store, problem)
     finally:
         store.close()
     jump = DesignProblem.from_config(load([])).simulate([3605.29, 0.0]).outcomes["max_height"]
-    end = problem.task(stored.design).rollout(stored.commands)
+    end = problem.task(stored.vector).rollout(stored.commands)
     assert not end.rising_at_end and stored.uncertainty == pytest.approx(stored.value * 0.001 / 1.005, rel=1e-9)
     assert out.splitlines() == [
         "joint optimum of space narrow x open-loop trajectory on control pogo, reward max_height: de design x "

@@ -6,6 +6,7 @@ import sqlite3
 import numpy as np
 import pytest
 
+from pogo_cli.core.truth import stored_or_found
 from pogo_cli.store import Store
 from pogo_cli.tasks.control import truth
 
@@ -110,7 +111,7 @@ def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_
     fixture_db.add_controller(fixture_store)  # rollouts of 0.0073 and 0.0158 m
     fixture_store.close()
     task = ControlTask.from_config(load(["task=control"]))
-    idle = truth.TrajectoryOptimum(np.zeros(100), 0.0, 0.0, truth.METHOD, 1, 0.0)  # a search that found nothing
+    idle = truth.trajectory(task, np.zeros(100), 0.0, 0.0, truth.METHOD, 1, 0.0)  # a search that found nothing
     monkeypatch.setattr(truth, "find_trajectory_optimum", lambda task: idle)
     store = Store.open(str(db))
     try:
@@ -119,7 +120,7 @@ def test_a_search_weighs_the_stored_rollouts_and_keeps_a_better_one(capsys, tmp_
             # which an optimum of an older search is judged by again.
             conn.execute("UPDATE optima SET value = -1.0")
             conn.execute("UPDATE optimum_points SET value = 0.0 WHERE kind = 'command'")
-        found, status = truth.stored_or_found(task, store, refresh=True)
+        found, status = stored_or_found(task, store, refresh=True)
         rollouts = store.controller_commands(task)
     finally:
         store.close()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pogo_cli.config.loader import load
+from pogo_cli.core.truth import stored_or_found
 from pogo_cli.physics.params import Design
 from pogo_cli.tasks.control import truth
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
@@ -170,7 +171,7 @@ def test_more_restarts_run_until_the_best_agree(monkeypatch):
     # 1.0, 0.5, 0.9 do not agree; with 0.99999999 the best three (1.0, 0.99999999, 0.9) still do
     # not; with the second 1.0 they do (relative spread 1e-8 <= 1e-6).
     assert found == [1.0, 0.5, 0.9, 0.99999999, 1.0]
-    optimum = truth.TrajectoryOptimum(np.zeros(4), 1.0, 1.0, truth.METHOD, 5, 0.0, tuple(found), tuple(found))
+    optimum = truth.trajectory(_task(), np.zeros(4), 1.0, 1.0, truth.METHOD, 5, 0.0, tuple(found), tuple(found))
     assert optimum.uncertainty == pytest.approx(1e-8, abs=1e-15) and optimum.agreeing == 3
 
 
@@ -180,14 +181,14 @@ def test_a_stored_optimum_keeps_its_restarts_and_an_older_one_is_flagged(tmp_pat
     task = _task()
     store = Store.open(str(tmp_path / "restarts.db"))
     try:
-        optimum = truth.TrajectoryOptimum(np.full(task.steps, 1.5), 0.2, 0.2, truth.METHOD, 3, 1.0,
+        optimum = truth.trajectory(task, np.full(task.steps, 1.5), 0.2, 0.2, truth.METHOD, 3, 1.0,
                                           (0.2, 0.19, 0.18), (0.2, 0.19, 0.17))
-        assert store.write_trajectory_optimum(task, optimum)
-        stored = store.find_trajectory_optimum(task)
+        assert store.write_truth(optimum)
+        stored = store.find_truth("trajectory", task.config_hash, steps=task.steps)
         assert stored.restart_values == (0.2, 0.19, 0.18) and stored.restart_heights == (0.2, 0.19, 0.17)
         assert stored.uncertainty == pytest.approx(0.02) and stored.height_uncertainty == pytest.approx(0.03)
         assert stored.current
-        older = truth.TrajectoryOptimum(np.zeros(task.steps), 0.1, 0.1, "cma-es ipop + de bang-bang (best: x)", 1, 0.0)
+        older = truth.trajectory(task, np.zeros(task.steps), 0.1, 0.1, "cma-es ipop + de bang-bang (best: x)", 1, 0.0)
         assert not older.current and np.isnan(older.uncertainty)
     finally:
         store.close()
@@ -217,9 +218,9 @@ def test_the_nominal_trajectory_optimum_converges_and_no_single_period_change_be
     task = _task()
     store = Store.open(str(tmp_path / "nominal.db"))
     try:  # the optimum as `pogo optimum task=control` stores it, read back
-        found, status = truth.stored_or_found(task, store)
+        found, status = stored_or_found(task, store)
         assert status == "stored"
-        found = store.find_trajectory_optimum(task)
+        found = store.find_truth("trajectory", task.config_hash, steps=task.steps)
     finally:
         store.close()
     # The independent search of issue 25 reached 1.2 mm above 0.8.0's 0.23389 m.

@@ -123,7 +123,8 @@ def _best_heights(problem, objectives, caps):
 
 def test_the_reference_front_is_non_dominated_and_beats_the_grid_at_every_energy():
     problem = load_problem(["reward=height-energy"])
-    found = front.find_reference_front(problem, points=4, popsize=6, maxiter=25, grid=41)
+    truth = front.find_reference_front(problem, points=4, popsize=6, maxiter=25, grid=41)
+    found = truth.front
     directions = problem.reward.directions
     assert pareto.non_dominated(found.objectives, directions).all()
     # Each point's objectives are what the problem gives its design.
@@ -139,10 +140,10 @@ def test_the_reference_front_is_non_dominated_and_beats_the_grid_at_every_energy
     # Without the grid (as in N-D), the epsilon-constraint series alone comes within 0.5 mm of
     # the grid at each cap (measured: at worst 0.26 mm below, up to 2 mm above).
     alone = front.find_reference_front(problem, points=6, popsize=10, maxiter=60, grid=None)
-    assert (_best_heights(problem, alone.objectives, caps) >= _best_heights(problem, values, caps) - 5e-4).all()
+    assert (_best_heights(problem, alone.front.objectives, caps) >= _best_heights(problem, values, caps) - 5e-4).all()
     assert alone.method == "epsilon-constraint x6 (differential_evolution, popsize 10, maxiter 60)"
     assert found.hypervolume == pareto.hypervolume(found.objectives, np.array([0.0, 0.6]), directions)
-    assert found.method.startswith("grid 41x41 + epsilon-constraint x4")
+    assert truth.method.startswith("grid 41x41 + epsilon-constraint x4") and truth.value == found.hypervolume
 
 
 def test_pogo_optimum_stores_the_front_once_and_reuses_it(tmp_path, capsys, monkeypatch):
@@ -166,7 +167,8 @@ def test_pogo_optimum_stores_the_front_once_and_reuses_it(tmp_path, capsys, monk
     assert lines[2].split() == ["height", "(m)", "energy", "(J)", "spring_k", "(N/m)", "zeta"]
     store = Store.open_existing(db)
     try:
-        stored = store.find_front(load_problem(["reward=height-energy"]))
+        problem = load_problem(["reward=height-energy"])
+        stored = store.find_truth("front", problem.config_hash, names=problem.names, reward=problem.reward).front
     finally:
         store.close()
     np.testing.assert_array_equal(stored.objectives, points)

@@ -19,14 +19,14 @@ import pytest
 from pogo_cli.config.loader import load
 from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.reports import build
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum
 
 from clihelp import assert_usage_error, run_cli
 
 RUN_ALL = "pogo run -m space=narrow,broad reward=height,target"
 #: The max-height optimum of the narrow space (docs/usage/optimum.md), above every reward a sampler can find.
-NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
-                      0.11682895036833298, "hand", 10, 0.5)
+NARROW_BEST = optimum(load_problem(["space=narrow"]), {"spring_k": 3605.291416357425, "zeta": 0.0},
+                      0.11682895036833298, 0.11682895036833298, "hand", 10, 0.5)
 
 
 def _train(db: Path, *runs: list[str]) -> None:
@@ -128,7 +128,7 @@ def test_names_with_spaces_and_dots_are_still_fine(capsys):
 
 def _fake_find_optimum(spec, **_):
     design = {name: float(i + 1) for i, name in enumerate(spec.space.names)}
-    return Optimum(design, 0.125, float(spec.reward(0.125)), "fake", 42, 1.25)
+    return optimum(spec, design, 0.125, float(spec.reward(0.125)), "fake", 42, 1.25)
 
 
 def test_optimum_multirun_one_block_per_problem(capsys, tmp_path, monkeypatch):
@@ -234,9 +234,9 @@ def codesign_only_db(tmp_path):
 
     db = tmp_path / "c.db"
     store = Store.open(str(db))
-    store.write_optimum(load_problem(["space=codesign"]),
-                        Optimum({"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
-                                 "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=codesign"]),
+                              {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
+                               "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
     store.close()
     return db
 
@@ -340,7 +340,7 @@ def judged_db(samplers_db, tmp_path):
     db = tmp_path / "judged.db"
     shutil.copy(samplers_db, db)
     store = Store.open(str(db))
-    store.write_optimum(load_problem(["space=narrow"]), NARROW_BEST)
+    store.write_truth(NARROW_BEST)
     store.close()
     return db
 

@@ -27,13 +27,13 @@ from pogo_cli.reports.pareto import (
     reference_text,
     regret_bands,
 )
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum
 
 from clihelp import assert_usage_error, run_cli
 
 DIRECTIONS = ("maximize", "minimize")
-NARROW_BEST = Optimum({"spring_k": 3605.291416357425, "zeta": 0.0}, 0.11682895036833298,
-                      0.11682895036833298, "hand", 10, 0.5)
+NARROW_BEST = optimum(load_problem(["space=narrow"]), {"spring_k": 3605.291416357425, "zeta": 0.0},
+                      0.11682895036833298, 0.11682895036833298, "hand", 10, 0.5)
 
 
 # -- by hand -----------------------------------------------------------------------------------
@@ -140,7 +140,7 @@ def dbs(tmp_path_factory):
     from pogo_cli.store import Store
 
     store = Store.open(mixed)
-    store.write_optimum(load_problem(["space=narrow"]), NARROW_BEST)
+    store.write_truth(NARROW_BEST)
     store.close()
     return paths
 
@@ -159,7 +159,8 @@ def _by_hand(db):
             mine = long[long.experiment_id == exp.id]
             seeds = {int(run): g.pivot(index="episode", columns="name", values="value")[["height", "energy"]]
                      .to_numpy() for run, g in mine.groupby("run_id")}
-            found[exp["name"]] = (exp.config, seeds, store.find_front(problem))
+            found[exp["name"]] = (exp.config, seeds, store.find_truth("front", problem.config_hash, names=problem.names,
+                                                                      reward=problem.reward).front)
         return found
     finally:
         store.close()

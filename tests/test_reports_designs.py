@@ -6,7 +6,7 @@ import pytest
 
 from pogo_cli.config.loader import load
 from pogo_cli.config.loader import load_problem as load_problem
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum
 
 import fixture_db
 from clihelp import run_cli
@@ -17,8 +17,8 @@ def db(tmp_path_factory):
     path = tmp_path_factory.mktemp("designs") / "fixture.db"
     store = fixture_db.build(path)
     # A hand-made optimum for the narrow space with the max-height reward only.
-    store.write_optimum(load_problem(["space=narrow"]),
-                        Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=narrow"]), {"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168,
+                              "hand", 10, 0.5))
     store.close()
     return path
 
@@ -61,11 +61,11 @@ def test_codesign_jump_needs_both_optima_and_names_the_command(db, capsys, tmp_p
 def test_codesign_jump_draws_the_co_designed_command_against_the_papers(capsys, tmp_path):
     path = tmp_path / "o.db"
     store = fixture_db.build(path)
-    store.write_optimum(load_problem(["space=narrow"]),
-                        Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
-    store.write_optimum(load_problem(["space=codesign"]),
-                        Optimum({"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
-                                 "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=narrow"]), {"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168,
+                              "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=codesign"]),
+                              {"spring_k": 11520.0, "zeta": 0.0, "pause": 0.229, "stroke_down": 0.008,
+                               "stroke_up": 0.008}, 0.1396, 0.1396, "hand", 10, 0.5))
     store.close()
     code, out, err = run_cli(capsys, "report", "--figure", "codesign-jump", "--out", str(tmp_path / "f"),
                              "--db", str(path))

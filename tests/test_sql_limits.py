@@ -14,7 +14,7 @@ import pytest
 
 from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.store import readonly
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum
 
 import fixture_db
 from clihelp import assert_usage_error, run_cli
@@ -25,8 +25,8 @@ READ_ONLY = " is not allowed (pogo sql is read-only)\n"
 
 def _build(url):
     store = fixture_db.build(url)
-    store.write_optimum(load_problem(["space=narrow"]),
-                        Optimum({"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168, "hand", 10, 0.5))
+    store.write_truth(optimum(load_problem(["space=narrow"]), {"spring_k": 3605.0, "zeta": 0.0}, 0.1168, 0.1168,
+                              "hand", 10, 0.5))
     store.close()
     return url
 

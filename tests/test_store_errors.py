@@ -20,7 +20,7 @@ from pogo_cli.errors import RuntimeFault
 from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.experiments.sweep import sweep_spec
 from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import Optimum
+from pogo_cli.tasks.design.truth import optimum
 
 from clihelp import run_cli
 
@@ -33,8 +33,8 @@ def _result(seed: int, episodes: int = 3) -> SeedResult:
                       np.full(episodes, 0.1), np.zeros((episodes, 4)), t, t, 1.0)
 
 
-def _optimum(value: float) -> Optimum:
-    return Optimum({"spring_k": 6000.0, "zeta": 0.01}, 0.1, value, "test", 10, 0.5)
+def _optimum(value: float, space: str = "narrow"):
+    return optimum(load_problem([f"space={space}"]), {"spring_k": 6000.0, "zeta": 0.01}, 0.1, value, "test", 10, 0.5)
 
 
 def _refuse(path, table: str, event: str = "INSERT") -> None:
@@ -60,7 +60,7 @@ def stored(tmp_path):
     assert store.write_seed(record.id, _result(1042))
     small = sweep_spec(["space=narrow"], 2)
     store.write_sweep(small, [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0], [0.1, 0.2, 0.3, 0.4], 0.1)
-    store.write_optimum(load_problem(["space=narrow"]), _optimum(0.5))
+    store.write_truth(_optimum(0.5))
     yield path, store, record
     store.close()
 
@@ -78,10 +78,10 @@ def test_every_write_is_one_line_naming_it_and_stores_nothing(stored):
                                                        [0.1] * 9, 0.1),
          "sweep of space narrow at resolution 3: could not be stored (IntegrityError: no writes here); "
          "nothing of it was stored"),
-        ("optima", "INSERT", lambda: store.write_optimum(load_problem(["space=broad"]), _optimum(0.5)),
+        ("optima", "INSERT", lambda: store.write_truth(_optimum(0.5, "broad")),
          "optimum of space broad (reward height): could not be stored (IntegrityError: no writes here); "
          "nothing of it was stored"),
-        ("optima", "UPDATE", lambda: store.replace_optimum(narrow, _optimum(0.9)),
+        ("optima", "UPDATE", lambda: store.write_truth(_optimum(0.9), replace=True),
          "better optimum of space narrow (reward height): could not be stored (IntegrityError: no writes "
          "here); nothing of it was stored; the stored optimum is kept"),
     ]
@@ -92,7 +92,7 @@ def test_every_write_is_one_line_naming_it_and_stores_nothing(stored):
             write()
         assert str(info.value) == message
         assert _tables(path) == before, table
-    assert store.find_optimum(narrow.config_hash).value == 0.5
+    assert store.find_truth("optimum", narrow.config_hash).value == 0.5
 
 
 @pytest.mark.parametrize("table,write,message", [
@@ -169,7 +169,8 @@ def test_pogo_optimum_that_cannot_be_stored(capsys, stored, monkeypatch):
     import pogo_cli.tasks.design.truth
 
     path, store, _ = stored
-    monkeypatch.setattr(pogo_cli.tasks.design.truth, "find_optimum", lambda spec, **_: _optimum(0.9))  # no search
+    monkeypatch.setattr(pogo_cli.tasks.design.truth, "find_optimum",
+                        lambda spec, **_: _optimum(0.9, spec.space.name))  # no search
     _refuse(path, "optima")
     before = _tables(path)
     err = _one_line_fault(capsys, "optimum", "space=broad", "--db", str(path))

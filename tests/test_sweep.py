@@ -73,7 +73,7 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
 
     from pogo_cli.config.loader import load_problem as load_problem
     from pogo_cli.store import Store
-    from pogo_cli.tasks.design.truth import Optimum, offer_optimum
+    from pogo_cli.tasks.design.truth import offer_optimum, optimum
 
     db = str(tmp_path / "t.db")
     code, out, err = run_cli(capsys, "sweep", "space=narrow", "--resolution", "21", "--format", "json",
@@ -90,16 +90,16 @@ def test_a_sweeps_refined_design_is_a_candidate_ground_truth(capsys, tmp_path):
     problem = load_problem(["space=narrow"])
     store = Store.open(db)
     try:
-        stored = store.find_optimum(problem.config_hash, problem.names)
+        stored = store.find_truth("optimum", problem.config_hash, names=problem.names)
         assert (stored.design, stored.method) == (
             {"spring_k": swept["refined"]["spring_k"], "zeta": swept["refined"]["zeta"]},
             "grid 21x21+nelder-mead")
         # One optimum per problem: a worse candidate is refused, a better one replaces it.
-        worse = Optimum({"zeta": 0.0, "spring_k": 5000.0}, 0.1, 0.1, "hand", 1, 0.0)
+        worse = optimum(problem, {"zeta": 0.0, "spring_k": 5000.0}, 0.1, 0.1, "hand", 1, 0.0)
         assert offer_optimum(problem, store, worse) == "kept"
-        better = Optimum({"zeta": 0.0, "spring_k": 3605.0}, 0.2, 0.2, "hand", 1, 0.0)
+        better = optimum(problem, {"zeta": 0.0, "spring_k": 3605.0}, 0.2, 0.2, "hand", 1, 0.0)
         assert offer_optimum(problem, store, better) == "replaced"
-        assert store.find_optimum(problem.config_hash, problem.names).value == 0.2
+        assert store.find_truth("optimum", problem.config_hash, names=problem.names).value == 0.2
     finally:
         store.close()
     # A sweep of a problem whose reward the grid does not rank by offers nothing.

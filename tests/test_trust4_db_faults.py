@@ -20,7 +20,7 @@ import pytest
 
 from pogo_cli.config.loader import load_problem as load_problem
 from pogo_cli.store import Store
-from pogo_cli.tasks.design.truth import METHOD, Optimum
+from pogo_cli.tasks.design.truth import METHOD, optimum
 
 from clihelp import run_cli
 
@@ -112,7 +112,7 @@ def unwritable(tmp_path):
     found = spec.evaluate(np.array([[3605.3, 0.0]]))
     height, value = float(found.heights[0]), float(spec.rewards(found)[0])
     store = Store.open(str(path))
-    store.write_optimum(spec, Optimum({"spring_k": 3605.3, "zeta": 0.0}, height, value, METHOD, 22154, 30.7))
+    store.write_truth(optimum(spec, {"spring_k": 3605.3, "zeta": 0.0}, height, value, METHOD, 22154, 30.7))
     store.close()
     reason = _make_unwritable(path)
     try:

@@ -346,16 +346,18 @@ def optimum(
     trajectories, beside the stutter command at its own optimum of the
     space; an optimum on a bound that is not a physical limit says so.
     """
+    import importlib
     import shlex
 
     from pogo_cli.config import loader as config
+    from pogo_cli.core.truth import stored_or_found
     from pogo_cli.store import Store
-    from pogo_cli.tasks.design import truth
+    from pogo_cli.tasks import task_kind
 
     overrides = overrides or []
     override_sets = config.expand_multirun(overrides, "problems") if multirun else [overrides]
     cfgs = config.validate_combinations("optimum", overrides, override_sets, config.load)  # all before any work
-    specs = [cfg if cfg.task == "control" else config.load_problem(cfg) for cfg in cfgs]
+    specs = [cfg if task_kind(cfg).controls else config.load_problem(cfg) for cfg in cfgs]
     opened = Store.open(db)
     store = opened if opened.read_only is None else _ReuseOnly(opened)
     results = []
@@ -363,53 +365,18 @@ def optimum(
         if refresh and opened.read_only is not None:
             raise opened.read_only_fault("--refresh searches again and stores what it finds")
         for i, (problem, spec) in enumerate(zip(override_sets, specs)):
-            if getattr(spec, "task", None) == "control" and spec.codesign.name != "none":
-                from pogo_cli.tasks.codesign.truth import ground_truth as joint_truth
-
-                found = joint_truth(spec, store, refresh=refresh)
-                if fmt is Format.json:
-                    result = _joint_optimum_json(spec, found)
-                    results.append({"overrides": problem, **result} if multirun else result)
-                    continue
-                block = _joint_optimum_text(spec, found)
-                if multirun:
-                    block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
-                sys.stdout.write(block)
-                sys.stdout.flush()
-                continue
-            if getattr(spec, "task", None) == "control":
-                from pogo_cli.tasks.control.truth import ground_truth as control_truth
-
-                found = control_truth(spec, store, refresh=refresh)
-                if fmt is Format.json:
-                    result = _control_optimum_json(found)
-                    results.append({"overrides": problem, **result} if multirun else result)
-                    continue
-                block = _control_optimum_text(spec, found)
-                if multirun:
-                    block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
-                sys.stdout.write(block)
-                sys.stdout.flush()
-                continue
-            found, status = truth.ground_truth(spec, store, refresh=refresh)
-            reused = status in ("reused", "kept")
-            if spec.reward.multi_objective and fmt is Format.json:
-                result = _front_json(spec, found, status)
-                results.append({"overrides": problem, **result} if multirun else result)
-                continue
-            if spec.reward.multi_objective:
-                block = _front_text(spec, found, status)
+            beside = None  # a control or joint optimum's references: the stutter, how it ends
+            if task_kind(spec).controls:  # the control task and co-design: a config, not a problem
+                truths = importlib.import_module(task_kind(spec).truth)
+                beside = truths.ground_truth(spec, store, refresh=refresh)
+                found, status = beside.optimum, beside.status
+            else:
+                found, status = stored_or_found(spec, store, refresh=refresh)
             if fmt is Format.json:
-                result = {
-                    "space": spec.space.name, "reward": spec.reward.name, "design": found.design,
-                    "max_height": found.height, "reward_value": found.value, "method": found.method,
-                    "evaluations": found.evaluations, "wall_s": found.wall_s, "reused": reused,
-                    "status": status,
-                }
+                result = _truth_json(spec, found, status, beside)
                 results.append({"overrides": problem, **result} if multirun else result)
                 continue
-            if not spec.reward.multi_objective:
-                block = _optimum_text(spec, found, status)
+            block = _truth_text(spec, found, status, beside)
             if multirun:  # each block says which problem it is, and they stream as they are solved
                 block = f"{chr(10) if i else ''}{shlex.join(['pogo', 'optimum', *problem])}\n{block}"
             sys.stdout.write(block)
@@ -425,7 +392,7 @@ class _ReuseOnly:
     and a problem whose optimum is not stored is refused before its search runs (the
     result could not be kept)."""
 
-    _FINDERS = ("find_optimum", "find_front", "find_trajectory_optimum", "find_joint_optimum")
+    _FINDERS = ("find_truth",)
 
     def __init__(self, store):
         self._store = store
@@ -445,188 +412,204 @@ class _ReuseOnly:
         return find
 
 
+#: What each kind's status says (core.truth.STATUSES), ``what`` naming it.
 _STATUS = {"reused": "reused stored {what}", "stored": "stored", "replaced": "replaced the stored {what}",
-           "kept": "the stored {what} is as good or better; kept"}
+           "kept": "the stored {what} is as good or better; kept",
+           "refreshed": "the stored {what} was stale under today's physics; searched again and replaced"}
 
-
-def _front_json(spec, front, status: str) -> dict:
-    """`pogo optimum --format json` of a multi-objective problem: its whole reference front."""
-    return {"space": spec.space.name, "reward": spec.reward.name, "method": front.method,
-            "evaluations": front.evaluations, "wall_s": front.wall_s, "status": status,
-            "reused": status in ("reused", "kept"), "hypervolume": front.hypervolume,
-            "reference_point": dict(zip(front.objective_names, front.reference)),
-            "front": [{"design": dict(zip(front.names, map(float, d))),
-                       "objectives": dict(zip(front.objective_names, map(float, o)))}
-                      for d, o in zip(front.designs, front.objectives)]}
-
-
-def _front_text(spec, front, status: str, shown: int = 9) -> str:
-    """`pogo optimum`'s text block for a multi-objective problem: the front's size, hypervolume
-    and ``shown`` of its points, evenly spread along it (all of them: --format json)."""
-    import numpy as np
-
-    from pogo_cli.physics.outcomes import UNITS
-
-    units = {o.name: UNITS[o.outcome] for o in spec.reward.objectives}
-    units.update({v.name: v.unit for v in spec.space.variables})
-    reference = ", ".join(f"{n} {v:g} {units[n]}" for n, v in zip(front.objective_names, front.reference))
-    lines = [f"reference front of {spec.space.name}, reward {spec.reward.name}: {front.method}, "
-             f"{front.evaluations} evaluations, {front.wall_s:.1f} s ({_STATUS[status].format(what='front')})",
-             f"{front.size} non-dominated points; hypervolume {front.hypervolume:.6g} against the reference "
-             f"point ({reference})"]
-    picks = np.unique(np.linspace(0, front.size - 1, min(shown, front.size)).round().astype(int))
-    names = [*front.objective_names, *front.names]
-    header = [f"{n} ({units[n]})" if units.get(n) not in ("-", "", None) else n for n in names]
-    rows = [[f"{v:.6g}" for v in (*front.objectives[i], *front.designs[i])] for i in picks]
-    widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
-    lines.append("  ".join(h.rjust(w) for h, w in zip(header, widths)))
-    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    return "\n".join(lines) + "\n"
-
-
-def _control_optimum_json(found) -> dict:
-    """`pogo optimum task=control --format json`: the trajectory optimum and the stutter beside it."""
-    best = found.optimum
-    return {"max_height": best.height, "reward_value": best.value, "commands": [float(u) for u in best.commands],
-            "stutter_max_height": found.stutter_height, "stutter_reward_value": found.stutter_value,
-            "gain_over_stutter": found.gain, "method": best.method, "evaluations": best.evaluations,
-            "wall_s": best.wall_s, "status": found.status, "reused": found.status in ("reused", "kept"),
-            **_truth_extras(found)}
+#: Per kind of ground truth: its header (``what`` it is called, what its cost counts, the label
+#: column's separator) and the order of its JSON keys.
+_LAYOUT = {
+    "optimum": dict(what="optimum", cost="evaluations", sep="  ",
+                    keys=("space", "reward", "design", "max_height", "reward_value", "method", "evaluations",
+                          "wall_s", "reused", "status")),
+    "front": dict(what="front", cost="evaluations", sep="  ",
+                  keys=("space", "reward", "method", "evaluations", "wall_s", "status", "reused", "hypervolume",
+                        "reference_point", "front")),
+    "trajectory": dict(what="optimum", cost="evaluations", sep=" ",
+                       keys=("max_height", "reward_value", "commands", "stutter_max_height", "stutter_reward_value",
+                             "gain_over_stutter", "method", "evaluations", "wall_s", "status", "reused")),
+    "joint": dict(what="optimum", cost="rollouts", sep=" ",
+                  keys=("space", "control", "design", "max_height", "reward_value", "bounded_by", "commands",
+                        "stutter_design", "stutter_max_height", "gain_over_stutter", "method", "evaluations",
+                        "wall_s", "status", "reused")),
+}
+#: The units of a control task's model design (a trajectory optimum's design).
+_MODEL_UNITS = {"spring_k": "N/m", "zeta": "-"}
 
 
 def _finite_or_none(value: float):
     return float(value) if math.isfinite(value) else None
 
 
-def _truth_extras(found) -> dict:
-    """The JSON keys every control and joint optimum shares: its uncertainty and how it ends."""
-    best = found.optimum
-    return {"uncertainty": _finite_or_none(best.uncertainty),
-            "max_height_uncertainty": _finite_or_none(best.height_uncertainty),
-            "restart_values": list(best.restart_values), "current_search": best.current,
-            "end_velocity": found.end_velocity, "rising_at_end": bool(found.rising_at_end),
-            "ballistic_apex": found.ballistic_apex}
+def _truth_json(spec, found, status: str, beside=None) -> dict:
+    """`pogo optimum --format json` of any ground truth (core.truth.GroundTruth): its fields, a
+    front's points, and ``beside`` (a control or joint optimum's references: the stutter command,
+    how its trajectory ends) where it has them."""
+    kind = found.kind
+    out = {"space": spec.space.name, "method": found.method,
+           "evaluations": found.evaluations, "wall_s": found.wall_s, "status": status,
+           "reused": status in ("reused", "kept")}
+    if kind in ("optimum", "front"):
+        out["reward"] = spec.reward.name
+    if kind == "front":
+        front = found.front
+        out.update({"hypervolume": front.hypervolume,
+                    "reference_point": dict(zip(front.objective_names, front.reference)),
+                    "front": [{"design": dict(zip(front.names, map(float, d))),
+                               "objectives": dict(zip(front.objective_names, map(float, o)))}
+                              for d, o in zip(front.designs, front.objectives)]})
+    else:
+        out.update({"design": dict(found.design), "max_height": found.height, "reward_value": found.value})
+    if found.commands is not None:
+        out["commands"] = [float(u) for u in found.commands]
+    if beside is not None:
+        gain = beside.gain
+        out.update({"stutter_max_height": beside.stutter_height, "gain_over_stutter": gain})
+        if kind == "joint":
+            out.update({"control": spec.control.name, "bounded_by": list(beside.bounded_by),
+                        "stutter_design": dict(zip(spec.space.variables, map(float, beside.stutter_design))),
+                        "gain_over_stutter": gain if math.isfinite(gain) else None})
+        else:
+            out["stutter_reward_value"] = beside.stutter_value
+    result = {key: out[key] for key in _LAYOUT[kind]["keys"]}
+    if beside is not None:  # every control and joint optimum: its uncertainty and how it ends
+        result.update({"uncertainty": _finite_or_none(found.uncertainty),
+                       "max_height_uncertainty": _finite_or_none(found.height_uncertainty),
+                       "restart_values": list(found.restart_values), "current_search": found.current,
+                       "end_velocity": beside.end_velocity, "rising_at_end": bool(beside.rising_at_end),
+                       "ballistic_apex": beside.ballistic_apex})
+    return result
 
 
-def _truth_lines(found, width: int) -> list[str]:
-    """The text lines every control and joint optimum shares: its uncertainty and how it ends."""
-    from pogo_cli.tasks.control.truth import AGREEING
+def _uncertainty_text(found) -> str:
+    """How sure a control or joint optimum's search is (core.truth.GroundTruth.uncertainty)."""
+    from pogo_cli.core.truth import AGREEING
 
-    best = found.optimum
-    if best.restart_values and math.isfinite(best.uncertainty):
-        n = len(best.restart_values)
-        m = len(getattr(best, "trajectory_values", ()))
-        if hasattr(best, "trajectory_values") and m == 0:
+    if found.restart_values and math.isfinite(found.uncertainty):
+        n, m = len(found.restart_values), len(found.trajectory_values)
+        if found.kind == "joint" and m == 0:
             how = f"the spread of its {n} outer restarts"
-        elif m:  # a joint optimum: two searches, two spreads
+        elif found.kind == "joint":  # two searches, two spreads
             how = (f"the larger of the spread of its {n} outer restarts and that of the best "
                    f"{min(m, AGREEING)} of its design's {m} trajectory restarts")
         else:
             how = f"the spread of the best {min(n, AGREEING)} of {n} independent restarts"
-        spread = (f"{best.uncertainty:.3g} in the reward, {best.height_uncertainty:.3g} m in max height "
-                  f"({how}: a regret below it is at the optimum)")
-    elif not best.current:
-        spread = "unknown: found by an older search; `--refresh` searches again"
+        return (f"{found.uncertainty:.3g} in the reward, {found.height_uncertainty:.3g} m in max height "
+                f"({how}: a regret below it is at the optimum)")
+    if not found.current:
+        return "unknown: found by an older search; `--refresh` searches again"
+    return "unknown: one restart"
+
+
+def _truth_text(spec, found, status: str, beside=None, shown: int = 9) -> str:
+    """`pogo optimum`'s text block for any ground truth (core.truth.GroundTruth): a header (what it
+    is, how it was found, ``status``), then a line per field it has (its design, max height and
+    reward; a front's size, hypervolume and ``shown`` of its points, evenly spread along it: all of
+    them with --format json), and ``beside`` it a control or joint optimum's references."""
+    import numpy as np
+
+    kind, layout = found.kind, _LAYOUT[found.kind]
+    how = _STATUS[status].format(what=layout["what"]) if status in _STATUS else status
+    cost = f"{found.method}, {found.evaluations} {layout['cost']}, {found.wall_s:.1f} s ({how})"
+    if kind == "front":
+        from pogo_cli.physics.outcomes import UNITS
+
+        front = found.front
+        units = {o.name: UNITS[o.outcome] for o in spec.reward.objectives}
+        units.update({v.name: v.unit for v in spec.space.variables})
+        reference = ", ".join(f"{n} {v:g} {units[n]}" for n, v in zip(front.objective_names, front.reference))
+        lines = [f"reference front of {spec.space.name}, reward {spec.reward.name}: {cost}",
+                 f"{front.size} non-dominated points; hypervolume {front.hypervolume:.6g} against the reference "
+                 f"point ({reference})"]
+        picks = np.unique(np.linspace(0, front.size - 1, min(shown, front.size)).round().astype(int))
+        names = [*front.objective_names, *front.names]
+        header = [f"{n} ({units[n]})" if units.get(n) not in ("-", "", None) else n for n in names]
+        rows = [[f"{v:.6g}" for v in (*front.objectives[i], *front.designs[i])] for i in picks]
+        widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
+        lines.append("  ".join(h.rjust(w) for h, w in zip(header, widths)))
+        lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+        return "\n".join(lines) + "\n"
+    if kind == "trajectory":
+        control = spec.control
+        head = f"trajectory optimum of control {control.name}, reward {control.reward}: {cost}"
+        units = _MODEL_UNITS
+    elif kind == "joint":
+        head = (f"joint optimum of space {spec.space.name} x open-loop trajectory on control {spec.control.name}, "
+                f"reward {spec.control.reward}: {cost}")
+        units = {name: v.unit for name, v in spec.space.variables.items()}
     else:
-        spread = "unknown: one restart"
-    rising = (f"rising at {found.end_velocity:.3g} m/s when the horizon ends; its flight peaks at "
-              f"{found.ballistic_apex:.9g} m (control.reward=apex counts that)") if found.rising_at_end else \
-        f"not rising when the horizon ends ({found.end_velocity:.3g} m/s)"
-    return [f"{'uncertainty'.ljust(width)} {spread}", f"{'end'.ljust(width)} {rising}"]
+        head = f"optimum of {spec.space.name}, reward {spec.reward.name}: {cost}"
+        units = {v.name: v.unit for v in spec.space.variables}
+    unit = {name: "" if units.get(name) in ("-", "") else f" {units.get(name)}" for name in found.design}
+    rows = [(name, f"{value:.9g}{unit[name]}") for name, value in found.design.items()]
+    rows += [("max_height", f"{found.height:.9g} m"), ("reward", f"{found.value:.9g}")]
+    notes = []
+    if kind == "optimum":
+        from pogo_cli.tasks.codesign.problem import bounds_hit
 
-
-def _control_optimum_text(cfg, found) -> str:
-    """`pogo optimum task=control`'s text block: the best open-loop trajectory against the stutter."""
-    best = found.optimum
-    how = {"reused": "reused stored optimum", "stored": "stored", "replaced": "replaced the stored optimum",
-           "kept": "the stored optimum is as good or better; kept"}[found.status]
-    control = cfg.control
-    lines = [f"trajectory optimum of control {control.name}, reward {control.reward}: {best.method}, "
-             f"{best.evaluations} evaluations, {best.wall_s:.1f} s ({how})",
-             f"spring_k           {cfg.model.spring_k:.9g} N/m",
-             f"zeta               {cfg.model.zeta:.9g}",
-             f"max_height         {best.height:.9g} m",
-             f"reward             {best.value:.9g}",
-             f"stutter max_height {found.stutter_height:.9g} m (the fixed command on the same design)",
-             f"stutter reward     {found.stutter_value:.9g}",
-             f"gain               {found.gain:+.1%} in max height over the stutter",
-             *_truth_lines(found, 18),
-             f"commands           {len(best.commands)} periods of {control.dt:g} s (optimum_points, kind command)"]
+        hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
+        if hit:  # e.g. space=codesign's spring_k: heights still rise past it
+            notes.append(f"bounded: on {', '.join(hit)}; the optimum of the bounded space, not a physical limit")
+    if kind == "joint" and beside.bounded_by:
+        rows.append(("bounded", f"on {', '.join(beside.bounded_by)}: the optimum of the bounded space, not a "
+                                "physical limit"))
+    if kind == "trajectory":
+        rows += [("stutter max_height", f"{beside.stutter_height:.9g} m (the fixed command on the same design)"),
+                 ("stutter reward", f"{beside.stutter_value:.9g}")]
+    if kind == "joint":
+        stutter = ", ".join(f"{n} {v:.6g}{unit[n]}" for n, v in zip(found.design, beside.stutter_design))
+        rows.append(("stutter max_height", f"{beside.stutter_height:.9g} m (the fixed command at its optimum of "
+                                           f"the space: {stutter})"))
+    if beside is not None:
+        rising = (f"rising at {beside.end_velocity:.3g} m/s when the horizon ends; its flight peaks at "
+                  f"{beside.ballistic_apex:.9g} m (control.reward=apex counts that)") if beside.rising_at_end else \
+            f"not rising when the horizon ends ({beside.end_velocity:.3g} m/s)"
+        rows += [("gain", f"{beside.gain:+.1%} in max height over the stutter"),
+                 ("uncertainty", _uncertainty_text(found)), ("end", rising),
+                 ("commands", f"{len(found.commands)} periods of {spec.control.dt:g} s (optimum_points, kind command)")]
+    width = max(len(label) for label, _ in rows)
+    lines = [head, *(f"{label.ljust(width)}{layout['sep']}{text}" for label, text in rows), *notes]
     return "\n".join(lines) + "\n"
 
 
-def _joint_optimum_json(cfg, found) -> dict:
-    """`pogo optimum task=control codesign=... --format json`: the joint optimum and the stutter's."""
-    best = found.optimum
-    return {"space": cfg.space.name, "control": cfg.control.name,
-            "design": dict(zip(cfg.space.variables, map(float, best.design))), "max_height": best.height,
-            "reward_value": best.value, "bounded_by": list(found.bounded_by),
-            "commands": [float(u) for u in best.commands],
-            "stutter_design": dict(zip(cfg.space.variables, map(float, found.stutter_design))),
-            "stutter_max_height": found.stutter_height,
-            "gain_over_stutter": found.gain if math.isfinite(found.gain) else None, "method": best.method,
-            "evaluations": best.evaluations, "wall_s": best.wall_s, "status": found.status,
-            "reused": found.status in ("reused", "kept"), **_truth_extras(found)}
+def _with_artifacts(command):
+    """Fill a command's help ({tables}, {figures}) with the registered artefacts' names and captions."""
+    import inspect
+
+    from pogo_cli.reports import artifacts
+
+    command.__doc__ = inspect.cleandoc(command.__doc__).format(tables=artifacts.help_text(artifacts.TABLE),
+                                                               figures=artifacts.help_text(artifacts.FIGURE))
+    return command
 
 
-def _joint_optimum_text(cfg, found) -> str:
-    """`pogo optimum task=control codesign=...`'s text block: the best design with its best open-loop
-    trajectory, against the fixed stutter command at its own best design of the space."""
-    best = found.optimum
-    how = {"reused": "reused stored optimum", "stored": "stored", "replaced": "replaced the stored optimum",
-           "kept": "the stored optimum is as good or better; kept"}[found.status]
-    units = {name: ("" if v.unit in ("-", "") else f" {v.unit}") for name, v in cfg.space.variables.items()}
-    names = list(cfg.space.variables)
-    width = max(len(n) for n in [*names, "stutter max_height"])
-    lines = [f"joint optimum of space {cfg.space.name} x open-loop trajectory on control {cfg.control.name}, "
-             f"reward {cfg.control.reward}: {best.method}, {best.evaluations} rollouts, {best.wall_s:.1f} s ({how})"]
-    lines += [f"{n.ljust(width)} {v:.9g}{units[n]}" for n, v in zip(names, best.design)]
-    lines += [f"{'max_height'.ljust(width)} {best.height:.9g} m", f"{'reward'.ljust(width)} {best.value:.9g}"]
-    if found.bounded_by:
-        lines.append(f"{'bounded'.ljust(width)} on {', '.join(found.bounded_by)}: the optimum of the bounded "
-                     "space, not a physical limit")
-    stutter = ", ".join(f"{n} {v:.6g}{units[n]}" for n, v in zip(names, found.stutter_design))
-    lines += [f"{'stutter max_height'.ljust(width)} {found.stutter_height:.9g} m (the fixed command at its "
-              f"optimum of the space: {stutter})",
-              f"{'gain'.ljust(width)} {found.gain:+.1%} in max height over the stutter",
-              *_truth_lines(found, width),
-              f"{'commands'.ljust(width)} {len(best.commands)} periods of {cfg.control.dt:g} s (optimum_points, "
-              "kind command)"]
-    return "\n".join(lines) + "\n"
+def _complete_tables(incomplete: str) -> list[str]:
+    from pogo_cli.reports import artifacts
+
+    return artifacts.complete(artifacts.TABLE, incomplete)
 
 
-def _optimum_text(spec, found, status: str) -> str:
-    """`pogo optimum`'s text block for one problem."""
-    units = {v.name: v.unit for v in spec.space.variables}
-    how = {"reused": "reused stored optimum", "stored": "stored",
-           "replaced": "replaced the stored optimum",
-           "kept": "the stored optimum is as good or better; kept",
-           "refreshed": "the stored optimum was stale under today's physics; searched again and replaced"}.get(
-               status, status)
-    lines = [f"optimum of {spec.space.name}, reward {spec.reward.name}: {found.method}, "
-             f"{found.evaluations} evaluations, {found.wall_s:.1f} s ({how})"]
-    width = max(map(len, [*found.design, "max_height", "reward"]))
-    for name, value in found.design.items():
-        unit = "" if units.get(name) in ("-", "") else f" {units.get(name)}"
-        lines.append(f"{name.ljust(width)}  {value:.9g}{unit}")
-    lines.append(f"{'max_height'.ljust(width)}  {found.height:.9g} m")
-    lines.append(f"{'reward'.ljust(width)}  {found.value:.9g}")
-    from pogo_cli.tasks.codesign.problem import bounds_hit
+def _complete_figures(incomplete: str) -> list[str]:
+    from pogo_cli.reports import artifacts
 
-    hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
-    if hit:  # e.g. space=codesign's spring_k: heights still rise past it
-        lines.append(f"bounded: on {', '.join(hit)}; the optimum of the bounded space, not a physical limit")
-    return "\n".join(lines) + "\n"
+    return artifacts.complete(artifacts.FIGURE, incomplete)
+
+
+def _listing(kind: str) -> str:
+    from pogo_cli.reports import artifacts
+
+    return artifacts.listing(kind)
 
 
 @app.command()
+@_with_artifacts
 def report(
     overrides: OverridesArg = None,
-    table: Annotated[Optional[str], typer.Option("--table",
-                                                 help="learned-params, hyperparameters, model-params, "
-                                                      "learned-designs, learners, pareto, backends, controllers "
-                                                      "or codesign.")] = None,
-    figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).")] = None,
+    table: Annotated[Optional[str], typer.Option("--table", help=f"{_listing('table')}.",
+                                                 autocompletion=_complete_tables)] = None,
+    figure: Annotated[Optional[str], typer.Option("--figure", help="A figure name (see pogo report --help).",
+                                                  autocompletion=_complete_figures)] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every table and figure the database allows.")] = False,
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
     out: Annotated[Path, typer.Option("--out",
@@ -635,36 +618,18 @@ def report(
 ) -> None:
     """Regenerate the paper's tables and figures from the database.
 
-    Tables: learned-params (Table II, with the paper's values alongside),
-    hyperparameters (Table I as each experiment used it), model-params,
-    learned-designs (every variable of every experiment, the optimum beside it),
-    learners (per experiment: inference and simple regret against the stored
-    optimum, seeds within 1/0.1/0.01 % of it, evaluations to get there, aRT,
-    seconds per seed; needs `pogo optimum` of each space and reward), pareto
-    (per multi-objective experiment: hypervolume, relative hypervolume regret
-    and IGD+ against the stored reference front, front points, seconds per
-    seed; needs `pogo optimum` of each space and multi-objective reward),
-    backends (each TD3 experiment against its agent.backend=sb3 twin, the same
-    config: learned spring constant means, Kolmogorov-Smirnov test, heights),
-    controllers (each controller's final rollout against the trajectory
-    optimum; needs `pogo optimum task=control`), codesign (each concurrent-
-    design method's final design and height against the joint optimum, env
-    steps to reach 1/0.1 % of it, with the stutter command's and the
-    co-designed command's optima below; needs `pogo optimum task=control
-    codesign=METHOD`).
-    Figures (PNG and PDF): jump-command, actuator-motion, impulse-decomposition,
-    stutter-jump, design-space-narrow, design-space-broad, height-vs-episode,
-    reward-vs-episode, spring-vs-episode, zeta-vs-episode (one file per space),
-    height-vs-time, variables-vs-episode (one file per experiment), codesign-jump,
-    learner-regret and learner-ecdf (one file per space and reward: median
-    simple regret with 25-75 % bands, and COCO's runtime ECDF, per learner),
-    pareto (one file per multi-objective experiment: its seeds' fronts and
-    their union against the reference front) and pareto-regret (one file per
-    space and multi-objective reward: median relative hypervolume regret with
-    25-75 % bands, per learner), control-learning-curves and
-    control-trajectories (one file per control task), codesign-designs,
-    codesign-heights and codesign-trajectory (one file per co-design space
-    and control task).
+    The learners, pareto, controllers and codesign tables, and their
+    figures, judge learners against a stored ground truth: run `pogo optimum`
+    (task=control, codesign=METHOD where they apply) with the experiments'
+    overrides first.
+
+    Tables (--table NAME; --all writes each as csv, markdown and latex):
+
+    {tables}
+
+    Figures (--figure NAME; PNG and PDF):
+
+    {figures}
 
     Files are named after the experiment (variables-vs-episode-NAME,
     pareto-NAME) or the space and reward; where names collide, the experiment
@@ -683,16 +648,16 @@ def report(
 
       pogo report --all
     """
-    from pogo_cli.reports import build
+    from pogo_cli.reports import artifacts, build
     from pogo_cli.store import Store
 
     chosen = [bool(table), bool(figure), all_]
     if sum(chosen) != 1:
         raise UsageError("give exactly one of --table NAME, --figure NAME or --all")
-    if table and table not in build.TABLES:
-        raise UsageError(f"--table {table}: unknown table (valid: {', '.join(build.TABLES)})")
-    if figure and not build.figure_families(figure):
-        raise UsageError(f"--figure {figure}: unknown figure (valid: {', '.join(build.FIGURES)})")
+    if table:
+        artifacts.artifact(artifacts.TABLE, table)  # UsageError listing the registered names
+    if figure and not artifacts.figure_families(figure):
+        raise artifacts.unknown(artifacts.FIGURE, figure)
     if figure or all_:
         build.check_out_dir(out)
 

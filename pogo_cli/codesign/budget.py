@@ -144,6 +144,8 @@ def rollout(predict, env, ledger: StepLedger | None, design, *, phase: str = "ev
 def stop_at(ledger: StepLedger, limit: int):
     """An SB3 callback that ends ``learn`` once the ledger has spent ``limit`` steps (on-policy
     learners collect whole rollouts otherwise)."""
+    # SB3 (and torch, 2 s) only for an on-policy learner's callback: the ledger and envs here
+    # are used without it (tests, benchmarks).
     from stable_baselines3.common.callbacks import BaseCallback
 
     class StopAtSteps(BaseCallback):

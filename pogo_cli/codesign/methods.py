@@ -34,7 +34,11 @@ import numpy as np
 from pogo_cli.codesign import CODESIGN_METHODS
 from pogo_cli.codesign.budget import BudgetedEnv, StepLedger, rollout, stop_at
 from pogo_cli.core.results import Recommendation, SeedResult
+from pogo_cli.learners.controllers import SAMPLE_SERIES, build_controller
+from pogo_cli.learners.designers import search_designs
+from pogo_cli.learners.td3 import denormals_flushed
 from pogo_cli.physics.outcomes import NAMES
+from pogo_cli.tasks.control.env import ControlEnv
 
 # -- the distribution's update rule (no torch: tested by hand) --------------------
 
@@ -86,8 +90,6 @@ class DesignAsActionEnv(gym.Env):
 
     def __init__(self, problem, *, training: bool = False):
         super().__init__()
-        from pogo_cli.tasks.control.env import ControlEnv
-
         self.problem = problem
         self.control = ControlEnv(problem.base, training=training, design_unit=np.zeros(problem.dim))
         d = problem.dim
@@ -157,8 +159,6 @@ class DesignAsActionEnv(gym.Env):
 
 
 def _control_env(problem, design, *, training: bool):
-    from pogo_cli.tasks.control.env import ControlEnv
-
     return ControlEnv(problem.task(design), training=training, design_unit=problem.unit(design))
 
 
@@ -179,8 +179,6 @@ def _learn(model, ledger: StepLedger, steps: int) -> None:
 
 
 def _controller(spec, env, seed: int, total_steps: int):
-    from pogo_cli.learners.controllers import build_controller
-
     return build_controller(spec.agent, env, seed, total_steps)
 
 
@@ -199,8 +197,6 @@ def _switch_design(model, env: BudgetedEnv, problem, design) -> None:
 def choose_design(problem, designer, predict, ledger: StepLedger, current, evaluations: int, seed: int):
     """A fresh design learner (``designer``, an agent config) spends ``evaluations`` rollouts of the
     frozen controller (``predict``), the current design first; returns the best design it saw."""
-    from pogo_cli.learners.designers import search_designs
-
     evaluated = []
 
     def evaluate(design):
@@ -274,6 +270,7 @@ def train_distribution(spec, seed: int, ledger: StepLedger):
 # -- nested -------------------------------------------------------------------------
 
 def train_nested(spec, seed: int, ledger: StepLedger):
+    # cmaes (1.4 s: it imports scipy.stats) only for the nested method; the other three never need it.
     from cmaes import CMA
 
     problem = spec.task
@@ -353,9 +350,9 @@ def final_measurement(spec, design, predict):
 
 def train_seed(spec, seed: int) -> SeedResult:
     """One seed of ``spec``'s co-design method on its budget; one torch thread."""
+    # torch (2 s) only when a seed trains, in the worker: the envs and distribution_step here are
+    # used without it (tests, benchmarks).
     import torch
-
-    from pogo_cli.learners.td3 import denormals_flushed
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -370,8 +367,6 @@ def train_seed(spec, seed: int) -> SeedResult:
 
 
 def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
-    from pogo_cli.learners.controllers import SAMPLE_SERIES
-
     problem = spec.task
     a = ledger.arrays()
     n = ledger.episodes

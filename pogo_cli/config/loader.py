@@ -8,15 +8,24 @@ with one line naming the key (for a group, the valid options).
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import itertools
+import json
 import os
 import re
+import shlex
+import tempfile
 from typing import Any, Sequence
 
+from pogo_cli import __version__
 from pogo_cli.core.identity import identity_hash
 from pogo_cli.errors import UsageError
+from pogo_cli.learners import check_learner as check_agent
+from pogo_cli.learners import unread_by_designer
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
-from pogo_cli.resources import config_dir
+from pogo_cli.resources import cache_dir, config_dir
 from pogo_cli.tasks import task_kind
 
 #: Config groups and the directory they live in under conf/.
@@ -49,6 +58,7 @@ def compose(overrides: Sequence[str] = ()) -> dict[str, Any]:
 
 
 def _hydra_compose(overrides: list[str]) -> dict[str, Any]:
+    # Hydra and OmegaConf (a third of a second) only on a cache miss: a cached config is read without them.
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException, MissingConfigException, OverrideParseException
@@ -89,16 +99,10 @@ _RESOLVER = re.compile(r"\$\{[^}]*:")
 def _cache_key(overrides: list[str]) -> str | None:
     """sha256 of everything the composition depends on; None: not cacheable (or no cache)."""
     try:
-        from pogo_cli.resources import cache_dir
-
         if cache_dir() is None:
             return None
         if any(_uncacheable(item) for item in overrides):
             return None
-        import hashlib
-
-        from pogo_cli import __version__
-
         root = config_dir()
         files = []
         for path in sorted(root.rglob("*")):
@@ -123,8 +127,6 @@ def _uncacheable(item: str) -> bool:
 
 def _hydra_fingerprint() -> list:
     """Hydra's and OmegaConf's version files and the Hydra plugins installed, found without importing them."""
-    import importlib.util
-
     found = []
     for name, version_file in (("hydra", "__init__.py"), ("omegaconf", "version.py")):
         spec = importlib.util.find_spec(name)
@@ -141,14 +143,10 @@ def _hydra_fingerprint() -> list:
 
 
 def _cache_path(key: str):
-    from pogo_cli.resources import cache_dir
-
     return cache_dir() / "config" / f"{key}.json"
 
 
 def _cache_read(key: str) -> dict[str, Any] | None:
-    import json
-
     try:
         with open(_cache_path(key), encoding="utf-8") as handle:
             entry = json.load(handle)
@@ -172,9 +170,6 @@ def _same(a: Any, b: Any) -> bool:
 
 def _cache_write(key: str, cfg: dict[str, Any]) -> None:
     """Store a composed config, atomically, if JSON gives it back exactly; errors are ignored."""
-    import json
-    import tempfile
-
     temp = None
     try:
         text = json.dumps({"format": CACHE_FORMAT, "key": key, "config": cfg}, allow_nan=False)
@@ -260,6 +255,7 @@ def _one_line(text: str) -> str:
 
 def default_choice(group: str) -> str | None:
     """The option conf/config.yaml's defaults list picks for a config group (None if none)."""
+    # yaml (20 ms) only to read conf/config.yaml or print a config: a cached compose needs none.
     import yaml
 
     defaults = yaml.safe_load((config_dir() / "config.yaml").read_text()).get("defaults", [])
@@ -322,6 +318,7 @@ def _hydra_message(exc: Exception, overrides: Sequence[str] = ()) -> str:
 
 def validate(cfg: dict[str, Any]):
     """The composed config validated by the one schema (``schema.PogoConfig``)."""
+    # pydantic (0.3 s) only to validate: shell completion composes a config and never validates it.
     from pogo_cli.config import schema
 
     return schema.validate(cfg)
@@ -340,6 +337,7 @@ def physics_preset(overrides: Sequence[str] = ()) -> tuple[ModelParams, CommandP
 
 def show(overrides: Sequence[str] = ()) -> str:
     """The resolved, validated config as YAML (every float exact, so it reads back as the same config)."""
+    # yaml (20 ms) only to read conf/config.yaml or print a config: a cached compose needs none.
     import yaml
 
     class Dumper(yaml.SafeDumper):
@@ -429,8 +427,6 @@ def refuse_unread_by_designer(overrides: Sequence[str], valid) -> None:
     stored experiments keep their hashes)."""
     if getattr(valid.codesign, "designer", None) is None:  # the method has no designer
         return
-    from pogo_cli.learners import unread_by_designer
-
     name = valid.codesign.designer.name
     unread = unread_by_designer(name)
     for item in overrides:
@@ -480,6 +476,7 @@ def refuse_unused(overrides: Sequence[str], valid) -> None:
 def resolved(config_or_overrides):
     """A validated config as is; override strings loaded (:func:`load`). Library functions take
     either, so the CLI composes once at its entry and passes the config down."""
+    # pydantic (0.3 s) only to validate: shell completion composes a config and never validates it.
     from pogo_cli.config.schema import PogoConfig
 
     if isinstance(config_or_overrides, PogoConfig):
@@ -489,6 +486,8 @@ def resolved(config_or_overrides):
 
 def load_problem(overrides: Sequence[str] = ()):
     """The design problem (``problem.DesignProblem``) of these overrides (or of a validated config)."""
+    # The design task (and its simulator) only when a problem is built: `pogo config show` and
+    # completion import no task (pogo_cli.tasks names them rather than imports them for this).
     from pogo_cli.tasks.design.problem import DesignProblem
 
     return DesignProblem.from_config(resolved(overrides))
@@ -526,10 +525,8 @@ def refuse_shadowed(overrides: Sequence[str], valid) -> None:
 def check_learner(cfg) -> None:
     """The validated config's learner constructed once (pogo_cli.learners.check_learner), and
     able to learn its reward's objectives."""
-    from pogo_cli.learners import check_learner as check
-
     cfg.check_learner_objectives()
-    check(cfg.agent)
+    check_agent(cfg.agent)
 
 
 def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list[list[str]]:
@@ -537,8 +534,7 @@ def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list
 
     ``what`` names one combination in the too-many message (``pogo optimum``'s are problems).
     """
-    import itertools
-
+    # Hydra's override parser (a third of a second) only for -m: a plain command line never needs it.
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
@@ -546,7 +542,7 @@ def expand_multirun(overrides: Sequence[str], what: str = "experiments") -> list
         parsed = OverridesParser.create().parse_overrides(list(overrides))
     except HydraException as exc:
         raise UsageError(f"cannot parse override: {_parse_message(exc)}") from None
-    from hydra.core.override_parser.types import Glob
+    from hydra.core.override_parser.types import Glob  # Hydra only for -m, as above
 
     choices = []
     for override, text in zip(parsed, overrides):
@@ -605,8 +601,6 @@ def validate_combinations(command: str, overrides: Sequence[str], override_sets:
 
 
 def _per_option_commands(command, overrides, override_sets, combination, message: str) -> str | None:
-    import shlex
-
     found = re.match(r"([A-Za-z_][\w.]*): unknown config key$", message)
     group = found.group(1).split(".")[0] if found else None
     if group not in GROUPS:

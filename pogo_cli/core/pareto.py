@@ -158,6 +158,7 @@ def _hypervolume_minimisation(losses: np.ndarray, reference: np.ndarray) -> floa
         widths = np.append(first[1:], reference[0]) - first
         heights = reference[1] - second
         return float(widths @ heights)
+    # optuna (0.15 s) only for three or more objectives: reports and `pogo run` import this module.
     from optuna._hypervolume import compute_hypervolume
 
     return float(compute_hypervolume(front, reference, assume_pareto=False))

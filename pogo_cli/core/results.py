@@ -7,6 +7,8 @@ from datetime import datetime
 
 import numpy as np
 
+from pogo_cli.physics.outcomes import NAMES
+
 
 @dataclass(frozen=True)
 class Recommendation:
@@ -66,8 +68,6 @@ class SeedResult:
         """(kind, name, values per episode) of everything stored of its episodes: every
         variable, every outcome (only the height and the sums where none were recorded)
         and every objective."""
-        from pogo_cli.physics.outcomes import NAMES
-
         design = self.design_matrix()
         rows = [("variable", name, design[:, j]) for j, name in enumerate(self.variables)]
         if self.outcomes is not None:

@@ -32,7 +32,8 @@ class TaskKind:
     from a validated config. ``trainer``: the module whose ``train_seed(spec, seed)`` trains one
     seed of an experiment. ``learner_task``: the entry of a learner's ``tasks`` that lets it learn
     this task (``design``: a design per episode; ``control``: a controller on ``ControlEnv``).
-    ``truth``: the module of its ground truth (``ground_truth(cfg, store, refresh=...)``).
+    ``truth``: the module of its ground truth, what ``core.truth.stored_or_found`` asks
+    (``core.truth.Searches``: ``lookup``, ``reusable``, ``search``, ``settle``).
     ``unused``: top-level config keys the task never reads, each with the message that refuses an
     override of one (it would change the identity and nothing else). ``budget``: the config key that
     sets a seed's budget. ``controls``: whether a controller drives the actuator (the control

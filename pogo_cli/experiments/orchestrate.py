@@ -5,6 +5,7 @@ The launchers (pogo_cli.experiments.launchers) decide where seeds train.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
@@ -13,20 +14,24 @@ import numpy as np
 import pandas as pd
 
 from pogo_cli import signals
+from pogo_cli.core import pareto
 from pogo_cli.core.results import SeedFailure
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.experiments import launchers
+from pogo_cli.experiments.spec import former_default_hashes
+from pogo_cli.learners import learns_last_episode
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` with the spec's launcher (local loky workers or a Dask cluster)."""
-    from pogo_cli.experiments.launchers import run_seeds as launch
-
-    return launch(spec, seeds)
+    return launchers.run_seeds(spec, seeds)
 
 
 def shutdown_workers() -> None:
     """Stop the local launcher's idle worker pool (a no-op if it never started)."""
     try:
+        # Imported here, under try: this runs after a Ctrl-C, which may have cut the launcher's
+        # own import short (tests/test_signals.py).
         from pogo_cli.experiments.launchers.local import shutdown_workers as stop
     except ImportError:  # an interrupt cut the launcher's own import short: it started nothing
         return
@@ -61,6 +66,7 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
+            # rich's progress bar (40 ms) only when one is drawn: --quiet runs never import it.
             from rich.console import Console
             from rich.progress import (
                 BarColumn,
@@ -99,10 +105,6 @@ def _note_former_defaults(spec, store) -> None:
     """A new experiment that a stored one differs from only in a default that has changed since:
     one line on stderr naming it and the override that resumes it (an old command rerun today
     would otherwise start afresh without a word)."""
-    import sys
-
-    from pogo_cli.experiments.spec import former_default_hashes
-
     for override, config_hash, release in former_default_hashes(spec):
         found = store.find_experiment(config_hash)
         if found is not None:
@@ -206,8 +208,6 @@ def summaries(store, specs, outcomes) -> list[tuple[tuple[str, ...], list[tuple]
     Several objectives: per experiment, each seed's non-dominated evaluations
     (their number, and their hypervolume against the reward's reference point).
     """
-    from pogo_cli.learners import learns_last_episode
-
     codesign = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "joint"]
     controllers = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "controllers"]
     designs = [(o, s) for o, s in zip(outcomes, specs) if s.kind.summary == "designs"]
@@ -248,8 +248,6 @@ def _codesign_summary(store, outcome, spec) -> tuple[tuple[str, ...], list[tuple
 
 
 def _front_summary(store, outcome, spec) -> tuple:
-    from pogo_cli.core import pareto
-
     reward = spec.reward
     long = store.episode_values([outcome.experiment_id], kinds=["objective"], finished_only=True)
     sizes, volumes = [], []

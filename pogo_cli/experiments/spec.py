@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
+from types import SimpleNamespace
 from typing import Any, Sequence
 
 import numpy as np
 
+from pogo_cli.config import schema
 from pogo_cli.config.loader import check_learner, load, validate
 from pogo_cli.config.schema import AgentConfig, LauncherConfig
 from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
@@ -16,6 +18,8 @@ from pogo_cli.core.identity import EXPERIMENT, identity_hash
 from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
+from pogo_cli.errors import UsageError
+from pogo_cli.learners import reference_backend
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks import build_task, is_codesign, task_kind
@@ -114,8 +118,6 @@ def experiment_hash(identity: dict[str, Any]) -> str:
     what every experiment stored before the key existed ran, so their hashes
     stay and they resume (migration 0008_td3_backend).
     """
-    from pogo_cli.learners import reference_backend
-
     agent = identity.get("agent")
     if isinstance(agent, dict) and "backend" in agent and isinstance(agent.get("name"), str) \
             and agent["backend"] == reference_backend(agent["name"]):
@@ -220,16 +222,11 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     Stored configs are identities (no n_jobs, no seeds.count); those keys are
     filled with placeholders, which the identity drops again.
     """
-    from pogo_cli.config import schema
-    from pogo_cli.errors import UsageError
-
     config = upgrade_stored_config(stored)
     space = config.get("space")
     if SPACE_ORDER_KEY not in stored and isinstance(space, dict) and all(
             isinstance(v, dict) and isinstance(v.get("target"), str) for k, v in space.items() if k != "name"):
         # No order stored: the canonical one (its identity has no order key).
-        from types import SimpleNamespace
-
         variables = [SimpleNamespace(name=k, target=v["target"]) for k, v in space.items() if k != "name"]
         config["space"] = {**({"name": space["name"]} if "name" in space else {}),
                            **{n: space[n] for n in canonical_variable_order(variables)}}

@@ -7,13 +7,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pogo_cli.config import schema
 from pogo_cli.config.loader import resolved
+from pogo_cli.config.stored_configs import upgrade_stored_config
 from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks.design.problem import DesignProblem
+from pogo_cli.tasks.design.truth import offer_optimum, optimum
 
 DEFAULT_RESOLUTION = 201
 
@@ -101,6 +104,7 @@ def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float, float]:
     """Nelder-Mead on the max height from a grid design, inside the space's bounds."""
+    # scipy.optimize (0.8 s) only once the grid is done: a bad --db or override is reported without it.
     from scipy.optimize import minimize
 
     space = spec.space
@@ -150,26 +154,22 @@ def sweep_and_refine(spec: SweepSpec, store) -> SweepOutcome:
     """``pogo sweep``: the stored (or evaluated) grid, its best design refined by Nelder-Mead,
     and that design offered as the ground truth of the max-height problem: the optima
     table keeps one optimum per problem, the best candidate found by any method."""
-    from pogo_cli.tasks.design.truth import Optimum, offer_optimum
-
     result = run_sweep(spec, store)
     grid_best = result.best()
     refined = refine(spec, grid_best[0], grid_best[1])
     truth = None
     if spec.problem.reward.name == "height":
         k_name, z_name = spec.space.names
-        candidate = Optimum({k_name: float(refined[0]), z_name: float(refined[1])}, float(refined[2]),
-                            float(refined[2]), f"grid {spec.resolution}x{spec.resolution}+nelder-mead",
-                            spec.resolution ** 2, float(result.wall_s))
+        candidate = optimum(spec.problem, {k_name: float(refined[0]), z_name: float(refined[1])},
+                            float(refined[2]), float(refined[2]),
+                            f"grid {spec.resolution}x{spec.resolution}+nelder-mead", spec.resolution ** 2,
+                            float(result.wall_s))
         truth = offer_optimum(spec.problem, store, candidate)
     return SweepOutcome(result, grid_best, refined, truth)
 
 
 def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
-    from pogo_cli.config import schema
-    from pogo_cli.config.stored_configs import upgrade_stored_config
-
     stored = upgrade_stored_config(stored)
     try:
         dump = {section: schema.validate_section(model, stored[section], section).model_dump(mode="json")

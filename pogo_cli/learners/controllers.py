@@ -20,6 +20,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from pogo_cli.core.results import Recommendation, SeedResult
+from pogo_cli.learners.td3 import build_model, denormals_flushed
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 
 #: The rollout series a seed stores: per 1 ms sample, and per control period.
@@ -29,18 +30,18 @@ PERIOD_SERIES = ("command", "reward")
 
 def build_controller(settings, env, seed: int, total_steps: int):
     """The SB3 model of ``settings`` (a TD3, SAC or PPO config) on ``env``, seeded, on the CPU."""
+    # SB3 (and torch) only when a seed trains, in the worker: the parent imports this module to
+    # check the agent's settings (`pogo config show agent=sac`) and never loads them.
     from stable_baselines3.common.logger import Logger
 
     if settings.name == "td3":
-        from pogo_cli.learners.td3 import build_model
-
         # The replay buffer never needs more than the budget's transitions: the same learning.
         model = build_model(settings.model_copy(update={"buffer_size": min(settings.buffer_size or total_steps,
                                                                              total_steps)}),
                             env, seed, total_steps)
         return model
     if settings.name == "sac":
-        from stable_baselines3 import SAC
+        from stable_baselines3 import SAC  # SB3 only in the worker, as above
 
         model = SAC("MlpPolicy", env, learning_rate=settings.learning_rate,
                     buffer_size=min(settings.buffer_size, total_steps), learning_starts=settings.learning_starts,
@@ -49,7 +50,7 @@ def build_controller(settings, env, seed: int, total_steps: int):
                     ent_coef=settings.ent_coef, target_entropy=settings.target_entropy,
                     policy_kwargs={"net_arch": list(settings.net_arch)}, seed=seed, device="cpu", verbose=0)
     elif settings.name == "ppo":
-        from stable_baselines3 import PPO
+        from stable_baselines3 import PPO  # SB3 only in the worker, as above
 
         arch = list(settings.net_arch)
         model = PPO("MlpPolicy", env, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
@@ -91,6 +92,7 @@ class ControlEpisodeLog:
 
 
 def _recorder_class():
+    # SB3 only in the worker (see build_controller).
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ControlRecorder(BaseCallback):
@@ -112,6 +114,7 @@ def _recorder_class():
 def evaluation_rollout(model, task):
     """The trained policy, deterministic, from the evaluation start: a ``control.task.Rollout``
     (the commands it chose, replayed by ``ControlTask.rollout``: the same simulation)."""
+    # The env (gymnasium, 0.15 s) only when a seed trains: the parent imports this module to check settings.
     from pogo_cli.tasks.control.env import ControlEnv
 
     env = ControlEnv(task, design_bounds=_design_bounds(task))
@@ -138,9 +141,9 @@ def _design_bounds(task):
 
 def train_seed(spec, seed: int) -> SeedResult:
     """Train one controller for ``spec.episodes`` episodes on the spec's control task; one torch thread."""
+    # torch and the env (gymnasium) only when a seed trains, in the worker (see build_controller).
     import torch
 
-    from pogo_cli.learners.td3 import denormals_flushed
     from pogo_cli.tasks.control.env import ControlEnv
 
     torch.set_num_threads(1)

@@ -14,6 +14,9 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
+from pogo_cli.learners import samplers
+from pogo_cli.learners.td3 import build_model
+
 
 def search_designs(settings, space, evaluate, current, evaluations: int, seed: int) -> None:
     """Spend ``evaluations`` calls of ``evaluate(design) -> return`` (designs (d,) in the variables'
@@ -21,18 +24,14 @@ def search_designs(settings, space, evaluate, current, evaluations: int, seed: i
     if settings.name == "td3":
         _one_step_td3(settings, space, evaluate, current, evaluations, seed)
     elif settings.name == "grid":
-        from pogo_cli.learners.samplers import grid_designs
-
         evaluate(current)
-        for design in grid_designs(space, evaluations - 1, seed) if evaluations > 1 else ():
+        for design in samplers.grid_designs(space, evaluations - 1, seed) if evaluations > 1 else ():
             evaluate(design)
     else:
-        from pogo_cli.learners.samplers import _distributions, _new_study, _quiet_optuna, make_sampler
-
-        distributions = _distributions(space)
+        distributions = samplers._distributions(space)
         with warnings.catch_warnings():
-            _quiet_optuna()
-            study = _new_study(make_sampler(settings, space, evaluations, seed))
+            samplers._quiet_optuna()
+            study = samplers._new_study(samplers.make_sampler(settings, space, evaluations, seed))
             study.enqueue_trial({name: float(v) for name, v in zip(space.names, current)})
             for _ in range(evaluations):
                 trial = study.ask(distributions)
@@ -42,8 +41,6 @@ def search_designs(settings, space, evaluate, current, evaluations: int, seed: i
 def _one_step_td3(settings, space, evaluate, current, evaluations: int, seed: int) -> None:
     """A fresh one-step TD3 (each episode one design, as the paper's): the current design is
     evaluated first, outside it (its replay holds only its own actions), then TD3 picks the rest."""
-    from pogo_cli.learners.td3 import build_model
-
     class OneStep(gym.Env):
         def __init__(self):
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)

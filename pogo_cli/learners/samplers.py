@@ -29,6 +29,7 @@ from operator import mul
 import numpy as np
 
 from pogo_cli.core.results import SeedResult
+from pogo_cli.errors import UsageError
 from pogo_cli.learners.recording import EpisodeLog, recommend
 
 
@@ -65,6 +66,8 @@ def make_sampler(settings, space, budget: int, seed: int, popsize: int | None = 
 
     ``popsize``: CMA-ES's population for this run (a restart's), else the config's.
     """
+    # optuna (0.15 s) only when a sampler is built: the parent imports this module to check
+    # settings, and `pogo config show agent=grid` never needs it.
     import optuna
 
     name = settings.name
@@ -106,6 +109,7 @@ def cmaes_mean(sampler, study, space) -> np.ndarray | None:
     its search-space transform; this reads it back (Optuna is pinned, and a
     test checks this against the designs CMA-ES sampled).
     """
+    # optuna only when a sampler is built (see make_sampler).
     from optuna._transform import _SearchSpaceTransform
 
     optimizer = sampler._restore_optimizer(sampler._get_trials(study))
@@ -121,6 +125,7 @@ def cmaes_mean(sampler, study, space) -> np.ndarray | None:
 
 
 def _distributions(space) -> dict:
+    # optuna only when a sampler is built (see make_sampler).
     from optuna.distributions import FloatDistribution
 
     return {v.name: FloatDistribution(v.low, v.high) for v in space.variables}
@@ -158,6 +163,7 @@ def _quiet_optuna():
     several CMA-ES and TPE options as experimental; pogo uses them on purpose
     and pins Optuna. Called where a study is made: in a loky or Dask worker too.
     """
+    # optuna only when a sampler is built (see make_sampler).
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
@@ -167,8 +173,6 @@ def _quiet_optuna():
 def check_settings(settings) -> None:
     """Construct the agent's sampler once, as every seed will: a setting Optuna refuses is a
     UsageError naming the agent, raised before anything is created or trained."""
-    from pogo_cli.errors import UsageError
-
     if settings.name == "grid":  # pogo's own grid: no Optuna sampler
         return
     with warnings.catch_warnings():
@@ -181,6 +185,7 @@ def check_settings(settings) -> None:
 
 
 def _new_study(sampler, directions=("maximize",)):
+    # optuna only when a sampler is built (see make_sampler).
     import optuna
 
     return optuna.create_study(directions=list(directions), sampler=sampler,
@@ -292,10 +297,12 @@ def train_seed(spec, seed: int) -> SeedResult:
     mean of its distribution (of the run that found the best design), or its
     best design if it never completed a generation.
     """
+    # torch and the env (gymnasium) only when a seed trains, in the worker: the parent imports
+    # this module to check settings and never loads them.
     import torch
 
     torch.set_num_threads(1)  # GPSampler fits its GP with torch
-    from pogo_cli.tasks.design.env import make_env
+    from pogo_cli.tasks.design.env import make_env  # the env (gymnasium): in the worker, as torch
 
     t0 = time.perf_counter()
     env = make_env(spec)

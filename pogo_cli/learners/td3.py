@@ -19,11 +19,13 @@ from pogo_cli.learners.recording import EpisodeLog, recommend
 def model_class(backend: str):
     """The TD3 class of ``agent.backend``: SB3's own (``sb3``) or its fused-update subclass (``fused``)."""
     if backend == "sb3":
+        # torch and SB3 only when a seed trains, in the worker: the parent imports this module to
+        # check the agent's settings (`pogo config show`) and never loads them.
         from stable_baselines3 import TD3
 
         return TD3
     if backend == "fused":
-        from pogo_cli.learners.fused_td3 import FusedTD3
+        from pogo_cli.learners.fused_td3 import FusedTD3  # torch and SB3: as above
 
         return FusedTD3
     raise ValueError(f"unknown TD3 backend {backend!r} (known: sb3, fused)")
@@ -37,6 +39,7 @@ def build_model(settings, env, seed: int, episodes: int):
     configures SB3's default logger, which creates an empty SB3-<timestamp>
     folder in the temp directory per seed.
     """
+    # torch and SB3 only when a seed trains, in the worker (see model_class).
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -72,6 +75,7 @@ def build_model(settings, env, seed: int, episodes: int):
 
 
 def _first_linear(module):
+    # torch and SB3 only when a seed trains, in the worker (see model_class).
     import torch.nn as nn
 
     return next(m for m in module.modules() if isinstance(m, nn.Linear))
@@ -86,6 +90,7 @@ def reinit_first_layers(model, obs_dim: int) -> None:
     outputs, so the only lasting effect was this much smaller initial scale.
     The target networks get copies, as SB3 does at construction.
     """
+    # torch and SB3 only when a seed trains, in the worker (see model_class).
     import torch
 
     layers = [(_first_linear(model.actor.mu), obs_dim)]
@@ -101,6 +106,7 @@ def reinit_first_layers(model, obs_dim: int) -> None:
 
 
 def _recorder_class():
+    # torch and SB3 only when a seed trains, in the worker (see model_class).
     from stable_baselines3.common.callbacks import BaseCallback
 
     class EpisodeRecorder(BaseCallback):
@@ -136,6 +142,7 @@ def denormals_flushed(flush: bool):
     The flag is per process; it is set back afterwards, so that an SB3-backend
     seed trained later in the same process computes exactly as SB3 does.
     """
+    # torch and SB3 only when a seed trains, in the worker (see model_class).
     import torch
 
     if not flush:
@@ -154,6 +161,7 @@ def train_seed(spec, seed: int) -> SeedResult:
     Its recommendation is the trained actor's design with noise off,
     simulated once more after the budget.
     """
+    # torch, SB3 and the env (gymnasium) only when a seed trains, in the worker (see model_class).
     import torch
 
     from pogo_cli.tasks.design.env import make_env

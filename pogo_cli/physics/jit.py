@@ -62,6 +62,7 @@ def kernel(**options: Any) -> Callable[[Callable], Callable]:
     def register(function: Callable) -> Callable:
         _KERNELS.append((function.__globals__, function.__name__, function, dict(options)))
         if _compiled:  # a module imported after the switch: its kernels are numba's at once
+            # numba only after the switch: the Python tier never imports it (this module's point).
             import numba
 
             return numba.njit(**options)(function)
@@ -103,6 +104,7 @@ def compile_kernels() -> None:
             return
         for hook in _BEFORE_COMPILE:
             hook()
+        # numba only at the switch, after the hooks: the Python tier never imports it.
         import numba
 
         # A name that no longer holds what was registered (a benchmark's stand-in) is left alone.

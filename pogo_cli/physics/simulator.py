@@ -47,10 +47,15 @@ call after installation pays for compilation.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
+import sys
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
@@ -75,11 +80,6 @@ def _load_numba_arraymath_without_scipy() -> None:
     are compiled; np.dot and numba's linalg check for BLAS themselves when
     compiled, so other numba code behaves as before.
     """
-    import importlib.util
-    import sys
-    import threading
-    from pathlib import Path
-
     if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
         return  # loaded already, or the probe costs nothing
     thread = threading.get_ident()
@@ -94,12 +94,14 @@ def _load_numba_arraymath_without_scipy() -> None:
     finder = _RefuseScipy()
     sys.meta_path.insert(0, finder)
     try:
+        # numba only here, before the first kernel compiles: the Python tier never imports it (physics.jit).
         from numba.np import arraymath
     except ImportError:  # a numba that needs scipy elsewhere on import: let it have it
         arraymath = None
     finally:
         sys.meta_path.remove(finder)
     if arraymath is None or not hasattr(arraymath, "_HAVE_BLAS"):
+        # numba only before the first kernel compiles, as above.
         from numba.np import arraymath  # noqa: F401  (as numba would have, scipy and all)
         return
     spec = importlib.util.find_spec("scipy")  # finds the package without importing it
@@ -1025,11 +1027,10 @@ def parallel_threads() -> int:
     """
     global _threads_started
     jit.compile_kernels()
+    # numba once the kernels are compiled: the Python tier never imports it (physics.jit).
     import numba
 
     if not _threads_started:
-        import os
-
         set_here = "OMP_WAIT_POLICY" not in os.environ
         if set_here:
             os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
@@ -1054,6 +1055,7 @@ def _claim(counter):
 
 def _claim_intrinsic():
     """numba's ``_claim``: one atomic add on the counter's memory."""
+    # llvmlite and numba only when the kernels compile: the Python tier never imports them (physics.jit).
     from llvmlite import ir
     from numba.core import types
     from numba.extending import intrinsic

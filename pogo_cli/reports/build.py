@@ -3,6 +3,8 @@
 The drawing itself lives in ``figures`` and ``tables`` (pure functions); this
 module loads and aggregates once, picks which experiment stands for each
 (space, reward) case, and names what is missing and the command that makes it.
+Each table and figure is registered in ``reports.artifacts`` (its name, what it
+applies to, its caption), which names its build function here.
 """
 
 from __future__ import annotations
@@ -11,25 +13,26 @@ import json
 import shlex
 from collections import Counter
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import Callable, Sequence
 
 import pandas as pd
 
 from pogo_cli.config import stored_configs
-from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.errors import UsageError
 from pogo_cli.learners import LEARNERS, learns_last_episode
+from pogo_cli.reports.artifacts import FIGURE, TABLE, artifact, of_kind, unknown
+from pogo_cli.reports.artifacts import FIGURES as FIGURES
+from pogo_cli.reports.artifacts import TABLES as TABLES
+from pogo_cli.reports.artifacts import MissingData as MissingData
+from pogo_cli.reports.artifacts import figure_families as figure_families
+from pogo_cli.tasks import task_kind
 
+# FIGURES, TABLES, MissingData and figure_families are the registry's (reports.artifacts), kept here
+# for build's callers.
 SPACES = ("narrow", "broad")
 CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
-FIGURES = ("jump-command", "actuator-motion", "impulse-decomposition", "stutter-jump",
-           "design-space-narrow", "design-space-broad", *CURVE_FIGURES, "height-vs-time",
-           "variables-vs-episode", "codesign-jump", "learner-regret", "learner-ecdf", "pareto", "pareto-regret",
-           "control-learning-curves", "control-trajectories", "codesign-designs", "codesign-heights",
-           "codesign-trajectory")
-TABLES = ("learned-params", "hyperparameters", "model-params", "learned-designs", "learners", "pareto",
-          "backends", "controllers", "codesign")
 #: The command that makes a co-design experiment.
 RUN_CODESIGN = "pogo run task=control codesign=alternating"
 #: The command that makes a controller experiment (and its ground truth).
@@ -40,10 +43,6 @@ RUN_PARETO = "pogo run reward=height-energy agent=nsga2"
 #: Why the paper's figures of learned designs are empty, and the command that fills them.
 NO_PAPER_CASES = ("no finished TD3 runs of the paper's cases (narrow or broad space, height or target "
                   f"reward, preset model, command and TD3 settings); run `{RUN_ALL}`")
-
-
-class MissingData(RuntimeFault):
-    """The database lacks what a table or figure needs; the message names the command."""
 
 
 @dataclass
@@ -130,23 +129,47 @@ class ReportData:
         return frame[frame.seeds > 0].reset_index(drop=True)
 
     @cached_property
+    def kinds(self) -> pd.Series:
+        """The task kind (a ``pogo_cli.tasks.TASKS`` entry) of each of :attr:`all_experiments`."""
+        return self.all_experiments.config.map(lambda config: task_kind(_as_dict(config)))
+
+    def _of(self, keep: Callable[[object], bool]) -> pd.DataFrame:
+        return self.all_experiments[self.kinds.map(keep).astype(bool)].reset_index(drop=True)
+
+    def experiments_of(self, kind) -> pd.DataFrame:
+        """The experiments of one task kind (a ``pogo_cli.tasks.TASKS`` entry)."""
+        return self._of(lambda k: k is kind)
+
+    @cached_property
     def experiments(self) -> pd.DataFrame:
-        """The design task's experiments (the paper's tables and the learners' are about designs)."""
-        frame = self.all_experiments
-        return frame[~frame.config.map(_is_control).astype(bool)].reset_index(drop=True)
+        """The design task's experiments (the paper's tables and the learners' are about designs):
+        no controller drives their actuator."""
+        return self._of(lambda k: not k.controls)
 
     @cached_property
     def control_experiments(self) -> pd.DataFrame:
         """The control task's experiments (controllers on ControlEnv, one design each)."""
-        frame = self.all_experiments
-        keep = frame.config.map(_is_control).astype(bool) & ~frame.config.map(_is_codesign).astype(bool)
-        return frame[keep].reset_index(drop=True)
+        return self._of(lambda k: k.controls and not k.searches_space)
 
     @cached_property
     def codesign_experiments(self) -> pd.DataFrame:
-        """The co-design experiments (a design and its controller learned together)."""
-        frame = self.all_experiments
-        return frame[frame.config.map(_is_codesign).astype(bool)].reset_index(drop=True)
+        """The co-design experiments (a design and its controller learned together: a controller
+        on each design of a space)."""
+        return self._of(lambda k: k.controls and k.searches_space)
+
+    @cached_property
+    def paper_learner_experiments(self) -> pd.DataFrame:
+        """The design experiments of the learners whose settings the paper's Table I prints (TD3)."""
+        exps = self.experiments
+        # Table I describes one learner's settings; conf/agent/*.yaml hold the others'.
+        return exps[exps.agent.map(lambda a: a in LEARNERS and LEARNERS[a].paper_hyperparameters).astype(bool)]
+
+    @cached_property
+    def backend_twins(self) -> pd.DataFrame:
+        """Each TD3 experiment beside its agent.backend=sb3 twin (reports.backends; empty if none)."""
+        from pogo_cli.reports.backends import backends_table
+
+        return backends_table(self.experiments, self.learned, self._require_store("backends").finished_runs())
 
     def codesign_cases(self, what: str) -> dict:
         """Co-design experiments (reports.codesign.CodesignExperiment) with a stored joint optimum,
@@ -189,7 +212,7 @@ class ReportData:
         for space, label in ((None, f"stutter command, optimum of space={exp.problem.space.name}"),
                              ("codesign", "co-designed open-loop command, optimum of space=codesign")):
             problem = DesignProblem.from_config(cfg) if space is None else _with_space(cfg, space)
-            found = store.find_optimum(problem.config_hash, problem.names)
+            found = store.find_truth("optimum", problem.config_hash, names=problem.names)
             if found is None:
                 self.note(("no-reference", space or exp.problem.space.name),
                           f"codesign: no stored optimum of space={space or exp.problem.space.name}; run `pogo "
@@ -300,7 +323,7 @@ class ReportData:
 
         store = self._require_store("optima")
         identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
-        found = store.find_optimum(truth_hash(identity))
+        found = store.find_truth("optimum", truth_hash(identity))
         if found is not None:
 
             self._note_if_stale(lambda: stored_configs.design_problem(config), found)
@@ -339,7 +362,7 @@ class ReportData:
         mine = {_override_key(o) for o in overrides}
         merged = [*overrides, *(o for o in self.overrides if _override_key(o) not in mine)]
         spec = load_problem(merged)
-        found = self._require_store(what).find_optimum(spec.config_hash, spec.space.names)
+        found = self._require_store(what).find_truth("optimum", spec.config_hash, names=spec.space.names)
         if found is None:
             raise MissingData(f"{what}: no stored optimum of {' '.join(overrides)}; run "
                               f"`{shlex.join(['pogo', 'optimum', *merged])}`")
@@ -429,7 +452,7 @@ class ReportData:
             problem = stored_configs.design_problem(_config(exp))
             key = problem.config_hash
             if key not in fronts:
-                fronts[key] = store.find_front(problem)
+                fronts[key] = store.find_truth("front", key, names=problem.names, reward=problem.reward)
             if fronts[key] is None:
                 missing.setdefault(key, []).append(exp)
             else:
@@ -456,7 +479,7 @@ class ReportData:
                 seeds.append(ParetoSeed(int(r.seed), points, None if pd.isna(r.wall_s) else float(r.wall_s)))
             if not seeds:
                 continue
-            front = fronts[key]
+            front = fronts[key].front
             made.append((key, ParetoExperiment(
                 int(exp.id), exp["name"], exp.agent, exp.space, exp.reward, tuple(reward.objective_names),
                 tuple(reward.directions), tuple(UNITS.get(o.outcome, "") for o in reward.objectives),
@@ -811,13 +834,6 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
     return pairs
 
 
-def _is_codesign(config) -> bool:
-    """Whether a stored experiment config is a co-design one."""
-    from pogo_cli.reports.codesign import is_codesign
-
-    return is_codesign(_as_dict(config))
-
-
 def _with_space(cfg, space: str):
     """The design problem of ``cfg``'s model, command and reward on another space preset
     (conf/space/<space>.yaml)."""
@@ -857,7 +873,7 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
         labels = {e.experiment_id: _codesign_label(e, case) for e in case}
         if name == "codesign-designs":
             pairs.append((stem, figures.codesign_designs(
-                {labels[e.experiment_id]: e.curves for e in case}, problem.space, first.optimum.design, title)))
+                {labels[e.experiment_id]: e.curves for e in case}, problem.space, first.optimum.vector, title)))
         elif name == "codesign-heights":
             end = int(max(e.curves.spent.max() for e in case))
             grid = np.linspace(1, end, 400)
@@ -870,7 +886,7 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
                 rollout, seed = codesign.best_final_rollout(data._require_store(name), exp)
                 rollouts[f"{labels[exp.experiment_id]}, best seed {seed} "
                          f"({rollout.outcomes['max_height']:.4f} m)"] = rollout
-            design = first.optimum.design
+            design = first.optimum.vector
             best = problem.task(design).rollout(first.optimum.commands)
             rollouts[f"joint optimum ({best.outcomes['max_height']:.4f} m)"] = best
             stutter = _stutter_rollout(data, first)
@@ -887,7 +903,7 @@ def _stutter_rollout(data, exp):
 
     cfg = stored_configs.validated(exp.config)
     problem = DesignProblem.from_config(cfg)
-    found = data._require_store("codesign").find_optimum(problem.config_hash, problem.names)
+    found = data._require_store("codesign").find_truth("optimum", problem.config_hash, names=problem.names)
     return None if found is None else _stutter_on(exp, problem, found)
 
 
@@ -897,11 +913,6 @@ def _codesign_label(exp, case) -> str:
     if [f"{e.label}, {e.agent}" for e in case].count(label) == 1:
         return label
     return exp.name if [e.name for e in case].count(exp.name) == 1 else f"{exp.name} (#{exp.experiment_id})"
-
-
-def _is_control(config) -> bool:
-    """Whether a stored experiment config is of the control task."""
-    return _as_dict(config).get("task") == "control"
 
 
 def _learner_label(exp, case) -> str:
@@ -1005,83 +1016,10 @@ def _draw_pareto_regret(data: ReportData) -> list[tuple[str, object]]:
     return pairs
 
 
-def _named(name: str, exc: MissingData) -> MissingData:
-    """The same MissingData, its message naming ``name`` (the table or figure) rather than the data it lacked."""
-    what, sep, why = str(exc).partition(": ")
-    return exc if what == name or not sep else MissingData(f"{name}: {why}")
-
-
 def draw(name: str, data: ReportData) -> list[tuple[str, object]]:
-    """(file stem, Figure) pairs for one named figure; raises MissingData, naming it, if it cannot be drawn."""
-    try:
-        return _draw(name, data)
-    except MissingData as exc:
-        raise _named(name, exc) from None
-
-
-def _draw(name: str, data: ReportData) -> list[tuple[str, object]]:
-    from pogo_cli.reports import figures
-
-    if name == "jump-command":
-        return [(name, figures.jump_command(data.command))]
-    if name == "actuator-motion":
-        return [(name, figures.actuator_motion(data.command))]
-    if name == "impulse-decomposition":
-        return [(name, figures.impulse_decomposition(data.command))]
-    if name == "stutter-jump":
-        return [(name, figures.stutter_jump(data.problem.simulate_rod(5760.0, 0.01)))]
-    if name.startswith("design-space-"):
-        space = name.removeprefix("design-space-")
-        sweep = data.sweep(space)
-        learned = data.learned
-        # Only designs learned on the same model and command as the sweep's heights.
-        same = [int(e.id) for _, e in data.experiments.iterrows()
-                if _config(e).get("model") == data.normalised("model")
-                and _config(e).get("command") == data.normalised("command")]
-        learned = learned[(learned.space == space) & learned.experiment_id.isin(same)]
-        return [(name, figures.design_space(sweep, learned, space))]
-    if name in CURVE_FIGURES:
-        curves = data.curves
-        if curves.empty:
-            raise MissingData(f"{name}: {NO_PAPER_CASES}")
-        quantity = name.split("-")[0]
-        return [(f"{name}-{space}", figures.learning_curve(curves[curves.space == space], quantity, space))
-                for space in sorted(curves.space.unique(), key=lambda s: (s not in SPACES, s))]
-    if name == "height-vs-time":
-        learned = data.require_learned(name)
-        if data.representative.empty:  # TD3 runs, but none of the paper's cases
-            raise MissingData(f"{name}: {NO_PAPER_CASES}")
-        jumps = {}
-        for _, exp in data.representative.iterrows():
-            rows = learned[learned.experiment_id == exp.id]
-            label = f"{exp.space}, {figures.REWARD_LABELS.get(exp.reward, exp.reward).lower()}"
-            jumps[label] = _simulate_mean_design(exp.config, rows.spring_k.mean(), rows.zeta.mean())
-        return [(name, figures.height_vs_time(jumps))]
-    if name == "variables-vs-episode":
-        return _draw_variable_curves(data)
-    if name == "codesign-jump":
-        return _draw_codesign_jump(data)
-    if name in ("learner-regret", "learner-ecdf"):
-        return _draw_learners(name, data)
-    if name == "pareto":
-        return _draw_pareto(data)
-    if name == "pareto-regret":
-        return _draw_pareto_regret(data)
-    if name in ("control-learning-curves", "control-trajectories"):
-        return _draw_control(name, data)
-    if name in ("codesign-designs", "codesign-heights", "codesign-trajectory"):
-        return _draw_codesign(name, data)
-    raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
-
-
-def figure_families(name: str) -> list[str]:
-    """The figures (of FIGURES) that may draw a file named ``name``: ``name`` itself, or each figure
-    ``name`` starts with followed by ``-`` (``pareto-NAME`` is one file of ``pareto``), longest
-    first (``pareto-regret-narrow-height`` is tried as ``pareto-regret`` before ``pareto``); empty
-    for an unknown name."""
-    if name in FIGURES:
-        return [name]
-    return sorted((f for f in FIGURES if name.startswith(f"{f}-")), key=len, reverse=True)
+    """(file stem, Figure) pairs for one named figure (its entry of reports.artifacts); raises
+    MissingData, naming it, if it cannot be drawn, UsageError for an unknown name."""
+    return artifact(FIGURE, name).make(data)
 
 
 def draw_named(name: str, data: ReportData) -> list[tuple[str, object]]:
@@ -1090,7 +1028,7 @@ def draw_named(name: str, data: ReportData) -> list[tuple[str, object]]:
     there are when none is called so, UsageError for an unknown name."""
     families = figure_families(name)
     if not families:
-        raise UsageError(f"--figure {name}: unknown figure (valid: {', '.join(FIGURES)})")
+        raise unknown(FIGURE, name)
     if families == [name]:
         return draw(name, data)
     drawn: list[str] = []
@@ -1118,75 +1056,172 @@ def _close(figs) -> None:
 
 
 def table(name: str, data: ReportData) -> pd.DataFrame:
-    """One named table; raises MissingData, naming it, if the database lacks what it needs."""
-    try:
-        return _table(name, data)
-    except MissingData as exc:
-        raise _named(name, exc) from None
+    """One named table (its entry of reports.artifacts); raises MissingData, naming it, if the
+    database lacks what it needs, UsageError for an unknown name."""
+    return artifact(TABLE, name).make(data)
 
 
-def _table(name: str, data: ReportData) -> pd.DataFrame:
+# -- the build functions of the tables and figures, each registered in reports.artifacts ----------
+
+def _table_learned_params(data: ReportData) -> pd.DataFrame:
     from pogo_cli.reports import tables
 
-    if name == "learned-params":
-        return tables.learned_params(data.require_learned(name), data.paper_cases)
-    if name == "hyperparameters":
-        exps = data.experiments
-        # Table I describes one learner's settings; conf/agent/*.yaml hold the others'.
-        exps = exps[exps.agent.map(lambda a: a in LEARNERS and LEARNERS[a].paper_hyperparameters).astype(bool)]
-        if exps.empty:
-            raise data.no_design_runs(name, "TD3")
-        return tables.hyperparameters(exps)
-    if name == "model-params":
-        model, command = data.physics
-        return tables.model_params(model, command)
-    if name == "learned-designs":
-        learned = data.require_learned(name)
-        store = data._require_store(name)
-        optima = {}
-        for _, exp in data.experiments.iterrows():
-            config = _config(exp)
-            if _multi_objective(config):  # a reference front, not one optimal design
-                continue
-            found = data.optimum_of(config)
-            if found is not None:
-                optima[exp.id] = found
-        return tables.learned_designs(store.design_values(last_only=True), learned,
-                                      store.experiment_variables(), optima)
-    if name == "learners":
-        from pogo_cli.reports.learners import learners_table
+    return tables.learned_params(data.require_learned("learned-params"), data.paper_cases)
 
-        cases = data.learner_cases
-        data.note_left_out(name)
-        return learners_table([e for case in cases.values() for e in case])
-    if name == "pareto":
-        from pogo_cli.reports.pareto import pareto_table
 
-        cases = data.pareto_cases
-        data.note_pareto(name)
-        return pareto_table(sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id))
-    if name == "backends":
-        from pogo_cli.reports.backends import backends_table
+def _table_hyperparameters(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports import tables
 
-        frame = backends_table(data.experiments, data.learned, data._require_store(name).finished_runs())
-        if frame.empty:
-            raise MissingData(f"{name}: no TD3 experiment has an agent.backend=sb3 twin (the same config "
-                              "with another backend); run e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
-        return frame
-    if name == "controllers":
-        from pogo_cli.reports.control import controllers_table
+    exps = data.paper_learner_experiments
+    if exps.empty:
+        raise data.no_design_runs("hyperparameters", "TD3")
+    return tables.hyperparameters(exps)
 
-        return controllers_table(data.controller_cases("controllers"))
-    if name == "codesign":
-        from pogo_cli.reports.codesign import check_against_optimum, codesign_table
 
-        frames = []
-        for case in data.codesign_cases("codesign").values():
-            for exp in case:  # a ground truth that is not one fails before anything else is said
-                check_against_optimum(exp)
-            frames.append(codesign_table(case, data.codesign_references(case[0])))
-        return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
-    raise UsageError(f"--table {name}: unknown table (valid: {', '.join(TABLES)})")
+def _table_model_params(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports import tables
+
+    model, command = data.physics
+    return tables.model_params(model, command)
+
+
+def _table_learned_designs(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports import tables
+
+    name = "learned-designs"
+    learned = data.require_learned(name)
+    store = data._require_store(name)
+    optima = {}
+    for _, exp in data.experiments.iterrows():
+        config = _config(exp)
+        if _multi_objective(config):  # a reference front, not one optimal design
+            continue
+        found = data.optimum_of(config)
+        if found is not None:
+            optima[exp.id] = found
+    return tables.learned_designs(store.design_values(last_only=True), learned,
+                                  store.experiment_variables(), optima)
+
+
+def _table_learners(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports.learners import learners_table
+
+    cases = data.learner_cases
+    data.note_left_out("learners")
+    return learners_table([e for case in cases.values() for e in case])
+
+
+def _table_pareto(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports.pareto import pareto_table
+
+    cases = data.pareto_cases
+    data.note_pareto("pareto")
+    return pareto_table(sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id))
+
+
+def _table_backends(data: ReportData) -> pd.DataFrame:
+    frame = data.backend_twins
+    if frame.empty:
+        raise MissingData("backends: no TD3 experiment has an agent.backend=sb3 twin (the same config "
+                          "with another backend); run e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
+    return frame
+
+
+def _table_controllers(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports.control import controllers_table
+
+    return controllers_table(data.controller_cases("controllers"))
+
+
+def _table_codesign(data: ReportData) -> pd.DataFrame:
+    from pogo_cli.reports.codesign import check_against_optimum, codesign_table
+
+    frames = []
+    for case in data.codesign_cases("codesign").values():
+        for exp in case:  # a ground truth that is not one fails before anything else is said
+            check_against_optimum(exp)
+        frames.append(codesign_table(case, data.codesign_references(case[0])))
+    return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+
+
+def _draw_jump_command(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    return [("jump-command", figures.jump_command(data.command))]
+
+
+def _draw_actuator_motion(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    return [("actuator-motion", figures.actuator_motion(data.command))]
+
+
+def _draw_impulse_decomposition(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    return [("impulse-decomposition", figures.impulse_decomposition(data.command))]
+
+
+def _draw_stutter_jump(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    return [("stutter-jump", figures.stutter_jump(data.problem.simulate_rod(5760.0, 0.01)))]
+
+
+def _draw_design_space(space: str, data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    sweep = data.sweep(space)
+    learned = data.learned
+    # Only designs learned on the same model and command as the sweep's heights.
+    same = [int(e.id) for _, e in data.experiments.iterrows()
+            if _config(e).get("model") == data.normalised("model")
+            and _config(e).get("command") == data.normalised("command")]
+    learned = learned[(learned.space == space) & learned.experiment_id.isin(same)]
+    return [(f"design-space-{space}", figures.design_space(sweep, learned, space))]
+
+
+def _draw_curves(name: str, data: ReportData) -> list[tuple[str, object]]:
+    """One of CURVE_FIGURES (``height-vs-episode``: its quantity first), one file per space."""
+    from pogo_cli.reports import figures
+
+    curves = data.curves
+    if curves.empty:
+        raise MissingData(f"{name}: {NO_PAPER_CASES}")
+    quantity = name.split("-")[0]
+    return [(f"{name}-{space}", figures.learning_curve(curves[curves.space == space], quantity, space))
+            for space in sorted(curves.space.unique(), key=lambda s: (s not in SPACES, s))]
+
+
+def _draw_height_vs_time(data: ReportData) -> list[tuple[str, object]]:
+    from pogo_cli.reports import figures
+
+    name = "height-vs-time"
+    learned = data.require_learned(name)
+    if data.representative.empty:  # TD3 runs, but none of the paper's cases
+        raise MissingData(f"{name}: {NO_PAPER_CASES}")
+    jumps = {}
+    for _, exp in data.representative.iterrows():
+        rows = learned[learned.experiment_id == exp.id]
+        label = f"{exp.space}, {figures.REWARD_LABELS.get(exp.reward, exp.reward).lower()}"
+        jumps[label] = _simulate_mean_design(exp.config, rows.spring_k.mean(), rows.zeta.mean())
+    return [(name, figures.height_vs_time(jumps))]
+
+
+# The figures of one drawing function each, bound to their names.
+_draw_design_space_narrow = partial(_draw_design_space, "narrow")
+_draw_design_space_broad = partial(_draw_design_space, "broad")
+_draw_height_vs_episode = partial(_draw_curves, "height-vs-episode")
+_draw_reward_vs_episode = partial(_draw_curves, "reward-vs-episode")
+_draw_spring_vs_episode = partial(_draw_curves, "spring-vs-episode")
+_draw_zeta_vs_episode = partial(_draw_curves, "zeta-vs-episode")
+_draw_learner_regret = partial(_draw_learners, "learner-regret")
+_draw_learner_ecdf = partial(_draw_learners, "learner-ecdf")
+_draw_control_learning_curves = partial(_draw_control, "control-learning-curves")
+_draw_control_trajectories = partial(_draw_control, "control-trajectories")
+_draw_codesign_designs = partial(_draw_codesign, "codesign-designs")
+_draw_codesign_heights = partial(_draw_codesign, "codesign-heights")
+_draw_codesign_trajectory = partial(_draw_codesign, "codesign-trajectory")
 
 
 def check_out_dir(out: Path) -> None:
@@ -1265,31 +1300,23 @@ def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     data.beaten.clear()
-    for name in TABLES:
+    for item in (*of_kind(TABLE), *of_kind(FIGURE)):  # the registry's order within each kind
         try:
-            frame = table(name, data)
+            made = item.make(data)
         except MissingData as exc:
-            warn(f"skipped table {exc}")
+            warn(f"skipped {item.kind} {exc}")
             continue
         except BeatenOptimum as exc:
-            warn(f"skipped table {name}: {exc}")
-            data.beaten.append(f"table {name}")
+            warn(f"skipped {item.kind} {item.name}: {exc}")
+            data.beaten.append(f"{item.kind} {item.name}")
             continue
-        for fmt, ext in (("csv", "csv"), ("markdown", "md"), ("latex", "tex")):
-            path = out / f"{name}.{ext}"
-            path.write_text(render_table(frame, fmt))
-            written.append(path)
-    for name in FIGURES:
-        try:
-            pairs = draw(name, data)
-        except MissingData as exc:
-            warn(f"skipped figure {exc}")
-            continue
-        except BeatenOptimum as exc:
-            warn(f"skipped figure {name}: {exc}")
-            data.beaten.append(f"figure {name}")
-            continue
-        written += save_figures(pairs, out)
-        for line in describe(pairs, data):
-            warn(line)
+        if item.kind == TABLE:
+            for fmt, ext in (("csv", "csv"), ("markdown", "md"), ("latex", "tex")):
+                path = out / f"{item.name}.{ext}"
+                path.write_text(render_table(made, fmt))
+                written.append(path)
+        else:
+            written += save_figures(made, out)
+            for line in describe(made, data):
+                warn(line)
     return written

@@ -59,7 +59,7 @@ class CodesignExperiment:
     heights: np.ndarray  # (seeds,) their max heights (m)
     wall_s: np.ndarray
     curves: pd.DataFrame  # run_id, seed, episode, spent (env steps when it ended), max_height, phase, current_<var>
-    optimum: object  # codesign.truth.JointOptimum or None
+    optimum: object  # core.truth.GroundTruth (kind joint) or None
 
     @property
     def budget(self) -> int:
@@ -70,11 +70,6 @@ class CodesignExperiment:
         """The method, with its designer where it has one (``alternating (cmaes designer)``)."""
         designer = getattr(self.problem.settings, "designer", None)
         return self.method if designer is None else f"{self.method} ({designer.name} designer)"
-
-
-def is_codesign(config) -> bool:
-    config = config if isinstance(config, dict) else json.loads(config)
-    return config.get("task") == "control" and config.get("codesign", {}).get("name", "none") != "none"
 
 
 def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
@@ -105,7 +100,8 @@ def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
         out.append(CodesignExperiment(
             int(exp.id), str(exp["name"]), problem.method, str(exp.agent), problem, config, mine.seed.to_numpy(),
             designs, mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
-            mine.wall_s.to_numpy(float), wide, store.find_joint_optimum(problem)))
+            mine.wall_s.to_numpy(float), wide,
+            store.find_truth("joint", problem.config_hash, names=problem.names, steps=problem.episode_steps)))
     return out
 
 

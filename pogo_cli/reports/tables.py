@@ -118,7 +118,7 @@ def learned_designs(values: pd.DataFrame, learned: pd.DataFrame, variables: pd.D
 
     ``values``: v_design_values rows of the last episodes (experiment_id, run_id, variable, value);
     ``learned``: v_learned_designs; ``variables``: experiment_variables; ``optima``:
-    experiment id -> truth.Optimum (absent where no optimum is stored). Regret is the
+    experiment id -> core.truth.GroundTruth (absent where no optimum is stored). Regret is the
     optimum's reward value minus the mean reward of the learned designs, in the
     reward's unit (m for height), and relative to the optimum.
     """

@@ -18,6 +18,8 @@ from pogo_cli import __version__
 from pogo_cli.config import stored_configs
 from pogo_cli.core.results import SeedResult
 from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
+from pogo_cli.physics.outcomes import SUM_NAMES
 from pogo_cli.store import migrate
 from pogo_cli.store.db import (
     is_sqlite_memory,
@@ -44,7 +46,7 @@ from pogo_cli.store.models import (
     Sweep,
     SweepPoint,
 )
-from pogo_cli.tasks import task_kind
+from pogo_cli.tasks import is_codesign, task_kind
 
 
 def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
@@ -112,10 +114,14 @@ def _unpack(chunks: pd.DataFrame, index: str = "episode") -> pd.DataFrame:
                          "episode": starts + within, "value": values})
 
 
-#: Outcome columns of the ``episodes`` view (beyond height), as migration 0007 made them.
-EPISODE_OUTCOME_COLUMNS = ("sum_x", "sum_xdot", "sum_xa", "sum_xadot", "apex_time", "energy", "peak_power",
-                           "max_compression", "command_energy")
-#: v_episodes' columns, in order.
+#: Outcome columns of Store.episodes (beyond height, max_height's), from the outcome registry
+#: (physics.outcomes), never from the views: eq. 4's sums first, then every other outcome in the
+#: registry's order. For the outcomes of release 0.5 that is the order of the ``episodes`` and
+#: ``v_episodes`` views, frozen in migration 0007; an outcome added since is a column here (and
+#: in pogo_cli.data), a name in ``v_episode_values``, and no column of those views.
+EPISODE_OUTCOME_COLUMNS = (*SUM_NAMES, *(name for name in OUTCOME_NAMES
+                                         if name != "max_height" and name not in SUM_NAMES))
+#: Store.episodes' columns, in order: v_episodes' for the outcomes it has, then any newer outcome.
 V_EPISODES_COLUMNS = ("experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
                       "episode", "spring_k", "zeta", "height", "reward", *EPISODE_OUTCOME_COLUMNS)
 
@@ -165,6 +171,13 @@ def _restart_points(conn, optimum_id: int, fields: int = 2) -> tuple[tuple[float
         .order_by(OptimumPoint.point)).all()
     return tuple(tuple(float(v) for _, name, v in rows if name == wanted)
                  for wanted, _ in _RESTART_FIELDS[:fields])
+
+#: How a write's messages name each kind of ground truth (``control``: the control's name).
+_TRUTH_WHAT = {"optimum": "optimum of space {space} (reward {reward})",
+               "front": "reference front of space {space} (reward {reward})",
+               "trajectory": "trajectory optimum of control {control} (reward {reward})",
+               "joint": "joint optimum of space {space} (reward {reward})"}
+
 
 class Store:
     """A pogo database at ``url`` whose schema has been checked (and created if new)."""
@@ -409,10 +422,11 @@ class Store:
                  last_only: bool = False) -> pd.DataFrame:
         """v_episodes as a DataFrame, one row per episode in (experiment, run, episode) order:
         experiment_id, experiment, space, reward_name, agent, run_id, seed, episode, spring_k
-        (N/m; the model's where it is not a variable), zeta, height (m), reward, and the
-        outcomes (EPISODE_OUTCOME_COLUMNS; NaN where not recorded). ``columns``: a comma-separated
-        subset; ``last_only``: each run's last episode. Decoded with numpy, one quantity at a
-        time (the view's SQL decodes each value on its own)."""
+        (N/m; the model's where it is not a variable), zeta, height (m), reward, and every
+        outcome of the registry (EPISODE_OUTCOME_COLUMNS; NaN where not recorded), pivoted from
+        the long form ``episode_values``: an outcome added after the view was frozen is a column
+        here too. ``columns``: a comma-separated subset; ``last_only``: each run's last episode.
+        Decoded with numpy, one quantity at a time (the view's SQL decodes each value on its own)."""
         exps = self.experiments()
         if experiment_ids is not None:
             exps = exps[exps.id.isin([int(i) for i in experiment_ids])]
@@ -564,114 +578,120 @@ class Store:
 
     # -- ground truth ---------------------------------------------------------
 
-    def find_optimum(self, config_hash: str, names=None):
-        """The stored optimum (a truth.Optimum) of this identity, or None.
+    def find_truth(self, kind: str, config_hash: str, *, names=None, steps: int | None = None, reward=None):
+        """The stored ground truth (a core.truth.GroundTruth) of ``kind`` under this identity, or None.
 
-        ``names`` (the space's variables in order) orders its design: a stored
-        design is a mapping read by name, since PostgreSQL's JSONB keeps its
-        keys in its own order, not in the order they were written.
+        ``names``: the problem's variables in order, which order a design (a stored design is a
+        mapping read by name: PostgreSQL's JSONB keeps its keys in its own order); a front and a
+        joint optimum need them, as a front needs its ``reward`` (its objectives' names,
+        directions and reference point) and a trajectory or joint optimum its ``steps`` (control
+        periods). A stored truth that does not fit them is a RuntimeFault naming the refresh.
         """
-        from pogo_cli.tasks.design.truth import Optimum
+        from pogo_cli.core.truth import Front, GroundTruth
 
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == config_hash)).first()
-        if row is None:
-            return None
-        design = row.design if isinstance(row.design, dict) else json.loads(row.design)
-        found = Optimum(dict(design), row.height, row.value, row.method, row.evaluations, row.wall_s)
-        return found if names is None else found.ordered(names)
-
-    def replace_optimum(self, spec, optimum) -> None:
-        """Overwrite the stored optimum of ``spec`` with a better one (``pogo optimum --refresh``)."""
-        from sqlalchemy import update
-
-        with writing(self.engine, f"better optimum of space {spec.space.name} (reward {spec.reward.name})",
-                     "nothing of it was stored; the stored optimum is kept") as conn:
-            conn.execute(update(OptimumRow).where(OptimumRow.config_hash == spec.config_hash).values(
-                design=optimum.design, height=optimum.height, value=optimum.value, method=optimum.method,
-                evaluations=optimum.evaluations, wall_s=optimum.wall_s,
-                created_at=datetime.now(timezone.utc), pogo_version=__version__))
-
-    def write_optimum(self, spec, optimum) -> None:
-        """Store an optimum (one row); an identical one stored concurrently is kept."""
-        with writing(self.engine, f"optimum of space {spec.space.name} (reward {spec.reward.name})") as conn:
-            conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(
-                space=spec.space.name, reward=spec.reward.name, config_hash=spec.config_hash,
-                config=spec.identity, design=optimum.design, height=optimum.height,
-                value=optimum.value, method=optimum.method, evaluations=optimum.evaluations,
-                wall_s=optimum.wall_s, created_at=datetime.now(timezone.utc), pogo_version=__version__))
-
-    def find_front(self, problem):
-        """The stored reference front (a front.ReferenceFront) of a multi-objective problem, or None."""
-        from pogo_cli.tasks.design.front import ReferenceFront
-
-        with self.engine.connect() as conn:
-            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()
             if row is None:
                 return None
-            points = conn.execute(select(OptimumPoint.point, OptimumPoint.kind, OptimumPoint.name,
-                                         OptimumPoint.value).where(OptimumPoint.optimum_id == row.id)).all()
-        reward = problem.reward
-        n = 1 + max((p.point for p in points), default=-1)
-        designs, objectives = np.full((n, len(problem.names)), np.nan), np.full((n, len(reward.objectives)), np.nan)
-        columns = {("variable", name): (designs, j) for j, name in enumerate(problem.names)}
-        columns.update({("objective", name): (objectives, j) for j, name in enumerate(reward.objective_names)})
-        for point, kind, name, value in points:
-            if (kind, name) not in columns:
-                raise RuntimeFault(f"the stored reference front has {kind} {name!r}, which this problem "
-                                   "does not; run `pogo optimum --refresh`")
-            target, j = columns[(kind, name)]
-            target[point, j] = value
-        if n == 0 or np.isnan(designs).any() or np.isnan(objectives).any():
-            raise RuntimeFault("the stored reference front is incomplete; run `pogo optimum --refresh`")
-        return ReferenceFront(problem.names, reward.objective_names, reward.directions,
-                              tuple(o.reference for o in reward.objectives), designs, objectives,
-                              row.method, row.evaluations, row.wall_s)
+            if kind == "front":
+                points = conn.execute(select(OptimumPoint.point, OptimumPoint.kind, OptimumPoint.name,
+                                             OptimumPoint.value).where(OptimumPoint.optimum_id == row.id)).all()
+            elif kind in ("trajectory", "joint"):
+                points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
+                    OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
+                    OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
+                restarts = _restart_points(conn, row.id, fields=4 if kind == "joint" else 2)
+        design = row.design if isinstance(row.design, dict) else json.loads(row.design)
+        config = row.config if isinstance(row.config, dict) else json.loads(row.config)
+        found = dict(kind=kind, config_hash=row.config_hash, identity=config, space=row.space, reward=row.reward,
+                     value=row.value, height=row.height, method=row.method, evaluations=row.evaluations,
+                     wall_s=row.wall_s)
+        if kind == "optimum":
+            truth = GroundTruth(**found, design=dict(design))
+            return truth if names is None else truth.ordered(names)
+        if kind == "front":
+            names = tuple(names)
+            n = 1 + max((p.point for p in points), default=-1)
+            designs, objectives = np.full((n, len(names)), np.nan), np.full((n, len(reward.objectives)), np.nan)
+            columns = {("variable", name): (designs, j) for j, name in enumerate(names)}
+            columns.update({("objective", name): (objectives, j) for j, name in enumerate(reward.objective_names)})
+            for point, kind_, name, value in points:
+                if (kind_, name) not in columns:
+                    raise RuntimeFault(f"the stored reference front has {kind_} {name!r}, which this problem "
+                                       "does not; run `pogo optimum --refresh`")
+                target, j = columns[(kind_, name)]
+                target[point, j] = value
+            if n == 0 or np.isnan(designs).any() or np.isnan(objectives).any():
+                raise RuntimeFault("the stored reference front is incomplete; run `pogo optimum --refresh`")
+            return GroundTruth(**found, front=Front(names, reward.objective_names, reward.directions,
+                                                    tuple(o.reference for o in reward.objectives), designs,
+                                                    objectives))
+        commands = np.array([value for _, value in points], dtype=float)
+        if kind == "trajectory":
+            if [point for point, _ in points] != list(range(steps)):
+                raise RuntimeFault(f"the stored trajectory optimum has {len(points)} of {steps} commands; "
+                                   "run `pogo optimum task=control --refresh`")
+            return GroundTruth(**found, design=dict(design), commands=commands, restart_values=restarts[0],
+                               restart_heights=restarts[1])
+        if [point for point, _ in points] != list(range(steps)) or set(design) != set(names):
+            raise RuntimeFault("the stored joint optimum does not fit its problem; run `pogo optimum "
+                               "task=control codesign=... --refresh`")
+        return GroundTruth(**found, design={name: float(design[name]) for name in names}, commands=commands,
+                           restart_values=restarts[0], restart_heights=restarts[1],
+                           trajectory_values=restarts[2], trajectory_heights=restarts[3])
 
-    def write_front(self, problem, front, *, replace: bool = False) -> bool:
-        """Store a reference front (its optima row and points) in one transaction; ``replace``:
-        instead of the stored one. False: another pogo stored one meanwhile (kept)."""
-        from sqlalchemy import delete
+    def write_truth(self, truth, *, replace: bool = False) -> bool:
+        """Store a ground truth (core.truth.GroundTruth) in one transaction: its optima row, and
+        its optimum_points (a front's points: kind ``variable`` and ``objective``; a trajectory's
+        or joint optimum's commands: kind ``command``, name ``accel``, m/s^2, and its restarts).
 
-        what = f"reference front of space {problem.space.name} (reward {problem.reward.name})"
-        best_first = (np.max if front.directions[0] == "maximize" else np.min)(front.objectives[:, 0])
-        values = dict(space=problem.space.name, reward=problem.reward.name, config_hash=problem.config_hash,
-                      config=problem.identity, design={}, height=float(best_first),
-                      value=float(front.hypervolume), method=front.method, evaluations=int(front.evaluations),
-                      wall_s=float(front.wall_s), created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what,
-                     "nothing of it was stored" + ("; the stored front is kept" if replace else "")) as conn:
+        ``replace``: instead of the stored one (a design optimum's row is updated in place, the
+        others' rows deleted and written again). False: another pogo stored one meanwhile (kept).
+        """
+        from sqlalchemy import delete, update
+
+        kind, label = truth.kind, truth.space.removeprefix("control-")
+        what = _TRUTH_WHAT[kind].format(space=truth.space, control=label, reward=truth.reward)
+        now = datetime.now(timezone.utc)
+        if kind == "optimum":
+            fields = dict(design=truth.design, height=truth.height, value=truth.value, method=truth.method,
+                          evaluations=truth.evaluations, wall_s=truth.wall_s)
             if replace:
-                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
+                with writing(self.engine, f"better {what}", "nothing of it was stored; the stored optimum is kept") \
+                        as conn:
+                    conn.execute(update(OptimumRow).where(OptimumRow.config_hash == truth.config_hash).values(
+                        **fields, created_at=now, pogo_version=__version__))
+                return True
+            with writing(self.engine, what) as conn:
+                optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(
+                    space=truth.space, reward=truth.reward, config_hash=truth.config_hash, config=truth.identity,
+                    **fields, created_at=now, pogo_version=__version__).returning(OptimumRow.id)).scalar_one_or_none()
+            return optimum_id is not None
+        design = {} if kind == "front" else dict(truth.design)
+        values = dict(space=truth.space, reward=truth.reward, config_hash=truth.config_hash, config=truth.identity,
+                      design=design, height=float(truth.height), value=float(truth.value),
+                      method=truth.method[:100] if kind == "joint" else truth.method,
+                      evaluations=int(truth.evaluations), wall_s=float(truth.wall_s), created_at=now,
+                      pogo_version=__version__)
+        kept = "; the stored front is kept" if kind == "front" else "; the stored one is kept"
+        with writing(self.engine, what, "nothing of it was stored" + (kept if replace else "")) as conn:
+            if replace:
+                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == truth.config_hash))
             optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
                                       .returning(OptimumRow.id)).scalar_one_or_none()
             if optimum_id is None:  # stored meanwhile by another pogo: that one is kept
                 return False
-            rows = [{"optimum_id": optimum_id, "point": i, "kind": "variable", "name": name, "value": float(v)}
-                    for i, design in enumerate(front.designs) for name, v in zip(front.names, design)]
-            rows += [{"optimum_id": optimum_id, "point": i, "kind": "objective", "name": name, "value": float(v)}
-                     for i, values_ in enumerate(front.objectives) for name, v in zip(front.objective_names, values_)]
+            if kind == "front":
+                front = truth.front
+                rows = [{"optimum_id": optimum_id, "point": i, "kind": "variable", "name": name, "value": float(v)}
+                        for i, point in enumerate(front.designs) for name, v in zip(front.names, point)]
+                rows += [{"optimum_id": optimum_id, "point": i, "kind": "objective", "name": name, "value": float(v)}
+                         for i, point in enumerate(front.objectives) for name, v in zip(front.objective_names, point)]
+            else:
+                rows = [{"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
+                        for k, u in enumerate(truth.commands)] + _restart_rows(optimum_id, truth)
             conn.execute(insert(OptimumPoint), rows)
         return True
-
-    def find_trajectory_optimum(self, task):
-        """The stored trajectory optimum (control.truth.TrajectoryOptimum) of a control task, or None."""
-        from pogo_cli.tasks.control.truth import TrajectoryOptimum
-
-        with self.engine.connect() as conn:
-            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == task.config_hash)).first()
-            if row is None:
-                return None
-            points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
-                OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
-                OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
-            restarts = _restart_points(conn, row.id)
-        commands = np.array([value for _, value in points], dtype=float)
-        if [point for point, _ in points] != list(range(task.steps)):
-            raise RuntimeFault(f"the stored trajectory optimum has {len(points)} of {task.steps} commands; "
-                               "run `pogo optimum task=control --refresh`")
-        return TrajectoryOptimum(commands, row.value, row.height, row.method, row.evaluations, row.wall_s,
-                                 *restarts)
 
     def controller_commands(self, task) -> list[tuple[str, int, np.ndarray]]:
         """(experiment name, seed, commands in m/s^2) of every stored evaluation rollout of a
@@ -680,7 +700,7 @@ class Store:
         experiments = self.experiments()
         for _, exp in experiments.iterrows():
             config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
-            if config.get("task") != "control" or config.get("codesign", {}).get("name", "none") != "none":
+            if not task_kind(config).controls or is_codesign(config):
                 continue  # a co-design run's rollout is on its own final design (codesign_results)
             try:
                 if stored_configs.control_task(config).config_hash != task.config_hash:
@@ -693,81 +713,6 @@ class Store:
                 found.append((str(exp["name"]), int(seed), rows.sort_values("index").value.to_numpy()))
         return found
 
-    def write_trajectory_optimum(self, task, optimum, *, replace: bool = False) -> bool:
-        """Store a control task's trajectory optimum: its optima row (the design, max height,
-        return) and one optimum_points row per period (kind ``command``, name ``accel``, m/s^2),
-        in one transaction; ``replace``: instead of the stored one. False: another pogo stored
-        one meanwhile (kept)."""
-        from sqlalchemy import delete
-
-        settings = task.settings
-        what = f"trajectory optimum of control {settings.name} (reward {settings.reward})"
-        values = dict(space=f"control-{settings.name}", reward=settings.reward, config_hash=task.config_hash,
-                      config=task.truth_identity, design={"spring_k": task.model.spring_k, "zeta": task.model.zeta},
-                      height=float(optimum.height), value=float(optimum.value), method=optimum.method,
-                      evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
-                      created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what,
-                     "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
-            if replace:
-                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == task.config_hash))
-            optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
-                                      .returning(OptimumRow.id)).scalar_one_or_none()
-            if optimum_id is None:
-                return False
-            conn.execute(insert(OptimumPoint), [
-                {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
-                for k, u in enumerate(optimum.commands)] + _restart_rows(optimum_id, optimum))
-        return True
-
-    def find_joint_optimum(self, problem):
-        """The stored joint optimum (codesign.truth.JointOptimum) of a co-design problem, or None."""
-        from pogo_cli.tasks.codesign.truth import JointOptimum
-
-        with self.engine.connect() as conn:
-            row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == problem.config_hash)).first()
-            if row is None:
-                return None
-            points = conn.execute(select(OptimumPoint.point, OptimumPoint.value).where(
-                OptimumPoint.optimum_id == row.id, OptimumPoint.kind == "command",
-                OptimumPoint.name == "accel").order_by(OptimumPoint.point)).all()
-            restarts = _restart_points(conn, row.id, fields=4)
-        commands = np.array([value for _, value in points], dtype=float)
-        if [point for point, _ in points] != list(range(problem.episode_steps)) or \
-                set(row.design) != set(problem.names):
-            raise RuntimeFault("the stored joint optimum does not fit its problem; run `pogo optimum "
-                               "task=control codesign=... --refresh`")
-        design = np.array([row.design[name] for name in problem.names], dtype=float)
-        return JointOptimum(design, commands, row.value, row.height, row.method, row.evaluations, row.wall_s,
-                            *restarts)
-
-    def write_joint_optimum(self, problem, optimum, *, replace: bool = False) -> bool:
-        """Store a co-design problem's joint optimum: its optima row (the design, max height,
-        return) and its commands (optimum_points kind ``command``, name ``accel``, m/s^2), in one
-        transaction; False: another pogo stored one meanwhile (kept)."""
-        from sqlalchemy import delete
-
-        settings = problem.base.settings
-        what = f"joint optimum of space {problem.space.name} on control {settings.name}"
-        values = dict(space=problem.space.name, reward=settings.reward, config_hash=problem.config_hash,
-                      config=problem.truth_identity,
-                      design={name: float(v) for name, v in zip(problem.names, optimum.design)},
-                      height=float(optimum.height), value=float(optimum.value), method=optimum.method[:100],
-                      evaluations=int(optimum.evaluations), wall_s=float(optimum.wall_s),
-                      created_at=datetime.now(timezone.utc), pogo_version=__version__)
-        with writing(self.engine, what,
-                     "nothing of it was stored" + ("; the stored one is kept" if replace else "")) as conn:
-            if replace:
-                conn.execute(delete(OptimumRow).where(OptimumRow.config_hash == problem.config_hash))
-            optimum_id = conn.execute(_insert_or_ignore(conn, OptimumRow, ("config_hash",)).values(**values)
-                                      .returning(OptimumRow.id)).scalar_one_or_none()
-            if optimum_id is None:
-                return False
-            conn.execute(insert(OptimumPoint), [
-                {"optimum_id": optimum_id, "point": k, "kind": "command", "name": "accel", "value": float(u)}
-                for k, u in enumerate(optimum.commands)] + _restart_rows(optimum_id, optimum))
-        return True
-
     def codesign_results(self, problem) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
         """(experiment name, seed, final design (d,), final rollout's commands m/s^2) of every stored
         co-design run of ``problem`` (the same joint-optimum identity, any method)."""
@@ -775,7 +720,7 @@ class Store:
         variables = self.experiment_variables()
         for _, exp in self.experiments().iterrows():
             config = exp.config if isinstance(exp.config, dict) else json.loads(exp.config)
-            if config.get("codesign", {}).get("name", "none") == "none":
+            if not is_codesign(config):
                 continue
             try:
                 order = variable_order(variables, exp.id)

@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import sqlite3
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
 from sqlalchemy import Connection, Engine, create_engine, event
 from sqlalchemy.engine import make_url
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import NoSuchModuleError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
@@ -69,8 +71,6 @@ def sqlite_unwritable(path: Path) -> str | None:
     immutable file (chattr +i) or a read-only mount; SQLite also needs the
     folder writable for its journal. Creates nothing that stays.
     """
-    import tempfile
-
     if path.exists():
         try:
             os.close(os.open(path, os.O_RDWR))
@@ -136,8 +136,6 @@ def _existing_parent(path: Path) -> Path:
 
 def _check_driver(url) -> None:
     """An unknown URL scheme or a driver that is not installed is a usage error."""
-    from sqlalchemy.exc import NoSuchModuleError
-
     try:
         dialect = url.get_dialect()
     except NoSuchModuleError:
@@ -245,8 +243,6 @@ def display_url(url: str) -> str:
 
 def connect_failure(url: str, exc: Exception) -> str:
     """What a failed connection to the server at ``url`` says, in a few words (from the driver's message)."""
-    import re
-
     parsed = make_url(url)
     host = parsed.host or "localhost"
     where = f"{host}:{parsed.port or 5432}" if parsed.host else "this machine's socket"

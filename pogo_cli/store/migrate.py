@@ -21,7 +21,18 @@ from sqlalchemy import Engine, inspect, text
 
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.resources import migrations_dir
-from pogo_cli.store.db import display_url, is_locked, locked_fault, readonly_connect, require_writable, sqlite_path
+from pogo_cli.store.db import (
+    display_url,
+    is_locked,
+    is_sqlite_memory,
+    locked_fault,
+    make_engine,
+    readonly_connect,
+    release_sqlite,
+    require_writable,
+    resolve_url,
+    sqlite_path,
+)
 
 VERSION_TABLE = "pogo_schema_version"
 
@@ -109,6 +120,7 @@ def schema_lock(url: str, engine: Engine | None = None) -> Iterator[None]:
     """
     path = sqlite_path(url)
     if path is not None:
+        # fcntl is POSIX-only: imported for a SQLite file's lock alone, so a PostgreSQL store needs none.
         import fcntl
 
         try:
@@ -181,9 +193,6 @@ def upgrade_database(db=None) -> tuple[str | None, str]:
     database from a newer pogo, or a foreign one, is refused untouched. Two
     upgrades at once are safe: the second waits, then finds it at head.
     """
-    from pogo_cli.errors import UsageError
-    from pogo_cli.store.db import is_sqlite_memory, make_engine, release_sqlite, resolve_url
-
     url = resolve_url(db)
     if is_sqlite_memory(url):
         raise UsageError(f"--db {url}: an in-memory database vanishes when pogo exits; give a file path")

@@ -27,9 +27,12 @@ import sqlite3
 import time
 from pathlib import Path
 
+from sqlalchemy.engine import make_url
+from sqlalchemy.pool import NullPool
+
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.output import JsonValue
-from pogo_cli.store.db import is_locked, locked_fault, readonly_connect, resolve_url, sqlite_path
+from pogo_cli.store.db import is_locked, locked_fault, readonly_connect, resolve_url, server_engine, sqlite_path
 
 _ALLOWED = {sqlite3.SQLITE_SELECT, sqlite3.SQLITE_READ, sqlite3.SQLITE_RECURSIVE}
 _READ_PRAGMAS = {"table_info", "table_xinfo", "table_list", "index_list", "index_info",
@@ -348,8 +351,6 @@ def run_query(sql: str, db=None, timeout_s: float = 10.0) -> tuple[list[str], li
         raise UsageError(f"refused: {kind} is not allowed (pogo sql is read-only)")
     path = sqlite_path(url)
     if path is None:
-        from sqlalchemy.engine import make_url
-
         if make_url(url).get_backend_name() != "postgresql":
             raise UsageError(f"pogo sql reads SQLite and PostgreSQL databases, got {url}")
     tokens = _tokens(sql, postgresql=path is None)
@@ -424,11 +425,9 @@ def _run_postgresql(sql: str, url: str, timeout_s: float,
     Rows are streamed (single-row mode) and counted; past MAX_RESULT_BYTES
     the query is cancelled. json and jsonb values become JsonValue.
     """
+    # psycopg (and libpq, 50 ms) only for a PostgreSQL URL: pogo sql on SQLite never loads it.
     import psycopg
     from psycopg.adapt import Loader
-    from sqlalchemy.pool import NullPool
-
-    from pogo_cli.store.db import server_engine
 
     words = _leading_words(sql, 1)
     if words and words[0] not in _PG_READING:

@@ -11,14 +11,14 @@ from __future__ import annotations
 import importlib
 from typing import Iterable, Iterator
 
+from pogo_cli.tasks import trainer
+
 LAUNCHERS = {"local": "pogo_cli.experiments.launchers.local", "dask": "pogo_cli.experiments.launchers.dask"}
 
 
 def train_seed(spec, seed: int):
     """Train one seed of ``spec`` on this process (a worker's job): its task kind names the module
     that trains it (pogo_cli.tasks.TASKS). Never touches the database."""
-    from pogo_cli.tasks import trainer
-
     return trainer(spec.kind).train_seed(spec, seed)
 
 

@@ -11,16 +11,19 @@ arrives twice (from two pogo processes) stored once.
 
 from __future__ import annotations
 
+import logging
 from typing import Callable, Iterable, Iterator
+
+from distributed import Client, as_completed
+from distributed.scheduler import KilledWorker
 
 from pogo_cli.core.results import SeedFailure
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.experiments.launchers import train_seed
 
 
 def train_on_worker(spec, seed: int):
     """The task: one seed, trained on a Dask worker (torch with one thread, like a loky worker)."""
-    from pogo_cli.experiments.launchers import train_seed
-
     return train_seed(spec, seed)
 
 
@@ -30,10 +33,6 @@ def connect(address: str, timeout_s: float):
     A Client whose constructor fails is closed here: left to ``Client.__del__``,
     its close times out at interpreter exit and prints a traceback.
     """
-    import logging
-
-    from distributed import Client
-
     # The client side of distributed logs retries and closes on stderr; pogo
     # reports a failure itself, in one line. (distributed's config gives some of
     # its loggers, e.g. distributed.client, their own level.)
@@ -78,9 +77,6 @@ def preflight(specs) -> None:
 
 def run_seeds(spec, seeds: Iterable[int], task: Callable = train_on_worker) -> Iterator:
     """Submit one task per seed and yield SeedResults (or SeedFailures) in completion order."""
-    from distributed import as_completed
-    from distributed.scheduler import KilledWorker
-
     seeds = list(seeds)
     if not seeds:
         return

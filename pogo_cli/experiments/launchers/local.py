@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import os
+import signal
+import sys
+import warnings
 from typing import Iterable, Iterator
+
+from pogo_cli.experiments.launchers import train_seed
 
 
 def train_in_worker(spec, seed, parent_pid):
-    import signal
-
     if os.getpid() != parent_pid:
         # Ctrl-C reaches the whole process group; only the parent acts on it
         # (it reports what is stored and joblib then stops the workers).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Imported in the worker so the parent never loads torch for scheduling.
-    from pogo_cli.experiments.launchers import train_seed
-
+    # train_seed imports the trainer (torch) here, in the worker: the parent never loads it.
     return train_seed(spec, seed)
 
 
@@ -31,8 +32,8 @@ def _spawn_workers_deaf_to_sigint() -> None:
     only: a Ctrl-C to the parent in that moment stays pending and is
     delivered right after, never lost. SIGTERM and SIGKILL still end workers.
     """
-    import signal
-
+    # joblib (and loky) only once seeds run: shutdown_workers, called after a Ctrl-C, must find
+    # loky unimported unless it started workers (tests/test_signals.py).
     from joblib.externals.loky.backend import fork_exec as module
 
     if getattr(module.fork_exec, "_pogo_sigint_blocked", False):
@@ -52,6 +53,7 @@ def _spawn_workers_deaf_to_sigint() -> None:
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` on ``spec.n_jobs`` loky workers; yields SeedResults as they finish."""
+    # joblib (and loky) only once seeds run, as in _spawn_workers_deaf_to_sigint.
     from joblib import Parallel, delayed
 
     seeds = list(seeds)
@@ -68,8 +70,6 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
         os.environ["PYTHONWARNINGS"] = f"{existing},{quiet}" if existing else quiet
     # When a Ctrl-C closes the result generator, joblib warns in this process that it cancelled
     # the seeds still running; pogo's one line already says what is stored and how to resume.
-    import warnings
-
     warnings.filterwarnings("ignore", message=r"\d+ tasks which were still being processed by the workers "
                             r"have been cancelled", category=UserWarning)
     n_jobs = min(spec.n_jobs, len(seeds))
@@ -83,8 +83,6 @@ def shutdown_workers() -> None:
     Left running, its management thread is joined at exit, where a Ctrl-C
     surfaces as "Exception ignored in threading" instead of pogo's message.
     """
-    import sys
-
     # Looked up, never imported: a Ctrl-C may have cut loky's import short, and
     # importing it again here would fail on the partly initialised module. If
     # it was never imported, no worker was started.

@@ -12,7 +12,7 @@ design, and the ``finalists`` best designs seen overall, then get the full
 trajectory search of ``pogo optimum task=control`` (its own restarts and
 polish). The best of those is the optimum; the spread of the restarts' final
 values is its uncertainty. A co-design space's bounds are not physical
-limits: :meth:`JointOptimum.bounded_by` names the bounds the optimum sits on,
+limits: :meth:`GroundTruth.bounded_by` names the bounds the optimum sits on,
 and reports say "bounded" there. No torch, SQL or Hydra here.
 """
 
@@ -20,15 +20,17 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from pogo_cli.core import truth as ground
+from pogo_cli.core.truth import GroundTruth
 from pogo_cli.tasks.control import truth as trajectory
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
 from pogo_cli.tasks.control.truth import find_trajectory_optimum
 
-METHOD = "de design x de bang-bang + polish, restarts"
+METHOD = ground.METHODS["joint"]
 
 #: Default budgets: the outer search's restarts, population per variable and generations, the
 #: inner trajectory search's rollouts per design.
@@ -46,50 +48,23 @@ SCREEN_EVALUATIONS = 12_000
 SCREENED = 5
 
 
-@dataclass(frozen=True)
-class JointOptimum:
-    """The best design found (d,) in the variables' units, its best command sequence (m/s^2 per
-    period), its return (the control reward's unit) and max height (m), how it was found and what
-    the search cost (rollouts, s). ``restart_values`` / ``restart_heights``: each outer restart's
-    final return and max height (empty for a stored result)."""
-
-    design: np.ndarray
-    commands: np.ndarray
-    value: float
-    height: float
-    method: str
-    evaluations: int
-    wall_s: float
-    restart_values: tuple[float, ...] = field(default=())
-    restart_heights: tuple[float, ...] = field(default=())
-    #: The winning design's own trajectory restarts (returns, max heights m).
-    trajectory_values: tuple[float, ...] = field(default=())
-    trajectory_heights: tuple[float, ...] = field(default=())
-
-    def bounded_by(self, problem) -> list[str]:
-        """The space bounds the optimum sits on (empty: an interior optimum)."""
-        return problem.bounds_hit(self.design)
-
-    @property
-    def uncertainty(self) -> float:
-        """The larger of two spreads (the reward's unit): best minus worst of the outer restarts'
-        final returns (where the design search may disagree), and the spread of the winning
-        design's best trajectory restarts (control.truth; where its trajectory search may).
-        NaN with neither. A regret below it is at the optimum, as far as the search can tell."""
-        return _larger(_range(self.restart_values), trajectory.spread(self.trajectory_values))
-
-    @property
-    def height_uncertainty(self) -> float:
-        """The same spreads in max height (m)."""
-        order = np.argsort(self.trajectory_values)[::-1][:trajectory.AGREEING]
-        heights = np.asarray(self.trajectory_heights)[order] if len(self.trajectory_heights) > 1 else ()
-        inner = float(np.max(heights) - np.min(heights)) if len(heights) > 1 else math.nan
-        return _larger(_range(self.restart_heights), inner)
-
-    @property
-    def current(self) -> bool:
-        """Whether this optimum was found by this release's search (not an older, weaker one)."""
-        return self.method.startswith(METHOD)
+def joint(problem, design, commands: np.ndarray, value: float, height: float, method: str, evaluations: int,
+          wall_s: float, restart_values: tuple[float, ...] = (), restart_heights: tuple[float, ...] = (),
+          trajectory_values: tuple[float, ...] = (), trajectory_heights: tuple[float, ...] = ()) -> GroundTruth:
+    """The joint optimum of a co-design ``problem`` (a core.truth.GroundTruth of kind ``joint``): the
+    best design found (d,) in the variables' units and in their order, its best command sequence
+    (m/s^2 per period), its return (the control reward's unit) and max height (m), how it was found
+    and what the search cost (rollouts, s). ``restart_values`` / ``restart_heights``: each outer
+    restart's final return and max height; ``trajectory_values`` / ``trajectory_heights``: the
+    winning design's own trajectory restarts (empty for a stored result). Its ``bounded_by``
+    names the bounds it sits on."""
+    names = problem.names
+    return GroundTruth("joint", problem.config_hash, problem.truth_identity, problem.space.name,
+                       problem.base.settings.reward, value, height, method, evaluations, wall_s,
+                       design={name: float(v) for name, v in zip(names, np.asarray(design, dtype=float))},
+                       commands=np.asarray(commands), restart_values=tuple(restart_values),
+                       restart_heights=tuple(restart_heights), trajectory_values=tuple(trajectory_values),
+                       trajectory_heights=tuple(trajectory_heights))
 
 
 def _restart_results(restart_designs, full) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -102,16 +77,6 @@ def _restart_results(restart_designs, full) -> tuple[tuple[float, ...], tuple[fl
         values.append(float(top.value))
         heights.append(float(top.height))
     return tuple(values), tuple(heights)
-
-
-def _range(values) -> float:
-    return float(max(values) - min(values)) if len(values) > 1 else math.nan
-
-
-def _larger(a: float, b: float) -> float:
-    """The larger of two spreads, either of which may be unknown (NaN)."""
-    known = [v for v in (a, b) if math.isfinite(v)]
-    return max(known) if known else math.nan
 
 
 def _bound_moves(unit: np.ndarray, max_dim: int = 4) -> list[np.ndarray]:
@@ -138,7 +103,7 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
                        outer_generations: int = OUTER_GENERATIONS, inner_evaluations: int = INNER_EVALUATIONS,
                        polish_evaluations: int = POLISH_EVALUATIONS, finalists: int = FINALISTS,
                        outer_restarts: int = OUTER_RESTARTS, screen_evaluations: int = SCREEN_EVALUATIONS,
-                       screened: int = SCREENED, **trajectory_budgets) -> JointOptimum:
+                       screened: int = SCREENED, **trajectory_budgets) -> GroundTruth:
     """The joint optimum of a ``codesign.problem.CodesignProblem`` (see the module).
 
     The small inner search makes the outer objective a little noisy, so each restart's best is
@@ -225,15 +190,15 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
         if best.value < full[best_key].value:  # the same seeds: never worse, but keep the better
             best = full[best_key]
         full[best_key] = best
-    return JointOptimum(np.array(best_key), best.commands, best.value, best.height,
-                        f"{METHOD} ({len(cache)} designs, {len(best.restart_values)} final restarts)"[:100],
-                        count["rollouts"],
-                        time.perf_counter() - start,
-                        *_restart_results(restart_designs, full),
-                        tuple(best.restart_values), tuple(best.restart_heights))
+    return joint(problem, np.array(best_key), best.commands, best.value, best.height,
+                 f"{METHOD} ({len(cache)} designs, {len(best.restart_values)} final restarts)"[:100],
+                 count["rollouts"],
+                 time.perf_counter() - start,
+                 *_restart_results(restart_designs, full),
+                 tuple(best.restart_values), tuple(best.restart_heights))
 
 
-def best_stored_result(problem, store) -> JointOptimum | None:
+def best_stored_result(problem, store) -> GroundTruth | None:
     """The best final design-and-controller any stored co-design run of this problem reached, as a
     candidate optimum (its design and its final rollout's commands, evaluated again here)."""
     best = None
@@ -246,44 +211,54 @@ def best_stored_result(problem, store) -> JointOptimum | None:
         returns, rows = evaluate_sequences(task, padded[None, :])
         value = float(returns[0])
         if math.isfinite(value) and (best is None or value > best.value):
-            best = JointOptimum(np.asarray(design, dtype=float), padded, value, float(rows[0][0]),
-                                f"stored result of {name} seed {seed}", 1, 0.0)
+            best = joint(problem, np.asarray(design, dtype=float), padded, value, float(rows[0][0]),
+                         f"stored result of {name} seed {seed}", 1, 0.0)
     return best
 
 
-def stored_or_found(problem, store, *, refresh: bool = False, **budgets) -> tuple[JointOptimum, str]:
-    """The joint optimum of ``problem`` and what happened ("reused", "stored", "replaced", "kept"),
-    as ``control.truth.stored_or_found``: a search also weighs every stored co-design result."""
-    stored = store.find_joint_optimum(problem)
-    if stored is not None and not refresh and stored.method.startswith(METHOD):
-        return stored, "reused"
-    fresh = find_joint_optimum(problem, **budgets)
+# -- core.truth.stored_or_found's hooks (core.truth.Searches) ------------------------------------
+
+def lookup(problem) -> dict:
+    return dict(kind="joint", config_hash=problem.config_hash, names=problem.names, steps=problem.episode_steps)
+
+
+def reusable(problem, stored: GroundTruth) -> bool:
+    """A stored optimum is reused if this search found it."""
+    return stored.current
+
+
+def search(problem, **budgets) -> GroundTruth:
+    return find_joint_optimum(problem, **budgets)
+
+
+def settle(problem, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
+    """Offer a search's joint optimum against the stored one, as ``control.truth.settle``: a search
+    also weighs every stored co-design result."""
     result = best_stored_result(problem, store)
     if result is not None and result.value > fresh.value:
-        fresh = JointOptimum(result.design, result.commands, result.value, result.height,
-                             f"{METHOD} (best: {result.method})"[:100], fresh.evaluations + 1, fresh.wall_s,
-                             fresh.restart_values, fresh.restart_heights, fresh.trajectory_values,
-                             fresh.trajectory_heights)
+        fresh = joint(problem, result.vector, result.commands, result.value, result.height,
+                      f"{METHOD} (best: {result.method})"[:100], fresh.evaluations + 1, fresh.wall_s,
+                      fresh.restart_values, fresh.restart_heights, fresh.trajectory_values,
+                      fresh.trajectory_heights)
     if stored is None:
-        return (fresh, "stored") if store.write_joint_optimum(problem, fresh) else \
-            (store.find_joint_optimum(problem), "kept")
+        return (fresh, "stored") if store.write_truth(fresh) else (store.find_truth(**lookup(problem)), "kept")
     if not stored.current:
         # Found by an older search (and perhaps older physics): its design and commands are
         # judged again today, and the better of them and this search is stored under this
         # search's name, so that the next `pogo optimum` reuses it.
-        task = problem.task(stored.design)
+        task = problem.task(stored.vector)
         returns, rows = evaluate_sequences(task, stored.commands[None, :])
         if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
-            kept = JointOptimum(stored.design, stored.commands, float(returns[0]), float(rows[0][0]),
-                                f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
-                                fresh.wall_s, fresh.restart_values, fresh.restart_heights,
-                                fresh.trajectory_values, fresh.trajectory_heights)
-            store.write_joint_optimum(problem, kept, replace=True)
+            kept = joint(problem, stored.vector, stored.commands, float(returns[0]), float(rows[0][0]),
+                         f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                         fresh.wall_s, fresh.restart_values, fresh.restart_heights,
+                         fresh.trajectory_values, fresh.trajectory_heights)
+            store.write_truth(kept, replace=True)
             return kept, "kept"
-        store.write_joint_optimum(problem, fresh, replace=True)
+        store.write_truth(fresh, replace=True)
         return fresh, "replaced"
     if fresh.value > stored.value:
-        store.write_joint_optimum(problem, fresh, replace=True)
+        store.write_truth(fresh, replace=True)
         return fresh, "replaced"
     return stored, "kept"
 
@@ -294,7 +269,7 @@ class CodesignGroundTruth:
     optimum over the same space (its height on the control task), and the stutter on the
     model's nominal design."""
 
-    optimum: JointOptimum
+    optimum: GroundTruth
     status: str
     bounded_by: list
     stutter_height: float  # m: the fixed stutter command on the space's best design for it
@@ -314,9 +289,9 @@ def ground_truth(cfg, store, *, refresh: bool = False, **budgets) -> CodesignGro
     from pogo_cli.tasks.codesign.problem import CodesignProblem
 
     problem = CodesignProblem.from_config(cfg)
-    found, status = stored_or_found(problem, store, refresh=refresh, **budgets)
+    found, status = ground.stored_or_found(problem, store, refresh=refresh, **budgets)
     design, height = stutter_reference(cfg, store)
-    task = problem.task(found.design)
+    task = problem.task(found.vector)
     end = task.rollout(found.commands)
     return CodesignGroundTruth(found, status, found.bounded_by(problem), height, design, end.end_velocity,
                                end.apex(task.model.gravity), end.rising_at_end)
@@ -329,9 +304,8 @@ def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:
     from pogo_cli.physics.command import CommandParams
     from pogo_cli.tasks.control.task import ControlTask
     from pogo_cli.tasks.design.problem import DesignProblem
-    from pogo_cli.tasks.design.truth import stored_or_found as design_optimum
 
-    optimum, _, _ = design_optimum(DesignProblem.from_config(cfg), store)
+    optimum, _ = ground.stored_or_found(DesignProblem.from_config(cfg), store)
     values = np.array([optimum.design[name] for name in cfg.space.variables], dtype=float)
     model = {v.target.partition(".")[2]: float(x) for v, x in zip(cfg.space.variables.values(), values)}
     task = ControlTask.from_config(cfg).with_model(**model)

@@ -25,13 +25,14 @@ from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace, DesignVariable
 from pogo_cli.core.task import TaskKind
-from pogo_cli.physics import actuator, jit
+from pogo_cli.errors import UsageError
+from pogo_cli.physics import actuator, jit, simulator, stepping
 from pogo_cli.physics import rollout as core
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
 from pogo_cli.physics.params import Design, ModelParams
 from pogo_cli.physics.rollout import REWARDS, ballistic_apex  # noqa: F401  (one table, one apex)
-from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
+from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS, MAX_CONTACT_STEPS, contact_steps
 from pogo_cli.tasks import TASKS
 
 
@@ -219,8 +220,6 @@ class ControlTask:
     @property
     def n_sub(self) -> int:
         """RK4 contact steps per 1 ms sample for this design (physics.stepping)."""
-        from pogo_cli.physics import stepping
-
         p = self.model
         c = Design(p.spring_k, p.zeta).damping_coefficient(p)
         return stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic, p.compression_limit,
@@ -268,8 +267,6 @@ class ControlTask:
 
     def failure(self, state: np.ndarray) -> "Exception":
         """The SimulationError of an episode whose simulation failed (one line naming the design)."""
-        from pogo_cli.physics import simulator
-
         p = self.model
         written = int(state[simulator.ROD_WRITTEN])
         n_samples = int(state[core.PERIOD]) * self.samples_per_step + 1
@@ -298,8 +295,6 @@ class ControlTask:
         """The paper's fixed command (physics.command; its switches need not fall on the control
         grid) as an episode of this task: the same start, horizon, landings and reward. With
         ``control=pogo`` its outcomes are the design simulator's, bit for bit."""
-        from pogo_cli.physics import simulator
-
         segs = np.empty((4, max(self.steps * actuator.MAX_PHASES + 1, simulator.COMMAND_MAX_SEGMENTS)))
         n_seg = simulator.command_segments(float(command.stroke_down), float(command.stroke_up),
                                            float(command.pause), self.accel_max, self.velocity_max, *segs)
@@ -308,8 +303,6 @@ class ControlTask:
     def _episode(self, segs: np.ndarray, fixed_segments: int, commands: np.ndarray, start: float) -> Rollout:
         """The episode of ``commands`` (or of the ``fixed_segments`` in ``segs``) through the
         rollout core, ended early by the landings."""
-        from pogo_cli.physics import simulator
-
         steps = commands.shape[0]
         spp = self.samples_per_step
         self.use_compiled_for(steps)
@@ -361,8 +354,6 @@ def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[st
     ``keys``: what sets the design's spring_k and zeta where that is not model.spring_k and
     model.zeta (a co-design space's bounds); the step budget's message then names them first.
     """
-    from pogo_cli.errors import UsageError
-
     ratio = settings.dt / model.sample_interval
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise UsageError(f"control.dt: {settings.dt!r} s is not a whole number of model.sample_interval "
@@ -375,8 +366,6 @@ def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[st
         raise UsageError(f"control.horizon: {round(steps)} control periods; at most 100000")
     if not math.isfinite(model.spring_k):
         raise UsageError("model.spring_k must be finite")
-    from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
-
     # The design simulator's step budget, over the control horizon (not model.duration).
     work = contact_steps(model.spring_k, model.zeta, model.total_mass, model.spring_cubic,
                          model.compression_limit, settings.horizon, model.sample_interval)

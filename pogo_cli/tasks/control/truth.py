@@ -37,16 +37,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from pogo_cli.core import truth as ground
+from pogo_cli.core.truth import AGREEING, GroundTruth, spread
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
 
 #: Stored with every optimum this search finds; an optimum stored by an older search (another
 #: method) is searched again rather than reused.
-METHOD = "de bang-bang + polish, restarts"
+METHOD = ground.METHODS["trajectory"]
 
 #: Default search budgets (rollouts) per restart: DE's across its generations, the switching times'
 #: compass search, the per-period polish; CMA-ES (off by default) across its restarts, once.
@@ -54,8 +56,7 @@ RESTARTS = 4
 #: More restarts run (up to MAX_RESTARTS) until the AGREEING best ones agree to AGREEMENT
 #: (relative to the best return); their spread is the optimum's uncertainty.
 MAX_RESTARTS = 8
-AGREEING = 3
-AGREEMENT = 1e-6
+AGREEMENT = 1e-6  # AGREEING (core.truth): how many best restarts must agree
 DE_EVALUATIONS = 48_000
 SWITCH_EVALUATIONS = 4_000
 PERIOD_EVALUATIONS = 30_000
@@ -72,62 +73,23 @@ POLISH_STEP = 0.05
 POLISH_MIN_STEP = 1e-4
 
 
-@dataclass(frozen=True)
-class TrajectoryOptimum:
-    """The best command sequence found (m/s^2 per period), its return (the control reward's unit),
-    its max height (m), how it was found and what the search cost (rollouts, s).
+def trajectory(task, commands: np.ndarray, value: float, height: float, method: str, evaluations: int,
+               wall_s: float, restart_values: tuple[float, ...] = (),
+               restart_heights: tuple[float, ...] = ()) -> GroundTruth:
+    """The trajectory optimum of a control ``task`` (a core.truth.GroundTruth of kind ``trajectory``):
+    the best command sequence found (m/s^2 per period), its return (the control reward's unit), its
+    max height (m), how it was found and what the search cost (rollouts, s). Its design is the
+    task's model's (spring_k, zeta).
 
     ``restart_values`` are the best returns of the independent restarts (the reward's unit), and
     ``restart_heights`` their max heights (m); empty for a candidate that no search produced (a
-    stored rollout)."""
-
-    commands: np.ndarray
-    value: float
-    height: float
-    method: str
-    evaluations: int
-    wall_s: float
-    restart_values: tuple[float, ...] = field(default=())
-    restart_heights: tuple[float, ...] = field(default=())
-
-    @property
-    def uncertainty(self) -> float:
-        """The spread (the reward's unit) of the AGREEING best restarts' returns: the best minus
-        the AGREEING-th best (of all of them if fewer); NaN with fewer than two restarts. A regret
-        below it is at the optimum, as far as the search can tell."""
-        return spread(self.restart_values)
-
-    @property
-    def height_uncertainty(self) -> float:
-        """The spread of the same restarts' max heights (m); NaN with fewer than two restarts."""
-        if len(self.restart_values) < 2:
-            return math.nan
-        order = np.argsort(self.restart_values)[::-1][:AGREEING]
-        heights = np.asarray(self.restart_heights)[order]
-        return float(heights.max() - heights.min())
-
-    @property
-    def agreeing(self) -> int:
-        """How many restarts came within the uncertainty of the best."""
-        if not self.restart_values:
-            return 0
-        best = max(self.restart_values)
-        spread = self.uncertainty if len(self.restart_values) > 1 else 0.0
-        return int(sum(best - v <= spread for v in self.restart_values))
-
-    @property
-    def current(self) -> bool:
-        """Whether this optimum was found by this release's search (not an older, weaker one)."""
-        return self.method.startswith(METHOD)
-
-
-def spread(values) -> float:
-    """The spread of the AGREEING best of ``values`` (restarts' best returns): best minus the
-    AGREEING-th best; NaN with fewer than two."""
-    if len(values) < 2:
-        return math.nan
-    ranked = sorted(values, reverse=True)[:AGREEING]
-    return float(ranked[0] - ranked[-1])
+    stored rollout). Its ``uncertainty`` is their spread (core.truth.spread)."""
+    settings = task.settings
+    return GroundTruth("trajectory", task.config_hash, task.truth_identity, f"control-{settings.name}",
+                       settings.reward, value, height, method, evaluations, wall_s,
+                       design={"spring_k": task.model.spring_k, "zeta": task.model.zeta},
+                       commands=np.asarray(commands), restart_values=tuple(restart_values),
+                       restart_heights=tuple(restart_heights))
 
 
 class _Counter:
@@ -351,7 +313,7 @@ def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int | None = N
                             de_evaluations: int | None = None, switches: int | None = None, *,
                             restarts: int | None = None, switch_evaluations: int | None = None,
                             period_evaluations: int | None = None,
-                            max_restarts: int | None = None) -> TrajectoryOptimum:
+                            max_restarts: int | None = None) -> GroundTruth:
     """The best open-loop command sequence of ``task`` (see the module); budgets in rollouts per
     restart (None: the module's defaults). ``switches`` fixes every restart's switch count;
     ``restarts`` run at least, ``max_restarts`` at most while the best do not agree."""
@@ -375,12 +337,12 @@ def find_trajectory_optimum(task, seed: int = 0, cma_evaluations: int | None = N
         raise RuntimeError(f"the trajectory optimum's return {max(values)!r} does not "
                            f"replay ({rollout.episode_return!r}); please report it")
     heights = evaluate_sequences(task, np.array(sequences) * task.accel_max)[1][:, 0]
-    return TrajectoryOptimum(commands, float(max(values)), rollout.outcomes["max_height"],
-                             f"{METHOD} ({len(values)}; best: {evaluate.best_by})", evaluate.evaluations,
-                             wall, tuple(float(v) for v in values), tuple(float(h) for h in heights))
+    return trajectory(task, commands, float(max(values)), rollout.outcomes["max_height"],
+                      f"{METHOD} ({len(values)}; best: {evaluate.best_by})", evaluate.evaluations,
+                      wall, tuple(float(v) for v in values), tuple(float(h) for h in heights))
 
 
-def best_stored_rollout(task, store) -> TrajectoryOptimum | None:
+def best_stored_rollout(task, store) -> GroundTruth | None:
     """The best evaluation rollout any stored controller of ``task`` made, as a candidate optimum
     (an open-loop sequence like any other: if a learner beat the search, its commands are the
     better ground truth)."""
@@ -391,42 +353,53 @@ def best_stored_rollout(task, store) -> TrajectoryOptimum | None:
     returns, rows = evaluate_sequences(task, np.array([c for _, _, c in full]))
     best = int(np.argmax(returns))
     name, seed, commands = full[best]
-    return TrajectoryOptimum(commands, float(returns[best]), float(rows[best][0]),
-                             f"stored rollout of {name} seed {seed}", len(full), 0.0)
+    return trajectory(task, commands, float(returns[best]), float(rows[best][0]),
+                      f"stored rollout of {name} seed {seed}", len(full), 0.0)
 
 
-def stored_or_found(task, store, *, refresh: bool = False) -> tuple[TrajectoryOptimum, str]:
-    """The trajectory optimum of ``task`` and what happened: "reused" (stored by this search),
-    "stored" (none was), "replaced" (the search, or a stored controller's rollout, beat the
-    stored one) or "kept" (neither did). A search also weighs every stored controller rollout of
-    the task, and keeps the best."""
-    stored = store.find_trajectory_optimum(task)
-    if stored is not None and not refresh and stored.method.startswith(METHOD):
-        return stored, "reused"
-    fresh = find_trajectory_optimum(task)
+# -- core.truth.stored_or_found's hooks (core.truth.Searches) ------------------------------------
+
+def lookup(task) -> dict:
+    return dict(kind="trajectory", config_hash=task.config_hash, steps=task.steps)
+
+
+def reusable(task, stored: GroundTruth) -> bool:
+    """A stored optimum is reused if this search found it."""
+    return stored.current
+
+
+def search(task, **search) -> GroundTruth:
+    return find_trajectory_optimum(task, **search)
+
+
+def settle(task, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
+    """Offer a search's trajectory optimum against the stored one: "stored" (none was), "replaced"
+    (the search, or a stored controller's rollout, beat the stored one, or an older search found
+    it) or "kept" (neither beat it, another pogo stored one meanwhile, or an older search's
+    commands judged again today beat this search: stored again under its name). A search also
+    weighs every stored controller rollout of the task, and keeps the best."""
     rollout = best_stored_rollout(task, store)
     if rollout is not None and rollout.value > fresh.value:
-        fresh = TrajectoryOptimum(rollout.commands, rollout.value, rollout.height,
-                                  f"{METHOD} (best: {rollout.method})", fresh.evaluations + rollout.evaluations,
-                                  fresh.wall_s, fresh.restart_values, fresh.restart_heights)
+        fresh = trajectory(task, rollout.commands, rollout.value, rollout.height, f"{METHOD} (best: {rollout.method})",
+                           fresh.evaluations + rollout.evaluations, fresh.wall_s, fresh.restart_values,
+                           fresh.restart_heights)
     if stored is None:
-        return (fresh, "stored") if store.write_trajectory_optimum(task, fresh) else \
-            (store.find_trajectory_optimum(task), "kept")
+        return (fresh, "stored") if store.write_truth(fresh) else (store.find_truth(**lookup(task)), "kept")
     if not stored.current:
         # Found by an older search, and perhaps simulated with older physics (0.9 meets grazing
         # contacts): its commands are judged again today, and the better of them and this search
         # is stored under this search's name, so that the next `pogo optimum` reuses it.
         returns, rows = evaluate_sequences(task, stored.commands[None, :])
         if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
-            kept = TrajectoryOptimum(stored.commands, float(returns[0]), float(rows[0][0]),
-                                     f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
-                                     fresh.wall_s, fresh.restart_values, fresh.restart_heights)
-            store.write_trajectory_optimum(task, kept, replace=True)
+            kept = trajectory(task, stored.commands, float(returns[0]), float(rows[0][0]),
+                              f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                              fresh.wall_s, fresh.restart_values, fresh.restart_heights)
+            store.write_truth(kept, replace=True)
             return kept, "kept"
-        store.write_trajectory_optimum(task, fresh, replace=True)
+        store.write_truth(fresh, replace=True)
         return fresh, "replaced"
     if fresh.value > stored.value:
-        store.write_trajectory_optimum(task, fresh, replace=True)
+        store.write_truth(fresh, replace=True)
         return fresh, "replaced"
     return stored, "kept"
 
@@ -435,7 +408,7 @@ def stored_or_found(task, store, *, refresh: bool = False) -> tuple[TrajectoryOp
 class ControlGroundTruth:
     """A control task's trajectory optimum beside the paper's stutter command on the same task."""
 
-    optimum: TrajectoryOptimum
+    optimum: GroundTruth
     status: str
     stutter_value: float  # the stutter's return under the task's reward
     stutter_height: float  # m
@@ -456,7 +429,7 @@ def ground_truth(cfg, store, *, refresh: bool = False) -> ControlGroundTruth:
     from pogo_cli.tasks.control.task import ControlTask
 
     task = ControlTask.from_config(cfg)
-    found, status = stored_or_found(task, store, refresh=refresh)
+    found, status = ground.stored_or_found(task, store, refresh=refresh)
     stutter = task.stutter_rollout(CommandParams(**cfg.command.model_dump()))
     end = task.rollout(found.commands)
     return ControlGroundTruth(found, status, stutter.episode_return, stutter.outcomes["max_height"],

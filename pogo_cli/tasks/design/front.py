@@ -19,12 +19,11 @@ its ε-levels. The method and the evaluations spent are stored with it.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
 from pogo_cli.core import pareto
+from pogo_cli.core.truth import Front, GroundTruth
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.tasks.design.problem import DesignProblem
 
@@ -36,31 +35,19 @@ EPSILON_POINTS = 12
 DE_POPSIZE, DE_MAXITER = 15, 150
 
 
-@dataclass(frozen=True)
-class ReferenceFront:
-    """A problem's reference front: ``designs`` (n x d, the variables' units) and their
-    ``objectives`` (n x m, the objectives' units), sorted by the first objective; its
-    hypervolume against the reward's reference point; how it was found and its cost."""
-
-    names: tuple[str, ...]  # the design variables
-    objective_names: tuple[str, ...]
-    directions: tuple[str, ...]
-    reference: tuple[float, ...]
-    designs: np.ndarray
-    objectives: np.ndarray
-    method: str
-    evaluations: int
-    wall_s: float
-
-    @cached_property
-    def hypervolume(self) -> float:
-        """Hypervolume of the front against ``reference`` (the objectives' units multiplied);
-        computed once (in 3-D and more it can take a minute for a large front)."""
-        return pareto.hypervolume(self.objectives, np.asarray(self.reference), self.directions)
-
-    @property
-    def size(self) -> int:
-        return int(self.objectives.shape[0])
+def reference_front(problem: DesignProblem, designs: np.ndarray, objectives: np.ndarray, method: str,
+                    evaluations: int, wall_s: float) -> GroundTruth:
+    """The reference front of ``problem`` (a core.truth.GroundTruth of kind ``front``): ``designs``
+    (n x d, the variables' units) and their ``objectives`` (n x m, the objectives' units), sorted by
+    the first objective; its value is its hypervolume against the reward's reference point, its
+    height its best first objective; how it was found and its cost."""
+    reward = problem.reward
+    points = Front(tuple(problem.names), reward.objective_names, reward.directions,
+                   tuple(o.reference for o in reward.objectives), np.asarray(designs), np.asarray(objectives))
+    best_first = (np.max if points.directions[0] == "maximize" else np.min)(points.objectives[:, 0])
+    return GroundTruth("front", problem.config_hash, problem.identity, problem.space.name, reward.name,
+                       float(points.hypervolume), float(best_first), method, int(evaluations), float(wall_s),
+                       front=points)
 
 
 class _Archive:
@@ -111,7 +98,7 @@ def _search(archive: _Archive, score, seed: int, popsize: int, maxiter: int) -> 
 
 def find_reference_front(problem: DesignProblem, points: int | None = None, seed: int = 0,
                          popsize: int | None = None, maxiter: int | None = None,
-                         grid: int | None = -1) -> ReferenceFront:
+                         grid: int | None = -1) -> GroundTruth:
     """The reference front of a multi-objective ``problem`` (module docstring).
 
     ``points``: ε-levels per objective after the first (default EPSILON_POINTS); ``popsize``,
@@ -156,26 +143,23 @@ def find_reference_front(problem: DesignProblem, points: int | None = None, seed
     methods.append(f"epsilon-constraint x{points} (differential_evolution, popsize {popsize}, "
                    f"maxiter {maxiter})")
     designs, objectives = archive.front()
-    return ReferenceFront(problem.names, reward.objective_names, reward.directions,
-                          tuple(o.reference for o in reward.objectives), designs, objectives,
-                          " + ".join(methods), archive.evaluations, time.perf_counter() - start)
+    return reference_front(problem, designs, objectives, " + ".join(methods), archive.evaluations,
+                           time.perf_counter() - start)
 
 
-def stored_or_found(problem: DesignProblem, store, *, refresh: bool = False, **search):
-    """The reference front of ``problem`` and what happened: (front, status).
-
-    status: "reused" (stored, and not ``refresh``), "stored" (none was), "replaced" (the new
-    search's front has the larger hypervolume) or "kept" (the stored one is as good or better).
-    """
-    stored = store.find_front(problem)
-    if stored is not None and not refresh:
-        return stored, "reused"
-    fresh = find_reference_front(problem, **search)
+def settle(problem: DesignProblem, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
+    """Offer a new search's front against the stored one (core.truth.stored_or_found): "stored"
+    (none was), "replaced" (the new front has the larger hypervolume) or "kept" (the stored one
+    is as good or better, or another pogo stored one meanwhile)."""
     if stored is None:
-        if store.write_front(problem, fresh):
+        if store.write_truth(fresh):
             return fresh, "stored"
-        return store.find_front(problem), "reused"  # another pogo stored one meanwhile: that one stands
-    if fresh.hypervolume > stored.hypervolume:
-        store.write_front(problem, fresh, replace=True)
+        return store.find_truth(**_lookup(problem)), "kept"  # another pogo stored one meanwhile: that one stands
+    if fresh.front.hypervolume > stored.front.hypervolume:
+        store.write_truth(fresh, replace=True)
         return fresh, "replaced"
     return stored, "kept"
+
+
+def _lookup(problem: DesignProblem) -> dict:
+    return dict(kind="front", config_hash=problem.config_hash, names=problem.names, reward=problem.reward)

@@ -13,7 +13,7 @@ No torch, SQL or Hydra here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.simulator import Simulator, evaluate_varied, simulate_outcomes_grouped
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.tasks import TASKS
 
@@ -79,8 +80,6 @@ class DesignProblem:
         """
         designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.space.dim)
         if not self.space.rod_only:
-            from pogo_cli.physics.simulator import evaluate_varied
-
             varied = {v.target: designs[:, j] for j, v in enumerate(self.space.variables)}
             return evaluate_varied(self.model, self.command, varied, self.min_substeps)
         if designs.shape[0] == 1:  # one design: the serial kernel, no thread start-up
@@ -94,8 +93,6 @@ class DesignProblem:
         """:meth:`evaluate` as pogo 0.5 did it for a space that sets command keys: one Simulator
         (and command) per distinct command. The same rows, bit for bit; the reference of tests
         and benchmarks."""
-        from pogo_cli.physics.simulator import simulate_outcomes_grouped
-
         designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.space.dim)
         if designs.shape[0] == 1:
             return Outcomes(self.simulate(designs[0]).outcome_values[None, :])
@@ -134,10 +131,6 @@ class DesignProblem:
     def _simulator(self, model: ModelParams, command: CommandParams):
         # The command (and the actuator's sampled motion) depends only on the
         # model's actuator limits and the command: rebuilt only when a design changes them.
-        from dataclasses import replace
-
-        from pogo_cli.physics.simulator import Simulator
-
         cache = self.__dict__.setdefault("_simulators", {})
         if model is self.model and command is self.command and "base" in cache:
             return cache["base"]

@@ -9,16 +9,17 @@ determines the reward of a design: space, model, command and reward.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
-from typing import Sequence
+from dataclasses import replace
 
 import numpy as np
 
+from pogo_cli.core import truth as ground
 from pogo_cli.core.identity import identity_hash
+from pogo_cli.core.truth import GroundTruth
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.tasks.design.problem import DesignProblem
 
-METHOD = "differential_evolution+nelder-mead x4"
+METHOD = ground.METHODS["optimum"]
 #: A stored optimum whose design simulates today to a reward further than this (relative) from its
 #: stored one is stale: it was found with other physics, and is searched again.
 STALE_TOLERANCE = 1e-12
@@ -37,31 +38,12 @@ def truth_identity(space: dict, model: dict, command: dict, reward: dict) -> dic
     return {"space": space, "model": model, "command": command, "reward": reward}
 
 
-@dataclass(frozen=True)
-class Optimum:
-    """The best design (in the variables' units), its height (m) and reward value, and its cost."""
-
-    design: dict[str, float]
-    height: float
-    value: float
-    method: str
-    evaluations: int
-    wall_s: float
-
-    def ordered(self, names: Sequence[str]) -> "Optimum":
-        """The same optimum with its design in the order of ``names`` (the space's variables).
-
-        A stored design lacking one of them is not this space's optimum: a RuntimeFault.
-        """
-        missing = [n for n in names if n not in self.design]
-        if missing or len(names) != len(self.design):
-            raise RuntimeFault(f"the stored optimum's design has variables {sorted(self.design)}, "
-                               f"not the space's {list(names)}; run `pogo optimum --refresh`")
-        return replace(self, design={n: float(self.design[n]) for n in names})
-
-    def values(self, names: Sequence[str]) -> list[float]:
-        """The design's values in the order of ``names`` (read by name, never by position)."""
-        return list(self.ordered(names).design.values())
+def optimum(problem: DesignProblem, design: dict[str, float], height: float, value: float, method: str,
+            evaluations: int, wall_s: float) -> GroundTruth:
+    """The design optimum of ``problem`` (a core.truth.GroundTruth of kind ``optimum``): the best
+    design (in the variables' units), its height (m) and reward value, how it was found and its cost."""
+    return GroundTruth("optimum", problem.config_hash, problem.identity, problem.space.name, problem.reward.name,
+                       value, height, method, evaluations, wall_s, design=dict(design))
 
 
 class _Objective:
@@ -92,7 +74,7 @@ STARTS = 4
 
 
 def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int = 300,
-                 tol: float = 1e-10, starts: int = STARTS) -> Optimum:
+                 tol: float = 1e-10, starts: int = STARTS) -> GroundTruth:
     """Global optimum of the reward over the space: ``starts`` differential-evolution runs
     (seeds ``seed``, ``seed + 1``, ...), each refined by Nelder-Mead; the best of them."""
     from scipy.optimize import differential_evolution, minimize
@@ -118,40 +100,57 @@ def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int
     design = spec.space.to_design(best_x)
     found = objective.outcomes(best_x[None, :])
     objective.evaluations -= 1  # the check above is not part of the search
-    return Optimum(dict(zip(spec.space.names, map(float, design))), float(found.heights[0]),
+    return optimum(spec, dict(zip(spec.space.names, map(float, design))), float(found.heights[0]),
                    float(spec.rewards(found)[0]), METHOD, objective.evaluations, wall)
 
 
-def stored_or_found(spec: TruthSpec, store, *, refresh: bool = False):
-    """The optimum of ``spec`` and what happened: (optimum, previously stored or None, status).
+# -- core.truth.stored_or_found's hooks (core.truth.Searches): a design task's ground truth is its
+# optimum, or its reference front (tasks.design.front) where its reward has several objectives.
 
-    status: "reused" (the search's own stored result), "stored" (none was stored),
-    "replaced" (the search beat the stored one) or "kept" (the search ran, ``refresh``
-    or a candidate another method offered, and the stored one is as good or better).
-    """
-    stored = store.find_optimum(spec.config_hash, spec.space.names)
-    stale = stored is not None and is_stale(spec, stored)
-    # A candidate another method offered (a sweep's refined grid design) is reused as is
-    # only once this search has run and not beaten it.
-    if stored is not None and not refresh and not stale and stored.method == METHOD:
-        return stored, stored, "reused"
-    if stale:
+def lookup(problem: DesignProblem) -> dict:
+    if problem.reward.multi_objective:
+        return dict(kind="front", config_hash=problem.config_hash, names=problem.names, reward=problem.reward)
+    return dict(kind="optimum", config_hash=problem.config_hash, names=problem.space.names)
+
+
+def reusable(problem: DesignProblem, stored: GroundTruth) -> bool:
+    """A stored front always; a stored optimum this search found that is not stale. A candidate
+    another method offered (a sweep's refined grid design) is reused as is only once this search
+    has run and not beaten it."""
+    if stored.kind == "front":
+        return True
+    return stored.method == METHOD and not is_stale(problem, stored)
+
+
+def search(problem: DesignProblem, **search) -> GroundTruth:
+    if problem.reward.multi_objective:
+        from pogo_cli.tasks.design import front
+
+        return front.find_reference_front(problem, **search)
+    return find_optimum(problem, **search)
+
+
+def settle(problem: DesignProblem, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
+    """Offer a search's optimum (or front: front.settle) against the stored one."""
+    if fresh.kind == "front":
+        from pogo_cli.tasks.design import front
+
+        return front.settle(problem, store, stored, fresh)
+    if stored is not None and is_stale(problem, stored):
         # Simulated again, the stored design no longer gives its stored value: the physics
         # changed since (0.9 meets grazing contacts with the stop). The stored optimum is
         # replaced by the better of a new search and its own design's value today, whatever
         # its stored value was (that is the stale one).
-        fresh = find_optimum(spec)
-        current = current_value(spec, stored)
+        current = current_value(problem, stored)
         if current.value > fresh.value:
             fresh = replace(current, method=METHOD)
-        store.replace_optimum(spec, fresh.ordered(spec.names))
-        return fresh, stored, "refreshed"
-    fresh = find_optimum(spec)
-    status = offer_optimum(spec, store, fresh)
-    return (stored if status == "kept" else fresh), stored, status
+        store.write_truth(fresh.ordered(problem.names), replace=True)
+        return fresh, "refreshed"
+    status = offer_optimum(problem, store, fresh)
+    return (stored if status == "kept" else fresh), status
 
 
-def is_stale(spec: TruthSpec, optimum: Optimum) -> bool:
+def is_stale(spec: TruthSpec, optimum: GroundTruth) -> bool:
     """Whether a stored optimum that a simulation found (this search, or a sweep's refined grid
     design) no longer simulates to its stored reward (relative STALE_TOLERANCE): it was found with
     other physics. Bit for bit in practice; the tolerance only spares a design read back through
@@ -163,7 +162,7 @@ def is_stale(spec: TruthSpec, optimum: Optimum) -> bool:
     return abs(current.value - optimum.value) > STALE_TOLERANCE * max(1.0, abs(optimum.value))
 
 
-def current_value(spec: TruthSpec, optimum: Optimum) -> Optimum:
+def current_value(spec: TruthSpec, optimum: GroundTruth) -> GroundTruth:
     """``optimum`` with its design's height (m) and reward as today's simulator gives them."""
     design = np.array([optimum.values(spec.space.names)], dtype=float)
     found = spec.evaluate(design)
@@ -171,35 +170,25 @@ def current_value(spec: TruthSpec, optimum: Optimum) -> Optimum:
                    value=float(spec.rewards(found)[0]))
 
 
-def ground_truth(problem: DesignProblem, store, *, refresh: bool = False):
-    """The ground truth of ``problem`` and its status (see :func:`stored_or_found`): an Optimum
-    for one reward, a front.ReferenceFront for several objectives."""
-    if problem.reward.multi_objective:
-        from pogo_cli.tasks.design import front
-
-        return front.stored_or_found(problem, store, refresh=refresh)
-    found, _, status = stored_or_found(problem, store, refresh=refresh)
-    return found, status
-
-
-def offer_optimum(problem: DesignProblem, store, candidate: Optimum) -> str:
+def offer_optimum(problem: DesignProblem, store, candidate: GroundTruth) -> str:
     """Keep the better of ``candidate`` and the problem's stored optimum (one per problem).
 
-    Returns "stored" (there was none), "replaced" (the candidate is better) or "kept".
+    Returns "stored" (there was none), "replaced" (the candidate is better), "refreshed" (the
+    stored one was stale) or "kept" (core.truth.STATUSES).
     """
-    stored = store.find_optimum(problem.config_hash, problem.names)
+    stored = store.find_truth("optimum", problem.config_hash, names=problem.names)
     candidate = candidate.ordered(problem.names)
     if stored is None:
-        store.write_optimum(problem, candidate)
+        store.write_truth(candidate)
         return "stored"
     if is_stale(problem, stored):  # found with other physics: its stored value is not to be kept
         current = current_value(problem, stored)
-        store.replace_optimum(problem, candidate if candidate.value >= current.value else current)
+        store.write_truth(candidate if candidate.value >= current.value else current, replace=True)
         return "refreshed"
     # Better by more than round-off: optima often sit on a kink of the reward (where the rod
     # begins to graze the stop), which two searches approach from either side to the last bits.
     if candidate.value > stored.value + STALE_TOLERANCE * max(1.0, abs(stored.value)):
-        store.replace_optimum(problem, candidate)
+        store.write_truth(candidate, replace=True)
         return "replaced"
     return "kept"
 
