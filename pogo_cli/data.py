@@ -12,7 +12,7 @@ from __future__ import annotations
 import pandas as pd
 
 from pogo_cli.errors import UsageError
-from pogo_cli.store import V_EPISODES_COLUMNS
+from pogo_cli.store import V_EPISODES_COLUMNS, Store
 
 #: load_episodes' columns: the experiment and seed, the design, height and reward, and every
 #: outcome of the registry (physics.outcomes; Store.episodes' columns): v_episodes' columns, then
@@ -21,8 +21,6 @@ EPISODE_COLUMNS = list(V_EPISODES_COLUMNS)
 
 
 def _store(db):
-    from pogo_cli.store import Store
-
     store = Store.open_existing(db)
     if store is None:
         raise UsageError(f"no pogo database at {db or 'the default path'}; run `pogo run` first")

@@ -7,9 +7,12 @@ become one line on stderr and an exit code (2 bad input, 1 runtime failure).
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import json
 import math
 import os
+import shlex
 import signal
 import sys
 from pathlib import Path
@@ -17,9 +20,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from pogo_cli import signals
-from pogo_cli.errors import PogoError, UsageError
-from pogo_cli.output import Format
+from pogo_cli import __version__, signals
+from pogo_cli.errors import PogoError, RuntimeFault, UsageError
+from pogo_cli.output import Format, render_rows
+from pogo_cli.reports import artifacts
 
 app = typer.Typer(
     name="pogo",
@@ -33,6 +37,7 @@ app = typer.Typer(
 def _complete_overrides(ctx: typer.Context, incomplete: str) -> list[str]:
     """Shell completion of overrides: group options after ``group=``, else the keys of the
     config that the group choices already on the command line compose."""
+    # The loader (numpy; Hydra on a cache miss) only when the shell completes: `pogo --help` imports this module.
     from pogo_cli.config.loader import completions
 
     try:
@@ -52,8 +57,6 @@ OverridesArg = Annotated[
 
 def _version(value: bool) -> None:
     if value:
-        from pogo_cli import __version__
-
         sys.stdout.write(f"pogo {__version__}\n")
         raise typer.Exit(0)
 
@@ -116,9 +119,9 @@ def simulate(
 
       pogo simulate --actions trajectory.csv --spring-k 3605 --zeta 0 control=pogo
     """
+    # The simulator and the config (numpy, pydantic) only when the command runs: `pogo --help` imports this module.
     from pogo_cli.cli import simulate as evaluate
     from pogo_cli.config import loader as config
-    from pogo_cli.output import render_rows
 
     overrides = config.load(overrides or [], replay=actions is not None)  # composed and validated once
     if actions is not None and designs is not None:
@@ -183,10 +186,11 @@ def run(
 
       pogo run task=control codesign=alternating seeds.count=10
     """
+    # The config, the orchestrator and the store (numpy, pydantic, SQLAlchemy) only when the
+    # command runs: `pogo --help` imports this module.
     from pogo_cli.config import loader as config
     from pogo_cli.experiments import launchers, orchestrate
     from pogo_cli.experiments.spec import build_run_spec
-    from pogo_cli.output import render_rows
     from pogo_cli.store import Store
     from pogo_cli.store.db import display_url
 
@@ -270,6 +274,8 @@ def sweep(
 
       pogo sweep space=broad --resolution 101 model=paper_table
     """
+    # The config, the sweep and the store (numpy, pydantic, SQLAlchemy) only when the command
+    # runs: `pogo --help` imports this module.
     from pogo_cli.config import loader as config
     from pogo_cli.experiments import sweep as sweeps
     from pogo_cli.store import Store
@@ -346,9 +352,8 @@ def optimum(
     trajectories, beside the stutter command at its own optimum of the
     space; an optimum on a bound that is not a physical limit says so.
     """
-    import importlib
-    import shlex
-
+    # The config, the ground truths and the store (numpy, pydantic, SQLAlchemy) only when the
+    # command runs: `pogo --help` imports this module.
     from pogo_cli.config import loader as config
     from pogo_cli.core.truth import stored_or_found
     from pogo_cli.store import Store
@@ -484,6 +489,7 @@ def _truth_json(spec, found, status: str, beside=None) -> dict:
 
 def _uncertainty_text(found) -> str:
     """How sure a control or joint optimum's search is (core.truth.GroundTruth.uncertainty)."""
+    # core.truth (numpy) only for `pogo optimum`'s output: `pogo --help` imports this module.
     from pogo_cli.core.truth import AGREEING
 
     if found.restart_values and math.isfinite(found.uncertainty):
@@ -507,12 +513,14 @@ def _truth_text(spec, found, status: str, beside=None, shown: int = 9) -> str:
     is, how it was found, ``status``), then a line per field it has (its design, max height and
     reward; a front's size, hypervolume and ``shown`` of its points, evenly spread along it: all of
     them with --format json), and ``beside`` it a control or joint optimum's references."""
+    # numpy only for `pogo optimum`'s output: `pogo --help` imports this module.
     import numpy as np
 
     kind, layout = found.kind, _LAYOUT[found.kind]
     how = _STATUS[status].format(what=layout["what"]) if status in _STATUS else status
     cost = f"{found.method}, {found.evaluations} {layout['cost']}, {found.wall_s:.1f} s ({how})"
     if kind == "front":
+        # The outcome registry (numpy) only for `pogo optimum`'s output, as above.
         from pogo_cli.physics.outcomes import UNITS
 
         front = found.front
@@ -546,6 +554,7 @@ def _truth_text(spec, found, status: str, beside=None, shown: int = 9) -> str:
     rows += [("max_height", f"{found.height:.9g} m"), ("reward", f"{found.value:.9g}")]
     notes = []
     if kind == "optimum":
+        # The co-design problem (numpy) only for `pogo optimum`'s output, as above.
         from pogo_cli.tasks.codesign.problem import bounds_hit
 
         hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
@@ -575,30 +584,20 @@ def _truth_text(spec, found, status: str, beside=None, shown: int = 9) -> str:
 
 def _with_artifacts(command):
     """Fill a command's help ({tables}, {figures}) with the registered artefacts' names and captions."""
-    import inspect
-
-    from pogo_cli.reports import artifacts
-
     command.__doc__ = inspect.cleandoc(command.__doc__).format(tables=artifacts.help_text(artifacts.TABLE),
                                                                figures=artifacts.help_text(artifacts.FIGURE))
     return command
 
 
 def _complete_tables(incomplete: str) -> list[str]:
-    from pogo_cli.reports import artifacts
-
     return artifacts.complete(artifacts.TABLE, incomplete)
 
 
 def _complete_figures(incomplete: str) -> list[str]:
-    from pogo_cli.reports import artifacts
-
     return artifacts.complete(artifacts.FIGURE, incomplete)
 
 
 def _listing(kind: str) -> str:
-    from pogo_cli.reports import artifacts
-
     return artifacts.listing(kind)
 
 
@@ -648,7 +647,10 @@ def report(
 
       pogo report --all
     """
-    from pogo_cli.reports import artifacts, build
+    # The report builder and the store (pandas, pydantic, SQLAlchemy; matplotlib once a figure is
+    # drawn) only when the command runs: `pogo --help` imports this module.
+    from pogo_cli.config.loader import load
+    from pogo_cli.reports import build
     from pogo_cli.store import Store
 
     chosen = [bool(table), bool(figure), all_]
@@ -663,8 +665,6 @@ def report(
 
     def warn(message: str) -> None:
         sys.stderr.write(message + "\n")
-
-    from pogo_cli.config.loader import load
 
     store = Store.open_existing(db)
     words = list(overrides or [])
@@ -682,8 +682,6 @@ def report(
         for path in build.report_all(data, out, warn):
             sys.stdout.write(f"{path}\n")
         if data.beaten:  # everything else is written; a stale ground truth still fails the command
-            from pogo_cli.errors import RuntimeFault
-
             raise RuntimeFault(f"report --all: skipped {', '.join(data.beaten)}: a stored result beats "
                                "its stored optimum; refresh it with the command named above")
 
@@ -722,9 +720,7 @@ def sql(
 
       pogo sql "SELECT episode, avg(height) FROM v_episodes GROUP BY episode" --format csv
     """
-    import math
-
-    from pogo_cli.output import render_rows
+    # The read-only store (SQLAlchemy) only when the command runs: `pogo --help` imports this module.
     from pogo_cli.store.readonly import run_query
 
     if not math.isfinite(timeout) or timeout <= 0:
@@ -747,6 +743,7 @@ def config_show(overrides: OverridesArg = None) -> None:
 
     Example: pogo config show space=broad reward=target agent.learning_rate=3e-4
     """
+    # The loader (numpy, pydantic; Hydra on a cache miss) only when the command runs: `pogo --help` imports this module.
     from pogo_cli.config import loader as config
 
     sys.stdout.write(config.show(overrides or []))
@@ -764,6 +761,7 @@ def db_upgrade(db: DbOption = None) -> None:
 
     Example: pogo db upgrade --db results/pogo.db
     """
+    # SQLAlchemy and alembic only when the command runs: `pogo --help` imports this module.
     from pogo_cli.store import migrate
 
     before, head = migrate.upgrade_database(db)
@@ -785,6 +783,7 @@ def db_copy(
 
     Example: pogo db copy results/pogo.db postgresql+psycopg://pogo@db.example/pogo
     """
+    # SQLAlchemy only when the command runs: `pogo --help` imports this module.
     from pogo_cli.store import Store
     from pogo_cli.store.copy import copy_database, require_empty
     from pogo_cli.store.db import resolve_url
@@ -831,6 +830,7 @@ def db_current(db: DbOption = None) -> None:
 
     Example: pogo db current --db results/pogo.db
     """
+    # SQLAlchemy and alembic only when the command runs: `pogo --help` imports this module.
     from pogo_cli.store import migrate
     from pogo_cli.store.db import is_sqlite_memory, make_engine, resolve_url, sqlite_path
 
@@ -900,6 +900,8 @@ def _dispatch(argv) -> int:
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
         if os.environ.get("POGO_DEBUG"):
             raise
+        # SQLAlchemy only to tell a database lock from a bug, once a command has failed: `pogo --help`
+        # imports this module.
         from pogo_cli.store.db import is_locked, locked_fault
 
         if is_locked(exc):  # a lock met outside a write (those name what was not stored)

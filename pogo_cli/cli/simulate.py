@@ -5,14 +5,24 @@ from __future__ import annotations
 import csv
 import io
 import re
+from dataclasses import replace
+from itertools import chain
+from operator import itemgetter
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from pogo_cli.config.errors import validate_design
+from pogo_cli.config.loader import _printable, resolved
+from pogo_cli.core.physics_config import SPRING_K_MAX, ZETA_MAX, check_cost
+from pogo_cli.core.space import DesignSpace, DesignVariable
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.physics.outcomes import UNITS as UNITS_OF
+from pogo_cli.physics.params import Design
+from pogo_cli.tasks.control.task import ControlTask
+from pogo_cli.tasks.design.problem import DesignProblem
 
 #: The design columns of `pogo simulate`; every outcome follows them.
 DESIGN_COLUMNS = ("spring_k", "zeta")
@@ -34,13 +44,6 @@ def _problem(overrides: Sequence[str]):
     The whole config is validated (n_jobs, agent, ...), not only the physics:
     every command accepts exactly what `pogo run` accepts.
     """
-    from dataclasses import replace
-
-    from pogo_cli.config.loader import resolved
-    from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX
-    from pogo_cli.core.space import DesignSpace, DesignVariable
-    from pogo_cli.tasks.design.problem import DesignProblem
-
     cfg = resolved(overrides)
     rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
                                   DesignVariable("zeta", "model.zeta", 0.0, ZETA_MAX, "-")))
@@ -61,8 +64,6 @@ def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ())
     Keys: ``spring_k``, ``zeta``, ``max_height`` (m), ``sums`` (eq. 4's four,
     the JSON contract of docs/usage/simulate.md), then every other outcome (physics.outcomes).
     """
-    from pogo_cli.config.schema import validate_design
-
     cfg, problem = _problem(overrides)
     design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
     outcomes = problem.evaluate([design_input.spring_k, design_input.zeta]).row(0)
@@ -131,9 +132,6 @@ def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | Non
     checked at the stiffest spring and highest damping of the file, which bounds every
     design's steps (they only grow with either).
     """
-    from itertools import chain
-    from operator import itemgetter
-
     try:
         rows = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error:
@@ -153,8 +151,6 @@ def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | Non
         return None
     ks, zs = values[0::2].copy(), values[1::2].copy()
     if model is not None:
-        from pogo_cli.config.schema import SPRING_K_MAX, ZETA_MAX, check_cost
-
         # NaN fails every comparison, inf the upper bounds: as schema.DesignInput refuses them.
         if not ((ks >= 0.0) & (ks <= SPRING_K_MAX) & (zs >= 0.0) & (zs <= ZETA_MAX)).all():
             return None
@@ -168,8 +164,6 @@ def _read_valid_designs(text: str, model) -> tuple[np.ndarray, np.ndarray] | Non
 
 def _read_designs_by_row(path: Path, text: str, model) -> tuple[np.ndarray, np.ndarray]:
     """The designs file checked row by row: the first bad row's line number and what is wrong."""
-    from pogo_cli.config.schema import validate_design
-
     reader = csv.reader(io.StringIO(text, newline=""))
     try:
         header = [h.strip() for h in next(reader)]
@@ -237,8 +231,6 @@ _DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|in
 
 def read_actions(path: Path) -> np.ndarray:
     """Acceleration commands (m/s^2) from a UTF-8 CSV with a column ``accel``, one row per period."""
-    from pogo_cli.config.loader import _printable
-
     try:
         if path.is_dir():
             raise UsageError(f"{path}: is a directory, not an actions file")
@@ -312,11 +304,6 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     more or fewer is an error, except fewer whose episode control.landings
     ends before they run out.
     """
-    from pogo_cli.config.loader import resolved
-    from pogo_cli.config.schema import validate_design
-    from pogo_cli.physics.params import Design
-    from pogo_cli.tasks.control.task import ControlTask
-
     cfg = resolved(overrides)
     commands = read_actions(path)
     design = None

@@ -1,9 +1,30 @@
-"""Configuration: the only module that imports Hydra.
+"""From command-line overrides (Hydra's grammar) to a config: the only module that imports Hydra.
 
-``compose(overrides)`` turns command-line overrides (Hydra's grammar) into a
-plain, resolved mapping; the ``*_from_config`` functions validate it into
-frozen dataclasses. Every failure is a :class:`~pogo_cli.errors.UsageError`
-with one line naming the key (for a group, the valid options).
+Which to call when, each with one job:
+
+- :func:`load` (overrides -> ``PogoConfig``): what an entry point calls, once: composed,
+  validated, and the overrides' own rules applied (none may be shadowed by a design variable,
+  unused by the task, unread by the designer or overridden by the control preset). Its result is
+  the one object passed down.
+- :func:`resolved` (a ``PogoConfig`` or overrides -> ``PogoConfig``): for a library function that
+  takes either: a config as is, overrides through :func:`load`.
+- :func:`load_problem` (a ``PogoConfig`` or overrides -> ``DesignProblem``): the design task built
+  from :func:`resolved`'s config.
+- :func:`compose` (overrides -> a plain mapping): Hydra's composition only, read from pogo's cache
+  when it can be; nothing validated (shell completion; a mapping a caller edits before validating).
+- :func:`validate` (a composed mapping -> ``PogoConfig``): the schema's validation
+  (pogo_cli.config.schema.validate, imported only here: pydantic costs 0.3 s), without the
+  overrides' rules: for a mapping that no user typed as overrides.
+- :func:`physics_from_config` (a composed mapping -> model and command parameters, the whole
+  mapping validated) and :func:`physics_preset` (the same from overrides): the simulator's inputs
+  alone, for code that simulates without a task (tests, benchmarks).
+- :func:`show` (overrides -> YAML text): what ``pogo config show`` prints.
+- :func:`check_learner` (``PogoConfig``): the checks only a run or a shown config needs: the
+  learner constructed once, able to learn the reward's objectives.
+
+Also the multirun helpers (:func:`expand_multirun`, :func:`validate_combinations`) and shell
+completion (:func:`completions`). Every failure is a :class:`~pogo_cli.errors.UsageError` with one
+line naming the key (for a group, the valid options).
 """
 
 from __future__ import annotations
@@ -317,7 +338,8 @@ def _hydra_message(exc: Exception, overrides: Sequence[str] = ()) -> str:
 
 
 def validate(cfg: dict[str, Any]):
-    """The composed config validated by the one schema (``schema.PogoConfig``)."""
+    """A composed mapping validated by the one schema (``schema.PogoConfig``), without the
+    overrides' rules (:func:`load` applies them)."""
     # pydantic (0.3 s) only to validate: shell completion composes a config and never validates it.
     from pogo_cli.config import schema
 
@@ -325,13 +347,14 @@ def validate(cfg: dict[str, Any]):
 
 
 def physics_from_config(cfg: dict[str, Any]) -> tuple[ModelParams, CommandParams]:
-    """The model parameters and jump command of a composed config, after validating all of it."""
+    """The model parameters and jump command of a composed mapping, after validating all of it."""
     valid = validate(cfg)
     return ModelParams(**valid.model.model_dump()), CommandParams(**valid.command.model_dump())
 
 
 def physics_preset(overrides: Sequence[str] = ()) -> tuple[ModelParams, CommandParams]:
-    """The model and command that ``overrides`` select (the YAML presets are the only defaults)."""
+    """The model and command that ``overrides`` select (the YAML presets are the only defaults):
+    :func:`physics_from_config` of their composition."""
     return physics_from_config(compose(overrides))
 
 
@@ -485,7 +508,8 @@ def resolved(config_or_overrides):
 
 
 def load_problem(overrides: Sequence[str] = ()):
-    """The design problem (``problem.DesignProblem``) of these overrides (or of a validated config)."""
+    """The design problem (``problem.DesignProblem``) of these overrides, or of a validated config
+    (:func:`resolved`)."""
     # The design task (and its simulator) only when a problem is built: `pogo config show` and
     # completion import no task (pogo_cli.tasks names them rather than imports them for this).
     from pogo_cli.tasks.design.problem import DesignProblem

@@ -13,8 +13,11 @@ import json
 from typing import Any
 
 from pogo_cli.config import schema
+from pogo_cli.config.errors import validate_reward, validate_section
+from pogo_cli.core.physics_config import CommandConfig, ModelConfig
 from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
+from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.learners import reference_backend
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
@@ -96,9 +99,9 @@ def design_problem(config: dict[str, Any]) -> DesignProblem:
     """The design problem of a stored experiment's (normalised) config: its space, model, command
     and reward (only those sections are read, so a sweep's config gives one too)."""
     config = upgrade_stored_config(config)
-    sections = {"space": schema.SpaceConfig, "model": schema.ModelConfig, "command": schema.CommandConfig}
-    valid = {key: schema.validate_section(model, config[key], key) for key, model in sections.items()}
-    reward = schema.validate_reward(config["reward"])
+    sections = {"space": SpaceConfig, "model": ModelConfig, "command": CommandConfig}
+    valid = {key: validate_section(model, config[key], key) for key, model in sections.items()}
+    reward = validate_reward(config["reward"])
     return DesignProblem(DesignSpace.from_config(valid["space"]), ModelParams(**valid["model"].model_dump()),
                          CommandParams(**valid["command"].model_dump()), Reward.from_config(reward),
                          {**{k: v.model_dump(mode="json") for k, v in valid.items()},

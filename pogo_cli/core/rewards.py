@@ -1,10 +1,10 @@
 """Named rewards: functions of a simulation's outcomes (pogo_cli.physics.outcomes).
 
-Built from the validated ``reward`` config (pogo_cli.config.schema); no validation here.
+Built from the validated ``reward`` config (pogo_cli.core.reward_config); no validation here.
 A reward of one outcome, maximised or minimised, or of several (a Pareto
 front), is only a preset in ``conf/reward/``; a reward with a formula of its
 own (like ``target``) is a branch in :meth:`Reward._score` and a model in
-``schema.RewardConfig``.
+``core.reward_config.RewardConfig``.
 """
 
 from __future__ import annotations

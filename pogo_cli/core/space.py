@@ -2,7 +2,7 @@
 
 A normalised action in [-1, 1]^d maps onto an (d,) design (each variable in
 its own unit), and a design sets the model and command parameters it
-targets. Built from the validated ``space`` config (pogo_cli.config.schema); no
+targets. Built from the validated ``space`` config (pogo_cli.core.space_config); no
 validation here.
 """
 
@@ -53,7 +53,7 @@ class DesignSpace:
 
     @classmethod
     def from_config(cls, space) -> "DesignSpace":
-        """From a validated ``schema.SpaceConfig``."""
+        """From a validated ``SpaceConfig`` (pogo_cli.core.space_config)."""
         return cls(space.name, tuple(DesignVariable(name, v.target, v.low, v.high, v.unit)
                                      for name, v in space.variables.items()))
 

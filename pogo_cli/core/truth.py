@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, Protocol, Sequence
 
@@ -144,8 +144,6 @@ class GroundTruth:
 
         A stored design lacking one of them is not this space's optimum: a RuntimeFault.
         """
-        from dataclasses import replace
-
         design = self.design or {}
         missing = [n for n in names if n not in design]
         if missing or len(names) != len(design):

@@ -10,9 +10,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from pogo_cli.config import schema
+from pogo_cli.config.launchers import LauncherConfig
 from pogo_cli.config.loader import check_learner, load, validate
-from pogo_cli.config.schema import AgentConfig, LauncherConfig
 from pogo_cli.config.stored_configs import CODESIGN_BEFORE_0_8, SPACE_ORDER_KEY, upgrade_stored_config
 from pogo_cli.core.identity import EXPERIMENT, identity_hash
 from pogo_cli.core.rewards import Reward, identity_spelling
@@ -20,6 +19,7 @@ from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
 from pogo_cli.errors import UsageError
 from pogo_cli.learners import reference_backend
+from pogo_cli.learners.config import AgentConfig
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks import build_task, is_codesign, task_kind
@@ -137,7 +137,7 @@ class RunSpec:
     #: The experiment's task (pogo_cli.tasks): a DesignProblem, a ControlTask or a CodesignProblem.
     task: DesignProblem | ControlTask | CodesignProblem = field(repr=False, compare=False)
     agent_name: str
-    agent: AgentConfig  # the agent's validated settings, e.g. schema.TD3Config
+    agent: AgentConfig  # the agent's validated settings, e.g. learners.config.TD3Config
     observation: str
     episodes: int  # evaluations per seed: ``episodes``, or the learner's smaller cap
     seed_base: int
@@ -237,7 +237,7 @@ def stored_identity_hash(stored: dict[str, Any]) -> str | None:
     if isinstance(config.get("seeds"), dict):
         config["seeds"].setdefault("count", 1)
     try:
-        spec = RunSpec.from_config(schema.validate(config))
+        spec = RunSpec.from_config(validate(config))
     except UsageError:
         return None
     if spec.name != name:

@@ -7,11 +7,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pogo_cli.config import schema
+from pogo_cli.config.errors import validate_section
 from pogo_cli.config.loader import resolved
 from pogo_cli.config.stored_configs import upgrade_stored_config
 from pogo_cli.core.identity import identity_hash
+from pogo_cli.core.physics_config import CommandConfig, ModelConfig
 from pogo_cli.core.space import DesignSpace
+from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
@@ -172,9 +174,8 @@ def stored_sweep_hash(stored: dict) -> str | None:
     """The identity hash this pogo gives a stored sweep config, or None if it no longer validates."""
     stored = upgrade_stored_config(stored)
     try:
-        dump = {section: schema.validate_section(model, stored[section], section).model_dump(mode="json")
-                for section, model in (("space", schema.SpaceConfig), ("model", schema.ModelConfig),
-                                       ("command", schema.CommandConfig))}
+        dump = {section: validate_section(model, stored[section], section).model_dump(mode="json")
+                for section, model in (("space", SpaceConfig), ("model", ModelConfig), ("command", CommandConfig))}
     except (UsageError, KeyError, TypeError):
         return None
     resolution = stored.get("resolution")

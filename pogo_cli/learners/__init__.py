@@ -1,6 +1,6 @@
 """Learners behind one protocol, each registered once, here.
 
-A learner is a config model (its section of ``pogo_cli.config.schema``'s agent
+A learner is a config model (its section of ``pogo_cli.learners.config``'s agent
 union, told apart by ``name``), a module with ``train_seed(spec, seed) ->
 SeedResult`` (and optionally ``check_settings(settings)``, run at
 validation), and the rule for which design counts as what it learned:

@@ -62,7 +62,7 @@ def grid_counts(budget: int, dim: int) -> tuple[int, ...]:
 
 
 def make_sampler(settings, space, budget: int, seed: int, popsize: int | None = None):
-    """The Optuna sampler of an agent config (``pogo_cli.config.schema``), seeded with ``seed``.
+    """The Optuna sampler of an agent config (``pogo_cli.learners.config``), seeded with ``seed``.
 
     ``popsize``: CMA-ES's population for this run (a restart's), else the config's.
     """

@@ -1,6 +1,6 @@
 """TD3 (stable-baselines3) with the paper's Table I settings (docs/study.md).
 
-The settings are the validated ``agent`` config (``pogo_cli.config.schema.TD3Config``);
+The settings are the validated ``agent`` config (``pogo_cli.learners.config.TD3Config``);
 torch and SB3 are imported only when a seed is trained, inside the worker.
 """
 

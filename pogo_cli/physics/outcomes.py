@@ -46,7 +46,7 @@ SUM_NAMES: tuple[str, ...] = ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")
 
 #: Outcomes that are never negative (a time, a compression, a max or an integral of an absolute
 #: value): a multi-objective reward that minimises one needs a hypervolume reference above 0
-#: (config.schema). A new outcome that is never negative is named here too.
+#: (core.reward_config). A new outcome that is never negative is named here too.
 NONNEGATIVE_NAMES: tuple[str, ...] = ("apex_time", "energy", "peak_power", "max_compression", "command_energy")
 
 _SUM_COLUMNS = [COLUMN[name] for name in SUM_NAMES]

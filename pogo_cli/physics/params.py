@@ -1,7 +1,7 @@
 """Model parameters of the pogo stick (paper eq. 1-2, Table I) and the simulation grid.
 
 Plain frozen containers: the values come from conf/model/*.yaml (the one source
-of defaults) through the config schema (pogo_cli.config.schema), which validates them
+of defaults) through their config model (pogo_cli.core.physics_config), which validates them
 before any simulation runs. The physics core imports numpy only.
 """
 

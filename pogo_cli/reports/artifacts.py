@@ -18,6 +18,7 @@ the artefact and the command that makes the data.
 from __future__ import annotations
 
 import importlib
+import textwrap
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -45,6 +46,8 @@ class Applies:
     needs: Callable[[ReportData], bool] | None = None
 
     def __call__(self, data: ReportData) -> bool:
+        # pogo_cli.tasks (numpy, via core.task) only when a report is built: `pogo --help` reads
+        # this registry for its listings and must import no numpy.
         from pogo_cli.tasks import TASKS
 
         try:
@@ -282,8 +285,6 @@ def listing(kind: str) -> str:
 def help_text(kind: str, width: int = 76) -> str:
     """One block per artefact, ``name  caption`` wrapped to ``width``, as click prints it unwrapped
     (``\\b``)."""
-    import textwrap
-
     indent = max(len(name) for name in names(kind)) + 4
     lines = ["\b"]
     for a in of_kind(kind):

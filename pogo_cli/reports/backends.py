@@ -21,6 +21,8 @@ import json
 
 import pandas as pd
 
+from pogo_cli.learners import reference_backend
+
 #: The reference backend every other one is compared against.
 REFERENCE = "sb3"
 #: Criteria of statistical equivalence (issue: the faster path may become the default only if met).
@@ -51,9 +53,8 @@ def backends_table(experiments: pd.DataFrame, learned: pd.DataFrame, runs: pd.Da
     ``learned``: v_learned_designs rows (experiment_id, seed, spring_k, zeta,
     height); ``runs``: finished runs (experiment_id, wall_s).
     """
+    # scipy.stats (0.75 s) only for this table: reports.build imports this module for every report.
     from scipy.stats import ks_2samp
-
-    from pogo_cli.learners import reference_backend
 
     groups: dict[str, dict[str, list]] = {}
     for _, exp in experiments.iterrows():

@@ -9,25 +9,44 @@ applies to, its caption), which names its build function here.
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import re
 import shlex
+import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import cached_property, partial
 from pathlib import Path
 from typing import Callable, Sequence
 
+import numpy as np
 import pandas as pd
 
 from pogo_cli.config import stored_configs
+from pogo_cli.config.loader import compose, default_choice, group_options, load, load_problem
 from pogo_cli.errors import UsageError
 from pogo_cli.learners import LEARNERS, learns_last_episode
+from pogo_cli.output import render_rows
+from pogo_cli.physics.command import JumpCommand
+from pogo_cli.physics.outcomes import UNITS
+from pogo_cli.reports import codesign, control, learners, pareto, tables
 from pogo_cli.reports.artifacts import FIGURE, TABLE, artifact, of_kind, unknown
 from pogo_cli.reports.artifacts import FIGURES as FIGURES
 from pogo_cli.reports.artifacts import TABLES as TABLES
 from pogo_cli.reports.artifacts import MissingData as MissingData
 from pogo_cli.reports.artifacts import figure_families as figure_families
+from pogo_cli.reports.backends import backends_table
+from pogo_cli.reports.codesign import load_codesign
+from pogo_cli.reports.control import BeatenOptimum, controllers_table, load_controllers
+from pogo_cli.reports.learners import LearnerExperiment, SeedTrace, learners_table
+from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed, pareto_table
 from pogo_cli.tasks import task_kind
+from pogo_cli.tasks.control.task import ControlTask
+from pogo_cli.tasks.design import truth as design_truth
+from pogo_cli.tasks.design.problem import DesignProblem
+from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 
 # FIGURES, TABLES, MissingData and figure_families are the registry's (reports.artifacts), kept here
 # for build's callers.
@@ -85,8 +104,6 @@ class ReportData:
     @cached_property
     def problem(self):
         """The design problem of the report's config (its model and command draw the command figures)."""
-        from pogo_cli.tasks.design.problem import DesignProblem
-
         return DesignProblem.from_config(self.config)
 
     def normalised(self, section: str) -> dict:
@@ -97,8 +114,6 @@ class ReportData:
 
     @cached_property
     def command(self):
-        from pogo_cli.physics.command import JumpCommand
-
         model, command = self.physics
         return JumpCommand.build(model, command)
 
@@ -167,16 +182,12 @@ class ReportData:
     @cached_property
     def backend_twins(self) -> pd.DataFrame:
         """Each TD3 experiment beside its agent.backend=sb3 twin (reports.backends; empty if none)."""
-        from pogo_cli.reports.backends import backends_table
-
         return backends_table(self.experiments, self.learned, self._require_store("backends").finished_runs())
 
     def codesign_cases(self, what: str) -> dict:
         """Co-design experiments (reports.codesign.CodesignExperiment) with a stored joint optimum,
         grouped by their problem's hash (one table block or figure per problem); MissingData naming
         the commands when there are none, a note naming each left out for lack of its optimum."""
-        from pogo_cli.reports.codesign import load_codesign
-
         if "_codesign" not in self.__dict__:
             exps = self.codesign_experiments
             if exps.empty:
@@ -204,8 +215,6 @@ class ReportData:
         max height m, return) of the fixed stutter command at its stored design optimum over the
         same space, and of the co-designed open-loop command (``space=codesign``'s stored optimum),
         each as an episode of the experiment's control task; a note for each not stored."""
-        from pogo_cli.tasks.design.problem import DesignProblem
-
         store = self._require_store("codesign")
         cfg = stored_configs.validated(exp.config)
         out = []
@@ -226,8 +235,6 @@ class ReportData:
         """The controller experiments (reports.control.ControllerExperiment) that have a stored
         trajectory optimum; MissingData naming the commands when there are none, a note naming
         each left out for lack of its optimum."""
-        from pogo_cli.reports.control import load_controllers
-
         if "_controllers" not in self.__dict__:
             exps = self.control_experiments
             if exps.empty:
@@ -258,8 +265,6 @@ class ReportData:
         Only these get the paper's published values and appear in its figures,
         so other models, spaces or learners are never mixed in.
         """
-        from pogo_cli.config.loader import load
-
         keys = ("space", "reward", "model", "command", "agent", "env")
         presets = {}
         for space in SPACES:
@@ -319,8 +324,6 @@ class ReportData:
 
     def optimum_of(self, config: dict):
         """The stored optimum of an experiment's (space, model, command, reward), or None."""
-        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
-
         store = self._require_store("optima")
         identity = truth_identity(config["space"], config["model"], config["command"], config["reward"])
         found = store.find_truth("optimum", truth_hash(identity))
@@ -333,15 +336,12 @@ class ReportData:
         """A note (once per optimum) when a stored design optimum's design no longer simulates to
         its stored value: found with older physics (before 0.9's grazing contacts), so regrets
         against it are off by that much. ``problem_of`` builds its DesignProblem."""
-        from pogo_cli.errors import UsageError
-        from pogo_cli.tasks.design.truth import current_value, is_stale
-
         try:
             problem = problem_of()
-            stale = is_stale(problem, found)
+            stale = design_truth.is_stale(problem, found)
         except (UsageError, KeyError, TypeError, ValueError):  # a config today's pogo cannot rebuild
             return
-        today = current_value(problem, found).height if stale else None
+        today = design_truth.current_value(problem, found).height if stale else None
         # Only a stored value above today's is worth a note: one below it makes a learner beat
         # the optimum, which the reports refuse in one line naming the refresh already.
         if stale and today < found.height:
@@ -357,8 +357,6 @@ class ReportData:
         A key these overrides set replaces the report's override of it (the
         report's `space=narrow` does not reach the co-design optimum's `space=codesign`).
         """
-        from pogo_cli.config.loader import load_problem as load_problem
-
         mine = {_override_key(o) for o in overrides}
         merged = [*overrides, *(o for o in self.overrides if _override_key(o) not in mine)]
         spec = load_problem(merged)
@@ -381,9 +379,6 @@ class ReportData:
         digits of each case's hash (``narrow-height-1a2b3c4d``). Multi-objective
         experiments have no single optimum: they are judged by ``--table pareto``.
         """
-        from pogo_cli.reports.learners import LearnerExperiment, SeedTrace
-        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
-
         exps = self.experiments
         if exps.empty:
             raise self.no_design_runs("learners")
@@ -437,11 +432,6 @@ class ReportData:
         experiments left out for lack of one. :attr:`pareto_stems` names each experiment's
         ``pareto`` figure.
         """
-        import numpy as np
-
-        from pogo_cli.physics.outcomes import UNITS
-        from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed
-
         exps = self.experiments
         exps = exps[exps.config.map(lambda c: _multi_objective(_as_dict(c))).astype(bool)]
         if exps.empty:
@@ -515,8 +505,6 @@ class ReportData:
         """One note per multi-objective problem without a reference front (the experiments ``what``
         leaves out, and the command that adds them), and one per experiment some seed of which beat
         its reference front (the front is not the true one: the command that searches again)."""
-        from pogo_cli.reports.pareto import beaten
-
         cases = self.pareto_cases
         for exps in self.__dict__.get("_pareto_left_out", []):
             listed = ", ".join(f"{int(e.id)} {_printable(e['name'])}" for e in exps)
@@ -529,7 +517,7 @@ class ReportData:
             for e in case:
                 if ("pareto beaten", e.experiment_id) in self.__dict__.get("_noted", set()):
                     continue
-                seeds = beaten(e)
+                seeds = pareto.beaten(e)
                 if seeds:
                     row = self.experiments[self.experiments.id == e.experiment_id].iloc[0]
                     command = self.optimum_command(_config(row))
@@ -562,9 +550,6 @@ class ReportData:
         key overrides; the command is checked to compose exactly that problem
         (None where no such command is found).
         """
-        from pogo_cli.config.loader import load_problem as load_problem
-        from pogo_cli.tasks.design.truth import truth_hash, truth_identity
-
         try:
             want = truth_hash(truth_identity(config["space"], config["model"], config["command"],
                                              config["reward"]))
@@ -581,9 +566,6 @@ class ReportData:
         optimum of a controller experiment's ``task`` (control.task.ControlTask) of this stored
         config: its model and control presets with the keys that differ, checked to compose exactly
         that task (None where no such command is found)."""
-        from pogo_cli.config.loader import load
-        from pogo_cli.tasks.control.task import ControlTask
-
         try:
             overrides = ["task=control", *self._preset_overrides("model", config["model"]),
                          *self._preset_overrides("control", config["control"])]
@@ -595,8 +577,6 @@ class ReportData:
 
     def _preset_overrides(self, group: str, section) -> list[str]:
         """Overrides that give a config group this stored section: its preset, then keys that differ."""
-        from pogo_cli.config.loader import default_choice, group_options, load
-
         cache = self.__dict__.setdefault("_presets", {})
         if group not in cache:
             cache[group] = {o: load([f"{group}={o}"]).model_dump(mode="json")[group]
@@ -660,8 +640,6 @@ def _case_stems(slugs: dict[str, str]) -> dict[str, str]:
 
 
 def _slug(name: str) -> str:
-    import re
-
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
@@ -710,8 +688,6 @@ def _leaf(node, dotted: str):
 
 def _hydra_value(value) -> str:
     """A value as Hydra's override grammar reads it back."""
-    import re
-
     if value is None:
         return "null"
     if isinstance(value, bool):
@@ -729,6 +705,8 @@ def _hydra_value(value) -> str:
 
 def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
     """One figure per experiment, named after it; experiments whose names collide get ``-e<id>``."""
+    # matplotlib (0.65 s) only when a figure is drawn: reports.figures imports it, and the tables
+    # (`pogo report --table`) never need it.
     from pogo_cli.reports import figures
 
     exps = data.experiments
@@ -758,6 +736,7 @@ def _draw_variable_curves(data: ReportData) -> list[tuple[str, object]]:
 
 
 def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     spec, best = data.optimum_for(["space=codesign"], "codesign-jump")
@@ -798,9 +777,8 @@ def _controller_label(exp, case) -> str:
 
 
 def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
-    import numpy as np
-
-    from pogo_cli.reports import control, figures
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
 
     pairs = []
     for stem, case in _control_groups(data.controller_cases(name)).items():
@@ -837,10 +815,8 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
 def _with_space(cfg, space: str):
     """The design problem of ``cfg``'s model, command and reward on another space preset
     (conf/space/<space>.yaml)."""
-    from pogo_cli.config import loader as config_module
-
     dump = cfg.model_dump(mode="json")
-    return stored_configs.design_problem({"space": config_module.compose([f"space={space}"])["space"],
+    return stored_configs.design_problem({"space": compose([f"space={space}"])["space"],
                                       "model": dump["model"], "command": dump["command"], "reward": dump["reward"]})
 
 
@@ -854,9 +830,8 @@ def _stutter_on(exp, problem, found):
 
 
 def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
-    import numpy as np
-
-    from pogo_cli.reports import codesign, figures
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
 
     pairs = []
     for key, case in data.codesign_cases(name).items():
@@ -899,8 +874,6 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
 def _stutter_rollout(data, exp):
     """The stutter command at its design optimum over the experiment's space, as an episode of its
     control task (None where that optimum is not stored)."""
-    from pogo_cli.tasks.design.problem import DesignProblem
-
     cfg = stored_configs.validated(exp.config)
     problem = DesignProblem.from_config(cfg)
     found = data._require_store("codesign").find_truth("optimum", problem.config_hash, names=problem.names)
@@ -927,9 +900,8 @@ def _learner_label(exp, case) -> str:
 
 
 def _draw_learners(name: str, data: ReportData) -> list[tuple[str, object]]:
-    import numpy as np
-
-    from pogo_cli.reports import figures, learners
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
 
     try:
         cases = data.learner_cases
@@ -966,7 +938,8 @@ def _axis_label(name: str, unit: str) -> str:
 
 def _draw_pareto(data: ReportData) -> list[tuple[str, object]]:
     """One figure per multi-objective experiment: its fronts against the reference front."""
-    from pogo_cli.reports import figures, pareto
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
 
     cases = data.pareto_cases
     data.note_pareto("pareto")
@@ -993,7 +966,8 @@ def _draw_pareto(data: ReportData) -> list[tuple[str, object]]:
 
 def _draw_pareto_regret(data: ReportData) -> list[tuple[str, object]]:
     """One figure per multi-objective problem: each learner's relative hypervolume regret."""
-    from pogo_cli.reports import figures, pareto
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
 
     cases = data.pareto_cases
     data.note_pareto("pareto-regret")
@@ -1049,6 +1023,7 @@ def draw_named(name: str, data: ReportData) -> list[tuple[str, object]]:
 
 
 def _close(figs) -> None:
+    # matplotlib only once figures are drawn: only figure paths call this.
     import matplotlib.pyplot as plt
 
     for fig in figs:
@@ -1064,14 +1039,10 @@ def table(name: str, data: ReportData) -> pd.DataFrame:
 # -- the build functions of the tables and figures, each registered in reports.artifacts ----------
 
 def _table_learned_params(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports import tables
-
     return tables.learned_params(data.require_learned("learned-params"), data.paper_cases)
 
 
 def _table_hyperparameters(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports import tables
-
     exps = data.paper_learner_experiments
     if exps.empty:
         raise data.no_design_runs("hyperparameters", "TD3")
@@ -1079,15 +1050,11 @@ def _table_hyperparameters(data: ReportData) -> pd.DataFrame:
 
 
 def _table_model_params(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports import tables
-
     model, command = data.physics
     return tables.model_params(model, command)
 
 
 def _table_learned_designs(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports import tables
-
     name = "learned-designs"
     learned = data.require_learned(name)
     store = data._require_store(name)
@@ -1104,16 +1071,12 @@ def _table_learned_designs(data: ReportData) -> pd.DataFrame:
 
 
 def _table_learners(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports.learners import learners_table
-
     cases = data.learner_cases
     data.note_left_out("learners")
     return learners_table([e for case in cases.values() for e in case])
 
 
 def _table_pareto(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports.pareto import pareto_table
-
     cases = data.pareto_cases
     data.note_pareto("pareto")
     return pareto_table(sorted((e for case in cases.values() for e in case), key=lambda e: e.experiment_id))
@@ -1128,47 +1091,48 @@ def _table_backends(data: ReportData) -> pd.DataFrame:
 
 
 def _table_controllers(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports.control import controllers_table
-
     return controllers_table(data.controller_cases("controllers"))
 
 
 def _table_codesign(data: ReportData) -> pd.DataFrame:
-    from pogo_cli.reports.codesign import check_against_optimum, codesign_table
-
     frames = []
     for case in data.codesign_cases("codesign").values():
         for exp in case:  # a ground truth that is not one fails before anything else is said
-            check_against_optimum(exp)
-        frames.append(codesign_table(case, data.codesign_references(case[0])))
+            codesign.check_against_optimum(exp)
+        frames.append(codesign.codesign_table(case, data.codesign_references(case[0])))
     return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
 
 
 def _draw_jump_command(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     return [("jump-command", figures.jump_command(data.command))]
 
 
 def _draw_actuator_motion(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     return [("actuator-motion", figures.actuator_motion(data.command))]
 
 
 def _draw_impulse_decomposition(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     return [("impulse-decomposition", figures.impulse_decomposition(data.command))]
 
 
 def _draw_stutter_jump(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     return [("stutter-jump", figures.stutter_jump(data.problem.simulate_rod(5760.0, 0.01)))]
 
 
 def _draw_design_space(space: str, data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     sweep = data.sweep(space)
@@ -1183,6 +1147,7 @@ def _draw_design_space(space: str, data: ReportData) -> list[tuple[str, object]]
 
 def _draw_curves(name: str, data: ReportData) -> list[tuple[str, object]]:
     """One of CURVE_FIGURES (``height-vs-episode``: its quantity first), one file per space."""
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     curves = data.curves
@@ -1194,6 +1159,7 @@ def _draw_curves(name: str, data: ReportData) -> list[tuple[str, object]]:
 
 
 def _draw_height_vs_time(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
     from pogo_cli.reports import figures
 
     name = "height-vs-time"
@@ -1231,10 +1197,6 @@ def check_out_dir(out: Path) -> None:
     nearest existing parent, where it would be created), which also holds
     for root and read-only mounts; the probe leaves nothing behind.
     """
-    import errno
-    import os
-    import tempfile
-
     out = out.expanduser().absolute()
     for part in out.parts:
         if len(os.fsencode(part)) > 255:
@@ -1256,6 +1218,7 @@ def check_out_dir(out: Path) -> None:
 
 
 def save_figures(pairs, out: Path) -> list[Path]:
+    # matplotlib only once figures are drawn: `pogo report --table` saves none.
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
@@ -1279,8 +1242,6 @@ def describe(pairs, data: ReportData) -> list[str]:
 
 
 def render_table(frame: pd.DataFrame, fmt: str) -> str:
-    from pogo_cli.output import render_rows
-
     # NaN, and pandas' NA of a nullable integer column (an integer that a row lacks), print blank.
     rows = [tuple(None if (v is pd.NA or (isinstance(v, float) and pd.isna(v))) else v for v in row)
             for row in frame.itertuples(index=False)]
@@ -1295,8 +1256,6 @@ def report_all(data: ReportData, out: Path, warn: Callable[[str], None]) -> list
     stale) is skipped with one line naming the `pogo optimum ... --refresh` command, and the others
     are still written; ``data.beaten`` lists them, and the CLI then exits 1 (missing data is normal
     in a partial database and exits 0; a stale ground truth is a fault to fix)."""
-    from pogo_cli.reports.control import BeatenOptimum
-
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     data.beaten.clear()

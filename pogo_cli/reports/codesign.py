@@ -32,7 +32,8 @@ import pandas as pd
 
 from pogo_cli.config import stored_configs
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.reports.control import replays
+from pogo_cli.reports.control import BeatenOptimum, replays
+from pogo_cli.store import variable_order
 
 TIE = 1e-12
 SMOOTHING_EPISODES = 10
@@ -74,8 +75,6 @@ class CodesignExperiment:
 
 def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
     """Every co-design experiment of ``experiments`` (rows of store.experiments()) with its data."""
-    from pogo_cli.store import variable_order
-
     out = []
     if experiments.empty:
         return out
@@ -111,8 +110,6 @@ def check_against_optimum(exp: CodesignExperiment) -> np.ndarray:
     regret = exp.optimum.value - exp.returns
     worst = int(np.argmin(regret))
     if regret[worst] < -TIE * max(abs(exp.optimum.value), 1.0):
-        from pogo_cli.reports.control import BeatenOptimum
-
         raise BeatenOptimum(
             f"{exp.name}: seed {int(exp.seeds[worst])}'s final return {exp.returns[worst]:.9g} beats the stored "
             f"joint optimum {exp.optimum.value:.9g}: the ground truth is not optimal; run `pogo optimum "

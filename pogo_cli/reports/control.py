@@ -27,6 +27,8 @@ import pandas as pd
 from pogo_cli.config import stored_configs
 from pogo_cli.core.rewards import control_reward_unit
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.tasks.control.task import ControlTask
 
 
 class BeatenOptimum(RuntimeFault):
@@ -68,9 +70,6 @@ class ControllerExperiment:
 
 def control_task_of(config: dict):
     """The ControlTask and stutter command of a stored control experiment's config."""
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.tasks.control.task import ControlTask
-
     cfg = stored_configs.validated(config)
     return ControlTask.from_config(cfg), CommandParams(**cfg.command.model_dump())
 

@@ -13,6 +13,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from pogo_cli.physics.command import JumpCommand  # noqa: E402
 from pogo_cli.physics.simulator import Jump  # noqa: E402
+from pogo_cli.reports import learners, pareto  # noqa: E402
 
 REWARD_LABELS = {"height": "Learn max height", "target": "Learn specified height"}
 _COMMAND_WINDOW_S = 0.16
@@ -190,8 +191,7 @@ def codesign_jump(codesigned: Jump, fixed: Jump, codesigned_label: str, fixed_la
 def learner_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
     """Median relative simple regret (optimum - best so far) / optimum against evaluations,
     with the 25-75 % band over seeds, one line per learner; log-log axes."""
-    from pogo_cli.reports.learners import REGRET_FLOOR
-
+    floor = learners.REGRET_FLOOR
     fig, ax = _figure(8.4, 4.4)
     for i, (label, frame) in enumerate(bands.items()):
         color = f"C{i % 10}"
@@ -199,9 +199,9 @@ def learner_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
         ax.fill_between(frame.evaluations, frame.q25, frame.q75, color=color, alpha=0.2, lw=0)
     ax.set(xscale="log", yscale="log", xlabel="Evaluations (designs simulated)",
            ylabel="Relative simple regret (median, 25-75 %)", title=title)
-    ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
-    ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
-    ax.annotate(f"optimum reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
+    ax.set_ylim(bottom=floor * 0.5)
+    ax.axhline(floor, color="0.5", lw=0.8, ls=":")
+    ax.annotate(f"optimum reached (drawn at {floor:g})", (1, floor), xytext=(2, 3),
                 textcoords="offset points", fontsize=7, color="0.4")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
@@ -254,8 +254,7 @@ def pareto_front(front: np.ndarray, seeds: list[np.ndarray], combined: np.ndarra
 def pareto_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
     """Median relative hypervolume regret (HV(reference front) - HV) / HV(reference front) against
     evaluations, with the 25-75 % band over seeds, one line per learner; log-log axes."""
-    from pogo_cli.reports.pareto import REGRET_FLOOR
-
+    floor = pareto.REGRET_FLOOR
     fig, ax = _figure(8.4, 4.4)
     for i, (label, frame) in enumerate(bands.items()):
         color = f"C{i % 10}"
@@ -263,11 +262,11 @@ def pareto_regret(bands: dict[str, pd.DataFrame], title: str) -> Figure:
         ax.fill_between(frame.evaluations, frame.q25, frame.q75, color=color, alpha=0.2, lw=0)
     ax.set(xscale="log", yscale="log", xlabel="Evaluations (designs simulated)",
            ylabel="Relative hypervolume regret\n(median, 25-75 %)", title=title)
-    lowest = min((float(np.nanmin(f.q25)) for f in bands.values() if len(f)), default=REGRET_FLOOR)
-    if lowest <= REGRET_FLOOR:  # some seeds reach the front: show where that is drawn
-        ax.set_ylim(bottom=REGRET_FLOOR * 0.5)
-        ax.axhline(REGRET_FLOOR, color="0.5", lw=0.8, ls=":")
-        ax.annotate(f"reference front reached (drawn at {REGRET_FLOOR:g})", (1, REGRET_FLOOR), xytext=(2, 3),
+    lowest = min((float(np.nanmin(f.q25)) for f in bands.values() if len(f)), default=floor)
+    if lowest <= floor:  # some seeds reach the front: show where that is drawn
+        ax.set_ylim(bottom=floor * 0.5)
+        ax.axhline(floor, color="0.5", lw=0.8, ls=":")
+        ax.annotate(f"reference front reached (drawn at {floor:g})", (1, floor), xytext=(2, 3),
                     textcoords="offset points", fontsize=7, color="0.4")
     else:  # the regret's own range: a floor decades below would flatten every curve
         ax.set_ylim(bottom=lowest * 0.5)

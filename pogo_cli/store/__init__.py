@@ -12,11 +12,14 @@ from importlib import metadata
 
 import numpy as np
 import pandas as pd
-from sqlalchemy import func, insert, select
+from sqlalchemy import delete, func, insert, select, text, update
+from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
 from pogo_cli import __version__
 from pogo_cli.config import stored_configs
 from pogo_cli.core.results import SeedResult
+from pogo_cli.core.truth import Front, GroundTruth
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.outcomes import SUM_NAMES
@@ -53,9 +56,9 @@ def _insert_or_ignore(conn, model, keys: tuple[str, ...]):
     """INSERT ... ON CONFLICT (keys) DO NOTHING in the connection's dialect (SQLite, PostgreSQL)."""
     name = conn.dialect.name
     if name == "sqlite":
-        from sqlalchemy.dialects.sqlite import insert as dialect_insert
+        dialect_insert = sqlite_insert
     elif name == "postgresql":
-        from sqlalchemy.dialects.postgresql import insert as dialect_insert
+        dialect_insert = postgresql_insert
     else:
         raise RuntimeFault(f"database dialect {name!r} is not supported (SQLite or PostgreSQL)")
     return dialect_insert(model).on_conflict_do_nothing(index_elements=list(keys))
@@ -328,8 +331,6 @@ class Store:
     def rollout_values(self, experiment_ids=None) -> pd.DataFrame:
         """Controllers' evaluation rollouts in long form (experiment_id, run_id, seed, kind, name,
         index, value) of finished runs, decoded with numpy (v_rollout_values in SQL)."""
-        from sqlalchemy import text
-
         where, params = ["r.status = 'finished'"], {}
         if experiment_ids is not None:
             ids = [int(i) for i in experiment_ids]
@@ -381,8 +382,6 @@ class Store:
                 last_only: bool = False) -> pd.DataFrame:
         """episode_values rows (run_id, kind, name, first_episode, data) with the run's
         experiment_id and seed. ``last_only``: only each run's last chunk."""
-        from sqlalchemy import text
-
         where = ["1 = 1"]
         params: dict = {}
         if experiment_ids is not None:
@@ -587,8 +586,6 @@ class Store:
         directions and reference point) and a trajectory or joint optimum its ``steps`` (control
         periods). A stored truth that does not fit them is a RuntimeFault naming the refresh.
         """
-        from pogo_cli.core.truth import Front, GroundTruth
-
         with self.engine.connect() as conn:
             row = conn.execute(select(OptimumRow).where(OptimumRow.config_hash == config_hash)).first()
             if row is None:
@@ -648,8 +645,6 @@ class Store:
         ``replace``: instead of the stored one (a design optimum's row is updated in place, the
         others' rows deleted and written again). False: another pogo stored one meanwhile (kept).
         """
-        from sqlalchemy import delete, update
-
         kind, label = truth.kind, truth.space.removeprefix("control-")
         what = _TRUTH_WHAT[kind].format(space=truth.space, control=label, reward=truth.reward)
         now = datetime.now(timezone.utc)

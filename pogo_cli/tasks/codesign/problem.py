@@ -22,8 +22,8 @@ from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.outcomes import Outcomes
 from pogo_cli.tasks import TASKS
 
-if TYPE_CHECKING:  # annotations only: the config schema sits above the tasks
-    from pogo_cli.config.schema import CodesignConfig
+if TYPE_CHECKING:  # annotations only: the co-design methods' configs sit above the tasks
+    from pogo_cli.codesign.config import CodesignConfig
 from pogo_cli.tasks.control.task import ControlTask
 
 #: How close (a fraction of a variable's range) a design must be to a bound to sit on it.

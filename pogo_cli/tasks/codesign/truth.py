@@ -18,6 +18,7 @@ and reports say "bounded" there. No torch, SQL or Hydra here.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -26,9 +27,13 @@ import numpy as np
 
 from pogo_cli.core import truth as ground
 from pogo_cli.core.truth import GroundTruth
+from pogo_cli.physics.command import CommandParams
+from pogo_cli.tasks.codesign.problem import CodesignProblem
 from pogo_cli.tasks.control import truth as trajectory
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.task import ControlTask
 from pogo_cli.tasks.control.truth import find_trajectory_optimum
+from pogo_cli.tasks.design.problem import DesignProblem
 
 METHOD = ground.METHODS["joint"]
 
@@ -82,8 +87,6 @@ def _restart_results(restart_designs, full) -> tuple[tuple[float, ...], tuple[fl
 def _bound_moves(unit: np.ndarray, max_dim: int = 4) -> list[np.ndarray]:
     """Normalised designs near ``unit`` on the box's boundary: every coordinate kept or set to -1 or
     +1 (all combinations but ``unit`` itself, for up to ``max_dim`` variables), else each face alone."""
-    import itertools
-
     d = unit.shape[0]
     if d > max_dim:
         combos = [tuple(b if i == j else None for i in range(d)) for j in range(d) for b in (-1.0, 1.0)]
@@ -113,6 +116,7 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
     get the full trajectory search (``trajectory_budgets``: find_trajectory_optimum's keywords,
     None or absent: its defaults).
     """
+    # scipy.optimize (0.5 s) only when the joint search runs: a stored joint optimum never needs it.
     from scipy.optimize import differential_evolution, minimize
 
     start = time.perf_counter()
@@ -286,8 +290,6 @@ class CodesignGroundTruth:
 def ground_truth(cfg, store, *, refresh: bool = False, **budgets) -> CodesignGroundTruth:
     """`pogo optimum task=control codesign=...`: the stored or found joint optimum of a validated
     config's co-design problem, with the stutter command's best design on the same space."""
-    from pogo_cli.tasks.codesign.problem import CodesignProblem
-
     problem = CodesignProblem.from_config(cfg)
     found, status = ground.stored_or_found(problem, store, refresh=refresh, **budgets)
     design, height = stutter_reference(cfg, store)
@@ -301,10 +303,6 @@ def stutter_reference(cfg, store) -> tuple[np.ndarray, float]:
     """The fixed stutter command's optimum over the config's space (the design task's ground
     truth, stored or found: ``pogo optimum space=...``), and its max height (m) as an episode of
     the control task (the same number with control=pogo)."""
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.tasks.control.task import ControlTask
-    from pogo_cli.tasks.design.problem import DesignProblem
-
     optimum, _ = ground.stored_or_found(DesignProblem.from_config(cfg), store)
     values = np.array([optimum.design[name] for name in cfg.space.variables], dtype=float)
     model = {v.target.partition(".")[2]: float(x) for v, x in zip(cfg.space.variables.values(), values)}

@@ -38,7 +38,7 @@ from pogo_cli.tasks import TASKS
 
 @dataclass(frozen=True)
 class ControlSettings:
-    """The control section (schema.ControlConfig), in SI units: periods and horizon in s, travel
+    """The control section (tasks.control.config.ControlConfig), in SI units: periods and horizon in s, travel
     and start positions in m."""
 
     name: str

@@ -44,7 +44,9 @@ import numpy as np
 from pogo_cli.core import truth as ground
 from pogo_cli.core.truth import AGREEING, GroundTruth, spread
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.physics.command import CommandParams
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
+from pogo_cli.tasks.control.task import ControlTask
 
 #: Stored with every optimum this search finds; an optimum stored by an older search (another
 #: method) is searched again rather than reused.
@@ -153,6 +155,8 @@ def bang_bang_commands(params: np.ndarray, steps: int, accel_max: float) -> np.n
 
 
 def _cma_ipop(evaluate: _Counter, dim: int, seed: int, budget: int) -> None:
+    # cmaes (0.45 s: it imports scipy.stats) only when the CMA-ES restart runs (cma_evaluations > 0):
+    # a stored trajectory optimum, and a search with that restart off, never need it.
     from cmaes import CMA
 
     rng = np.random.default_rng(seed)
@@ -173,6 +177,7 @@ def _cma_ipop(evaluate: _Counter, dim: int, seed: int, budget: int) -> None:
 
 def _de_bang_bang(evaluate: _Counter, steps: int, seed: int, budget: int, switches: int) -> np.ndarray:
     """DE over the bang-bang parameters within ``budget`` rollouts; returns the best parameters."""
+    # scipy.optimize (0.5 s) only when the bang-bang search runs: a stored optimum never needs it.
     from scipy.optimize import differential_evolution
 
     dim = 1 + switches
@@ -425,9 +430,6 @@ class ControlGroundTruth:
 def ground_truth(cfg, store, *, refresh: bool = False) -> ControlGroundTruth:
     """`pogo optimum task=control`: the stored or found trajectory optimum of a validated config's
     control task, with the stutter command (the config's ``command``) on the same task."""
-    from pogo_cli.physics.command import CommandParams
-    from pogo_cli.tasks.control.task import ControlTask
-
     task = ControlTask.from_config(cfg)
     found, status = ground.stored_or_found(task, store, refresh=refresh)
     stutter = task.stutter_rollout(CommandParams(**cfg.command.model_dump()))

@@ -83,6 +83,8 @@ def _sign(direction: str) -> float:
 def _search(archive: _Archive, score, seed: int, popsize: int, maxiter: int) -> None:
     """Differential evolution of ``score`` (objectives (n, m) -> values to minimise) over the
     normalised box; every evaluation lands in the archive."""
+    # scipy.optimize (0.5 s) only when a front is searched: tasks.design.truth imports this
+    # module for every design ground truth, most of them stored or single-objective.
     from scipy.optimize import differential_evolution
 
     space = archive.problem.space

@@ -17,6 +17,7 @@ from pogo_cli.core import truth as ground
 from pogo_cli.core.identity import identity_hash
 from pogo_cli.core.truth import GroundTruth
 from pogo_cli.errors import RuntimeFault
+from pogo_cli.tasks.design import front
 from pogo_cli.tasks.design.problem import DesignProblem
 
 METHOD = ground.METHODS["optimum"]
@@ -77,6 +78,8 @@ def find_optimum(spec: TruthSpec, seed: int = 0, popsize: int = 20, maxiter: int
                  tol: float = 1e-10, starts: int = STARTS) -> GroundTruth:
     """Global optimum of the reward over the space: ``starts`` differential-evolution runs
     (seeds ``seed``, ``seed + 1``, ...), each refined by Nelder-Mead; the best of them."""
+    # scipy.optimize (0.5 s) only when a search runs: reports and `pogo run` (experiments.sweep)
+    # import this module for the stored optimum's identity and value, and never search.
     from scipy.optimize import differential_evolution, minimize
 
     objective = _Objective(spec)
@@ -124,8 +127,6 @@ def reusable(problem: DesignProblem, stored: GroundTruth) -> bool:
 
 def search(problem: DesignProblem, **search) -> GroundTruth:
     if problem.reward.multi_objective:
-        from pogo_cli.tasks.design import front
-
         return front.find_reference_front(problem, **search)
     return find_optimum(problem, **search)
 
@@ -133,8 +134,6 @@ def search(problem: DesignProblem, **search) -> GroundTruth:
 def settle(problem: DesignProblem, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
     """Offer a search's optimum (or front: front.settle) against the stored one."""
     if fresh.kind == "front":
-        from pogo_cli.tasks.design import front
-
         return front.settle(problem, store, stored, fresh)
     if stored is not None and is_stale(problem, stored):
         # Simulated again, the stored design no longer gives its stored value: the physics
