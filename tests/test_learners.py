@@ -207,8 +207,8 @@ def test_no_learner_name_appears_outside_the_learners_package():
     other_meaning = ('init="sobol"', '"cmaes")')
     offenders = []
     for path in root.rglob("*.py"):
-        if "learners" in path.relative_to(root).parts or path.name == "schema.py":
-            continue  # the registry, and the config models it registers
+        if "learners" in path.relative_to(root).parts:
+            continue  # the registry, and the config models it registers (learners/config.py)
         for number, line in enumerate(path.read_text().splitlines(), 1):
             if re.search(rf"""["']({names})["']""", line) and not any(o in line for o in other_meaning):
                 offenders.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
