@@ -77,10 +77,16 @@ def step_times(overrides, indices, episodes: int = 3, seed: int = 0) -> dict[int
     small random policy (uniform actions in [-0.5, 0.5]) driving it. Each episode's figure at
     index i is the mean of the steps i-2..i+2 inside the episode: one 10 us step is too short to
     time alone on a shared machine. Uses only the env's public API, so it runs on older trees too."""
-    from pogo_cli.config import load
     from pogo_cli.physics import jit
-    from pogo_cli.tasks.control.env import ControlEnv
-    from pogo_cli.tasks.control.task import ControlTask
+
+    try:  # today's layout
+        from pogo_cli.config.loader import load
+        from pogo_cli.tasks.control.env import ControlEnv
+        from pogo_cli.tasks.control.task import ControlTask
+    except ImportError:  # BASELINE_COMMIT's (before the package was laid out as its layers)
+        from pogo_cli.config import load
+        from pogo_cli.control.env import ControlEnv
+        from pogo_cli.control.task import ControlTask
 
     jit.compile_kernels()
     task = ControlTask.from_config(load(list(overrides)))
