@@ -7,6 +7,9 @@ distributed: validating a local run's config must not pay for it.
 
 from __future__ import annotations
 
+import importlib.util
+import ipaddress
+import re
 from typing import Annotated, Literal, Optional, Union
 
 from pydantic import Field, model_validator
@@ -36,10 +39,6 @@ def dask_address_problem(address: str) -> str | None:
     without certificates) and raise Python's words for the rest (``invalid literal for int()``).
     A bad address is refused here, at validation, with the reason and the fix.
     """
-    import importlib.util
-    import ipaddress
-    import re
-
     match = re.fullmatch(DASK_ADDRESS, address)
     if match is None:
         return f"expected tcp://HOST:PORT, got {address!r}"

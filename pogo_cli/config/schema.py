@@ -24,6 +24,7 @@ normalised config: ``episodes=3.0`` and ``episodes=3``, or ``11520`` and
 
 from __future__ import annotations
 
+import unicodedata
 from typing import Any, Literal, Mapping, Optional
 
 from pydantic import Field, ValidationError, model_validator
@@ -76,6 +77,7 @@ from pogo_cli.core.space_config import (
     designable_targets,
 )
 from pogo_cli.errors import UsageError
+from pogo_cli.learners import learner
 from pogo_cli.learners.config import (
     AGENT_NAMES,
     AgentConfig,
@@ -91,8 +93,10 @@ from pogo_cli.learners.config import (
     TD3Config,
     TPEConfig,
 )
+from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks import is_codesign, task_kind
 from pogo_cli.tasks.control.config import ControlConfig
+from pogo_cli.tasks.control.task import ControlSettings, check_settings
 
 #: This module's own names and those re-exported from the sections' homes.
 __all__ = [
@@ -130,8 +134,6 @@ MAX_REPLAY_BYTES = 4 * 2**30
 
 def _unsafe_file_name(name: str) -> bool:
     """Whether ``name`` has a path separator, or a control, invisible-format or undecodable character."""
-    import unicodedata
-
     return any(c in "/\\" or unicodedata.category(c) in ("Cc", "Cf", "Cs") for c in name)
 
 
@@ -183,8 +185,6 @@ class PogoConfig(Section):
         if self.name is not None and _unsafe_file_name(self.name):  # reports name files after it
             raise UsageError(f"name: must be usable in a file name (no /, \\ or control "
                              f"characters), got {self.name!r}")
-        from pogo_cli.learners import learner
-
         kind = task_kind(self)
         if is_codesign(self):
             self._check_codesign()
@@ -195,8 +195,6 @@ class PogoConfig(Section):
             raise UsageError(f"agent: {self.agent.name} {what} (task={'|'.join(tasks)}); task={self.task} "
                              f"takes agent={able}")
         if kind.controls:
-            from pogo_cli.physics.params import ModelParams
-            from pogo_cli.tasks.control.task import ControlSettings, check_settings
 
             check_settings(ModelParams(**self.model.model_dump()), ControlSettings.from_config(self.control))
             self._check_controller_updates()
@@ -215,9 +213,6 @@ class PogoConfig(Section):
                 raise UsageError(f"space.{name}: sets {variable.target}, a command key; codesign={method} "
                                  "designs the model (its controller replaces the command): use a space of "
                                  "model keys, e.g. space=narrow")
-        from pogo_cli.physics.params import ModelParams
-        from pogo_cli.tasks.control.task import ControlSettings, check_settings
-
         settings = ControlSettings.from_config(self.control)
         steps = int(round(settings.horizon / settings.dt))
         if self.codesign.steps < steps:
@@ -262,8 +257,6 @@ class PogoConfig(Section):
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run
         or a config is shown, not by the commands that only evaluate designs)."""
-        from pogo_cli.learners import learner
-
         several = isinstance(self.reward, ParetoReward)
         if several and not learner(self.agent.name).multi_objective:
             names = ", ".join(o.name for o in self.reward.objectives)

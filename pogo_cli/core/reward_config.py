@@ -15,6 +15,7 @@ from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag, mode
 from pogo_cli.core.settings import Real, Section, keyed
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.outcomes import NONNEGATIVE_NAMES as OUTCOME_NONNEGATIVE
+from pogo_cli.physics.outcomes import UNITS
 
 
 class HeightReward(Section):
@@ -94,8 +95,6 @@ class ParetoReward(Section):
             repeated = sorted({v for v in values if values.count(v) > 1})
             if repeated:
                 raise keyed("objectives", f"each objective needs its own {key}; {repeated[0]!r} is repeated")
-        from pogo_cli.physics.outcomes import UNITS
-
         for i, o in enumerate(self.objectives):
             # The hypervolume counts only points strictly better than the reference on every
             # objective: below the least value an outcome can take, no design ever is.
