@@ -116,7 +116,7 @@ def test_simulate_actions_at_the_budgets_boundary(capsys, tmp_path):
 
 def test_run_task_control_at_the_budgets_boundary(capsys, tmp_path):
     design = ("model.spring_k=1e6", f"model.zeta={INSIDE}")
-    assert build_run_spec(["task=control", *design, *LONG]).control.model.zeta == 4.92
+    assert build_run_spec(["task=control", *design, *LONG]).task.model.zeta == 4.92
     db = tmp_path / "never.db"
     assert_usage_error(capsys, "run", "task=control", "model.spring_k=1e6", f"model.zeta={OUTSIDE}", *LONG,
                        "--db", str(db), contains="control.horizon: 1e+06 N/m with zeta 4.93 over 20 s")
