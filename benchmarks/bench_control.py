@@ -34,7 +34,7 @@ STEP_INDEX_CASES = ((("task=control",), (0, 50, 99)),
                     (("task=control", "control=crawlab", "control.landings=null"), (1, 100, 399)))
 
 #: Env steps of each training measurement: learning starts after 500 (TD3's control preset).
-TRAIN_STEPS = 1500  # overridden by the smoke test
+TRAIN_STEPS = 1500
 
 
 def _null_env_class():
