@@ -104,9 +104,11 @@ def step_times(overrides, indices, episodes: int = 3, seed: int = 0) -> dict[int
             if terminated:
                 break
         if episode:
-            per_episode.append([times[max(0, i - 2):min(task.steps, i + 3)].mean() for i in indices])
+            per_episode.append([times[max(0, i - 2):min(task.steps, i + 3)].mean() for i in indices]
+                               + [times[:k + 1].mean()])
     medians = np.median(np.array(per_episode), axis=0) * 1e6
-    return {int(i): float(t) for i, t in zip(indices, medians)}
+    # Key -1: the mean over every step of an episode (the steadiest figure of the env's cost).
+    return {int(i): float(t) for i, t in zip((*indices, -1), medians)}
 
 
 def _baseline_step_times() -> list[dict[int, float]] | None:
@@ -137,10 +139,11 @@ def run_step_index() -> dict:
     for n, (overrides, indices) in enumerate(STEP_INDEX_CASES):
         new = step_times(overrides, indices)
         name = "pogo" if len(overrides) == 1 else "crawlab"
-        for i in indices:
+        for i in (*indices, -1):
             before = f"{old[n][i]:7.1f} us before ({BASELINE_COMMIT})" if old else "(no baseline)"
             ratio = f", {old[n][i] / new[i]:.0f}x faster" if old else ""
-            print(f"ControlEnv.step at step {i:3d}, control={name:7s}: {new[i]:7.1f} us now, {before}{ratio}")
+            where = f"at step {i:3d}" if i >= 0 else "per step, mean of the episode"
+            print(f"ControlEnv.step {where}, control={name:7s}: {new[i]:7.1f} us now, {before}{ratio}")
             results[f"env_step_{name}_{i}_us"] = new[i]
             if old:
                 results[f"env_step_{name}_{i}_baseline_us"] = old[n][i]

@@ -26,6 +26,7 @@ same actions.
 from __future__ import annotations
 
 import math
+import operator
 
 import gymnasium as gym
 import numpy as np
@@ -81,6 +82,16 @@ class ControlEnv(gym.Env):
         self._params = task.rollout_params
         self._k = 0
         self._done = True
+        self._read_task_constants()
+
+    def _read_task_constants(self) -> None:
+        # A step is ~10 us: the task's properties are read once per task, not at every step.
+        task = self.task
+        self._accel_max = task.accel_max
+        self._velocity_max = task.velocity_max
+        self._travel = float(task.settings.travel)
+        self._horizon = float(task.settings.horizon)
+        self._design_values = self._design_obs.tolist()  # float32 values, exact as Python floats
 
     def set_task(self, task: ControlTask, design_unit=None) -> None:
         """Control another design from the next ``reset`` on (co-design: the same grid and
@@ -94,6 +105,7 @@ class ControlEnv(gym.Env):
             self._design_obs = unit
         self.task = task
         self._done = True
+        self._read_task_constants()
 
     @property
     def max_episode_steps(self) -> int:
@@ -140,10 +152,11 @@ class ControlEnv(gym.Env):
             a = float(action[0])  # a policy's (1,) array: no numpy call on the way (a step is ~10 us)
         else:
             a = float(np.asarray(action, dtype=np.float64).ravel()[0])
-        u = min(max(a, -1.0), 1.0) * task.accel_max  # np.clip's value, NaN included
+        # np.clip's value, NaN included (a comparison chain: min(max()) costs 0.4 us a call).
+        u = (1.0 if a > 1.0 else -1.0 if a < -1.0 else a) * self._accel_max
         state = self._state
         reward = core.advance_period(state, self._params, self._segs, u, self._window, self._row)
-        x, xdot, x_a, xdot_a, landings, done, episode_return, failed = state[_INFO].tolist()
+        x, xdot, x_a, xdot_a, landings, done, episode_return, failed = _read_info(state.tolist())
         if failed:
             self._done = True
             raise task.failure(state)
@@ -162,20 +175,24 @@ class ControlEnv(gym.Env):
     # -- helpers ------------------------------------------------------------
 
     def _observation(self, x: float, xdot: float, x_a: float, xdot_a: float) -> np.ndarray:
-        task = self.task
-        travel = task.settings.travel
+        travel = self._travel
         # Clipped before the cast to float32 (so rounding cannot leave the declared bounds): the
         # same values as casting first and clipping after, in one numpy call (a step is ~10 us).
-        position = min(max(2.0 * (x_a + travel) / travel - 1.0, -1.0), 1.0)
-        velocity = min(max(xdot_a / task.velocity_max, -1.0), 1.0)
-        time = min(max((self._k * self._spp) * self._sample_interval / task.settings.horizon, 0.0), 1.0)
+        # min(max(v, lo), hi) as a comparison chain: the same value, NaN and -0.0 included.
+        position = 2.0 * (x_a + travel) / travel - 1.0
+        position = 1.0 if position > 1.0 else -1.0 if position < -1.0 else position
+        velocity = xdot_a / self._velocity_max
+        velocity = 1.0 if velocity > 1.0 else -1.0 if velocity < -1.0 else velocity
+        time = (self._k * self._spp) * self._sample_interval / self._horizon
+        time = 1.0 if time > 1.0 else 0.0 if time < 0.0 else time
         return np.array([x / self._height_scale, xdot / self._velocity_scale, position, velocity, time,
-                         *self._design_obs.tolist()], dtype=np.float32)
+                         *self._design_values], dtype=np.float32)
 
 
-#: The state entries a step reports (physics.rollout's layout), in the order step() reads them.
-_INFO = np.array([core.X_END, core.V_END, core.ACT_X, core.ACT_V, core.LANDINGS, core.DONE, core.RETURN,
-                  core.sim.ROD_FAILED])
+#: The state entries a step reports (physics.rollout's layout), in the order step() reads them,
+#: read from the state's list (one tolist() and eight lookups: cheaper than a fancy index).
+_read_info = operator.itemgetter(core.X_END, core.V_END, core.ACT_X, core.ACT_V, core.LANDINGS, core.DONE,
+                                 core.RETURN, core.sim.ROD_FAILED)
 
 
 def _unit(value: float, low: float, high: float) -> float:
