@@ -86,3 +86,9 @@ nav:
       - Rewards: api/rewards.md
       - The store: api/store.md
       - Orchestration: api/orchestrate.md
+      - "The Task protocol": api/core-task.md
+      - "The task registry": api/tasks.md
+      - "Ground truths": api/core-truth.md
+      - "The identity hash": api/core-identity.md
+      - "Physics: the control rollout core": api/physics-rollout.md
+      - "Report artefacts": api/reports-artifacts.md
