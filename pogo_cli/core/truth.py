@@ -21,7 +21,7 @@ import importlib
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Any, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -222,6 +222,33 @@ class Searches(Protocol):
     def settle(self, task, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple[GroundTruth, str]:
         """Offer a search's result against the stored truth (None: none), store the better; the
         truth that stands and its status (:data:`STATUSES`)."""
+
+
+def offer(store, stored: GroundTruth | None, fresh: GroundTruth, lookup: dict[str, Any], *,
+          rejudged: Callable[[GroundTruth], GroundTruth | None] = lambda stored: None,
+          score: Callable[[GroundTruth], float] = lambda truth: truth.value) -> tuple[GroundTruth, str]:
+    """Offer a search's truth ``fresh`` against the ``stored`` one (None: none), store the better;
+    the truth that stands and its status (:data:`STATUSES`).
+
+    None stored: "stored", or "kept" if another pogo stored one meanwhile (``lookup``: the
+    ``Store.find_truth`` arguments that read it). One an older search found (not ``current``):
+    ``rejudged(stored)`` is it judged again today under this search's name (None: it no longer
+    simulates), kept if it beats ``fresh``, else ``fresh`` replaces it. Otherwise ``fresh``
+    replaces it only if its ``score`` is higher (the value; a front's hypervolume).
+    """
+    if stored is None:
+        return (fresh, "stored") if store.write_truth(fresh) else (store.find_truth(**lookup), "kept")
+    if not stored.current:
+        again = rejudged(stored)
+        if again is not None and again.value > fresh.value:
+            store.write_truth(again, replace=True)
+            return again, "kept"
+        store.write_truth(fresh, replace=True)
+        return fresh, "replaced"
+    if score(fresh) > score(stored):
+        store.write_truth(fresh, replace=True)
+        return fresh, "replaced"
+    return stored, "kept"
 
 
 def searches_of(task) -> Searches:

@@ -244,27 +244,19 @@ def settle(problem, store, stored: GroundTruth | None, fresh: GroundTruth) -> tu
                       f"{METHOD} (best: {result.method})"[:100], fresh.evaluations + 1, fresh.wall_s,
                       fresh.restart_values, fresh.restart_heights, fresh.trajectory_values,
                       fresh.trajectory_heights)
-    if stored is None:
-        return (fresh, "stored") if store.write_truth(fresh) else (store.find_truth(**lookup(problem)), "kept")
-    if not stored.current:
-        # Found by an older search (and perhaps older physics): its design and commands are
-        # judged again today, and the better of them and this search is stored under this
-        # search's name, so that the next `pogo optimum` reuses it.
-        task = problem.task(stored.vector)
-        returns, rows = evaluate_sequences(task, stored.commands[None, :])
-        if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
-            kept = joint(problem, stored.vector, stored.commands, float(returns[0]), float(rows[0][0]),
-                         f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
-                         fresh.wall_s, fresh.restart_values, fresh.restart_heights,
-                         fresh.trajectory_values, fresh.trajectory_heights)
-            store.write_truth(kept, replace=True)
-            return kept, "kept"
-        store.write_truth(fresh, replace=True)
-        return fresh, "replaced"
-    if fresh.value > stored.value:
-        store.write_truth(fresh, replace=True)
-        return fresh, "replaced"
-    return stored, "kept"
+
+    def rejudged(stored: GroundTruth) -> GroundTruth | None:
+        # Found by an older search (and perhaps older physics): its design and commands judged
+        # again today, under this search's name, as control.truth.settle does.
+        returns, rows = evaluate_sequences(problem.task(stored.vector), stored.commands[None, :])
+        if not math.isfinite(returns[0]):
+            return None
+        return joint(problem, stored.vector, stored.commands, float(returns[0]), float(rows[0][0]),
+                     f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                     fresh.wall_s, fresh.restart_values, fresh.restart_heights,
+                     fresh.trajectory_values, fresh.trajectory_heights)
+
+    return ground.offer(store, stored, fresh, lookup(problem), rejudged=rejudged)
 
 
 @dataclass(frozen=True)

@@ -388,25 +388,19 @@ def settle(task, store, stored: GroundTruth | None, fresh: GroundTruth) -> tuple
         fresh = trajectory(task, rollout.commands, rollout.value, rollout.height, f"{METHOD} (best: {rollout.method})",
                            fresh.evaluations + rollout.evaluations, fresh.wall_s, fresh.restart_values,
                            fresh.restart_heights)
-    if stored is None:
-        return (fresh, "stored") if store.write_truth(fresh) else (store.find_truth(**lookup(task)), "kept")
-    if not stored.current:
+
+    def rejudged(stored: GroundTruth) -> GroundTruth | None:
         # Found by an older search, and perhaps simulated with older physics (0.9 meets grazing
-        # contacts): its commands are judged again today, and the better of them and this search
-        # is stored under this search's name, so that the next `pogo optimum` reuses it.
+        # contacts): its commands judged again today, under this search's name, so that the
+        # next `pogo optimum` reuses whichever of them and this search is better.
         returns, rows = evaluate_sequences(task, stored.commands[None, :])
-        if math.isfinite(returns[0]) and float(returns[0]) > fresh.value:
-            kept = trajectory(task, stored.commands, float(returns[0]), float(rows[0][0]),
-                              f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
-                              fresh.wall_s, fresh.restart_values, fresh.restart_heights)
-            store.write_truth(kept, replace=True)
-            return kept, "kept"
-        store.write_truth(fresh, replace=True)
-        return fresh, "replaced"
-    if fresh.value > stored.value:
-        store.write_truth(fresh, replace=True)
-        return fresh, "replaced"
-    return stored, "kept"
+        if not math.isfinite(returns[0]):
+            return None
+        return trajectory(task, stored.commands, float(returns[0]), float(rows[0][0]),
+                          f"{METHOD} (best: the stored {stored.method})"[:100], fresh.evaluations,
+                          fresh.wall_s, fresh.restart_values, fresh.restart_heights)
+
+    return ground.offer(store, stored, fresh, lookup(task), rejudged=rejudged)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from pogo_cli.core import pareto
+from pogo_cli.core import truth as ground
 from pogo_cli.core.truth import Front, GroundTruth
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.tasks.design.problem import DesignProblem
@@ -153,14 +154,7 @@ def settle(problem: DesignProblem, store, stored: GroundTruth | None, fresh: Gro
     """Offer a new search's front against the stored one (core.truth.stored_or_found): "stored"
     (none was), "replaced" (the new front has the larger hypervolume) or "kept" (the stored one
     is as good or better, or another pogo stored one meanwhile)."""
-    if stored is None:
-        if store.write_truth(fresh):
-            return fresh, "stored"
-        return store.find_truth(**_lookup(problem)), "kept"  # another pogo stored one meanwhile: that one stands
-    if fresh.front.hypervolume > stored.front.hypervolume:
-        store.write_truth(fresh, replace=True)
-        return fresh, "replaced"
-    return stored, "kept"
+    return ground.offer(store, stored, fresh, _lookup(problem), score=lambda truth: truth.front.hypervolume)
 
 
 def _lookup(problem: DesignProblem) -> dict:
