@@ -15,6 +15,13 @@ from pydantic import BeforeValidator, Field, model_validator
 
 from pogo_cli.core.settings import Int, Real, Section, as_tuple, keyed, message
 
+#: SB3's ``train_freq``: collect this many episodes or steps between updates.
+TrainFreq = Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
+                      BeforeValidator(as_tuple)]
+#: Hidden layer widths of an SB3 policy (and critic), one to eight layers.
+NetArch = Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(as_tuple),
+                    Field(min_length=1, max_length=8)]
+
 
 class TD3Config(Section):
     """stable-baselines3 TD3 with every setting explicit (SB3 2.3+ changed several defaults)."""
@@ -28,16 +35,14 @@ class TD3Config(Section):
     batch_size: Int = Field(ge=1, le=65_536)
     tau: Real = Field(gt=0.0, le=1.0)
     gamma: Real = Field(ge=0.0, le=1.0)
-    train_freq: Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
-                          BeforeValidator(as_tuple)]
+    train_freq: TrainFreq
     gradient_steps: Int = Field(ge=-1, le=1000)
     action_noise: Optional[Real] = Field(gt=0.0, le=10.0)  # sigma of Gaussian action noise
     policy_delay: Int = Field(ge=1, le=1000)
     target_policy_noise: Real = Field(ge=0.0, le=10.0)
     target_noise_clip: Real = Field(ge=0.0, le=10.0)
     buffer_size: Optional[Int] = Field(ge=1, le=10_000_000)  # None: one slot per episode
-    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(as_tuple),
-                        Field(min_length=1, max_length=8)]
+    net_arch: NetArch
     init_obs_dim: Optional[Int] = Field(ge=1, le=1_000_000)
 
     @model_validator(mode="after")
@@ -70,14 +75,12 @@ class SACConfig(Section):
     batch_size: Int = Field(ge=1, le=65_536)
     tau: Real = Field(gt=0.0, le=1.0)
     gamma: Real = Field(ge=0.0, le=1.0)
-    train_freq: Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],
-                          BeforeValidator(as_tuple)]
+    train_freq: TrainFreq
     gradient_steps: Int = Field(ge=1, le=1000)
     ent_coef: Annotated[Union[str, float], BeforeValidator(lambda v: _auto_or_number(v, 0.0, 100.0))]
     target_entropy: Annotated[Union[str, float], BeforeValidator(lambda v: _auto_or_number(v, -1e6, 1e6,
                                                                                           inclusive=True))]
-    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(as_tuple),
-                        Field(min_length=1, max_length=8)]
+    net_arch: NetArch
 
 
 class PPOConfig(Section):
@@ -94,8 +97,7 @@ class PPOConfig(Section):
     ent_coef: Real = Field(ge=0.0, le=100.0)
     vf_coef: Real = Field(ge=0.0, le=100.0)
     max_grad_norm: Real = Field(gt=0.0, le=1000.0)
-    net_arch: Annotated[tuple[Annotated[Int, Field(ge=1, le=4096)], ...], BeforeValidator(as_tuple),
-                        Field(min_length=1, max_length=8)]
+    net_arch: NetArch
 
     @model_validator(mode="after")
     def _whole_minibatches(self) -> "PPOConfig":
