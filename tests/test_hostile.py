@@ -210,8 +210,35 @@ def _as_nobody(args, cwd):
                           capture_output=True, text=True, timeout=120)
 
 
+def _closed_to_others(paths) -> list[tuple[Path, int]]:
+    """The folders above ``paths`` (the checkout, its virtual environment, the interpreter) that
+    another user may not enter, with their modes: a checkout made in ``mktemp -d`` (mode 700)."""
+    closed = {}
+    for path in paths:
+        for folder in Path(path).resolve().parents:
+            mode = folder.stat().st_mode
+            if not mode & 0o001:
+                closed[folder] = mode & 0o7777
+    return sorted(closed.items())
+
+
 @pytest.fixture
 def readonly_db():
+    # The unprivileged user must reach the interpreter, the virtual environment and the
+    # checkout: folders above them that only their owner may enter are opened for traversal
+    # alone (o+x: no listing, no writing) while the test runs, and closed again after it.
+    opened = _closed_to_others([sys.executable, sys.prefix, Path(__file__).resolve().parent.parent]) \
+        if os.geteuid() == 0 else []
+    for folder, mode in opened:
+        os.chmod(folder, mode | 0o001)
+    try:
+        yield from _readonly_db()
+    finally:
+        for folder, mode in opened:
+            os.chmod(folder, mode)
+
+
+def _readonly_db():
     # Outside pytest's tmp tree, whose root folder only its owner may enter.
     top = Path(tempfile.mkdtemp(prefix="pogo-ro-"))
     os.chmod(top, 0o755)
