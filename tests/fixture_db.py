@@ -33,7 +33,8 @@ def build(path) -> Store:
             hs = h - 0.001 * steps
             rewards = np.array([spec.reward(x) for x in hs])
             sums = np.column_stack([hs * 500, hs * 400, np.full(EPISODES, -0.719), np.full(EPISODES, 0.007)])
-            store.write_seed(record.id, SeedResult(seed, ks, zs, hs, rewards, sums, t0,
+            store.write_seed(record.id, SeedResult(seed, ("spring_k", "zeta"), np.column_stack([ks, zs]),
+                                                   hs, rewards, sums, t0,
                                                    t0 + timedelta(seconds=10), 10.0))
     return store
 
@@ -70,9 +71,9 @@ def add_controller(store, *overrides: str) -> None:
                        for name in ("t", "x", "xdot", "x_a", "xdot_a"))
         series += (("period", "command", rollout.commands), ("period", "reward", rollout.rewards))
         store.write_seed(record.id, SeedResult(
-            seed, np.full(n, 5760.0), np.full(n, 0.01), outcomes[:, 0].copy(), outcomes[:, 0].copy(),
+            seed, ("spring_k", "zeta"), np.tile([5760.0, 0.01], (n, 1)), outcomes[:, 0].copy(), outcomes[:, 0].copy(),
             outcomes[:, [NAMES.index(s) for s in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]], t0,
-            t0 + timedelta(seconds=20 + index), 20.0 + index, design=np.tile([5760.0, 0.01], (n, 1)),
+            t0 + timedelta(seconds=20 + index), 20.0 + index,
             recommendation=rec, outcomes=outcomes, extra_values=(("episode", "steps", np.full(n, 100.0)),),
             rollout=series))
     pumping = np.array(([-63.2] * 6 + [63.2] * 11 + [-63.2] * 40 + [63.2] * 3 + [-63.2] * 40), dtype=float)

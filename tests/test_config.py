@@ -11,8 +11,8 @@ from clihelp import assert_usage_error
 def test_defaults_compose_to_the_paper_settings():
     spec = build_run_spec([])
     assert spec.name == "narrow-height-td3"
-    assert (spec.space.spring_k.low, spec.space.spring_k.high) == (0.0, 11520.0)
-    assert (spec.space.zeta.low, spec.space.zeta.high) == (0.0, 0.02)
+    assert (spec.space.variable("model.spring_k").low, spec.space.variable("model.spring_k").high) == (0.0, 11520.0)
+    assert (spec.space.variable("model.zeta").low, spec.space.variable("model.zeta").high) == (0.0, 0.02)
     assert spec.episodes == 1000 and spec.n_jobs == 2 and spec.seed_count == 100
     a = spec.agent
     assert (a.learning_rate, a.learning_starts, a.batch_size, a.tau, a.gamma) == (1e-3, 100, 100, 0.005, 0.99)
@@ -26,8 +26,8 @@ def test_defaults_compose_to_the_paper_settings():
 def test_broad_target_preset():
     spec = build_run_spec(["space=broad", "reward=target"])
     assert spec.name == "broad-target-td3"
-    assert (spec.space.spring_k.low, spec.space.spring_k.high) == (576.0, 10944.0)
-    assert (spec.space.zeta.low, spec.space.zeta.high) == (0.0075, 0.1425)
+    assert (spec.space.variable("model.spring_k").low, spec.space.variable("model.spring_k").high) == (576.0, 10944.0)
+    assert (spec.space.variable("model.zeta").low, spec.space.variable("model.zeta").high) == (0.0075, 0.1425)
     assert spec.reward.target_height == 0.1
     assert spec.reward(0.1) == 1.0 and spec.reward(0.05) == pytest.approx(1 / 1.5)
 

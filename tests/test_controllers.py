@@ -35,7 +35,7 @@ def test_each_controller_spends_exactly_its_budget_and_is_reproducible_per_seed(
         np.testing.assert_array_equal(a[2], b[2])
     assert not np.array_equal(first.reward, other.reward)
     # The design is the model's, in every episode.
-    assert np.all(first.spring_k == 5760.0) and np.all(first.zeta == 0.01)
+    assert first.variables == ("spring_k", "zeta") and np.all(first.design == [5760.0, 0.01])
 
 
 def test_the_stored_rollout_is_the_final_policy_replayed_from_the_evaluation_start():

@@ -47,7 +47,7 @@ def test_step_simulates_the_mapped_design_and_ends_the_episode(env):
     env.reset()
     obs, reward, terminated, truncated, info = env.step(np.array([-1.0, 1.0], dtype=np.float32))
     assert terminated is True and truncated is False
-    assert info["spring_k"] == 576.0 and info["zeta"] == 0.1425
+    assert tuple(info["design"]) == (576.0, 0.1425)
     jump = Simulator(MODEL, COMMAND).simulate(Design(576.0, 0.1425))
     assert info["height"] == jump.max_height
     np.testing.assert_array_equal(info["sums"], jump.sums)

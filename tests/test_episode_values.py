@@ -39,7 +39,8 @@ def _result(seed: int, values: np.ndarray) -> SeedResult:
     outcomes = np.column_stack([np.roll(values, j) for j in range(len(OUTCOME_NAMES))])
     sums = outcomes[:, [OUTCOME_NAMES.index(s) for s in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]]
     height = outcomes[:, OUTCOME_NAMES.index("max_height")]
-    return SeedResult(seed, np.roll(values, -1), np.roll(values, -2), height, np.roll(values, -3), sums,
+    return SeedResult(seed, ("spring_k", "zeta"), np.column_stack([np.roll(values, -1), np.roll(values, -2)]),
+                      height, np.roll(values, -3), sums,
                       NOW, NOW, 1.0, outcomes=outcomes)
 
 
@@ -136,7 +137,8 @@ def test_a_quantity_that_was_not_recorded_is_null(tmp_path):
     try:
         record = store.open_experiment(spec)
         h = np.array([0.1, 0.2, 0.3])
-        store.write_seed(record.id, SeedResult(1, h * 1e4, h / 10, h, h, np.ones((3, 4)), NOW, NOW, 1.0))
+        store.write_seed(record.id, SeedResult(1, ("spring_k", "zeta"), np.column_stack([h * 1e4, h / 10]),
+                                               h, h, np.ones((3, 4)), NOW, NOW, 1.0))
         with store.engine.connect() as conn:
             rows = conn.execute(text("SELECT height, energy, sum_x FROM v_episodes ORDER BY episode")).all()
         assert [tuple(r) for r in rows] == [(0.1, None, 1.0), (0.2, None, 1.0), (0.3, None, 1.0)]

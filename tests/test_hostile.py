@@ -31,7 +31,7 @@ def _files(folder: Path) -> list[str]:
 
 def _result(seed, episodes=3, height=0.1):
     t = datetime(2026, 1, 1, tzinfo=timezone.utc)
-    return SeedResult(seed, np.full(episodes, 3600.0), np.zeros(episodes), np.full(episodes, height),
+    return SeedResult(seed, ("spring_k", "zeta"), np.tile([3600.0, 0.0], (episodes, 1)), np.full(episodes, height),
                       np.full(episodes, height), np.zeros((episodes, 4)), t, t, 1.0)
 
 

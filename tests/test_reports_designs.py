@@ -90,7 +90,8 @@ def test_nothing_is_mixed_across_models(capsys, tmp_path):
                               (["seeds.count=1", "episodes=2", "model=paper_table"], 0.018)):
         spec = build_run_spec(overrides)
         record = store.open_experiment(spec)
-        store.write_seed(record.id, SeedResult(spec.seeds[0], np.full(2, 3600.0), np.zeros(2), np.full(2, height),
+        store.write_seed(record.id, SeedResult(spec.seeds[0], ("spring_k", "zeta"), np.tile([3600.0, 0.0], (2, 1)),
+                                               np.full(2, height),
                                                np.full(2, height), np.zeros((2, 4)), t, t, 1.0))
     store.close()
     for model in ("reference", "paper_table"):

@@ -29,7 +29,7 @@ REFUSAL = "no writes here"
 
 def _result(seed: int, episodes: int = 3) -> SeedResult:
     t = datetime(2026, 1, 1, tzinfo=timezone.utc)
-    return SeedResult(seed, np.full(episodes, 3600.0), np.zeros(episodes), np.full(episodes, 0.1),
+    return SeedResult(seed, ("spring_k", "zeta"), np.tile([3600.0, 0.0], (episodes, 1)), np.full(episodes, 0.1),
                       np.full(episodes, 0.1), np.zeros((episodes, 4)), t, t, 1.0)
 
 

@@ -87,11 +87,11 @@ def test_same_seed_gives_identical_episodes():
     spec = build_run_spec(["episodes=130"])
     a = train_seed(spec, 163)
     b = train_seed(spec, 163)
-    for field in ("spring_k", "zeta", "height", "reward", "sums"):
+    for field in ("design", "height", "reward", "sums"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     assert a.episodes == 130
     # Learning starts after 100 uniform random designs: those spread over the space.
-    assert a.spring_k[:100].std() > 2000
+    assert a.design[:100, 0].std() > 2000
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +158,7 @@ def test_n_jobs_does_not_change_results(small_run, tmp_path, capsys):
     assert _strip_run_id(_episode_rows(path)) == _strip_run_id(_episode_rows(small_run))
     alone = train_seed(build_run_spec(["space=broad", "reward=target", *SMALL]), 7671)
     stored = [row for row in _episode_rows(path) if row[0] == 7671]
-    assert [row[3] for row in stored] == alone.spring_k.tolist()
+    assert [row[3] for row in stored] == alone.design[:, 0].tolist()
     assert [row[5] for row in stored] == alone.height.tolist()
 
 
@@ -204,9 +204,9 @@ def test_one_full_seed_reaches_the_originals_design():
     """Seed 1042, narrow space, max height, 1000 episodes: the original's learned design."""
     result = train_seed(build_run_spec([]), 1042)
     # Original 100 seeds: k 3617 +- 38 N/m, height 0.11645 +- 0.00082 m (docs/study.md).
-    assert result.spring_k[-1] == pytest.approx(3617, rel=0.03)
+    assert result.design[-1, 0] == pytest.approx(3617, rel=0.03)
     assert result.height[-1] > 0.1155
-    assert result.zeta[-1] < 0.002
+    assert result.design[-1, 1] < 0.002
 
 
 @pytest.mark.slow
@@ -233,7 +233,8 @@ def test_a_failing_worker_keeps_what_was_committed(tmp_path):
 
     def runner(spec, seeds):
         arrays = np.zeros(3)
-        yield SeedResult(seeds[0], arrays, arrays, arrays, arrays, np.zeros((3, 4)), now, now, 0.1)
+        yield SeedResult(seeds[0], ("spring_k", "zeta"), np.column_stack([arrays, arrays]),
+                         arrays, arrays, np.zeros((3, 4)), now, now, 0.1)
         raise RuntimeError("A worker process managed by the executor was unexpectedly terminated.")
 
     store = Store.open(str(tmp_path / "w.db"))

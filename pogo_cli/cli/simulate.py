@@ -15,9 +15,9 @@ import numpy as np
 
 from pogo_cli.config.errors import validate_design
 from pogo_cli.config.loader import _printable, resolved
-from pogo_cli.core.physics_config import SPRING_K_MAX, ZETA_MAX, check_cost
 from pogo_cli.core.space import DesignSpace, DesignVariable
 from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.physics.config import SPRING_K_MAX, ZETA_MAX, check_cost
 from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.physics.outcomes import UNITS as UNITS_OF
 from pogo_cli.physics.params import Design

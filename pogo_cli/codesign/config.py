@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, Mapping, Optional, Un
 
 from pydantic import Field, model_validator
 
-from pogo_cli.core.settings import Int, Real, Section, keyed
 from pogo_cli.errors import UsageError
 from pogo_cli.learners import LEARNERS
 from pogo_cli.learners.config import AGENT_NAMES, AgentConfig
+from pogo_cli.settings import Int, Real, Section, keyed
 from pogo_cli.tasks import TASKS
 
 if TYPE_CHECKING:  # annotations only: the whole config sits above the co-design methods

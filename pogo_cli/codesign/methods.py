@@ -369,13 +369,7 @@ def train_seed(spec, seed: int) -> SeedResult:
 def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
     problem = spec.task
     a = ledger.arrays()
-    n = ledger.episodes
     names = problem.names
-
-    def column(target, nominal):
-        v = problem.space.variable(target)
-        return a["designs"][:, names.index(v.name)].copy() if v is not None else np.full(n, nominal)
-
     outcomes = a["outcomes"]
     sums = outcomes[:, [NAMES.index(s) for s in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]].copy()
     final = replay.outcomes
@@ -385,8 +379,6 @@ def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedRes
     extra = (("episode", "steps", a["steps"]), ("episode", "phase", a["phases"]),
              ("episode", "budget_spent", a["ends"]))
     extra += tuple(("current", name, a["currents"][:, j].copy()) for j, name in enumerate(names))
-    return SeedResult(seed, column("model.spring_k", problem.base.model.spring_k),
-                      column("model.zeta", problem.base.model.zeta), outcomes[:, NAMES.index("max_height")].copy(),
-                      a["returns"], sums, started, datetime.now(timezone.utc), wall_s, variables=names,
-                      design=a["designs"], recommendation=recommendation, outcomes=outcomes,
-                      extra_values=extra, rollout=series)
+    return SeedResult(seed, names, a["designs"], outcomes[:, NAMES.index("max_height")].copy(),
+                      a["returns"], sums, started, datetime.now(timezone.utc), wall_s,
+                      recommendation=recommendation, outcomes=outcomes, extra_values=extra, rollout=series)

@@ -1,7 +1,7 @@
 """pydantic's errors in pogo's words: one line, ``<dotted key>: <what is wrong>``.
 
 :func:`format_error` words the first error of a ``ValidationError`` (what is wrong:
-:func:`pogo_cli.core.settings.describe`) at the dotted key a user types, without pydantic's
+:func:`pogo_cli.settings.describe`) at the dotted key a user types, without pydantic's
 union tags; the validators of one piece of input outside a whole config use it: a stored
 section (:func:`validate_section`, :func:`validate_reward`) and a design typed on the command
 line or read from a CSV file (:func:`validate_design`). A whole config is
@@ -14,10 +14,10 @@ from typing import Any, Mapping
 
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
-from pogo_cli.core.physics_config import DesignInput, ModelConfig, check_cost
 from pogo_cli.core.reward_config import RewardConfig, reward_kind
-from pogo_cli.core.settings import describe
 from pogo_cli.errors import UsageError
+from pogo_cli.physics.config import DesignInput, ModelConfig, check_cost
+from pogo_cli.settings import describe
 
 _TAGGED = {"reward", "agent", "launcher", "codesign"}  # discriminated unions: pydantic puts the tag in the path
 

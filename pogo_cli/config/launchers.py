@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import Field, model_validator
 
-from pogo_cli.core.settings import Real, Section, keyed
+from pogo_cli.settings import Real, Section, keyed
 
 
 class LocalLauncher(Section):

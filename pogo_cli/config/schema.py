@@ -4,14 +4,14 @@ components' own sections, and the rules across them.
 Each section's model lives beside its component and is re-exported here (a test may import
 any of them from this module; product code imports them from their homes):
 
-- ``model``, ``command``: pogo_cli.core.physics_config (the simulator's range and step budget);
+- ``model``, ``command``: pogo_cli.physics.config (the simulator's range and step budget);
 - ``space``: pogo_cli.core.space_config; ``reward``: pogo_cli.core.reward_config;
 - ``control``: pogo_cli.tasks.control.config; ``agent``: pogo_cli.learners.config;
 - ``codesign``: pogo_cli.codesign.config; ``launcher``: pogo_cli.config.launchers;
 - ``seeds``, ``env``: here.
 
 What they share (strict types, ranges, no defaults: the ``conf/`` YAML is the only source) is
-pogo_cli.core.settings's. :class:`PogoConfig` adds what no one section can check: the space's
+pogo_cli.settings's. :class:`PogoConfig` adds what no one section can check: the space's
 cost on the model, a learner that takes the task, the co-design and control budgets, the replay
 memory, a usable experiment name.
 
@@ -46,15 +46,6 @@ from pogo_cli.config.launchers import (
     LocalLauncher,
     dask_address_problem,
 )
-from pogo_cli.core.physics_config import (
-    SPRING_K_MAX,
-    ZETA_MAX,
-    CommandConfig,
-    DesignInput,
-    ModelConfig,
-    check_cost,
-    n_samples,
-)
 from pogo_cli.core.reward_config import (
     NONNEGATIVE_OUTCOMES,
     EfficiencyReward,
@@ -68,7 +59,6 @@ from pogo_cli.core.reward_config import (
     reward_kind,
 )
 from pogo_cli.core.rewards import identity_spelling
-from pogo_cli.core.settings import Int, Real, Section
 from pogo_cli.core.space_config import (
     NOT_DESIGNABLE,
     SpaceConfig,
@@ -93,7 +83,17 @@ from pogo_cli.learners.config import (
     TD3Config,
     TPEConfig,
 )
+from pogo_cli.physics.config import (
+    SPRING_K_MAX,
+    ZETA_MAX,
+    CommandConfig,
+    DesignInput,
+    ModelConfig,
+    check_cost,
+    n_samples,
+)
 from pogo_cli.physics.params import ModelParams
+from pogo_cli.settings import Int, Real, Section
 from pogo_cli.tasks import is_codesign, task_kind
 from pogo_cli.tasks.control.config import ControlConfig
 from pogo_cli.tasks.control.task import ControlSettings, check_settings

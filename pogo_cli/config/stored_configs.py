@@ -14,12 +14,12 @@ from typing import Any
 
 from pogo_cli.config import schema
 from pogo_cli.config.errors import validate_reward, validate_section
-from pogo_cli.core.physics_config import CommandConfig, ModelConfig
 from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.learners import reference_backend
 from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.config import CommandConfig, ModelConfig
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks.codesign.problem import CodesignProblem
 from pogo_cli.tasks.control.task import ControlTask

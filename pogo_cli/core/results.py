@@ -35,23 +35,21 @@ class SeedResult:
     """All episodes of one trained seed, in episode order.
 
     ``design`` (n x d) holds each episode's design variables, in the order and
-    units of ``variables``; ``spring_k`` (N/m) and ``zeta`` are the values the
-    simulation used (a variable, or the model's nominal value). ``height`` in
+    units of ``variables`` (the space's names; a design a variable does not set keeps the
+    model's value, which the experiment's config holds). ``height`` in
     m, ``reward`` in the reward's unit, ``sums`` (n x 4) eq. 4's sums of x
     (m), xdot (m/s), x_a (m), xdot_a (m/s). Times are UTC; ``wall_s`` in s.
     """
 
     seed: int
-    spring_k: np.ndarray
-    zeta: np.ndarray
+    variables: tuple[str, ...]
+    design: np.ndarray  # (n, d)
     height: np.ndarray
     reward: np.ndarray
     sums: np.ndarray
     started_at: datetime
     finished_at: datetime
     wall_s: float
-    variables: tuple[str, ...] = ("spring_k", "zeta")
-    design: np.ndarray | None = None  # (n, d); None: the columns spring_k, zeta
     recommendation: Recommendation | None = None
     outcomes: np.ndarray | None = None  # (n, len(physics.outcomes.NAMES)): every outcome per episode
     #: A multi-objective reward's objectives, (name, values) each; None: one objective, ``reward``.
@@ -68,8 +66,7 @@ class SeedResult:
         """(kind, name, values per episode) of everything stored of its episodes: every
         variable, every outcome (only the height and the sums where none were recorded)
         and every objective."""
-        design = self.design_matrix()
-        rows = [("variable", name, design[:, j]) for j, name in enumerate(self.variables)]
+        rows = [("variable", name, self.design[:, j]) for j, name in enumerate(self.variables)]
         if self.outcomes is not None:
             rows += [("outcome", name, self.outcomes[:, j]) for j, name in enumerate(NAMES)]
         else:
@@ -80,12 +77,6 @@ class SeedResult:
         rows += [("objective", name, values) for name, values in objectives]
         rows += list(self.extra_values)
         return rows
-
-    def design_matrix(self) -> np.ndarray:
-        """(n, d) values of ``variables``."""
-        if self.design is not None:
-            return self.design
-        return np.column_stack([self.spring_k, self.zeta])
 
     @property
     def episodes(self) -> int:

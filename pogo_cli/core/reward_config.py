@@ -12,10 +12,10 @@ from typing import Annotated, Any, Literal, Mapping, Union
 
 from pydantic import BaseModel, BeforeValidator, Discriminator, Field, Tag, model_validator
 
-from pogo_cli.core.settings import Real, Section, keyed
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.outcomes import NONNEGATIVE_NAMES as OUTCOME_NONNEGATIVE
 from pogo_cli.physics.outcomes import UNITS
+from pogo_cli.settings import Real, Section, keyed
 
 
 class HeightReward(Section):

@@ -13,10 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import ModelParams
-
-#: The variables every space's episodes are stored under as columns (the paper's two).
-ROD_TARGETS = ("model.spring_k", "model.zeta")
+from pogo_cli.physics.params import ROD_TARGETS, ModelParams
 
 
 @dataclass(frozen=True)
@@ -36,12 +33,6 @@ class DesignVariable:
     @property
     def key(self) -> str:
         return self.target.partition(".")[2]
-
-
-@dataclass(frozen=True)
-class Bounds:
-    low: float
-    high: float
 
 
 @dataclass(frozen=True)
@@ -74,24 +65,28 @@ class DesignSpace:
         return np.array([v.high for v in self.variables])
 
     def variable(self, target: str) -> DesignVariable | None:
-        """The variable that sets ``target`` (e.g. ``model.spring_k``), if any."""
+        """The variable that sets ``target`` (``model.<key>`` or ``command.<key>``), if any."""
         return next((v for v in self.variables if v.target == target), None)
 
     @property
     def rod_only(self) -> bool:
-        """Whether every variable is the spring constant or the damping ratio (the fast batch path)."""
+        """Whether every variable is one of the rod's design keys (physics.params.ROD_DESIGN):
+        the fast batch path."""
         return all(v.target in ROD_TARGETS for v in self.variables)
 
-    # Compatibility with the two-variable spaces: bounds by the paper's names.
-    @property
-    def spring_k(self) -> Bounds | None:
-        v = self.variable("model.spring_k")
-        return Bounds(v.low, v.high) if v else None
+    def rod_variables(self) -> tuple[DesignVariable | None, ...]:
+        """The variable that sets each rod design key (physics.params.ROD_DESIGN), or None
+        where the key keeps the model's value."""
+        return tuple(self.variable(target) for target in ROD_TARGETS)
 
-    @property
-    def zeta(self) -> Bounds | None:
-        v = self.variable("model.zeta")
-        return Bounds(v.low, v.high) if v else None
+    def rod_designs(self, model: ModelParams, designs) -> np.ndarray:
+        """(n, len(ROD_DESIGN)) rod design values that ``designs`` (n, d) simulate: a
+        variable's value, or the model's own where no variable sets the key."""
+        designs = np.asarray(designs, dtype=np.float64).reshape(-1, self.dim)
+        nominal = model.rod_design()
+        columns = [designs[:, self.variables.index(v)] if v is not None else np.full(len(designs), value)
+                   for v, value in zip(self.rod_variables(), nominal)]
+        return np.column_stack(columns)
 
     def to_design(self, action) -> np.ndarray:
         """Map a normalised action in [-1, 1]^d to a design (d,) in the variables' units; clipped."""

@@ -1,7 +1,7 @@
 """The config model of a design space (the ``space`` section), beside the space it builds
 (:class:`pogo_cli.core.space.DesignSpace`, which validates nothing itself).
 
-A variable is a numeric key of ``model`` or ``command`` (core.physics_config) with bounds inside
+A variable is a numeric key of ``model`` or ``command`` (physics.config) with bounds inside
 that key's own range; :func:`check_space_cost` refuses a space whose worst corner would exceed
 the simulator's step budget.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
-from pogo_cli.core.physics_config import CommandConfig, ModelConfig, check_cost
-from pogo_cli.core.settings import Real, Section, describe, field_adapter, keyed, message
+from pogo_cli.physics.config import CommandConfig, ModelConfig, check_cost
+from pogo_cli.settings import Real, Section, describe, field_adapter, keyed, message
 
 #: Keys of ``model`` that are not design parameters: they define the
 #: simulation grid (and so the observation's size), not the robot.

@@ -11,11 +11,11 @@ from pogo_cli.config.errors import validate_section
 from pogo_cli.config.loader import resolved
 from pogo_cli.config.stored_configs import upgrade_stored_config
 from pogo_cli.core.identity import identity_hash
-from pogo_cli.core.physics_config import CommandConfig, ModelConfig
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.config import CommandConfig, ModelConfig
 from pogo_cli.physics.params import ModelParams
 from pogo_cli.tasks.design.problem import DesignProblem
 from pogo_cli.tasks.design.truth import offer_optimum, optimum

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal, Optional, Union, get_args
 
 from pydantic import BeforeValidator, Field, model_validator
 
-from pogo_cli.core.settings import Int, Real, Section, as_tuple, keyed, message
+from pogo_cli.settings import Int, Real, Section, as_tuple, keyed, message
 
 #: SB3's ``train_freq``: collect this many episodes or steps between updates.
 TrainFreq = Annotated[tuple[Annotated[Int, Field(ge=1, le=1_000_000)], Literal["episode", "step"]],

@@ -22,6 +22,7 @@ import numpy as np
 from pogo_cli.core.results import Recommendation, SeedResult
 from pogo_cli.learners.td3 import build_model, denormals_flushed
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
+from pogo_cli.physics.params import ROD_DESIGN
 
 #: The rollout series a seed stores: per 1 ms sample, and per control period.
 SAMPLE_SERIES = ("t", "x", "xdot", "x_a", "xdot_a")
@@ -135,8 +136,7 @@ def evaluation_rollout(model, task):
 def _design_bounds(task):
     # A design-conditioned observation (control.observe_design) normalises over the nominal
     # design's own value here: one design, so every component is 0.
-    k, z = task.model.spring_k, task.model.zeta
-    return (k, k), (z, z)
+    return tuple((value, value) for value in task.model.rod_design())
 
 
 def train_seed(spec, seed: int) -> SeedResult:
@@ -158,16 +158,16 @@ def train_seed(spec, seed: int) -> SeedResult:
     if not log.full:
         raise RuntimeError(f"seed {seed}: {log.n} of {spec.episodes} episodes in {total_steps} steps")
     rollout = evaluation_rollout(model, task)
-    k, z = task.model.spring_k, task.model.zeta
+    design = np.array(task.model.rod_design())  # the control task's one design: the rod's
     n = spec.episodes
     outcomes = rollout.outcomes
-    recommendation = Recommendation(np.array([k, z]), outcomes["max_height"], rollout.episode_return, outcomes)
+    recommendation = Recommendation(design, outcomes["max_height"], rollout.episode_return, outcomes)
     series = tuple(("sample", name, np.asarray(getattr(rollout, name), dtype=float)) for name in SAMPLE_SERIES)
     series += (("period", "command", rollout.commands.astype(float)), ("period", "reward", rollout.rewards))
-    return SeedResult(seed, np.full(n, k), np.full(n, z), log.outcomes[:, OUTCOME_NAMES.index("max_height")].copy(),
+    return SeedResult(seed, ROD_DESIGN, np.tile(design, (n, 1)),
+                      log.outcomes[:, OUTCOME_NAMES.index("max_height")].copy(),
                       log.returns, log.outcomes[:, [OUTCOME_NAMES.index(s) for s in
                                                     ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]].copy(),
                       log.started_at, datetime.now(timezone.utc), time.perf_counter() - t0,
-                      variables=("spring_k", "zeta"), design=np.column_stack([np.full(n, k), np.full(n, z)]),
                       recommendation=recommendation, outcomes=log.outcomes,
                       extra_values=(("episode", "steps", log.steps),), rollout=series)

@@ -22,8 +22,6 @@ class EpisodeLog:
         self.objective_names = objectives  # a multi-objective reward's; () for one reward
         self.objectives = np.empty((episodes, len(objectives)))
         self.design = np.empty((episodes, dim))
-        self.spring_k = np.empty(episodes)
-        self.zeta = np.empty(episodes)
         self.height = np.empty(episodes)
         self.reward = np.empty(episodes)
         self.sums = np.empty((episodes, 4))
@@ -39,8 +37,6 @@ class EpisodeLog:
         if i >= self.budget:
             raise RuntimeError(f"a learner evaluated more than its budget of {self.budget} designs")
         self.design[i] = info["design"]
-        self.spring_k[i] = info["spring_k"]
-        self.zeta[i] = info["zeta"]
         self.height[i] = info["height"]
         self.reward[i] = info["reward"]
         self.sums[i] = info["sums"]
@@ -58,9 +54,8 @@ class EpisodeLog:
                recommendation: Recommendation | None) -> SeedResult:
         if self.n != self.budget:
             raise RuntimeError(f"seed {seed}: recorded {self.n} of {self.budget} episodes")
-        return SeedResult(seed, self.spring_k, self.zeta, self.height, self.reward, self.sums,
-                          self.started_at, datetime.now(timezone.utc), wall_s,
-                          variables=variables, design=self.design, recommendation=recommendation,
+        return SeedResult(seed, variables, self.design, self.height, self.reward, self.sums,
+                          self.started_at, datetime.now(timezone.utc), wall_s, recommendation=recommendation,
                           outcomes=self.outcomes,
                           objectives=tuple((name, self.objectives[:, j].copy())
                                            for j, name in enumerate(self.objective_names)) or None)

@@ -1,7 +1,7 @@
 """Model parameters of the pogo stick (paper eq. 1-2, Table I) and the simulation grid.
 
 Plain frozen containers: the values come from conf/model/*.yaml (the one source
-of defaults) through their config model (pogo_cli.core.physics_config), which validates them
+of defaults) through their config model (pogo_cli.physics.config), which validates them
 before any simulation runs. The physics core imports numpy only.
 """
 
@@ -9,6 +9,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+#: The rod's design keys: the ModelParams fields the batch kernel takes per design, in its
+#: order (the spring constant alpha in N/m, the damping ratio). Every layer above names the
+#: rod's design through these: the store's rod columns (sweep points, the wide episode
+#: loader), the 2-D sweeps, the paper's tables and a controller's fixed design.
+ROD_DESIGN: tuple[str, str] = ("spring_k", "zeta")
+#: Each rod design key's unit, as the space's variables and the tables print it.
+ROD_DESIGN_UNITS: dict[str, str] = {"spring_k": "N/m", "zeta": "-"}
+#: The config targets of the rod's design keys (``model.<key>``), in ROD_DESIGN's order.
+ROD_TARGETS: tuple[str, str] = tuple(f"model.{key}" for key in ROD_DESIGN)  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)
@@ -32,6 +42,10 @@ class ModelParams:
     actuator_max_velocity: float
     duration: float
     sample_interval: float
+
+    def rod_design(self) -> tuple[float, float]:
+        """The model's own values of :data:`ROD_DESIGN` (N/m, -)."""
+        return tuple(float(getattr(self, key)) for key in ROD_DESIGN)  # type: ignore[return-value]
 
     @property
     def total_mass(self) -> float:

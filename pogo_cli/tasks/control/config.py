@@ -7,9 +7,9 @@ from typing import Any, Literal, Mapping, Optional
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from pogo_cli.core.physics_config import ModelConfig
 from pogo_cli.core.rewards import CONTROL_ALIASES
-from pogo_cli.core.settings import Int, Real, Section, describe, field_adapter, keyed
+from pogo_cli.physics.config import ModelConfig
+from pogo_cli.settings import Int, Real, Section, describe, field_adapter, keyed
 
 
 class ControlConfig(Section):

@@ -59,11 +59,9 @@ class DesignEnv(gym.Env):
     def _simulate(self, design: np.ndarray):
         jump = self.problem.simulate(design)
         outcomes = jump.outcomes
-        rod = jump.design
         # The reward goes into info too: SB3's vector env keeps only a float32 copy.
         reward = self.problem.reward
-        info = {"design": design, "spring_k": rod.spring_k, "zeta": rod.zeta,
-                "height": outcomes["max_height"], "reward": reward.value(outcomes),
+        info = {"design": design, "height": outcomes["max_height"], "reward": reward.value(outcomes),
                 "sums": jump.sums, "outcomes": outcomes}
         if reward.multi_objective:  # no single reward (NaN): one value per objective
             info["objectives"] = [outcomes[o.outcome] for o in reward.objectives]

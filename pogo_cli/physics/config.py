@@ -1,7 +1,7 @@
-"""The config models of the physics (pogo_cli.physics): the monopode (``model``) and its jump command.
+"""The config models of the physics: the monopode (``model``) and its jump command.
 
-Here, not in physics/ (which imports no pydantic), and not in a task's package: every task
-simulates this model, and the design space (core.space_config) and the control task
+Beside the physics they validate, built on pogo_cli.settings (pydantic, below every layer):
+every task simulates this model, and the design space (core.space_config) and the control task
 (tasks.control.config) check their keys against it. Also the simulator's valid range
 (:data:`SPRING_K_MAX`, :data:`ZETA_MAX`) and its cost check (:func:`check_cost`), which the
 design space, the commands that take a design (:class:`DesignInput`) and the full config
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from pogo_cli.core.settings import Real, Section, keyed
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.stepping import MAX_CONTACT_STEPS, contact_steps
+from pogo_cli.settings import Real, Section, keyed
 
 # -- the simulator's valid range ------------------------------------------------
 # Each bound is where the model is still a pogo stick the simulator resolves to

@@ -1,6 +1,6 @@
 """The building blocks of every config model (pydantic v2), for each component's own models.
 
-Each component's config model lives beside the component (``core.physics_config``,
+Each component's config model lives beside the component (``physics.config``,
 ``core.space_config``, ``core.reward_config``, ``tasks.control.config``, ``learners.config``,
 ``codesign.config``, ``config.launchers``) and is composed into the one ``PogoConfig`` by
 ``pogo_cli.config.schema``. They share what is here:
