@@ -8,7 +8,9 @@ before any simulation runs. The physics core imports numpy only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+from pogo_cli.physics.stepping import substeps
 
 #: The rod's design keys: the ModelParams fields the batch kernel takes per design, in its
 #: order (the spring constant alpha in N/m, the damping ratio). Every layer above names the
@@ -42,6 +44,36 @@ class ModelParams:
     actuator_max_velocity: float
     duration: float
     sample_interval: float
+
+    @property
+    def design(self) -> "Design":
+        """The model's own design (the spring constant in N/m, the damping ratio)."""
+        return Design(float(self.spring_k), float(self.zeta))
+
+    def with_design(self, design: "Design") -> "ModelParams":
+        """This model with ``design`` in place of its own."""
+        return replace(self, spring_k=float(design.spring_k), zeta=float(design.zeta))
+
+    @property
+    def damping_coefficient(self) -> float:
+        """c of the model's own design, in N s/m (:meth:`Design.damping_coefficient`)."""
+        return self.design.damping_coefficient(self)
+
+    def substeps(self, minimum: int) -> int:
+        """RK4 contact steps per sample for the model's own design (physics.stepping.substeps)."""
+        return substeps(float(self.spring_k), self.damping_coefficient, self.total_mass, self.spring_cubic,
+                        self.compression_limit, self.sample_interval, minimum)
+
+    @property
+    def static_compression(self) -> float:
+        """x (m) at which the spring carries the robot's weight, -m_t g / alpha (0 without a spring)."""
+        return 0.0 if self.spring_k == 0.0 else -self.total_mass * self.gravity / self.spring_k
+
+    def describe_design(self, spec: str = "!r") -> str:
+        """The model's design in one phrase, as errors name it: ``spring_k 5760.0 N/m, zeta 0.01``
+        (``spec``: ``!r`` or a format spec such as ``g``)."""
+        k, z = (repr(v) if spec == "!r" else format(v, spec) for v in self.rod_design())
+        return f"spring_k {k} N/m, zeta {z}"
 
     def rod_design(self) -> tuple[float, float]:
         """The model's own values of :data:`ROD_DESIGN` (N/m, -)."""

@@ -139,6 +139,20 @@ def make_params(*, spring_k, damping, total_mass, actuator_mass, gravity, spring
     return params
 
 
+def model_params(model, *, n_sub, samples_per_step, travel_low, travel_high, x0, v0, reward,
+                 landings) -> np.ndarray:
+    """:func:`make_params` with the rod, the masses, the spring, the actuator's limits and the grid
+    taken from ``model`` (a physics.params.ModelParams); the rest as there."""
+    return make_params(spring_k=float(model.spring_k), damping=model.damping_coefficient,
+                       total_mass=model.total_mass, actuator_mass=float(model.actuator_mass),
+                       gravity=model.gravity, spring_cubic=model.spring_cubic,
+                       compression_limit=model.compression_limit, sample_interval=model.sample_interval,
+                       n_sub=n_sub, samples_per_step=samples_per_step,
+                       accel_max=float(model.actuator_max_accel), velocity_max=float(model.actuator_max_velocity),
+                       travel_low=travel_low, travel_high=travel_high, x0=x0, v0=v0, reward=reward,
+                       landings=landings)
+
+
 def segment_buffers(steps: int) -> np.ndarray:
     """An empty (4, n) segment buffer for ``steps`` periods of commands: rows are the segments'
     starts (s), accelerations (m/s^2), and the actuator's velocity (m/s) and position (m) at each

@@ -18,9 +18,10 @@ from collections.abc import Mapping
 from typing import Any
 
 from pogo_cli.core.task import Task, TaskKind
+from pogo_cli.physics.params import ROD_TARGETS
 
 #: Why the control task never reads a section (also co-design's, where it applies).
-_CONTROL_UNUSED = {"space": "not used by task=control (its design is model.spring_k and model.zeta)",
+_CONTROL_UNUSED = {"space": f"not used by task=control (its design is {ROD_TARGETS[0]} and {ROD_TARGETS[1]})",
                    "reward": "not used by task=control (its reward is control.reward)",
                    "env": "not used by task=control (its env is ControlEnv (control.*))"}
 

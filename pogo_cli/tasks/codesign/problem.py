@@ -36,8 +36,9 @@ PHYSICAL_HIGH = {"command.stroke_down": 0.008, "command.stroke_up": 0.008}
 
 def bounds_hit(space: DesignSpace, design) -> list[str]:
     """The bounds of ``space`` that ``design`` (d,) sits on that are not physical limits, e.g.
-    ``["spring_k high (11520 N/m)"]``: an optimum there is the optimum of the bounded space, not
-    of the mechanism. A low bound of 0 is the physical one (no model key is negative)."""
+    ``["stiffness high (11520 N/m)"]`` for a variable named stiffness: an optimum there is the
+    optimum of the bounded space, not of the mechanism. A low bound of 0 is the physical one (no
+    model key is negative)."""
     hit = []
     for variable, value in zip(space.variables, np.asarray(design, dtype=float).ravel()):
         width = variable.high - variable.low
@@ -120,7 +121,7 @@ class CodesignProblem:
         return self.base.with_model(**{v.key: float(x) for v, x in zip(self.space.variables, values)})
 
     def bounds_hit(self, design) -> list[str]:
-        """The space bounds a design sits on, e.g. ``["spring_k high (11520 N/m)"]``."""
+        """The space bounds a design sits on, each named after its variable (:func:`bounds_hit`)."""
         return bounds_hit(self.space, design)
 
     # -- the joint optimum's identity ----------------------------------------

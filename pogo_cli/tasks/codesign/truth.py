@@ -160,7 +160,7 @@ def find_joint_optimum(problem, seed: int = 0, *, outer_popsize: int = OUTER_POP
             inner(moved)
             boundary.add(tuple(problem.design(moved).tolist()))
         restart_designs.append(list(dict.fromkeys(visited)))
-    # The small inner search misranks designs by a few per cent (at 11,520 N/m, zeta 0 it gives
+    # The small inner search misranks designs by a few per cent (at 11,520 N/m and no damping it gives
     # 0.291 m where the full search finds 0.318 m), so each restart's best few, and every bound
     # move, are screened by a medium trajectory search (one restart with its polish) first.
     medium_budgets = dict(restarts=1, max_restarts=1, de_evaluations=screen_evaluations, switches=16,

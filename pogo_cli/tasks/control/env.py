@@ -57,9 +57,9 @@ class ControlEnv(gym.Env):
             elif design_bounds is None:
                 raise ValueError("control.observe_design needs the design space's bounds")
             else:
-                (k_lo, k_hi), (z_lo, z_hi) = design_bounds
-                self._design_obs = np.array([_unit(task.model.spring_k, k_lo, k_hi),
-                                             _unit(task.model.zeta, z_lo, z_hi)], dtype=np.float32)
+                # The rod's two keys (physics.params.ROD_DESIGN), each over its (low, high).
+                self._design_obs = np.array([_unit(value, low, high) for value, (low, high)
+                                             in zip(task.model.rod_design(), design_bounds)], dtype=np.float32)
         n_obs = 5 + self._design_obs.shape[0]
         # The rod's state is unbounded in principle; finite limits keep the env checkers quiet.
         big = np.finfo(np.float32).max

@@ -26,11 +26,11 @@ from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace, DesignVariable
 from pogo_cli.core.task import TaskKind
 from pogo_cli.errors import UsageError
-from pogo_cli.physics import actuator, jit, simulator, stepping
+from pogo_cli.physics import actuator, jit, simulator
 from pogo_cli.physics import rollout as core
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import NAMES, Outcomes
-from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS, ROD_TARGETS, Design, ModelParams
 from pogo_cli.physics.rollout import REWARDS, ballistic_apex  # noqa: F401  (one table, one apex)
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS, MAX_CONTACT_STEPS, contact_steps
 from pogo_cli.tasks import TASKS
@@ -133,18 +133,18 @@ class ControlTask:
         effective = cfg.control_model
         model = ModelParams(**effective.model_dump())
         if design is not None:
-            model = replace(model, spring_k=float(design.spring_k), zeta=float(design.zeta))
+            model = model.with_design(design)
         settings = ControlSettings.from_config(cfg.control)
         check_settings(model, settings)
         dump = cfg.model_dump(mode="json")  # control.model is never dumped: the identity is 0.8.0's
         # The reward's identity spelling (core.rewards.IDENTITY_SPELLING): stored optima keep their hashes.
         control = {**dump["control"], "reward": identity_spelling(dump["control"]["reward"])}
-        identity = {"model": {**effective.model_dump(mode="json"), "spring_k": model.spring_k, "zeta": model.zeta},
+        identity = {"model": {**effective.model_dump(mode="json"), **dict(zip(ROD_DESIGN, model.rod_design()))},
                     "control": control}
         return cls(model, settings, identity)
 
     def with_model(self, **values: float) -> "ControlTask":
-        """This task on another design: model keys (e.g. ``spring_k`` N/m, ``zeta``) replaced,
+        """This task on another design: model keys (e.g. physics.params.ROD_DESIGN's) replaced,
         the settings checked again (a co-design space's candidate)."""
         model = replace(self.model, **{key: float(v) for key, v in values.items()})
         check_settings(model, self.settings)
@@ -155,7 +155,7 @@ class ControlTask:
 
     @property
     def design(self) -> Design:
-        return Design(self.model.spring_k, self.model.zeta)
+        return self.model.design
 
     @property
     def steps(self) -> int:
@@ -191,11 +191,9 @@ class ControlTask:
     def rod_start(self) -> tuple[float, float]:
         """(x m, xdot m/s) at t = 0: at rest at x = 0, or on the static compression -m_t g / k
         (the spring stop caps it)."""
-        if self.settings.rod_start == "rest" or self.model.spring_k == 0.0:
+        if self.settings.rod_start == "rest":
             return 0.0, 0.0
-        p = self.model
-        static = -p.total_mass * p.gravity / p.spring_k
-        return max(static, -p.compression_limit), 0.0
+        return max(self.model.static_compression, -self.model.compression_limit), 0.0
 
     @property
     def kind(self) -> TaskKind:
@@ -211,33 +209,25 @@ class ControlTask:
     def space(self) -> DesignSpace:
         """A controller's "space": the one design it controls (each variable's bounds equal to its
         value), stored as its experiment's variables and named after the control preset."""
-        k, z = self.model.spring_k, self.model.zeta
-        return DesignSpace(f"control-{self.settings.name}", (DesignVariable("spring_k", "model.spring_k", k, k, "N/m"),
-                                                             DesignVariable("zeta", "model.zeta", z, z, "-")))
+        return DesignSpace(f"control-{self.settings.name}", tuple(
+            DesignVariable(key, target, value, value, ROD_DESIGN_UNITS[key])
+            for key, target, value in zip(ROD_DESIGN, ROD_TARGETS, self.model.rod_design())))
 
     # -- simulation ---------------------------------------------------------
 
     @property
     def n_sub(self) -> int:
         """RK4 contact steps per 1 ms sample for this design (physics.stepping)."""
-        p = self.model
-        c = Design(p.spring_k, p.zeta).damping_coefficient(p)
-        return stepping.substeps(float(p.spring_k), c, p.total_mass, p.spring_cubic, p.compression_limit,
-                                 p.sample_interval, self.min_substeps)
+        return self.model.substeps(self.min_substeps)
 
     @cached_property
     def rollout_params(self) -> np.ndarray:
         """The rollout core's parameter array (physics.rollout.make_params) of this task: the
         design, the actuator's limits, the grid, the evaluation's rod start, reward and landings.
         Read-only: every rollout of the task shares it."""
-        p = self.model
         x0, v0 = self.rod_start
-        params = core.make_params(
-            spring_k=float(p.spring_k), damping=Design(p.spring_k, p.zeta).damping_coefficient(p),
-            total_mass=p.total_mass, actuator_mass=float(p.actuator_mass), gravity=p.gravity,
-            spring_cubic=p.spring_cubic, compression_limit=p.compression_limit,
-            sample_interval=p.sample_interval, n_sub=self.n_sub, samples_per_step=self.samples_per_step,
-            accel_max=self.accel_max, velocity_max=self.velocity_max, travel_low=self.travel_low,
+        params = core.model_params(
+            self.model, n_sub=self.n_sub, samples_per_step=self.samples_per_step, travel_low=self.travel_low,
             travel_high=0.0, x0=float(x0), v0=float(v0), reward=self.settings.reward,
             landings=self.settings.landings)
         params.flags.writeable = False
@@ -271,8 +261,7 @@ class ControlTask:
         written = int(state[simulator.ROD_WRITTEN])
         n_samples = int(state[core.PERIOD]) * self.samples_per_step + 1
         where = f"stopped at sample {written} of {n_samples}" if written != n_samples else "gave NaN"
-        return simulator.SimulationError(
-            f"spring_k {p.spring_k!r} N/m, zeta {p.zeta!r}: the controlled simulation {where}")
+        return simulator.SimulationError(f"{p.describe_design()}: the controlled simulation {where}")
 
     def rollout(self, commands, actuator_start: float | None = None) -> Rollout:
         """Simulate a command sequence (m/s^2, one per period; at most ``steps``).
@@ -351,8 +340,9 @@ class ControlTask:
 def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[str, str] | None = None) -> None:
     """Refuse control settings the grid cannot honour (UsageError naming the key).
 
-    ``keys``: what sets the design's spring_k and zeta where that is not model.spring_k and
-    model.zeta (a co-design space's bounds); the step budget's message then names them first.
+    ``keys``: what sets the design's two rod keys where that is not the model's own
+    (physics.params.ROD_TARGETS; a co-design space's bounds); the step budget's message then
+    names them first.
     """
     ratio = settings.dt / model.sample_interval
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
@@ -364,18 +354,21 @@ def check_settings(model: ModelParams, settings: ControlSettings, keys: tuple[st
                          f"({settings.dt!r} s)")
     if round(steps) > 100_000:
         raise UsageError(f"control.horizon: {round(steps)} control periods; at most 100000")
-    if not math.isfinite(model.spring_k):
-        raise UsageError("model.spring_k must be finite")
+    stiffness, damping = model.rod_design()
+    if not math.isfinite(stiffness):
+        raise UsageError(f"{ROD_TARGETS[0]} must be finite")
     # The design simulator's step budget, over the control horizon (not model.duration).
-    work = contact_steps(model.spring_k, model.zeta, model.total_mass, model.spring_cubic,
+    work = contact_steps(stiffness, damping, model.total_mass, model.spring_cubic,
                          model.compression_limit, settings.horizon, model.sample_interval)
+    # "5760 N/m with <damping key> 0.01": the design as the step budget's messages name it.
+    design = f"{stiffness:g} N/m with {ROD_DESIGN[1]} {damping:g}"
     if work > MAX_CONTACT_STEPS and keys is not None:
-        raise UsageError(f"{keys[0]}: {model.spring_k:g} N/m with zeta {model.zeta:g} over control.horizon "
+        raise UsageError(f"{keys[0]}: {design} over control.horizon "
                          f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
                          f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower {keys[0]}, {keys[1]} or "
                          "control.horizon")
     if work > MAX_CONTACT_STEPS:
-        raise UsageError(f"control.horizon: {model.spring_k:g} N/m with zeta {model.zeta:g} over "
+        raise UsageError(f"control.horizon: {design} over "
                          f"{settings.horizon:g} s needs {work:,} integration steps per episode, over the "
                          f"simulator's budget of {MAX_CONTACT_STEPS:,}; lower control.horizon, "
-                         "model.spring_k or model.zeta")
+                         f"{ROD_TARGETS[0]} or {ROD_TARGETS[1]}")

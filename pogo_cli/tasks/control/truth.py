@@ -45,6 +45,7 @@ from pogo_cli.core import truth as ground
 from pogo_cli.core.truth import AGREEING, GroundTruth, spread
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ROD_DESIGN
 from pogo_cli.tasks.control.rollouts import evaluate_sequences
 from pogo_cli.tasks.control.task import ControlTask
 
@@ -81,7 +82,7 @@ def trajectory(task, commands: np.ndarray, value: float, height: float, method: 
     """The trajectory optimum of a control ``task`` (a core.truth.GroundTruth of kind ``trajectory``):
     the best command sequence found (m/s^2 per period), its return (the control reward's unit), its
     max height (m), how it was found and what the search cost (rollouts, s). Its design is the
-    task's model's (spring_k, zeta).
+    task's model's (physics.params.ROD_DESIGN).
 
     ``restart_values`` are the best returns of the independent restarts (the reward's unit), and
     ``restart_heights`` their max heights (m); empty for a candidate that no search produced (a
@@ -89,7 +90,7 @@ def trajectory(task, commands: np.ndarray, value: float, height: float, method: 
     settings = task.settings
     return GroundTruth("trajectory", task.config_hash, task.truth_identity, f"control-{settings.name}",
                        settings.reward, value, height, method, evaluations, wall_s,
-                       design={"spring_k": task.model.spring_k, "zeta": task.model.zeta},
+                       design=dict(zip(ROD_DESIGN, task.model.rod_design())),
                        commands=np.asarray(commands), restart_values=tuple(restart_values),
                        restart_heights=tuple(restart_heights))
 

@@ -23,7 +23,7 @@ from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.outcomes import Outcomes
-from pogo_cli.physics.params import Design, ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, Design, ModelParams
 from pogo_cli.physics.simulator import Simulator, evaluate_varied, simulate_outcomes_grouped
 from pogo_cli.physics.stepping import DEFAULT_SUBSTEPS
 from pogo_cli.tasks import TASKS
@@ -84,10 +84,8 @@ class DesignProblem:
             return evaluate_varied(self.model, self.command, varied, self.min_substeps)
         if designs.shape[0] == 1:  # one design: the serial kernel, no thread start-up
             return Outcomes(self.simulate(designs[0]).outcome_values[None, :])
-        k, z = self._rod_index()
-        ks = designs[:, k] if k is not None else np.full(len(designs), self.model.spring_k)
-        zs = designs[:, z] if z is not None else np.full(len(designs), self.model.zeta)
-        return self._simulator(self.model, self.command).evaluate_outcomes(ks, zs)
+        rod = self.space.rod_designs(self.model, designs)  # the kernel's two rod columns
+        return self._simulator(self.model, self.command).evaluate_outcomes(rod[:, 0].copy(), rod[:, 1].copy())
 
     def evaluate_per_design(self, designs) -> Outcomes:
         """:meth:`evaluate` as pogo 0.5 did it for a space that sets command keys: one Simulator
@@ -103,30 +101,19 @@ class DesignProblem:
     def rod_design(self, design) -> Design:
         """The spring constant (N/m) and damping ratio one design simulates (a variable's value,
         else the model's nominal one)."""
-        design = np.asarray(design, dtype=np.float64).ravel()
-        k, z = self._rod_index()
-        return Design(float(design[k]) if k is not None else self.model.spring_k,
-                      float(design[z]) if z is not None else self.model.zeta)
+        stiffness, damping_ratio = self.space.rod_designs(self.model, design)[0]
+        return Design(float(stiffness), float(damping_ratio))
 
-    def _rod_index(self) -> tuple[int | None, int | None]:
-        """Positions of the spring-constant and damping-ratio variables (None: not designed)."""
-        index = self.__dict__.get("_rod_positions")
-        if index is None:
-            targets = [v.target for v in self.space.variables]
-            index = self.__dict__["_rod_positions"] = tuple(
-                targets.index(t) if t in targets else None for t in ("model.spring_k", "model.zeta"))
-        return index
-
-    def simulate_rod(self, spring_k: float, zeta: float):
+    def simulate_rod(self, stiffness: float, damping_ratio: float):
         """The jump of the problem's model and command at a spring constant (N/m) and damping ratio."""
-        return self._simulator(self.model, self.command).simulate(Design(float(spring_k), float(zeta)))
+        return self._simulator(self.model, self.command).simulate(Design(float(stiffness), float(damping_ratio)))
 
     def simulate(self, design):
         """The whole simulated jump of one design (a ``Jump``: time series and outcomes)."""
-        if self.space.rod_only:  # one command for every design: only alpha and zeta change
+        if self.space.rod_only:  # one command for every design: only the rod's two keys change
             return self._simulator(self.model, self.command).simulate(self.rod_design(design))
         model, command = self.parameters(design)
-        return self._simulator(model, command).simulate(Design(model.spring_k, model.zeta))
+        return self._simulator(model, command).simulate(model.design)
 
     def _simulator(self, model: ModelParams, command: CommandParams):
         # The command (and the actuator's sampled motion) depends only on the
@@ -134,7 +121,7 @@ class DesignProblem:
         cache = self.__dict__.setdefault("_simulators", {})
         if model is self.model and command is self.command and "base" in cache:
             return cache["base"]
-        key = (replace(model, spring_k=0.0, zeta=0.0), command)
+        key = (replace(model, **dict.fromkeys(ROD_DESIGN, 0.0)), command)
         sim = cache.get(key)
         if sim is None:
             if len(cache) > 64:  # a co-design search: each design its own command
