@@ -31,7 +31,8 @@ def load_episodes(db: str | None = None, experiment: str | None = None) -> pd.Da
     """Every episode joined with its experiment and seed, one row per episode.
 
     Columns: experiment_id, experiment (name), space, reward_name, agent,
-    run_id, seed, episode (0-based), spring_k (N/m), zeta, height (m), reward,
+    run_id, seed, episode (0-based), the rod's design columns (physics.params.ROD_DESIGN: the
+    spring constant in N/m, the damping ratio), height (m), reward,
     the four sums sum_x (m), sum_xdot (m/s), sum_xa (m), sum_xadot (m/s), then every other
     outcome of physics.outcomes in its order and unit (UNITS): apex_time (s), energy (J),
     peak_power (W), max_compression (m), command_energy (J), ... (NaN for an episode stored

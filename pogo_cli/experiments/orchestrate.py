@@ -20,6 +20,7 @@ from pogo_cli.errors import RuntimeFault
 from pogo_cli.experiments import launchers
 from pogo_cli.experiments.spec import former_default_hashes
 from pogo_cli.learners import learns_last_episode
+from pogo_cli.physics.params import ROD_DESIGN
 
 
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
@@ -161,8 +162,10 @@ def run_experiment(spec, store, *, progress: bool = True,
     return ExperimentOutcome(record.id, spec.name, trained, stored, total)
 
 
-SUMMARY_COLUMNS = ("experiment", "seeds", "spring_k_mean", "spring_k_std", "zeta_mean",
-                   "zeta_std", "height_mean", "height_std")
+#: summarize's columns: the mean and std of each of the rod's design keys (physics.params.ROD_DESIGN,
+#: the spring constant in N/m, the damping ratio), then of the height (m).
+SUMMARY_COLUMNS = ("experiment", "seeds", *(f"{key}_{stat}" for key in ROD_DESIGN for stat in ("mean", "std")),
+                   "height_mean", "height_std")
 
 
 def summarize(frame: pd.DataFrame) -> list[tuple]:
@@ -172,10 +175,8 @@ def summarize(frame: pd.DataFrame) -> list[tuple]:
     """
     rows = []
     for (_, name), group in frame.groupby(["experiment_id", "experiment"], sort=True):
-        rows.append((name, len(group),
-                     float(group.spring_k.mean()), float(group.spring_k.std(ddof=0)),
-                     float(group.zeta.mean()), float(group.zeta.std(ddof=0)),
-                     float(group.height.mean()), float(group.height.std(ddof=0))))
+        rod = [stat for key in ROD_DESIGN for stat in (float(group[key].mean()), float(group[key].std(ddof=0)))]
+        rows.append((name, len(group), *rod, float(group.height.mean()), float(group.height.std(ddof=0))))
     return rows
 
 

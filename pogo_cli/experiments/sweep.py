@@ -16,11 +16,13 @@ from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.config import CommandConfig, ModelConfig
-from pogo_cli.physics.params import ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, ModelParams
 from pogo_cli.tasks.design.problem import DesignProblem
 from pogo_cli.tasks.design.truth import offer_optimum, optimum
 
 DEFAULT_RESOLUTION = 201
+#: The rod's two design keys (physics.params.ROD_DESIGN), the grid's axes in this order.
+STIFFNESS_KEY, DAMPING_KEY = ROD_DESIGN
 
 
 @dataclass(frozen=True)
@@ -32,7 +34,7 @@ class SweepSpec:
     command: CommandParams
     resolution: int
     identity: dict  # normalised space, model, command and resolution
-    problem: DesignProblem  # the problem over (spring_k, zeta), in the grid's order
+    problem: DesignProblem  # the problem over the rod's design (ROD_DESIGN), in the grid's order
 
     @property
     def config_hash(self) -> str:
@@ -46,20 +48,21 @@ def sweep_identity(space: dict, model: dict, command: dict, resolution: int) -> 
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Grid heights (m) with ``spring_k`` (N/m) and ``zeta`` as flat arrays, k varying fastest."""
+    """Grid heights (m) with the spring constants ``stiffness`` (N/m) and the damping ratios
+    ``damping`` as flat arrays, the spring constant varying fastest."""
 
     sweep_id: int
     reused: bool
     space: DesignSpace
     resolution: int
-    spring_k: np.ndarray
-    zeta: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
     height: np.ndarray
     wall_s: float
 
     def best(self) -> tuple[float, float, float]:
         i = int(np.argmax(self.height))
-        return float(self.spring_k[i]), float(self.zeta[i]), float(self.height[i])
+        return float(self.stiffness[i]), float(self.damping[i]), float(self.height[i])
 
 
 def sweep_spec(overrides, resolution: int) -> SweepSpec:
@@ -71,13 +74,13 @@ def sweep_spec(overrides, resolution: int) -> SweepSpec:
     cfg = resolved(overrides)  # the whole config, as for every command
     problem = DesignProblem.from_config(cfg)
     full = problem.space
-    k, z = full.variable("model.spring_k"), full.variable("model.zeta")
+    k, z = full.rod_variables()
     if full.dim != 2 or k is None or z is None:
         raise UsageError(
             f"space={full.name}: pogo sweep draws a 2-D grid over the spring constant and the damping "
             f"ratio; this space has {full.dim} variable(s) ({', '.join(full.names)}): use "
             f"`pogo optimum space={full.name}` for its ground truth")
-    space = DesignSpace(full.name, (k, z))  # grid order: spring_k, then zeta
+    space = DesignSpace(full.name, (k, z))  # grid order: ROD_DESIGN's (the spring constant, then the damping ratio)
     dump = cfg.model_dump(mode="json")
     identity = sweep_identity(dump["space"], dump["model"], dump["command"], resolution)
     return SweepSpec(space, problem.model, problem.command, resolution, identity,
@@ -85,7 +88,8 @@ def sweep_spec(overrides, resolution: int) -> SweepSpec:
 
 
 def grid(space: DesignSpace, resolution: int) -> tuple[np.ndarray, np.ndarray]:
-    """Flat (spring_k, zeta) arrays of the resolution x resolution grid, spring_k fastest."""
+    """Flat (spring constant, damping ratio) arrays of the resolution x resolution grid, the
+    spring constant varying fastest."""
     ks, zs = space.grid(resolution)
     kk, zz = np.meshgrid(ks, zs)
     return kk.ravel(), zz.ravel()
@@ -99,13 +103,14 @@ def evaluate_grid(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     if not np.isfinite(heights).all():
         # Inside the validated range this is a simulator bug: say so, store nothing.
         i = int(np.argmax(~np.isfinite(heights)))
-        raise RuntimeFault(f"sweep: the design spring_k {ks[i]!r} N/m, zeta {zs[i]!r} gave a "
+        raise RuntimeFault(f"sweep: the design {STIFFNESS_KEY} {ks[i]!r} N/m, {DAMPING_KEY} {zs[i]!r} gave a "
                            "non-finite height; nothing was stored (please report it)")
     return ks, zs, heights, time.perf_counter() - start
 
 
-def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float, float]:
-    """Nelder-Mead on the max height from a grid design, inside the space's bounds."""
+def refine(spec: SweepSpec, stiffness: float, damping: float) -> tuple[float, float, float]:
+    """Nelder-Mead on the max height from a grid design (the spring constant ``stiffness`` in N/m,
+    the damping ratio ``damping``), inside the space's bounds."""
     # scipy.optimize (0.8 s) only once the grid is done: a bad --db or override is reported without it.
     from scipy.optimize import minimize
 
@@ -114,7 +119,7 @@ def refine(spec: SweepSpec, spring_k: float, zeta: float) -> tuple[float, float,
     def negative_height(a):
         return -float(spec.problem.evaluate(space.to_design(a)).heights[0])
 
-    start = space.to_action(np.array([spring_k, zeta]))
+    start = space.to_action(np.array([stiffness, damping]))
     # A simplex about one grid cell wide around the grid optimum.
     cell = 2.0 / (spec.resolution - 1)
     simplex = np.array([start, start + [cell, 0.0], start + [0.0, cell]])
@@ -141,7 +146,8 @@ def run_sweep(spec: SweepSpec, store) -> SweepResult:
 
 @dataclass(frozen=True)
 class SweepOutcome:
-    """A sweep, its best grid design and that design refined, each (spring_k N/m, zeta, height m);
+    """A sweep, its best grid design and that design refined, each (the spring constant in N/m,
+    the damping ratio, height m);
     ``truth``: what became of the refined design as a candidate ground truth ("stored",
     "replaced", "kept": the stored optimum is as good or better; None: the problem's reward
     is not the max height, which the grid ranks by)."""

@@ -23,6 +23,7 @@ from pogo_cli.core.truth import Front, GroundTruth
 from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.outcomes import NAMES as OUTCOME_NAMES
 from pogo_cli.physics.outcomes import SUM_NAMES
+from pogo_cli.physics.params import ROD_DESIGN, ROD_TARGETS
 from pogo_cli.store import migrate
 from pogo_cli.store.db import (
     is_sqlite_memory,
@@ -37,7 +38,9 @@ from pogo_cli.store.db import (
     writing,
 )
 from pogo_cli.store.models import (
+    DAMPING_COLUMN,
     EPISODES_PER_CHUNK,
+    STIFFNESS_COLUMN,
     EpisodeValues,
     Experiment,
     ExperimentVariable,
@@ -124,9 +127,10 @@ def _unpack(chunks: pd.DataFrame, index: str = "episode") -> pd.DataFrame:
 #: in pogo_cli.data), a name in ``v_episode_values``, and no column of those views.
 EPISODE_OUTCOME_COLUMNS = (*SUM_NAMES, *(name for name in OUTCOME_NAMES
                                          if name != "max_height" and name not in SUM_NAMES))
-#: Store.episodes' columns, in order: v_episodes' for the outcomes it has, then any newer outcome.
+#: Store.episodes' columns, in order: v_episodes' for the outcomes it has, then any newer outcome
+#: (the rod's design columns are named by physics.params.ROD_DESIGN, as in the frozen views).
 V_EPISODES_COLUMNS = ("experiment_id", "experiment", "space", "reward_name", "agent", "run_id", "seed",
-                      "episode", "spring_k", "zeta", "height", "reward", *EPISODE_OUTCOME_COLUMNS)
+                      "episode", *ROD_DESIGN, "height", "reward", *EPISODE_OUTCOME_COLUMNS)
 
 
 TRACKED_PACKAGES = ("torch", "stable-baselines3", "gymnasium", "numpy", "numba", "scipy", "optuna",
@@ -420,8 +424,9 @@ class Store:
     def episodes(self, experiment_ids=None, columns: str = "*", finished_only: bool = False,
                  last_only: bool = False) -> pd.DataFrame:
         """v_episodes as a DataFrame, one row per episode in (experiment, run, episode) order:
-        experiment_id, experiment, space, reward_name, agent, run_id, seed, episode, spring_k
-        (N/m; the model's where it is not a variable), zeta, height (m), reward, and every
+        experiment_id, experiment, space, reward_name, agent, run_id, seed, episode, the rod's
+        design columns (physics.params.ROD_DESIGN: the spring constant in N/m, the damping ratio;
+        the model's value where a key is not set by a variable), height (m), reward, and every
         outcome of the registry (EPISODE_OUTCOME_COLUMNS; NaN where not recorded), pivoted from
         the long form ``episode_values``: an outcome added after the view was frozen is a column
         here too. ``columns``: a comma-separated subset; ``last_only``: each run's last episode.
@@ -431,13 +436,15 @@ class Store:
             exps = exps[exps.id.isin([int(i) for i in experiment_ids])]
         wanted = list(V_EPISODES_COLUMNS) if columns.strip() == "*" else [c.strip() for c in columns.split(",")]
         variables = self.experiment_variables()
-        # Which variable (by name) sets the model's spring_k and zeta in each experiment;
-        # experiments stored without variable rows (tests, by hand) have the paper's two.
+        # Which variable (by name) sets each of the rod's design keys in each experiment;
+        # experiments stored without variable rows (tests, by hand) have the paper's two,
+        # named by the keys themselves.
         rod = {(int(e), t.removeprefix("model.")): n
                for e, t, n in variables[["experiment_id", "target", "name"]].itertuples(index=False)}
         with_rows = set(variables.experiment_id.astype(int))
         for exp_id in set(exps.id.astype(int)) - with_rows:
-            rod[(exp_id, "spring_k")], rod[(exp_id, "zeta")] = "spring_k", "zeta"
+            for key in ROD_DESIGN:
+                rod[(exp_id, key)] = key
         chunks = self._chunks(exps.id.tolist(), finished_only=finished_only, last_only=last_only)
         groups = {key: part for key, part in chunks.groupby(["kind", "name"], sort=False)}
         base = groups.get(("outcome", "max_height"))
@@ -470,7 +477,7 @@ class Store:
             frame[name] = placed(groups.get(("outcome", name)))
         by_exp = exps.set_index("id")
         exp_of_row = frame.experiment_id.to_numpy(np.int64)
-        for param in ("spring_k", "zeta"):
+        for param in ROD_DESIGN:
             values = np.full(len(frame), np.nan)
             for exp_id in np.unique(exp_of_row):
                 rows = exp_of_row == exp_id
@@ -492,13 +499,15 @@ class Store:
         return frame[list(V_EPISODES_COLUMNS)][wanted].reset_index(drop=True)
 
     def recommended_designs(self, experiment_ids) -> pd.DataFrame:
-        """Per run with a recommendation: experiment_id, experiment, seed, spring_k (N/m), zeta
-        and height (m) of the recommended design; spring_k and zeta are the model's nominal
-        values where they are not design variables."""
+        """Per run with a recommendation: experiment_id, experiment, seed, the rod's design
+        columns (physics.params.ROD_DESIGN: the spring constant in N/m, the damping ratio) and
+        height (m) of the recommended design; a rod key that is not a design variable has the
+        model's nominal value."""
         ids = [int(i) for i in experiment_ids]
         exps = self.experiments()
         exps = exps[exps.id.isin(ids)]
         in_ids = ",".join(map(str, ids)) or "NULL"
+        rod_targets = ", ".join(f"'{target}'" for target in ROD_TARGETS)
         with self.engine.connect() as conn:
             recs = pd.read_sql_query(
                 "SELECT r.id AS run_id, r.experiment_id, r.seed, c.height FROM recommendations c "
@@ -506,33 +515,35 @@ class Store:
             values = pd.read_sql_query(
                 "SELECT d.run_id, v.target, d.value FROM recommendation_designs d JOIN runs r ON r.id = d.run_id "
                 "JOIN experiment_variables v ON v.experiment_id = r.experiment_id AND v.name = d.variable "
-                f"WHERE r.experiment_id IN ({in_ids}) AND v.target IN ('model.spring_k', 'model.zeta')", conn)
+                f"WHERE r.experiment_id IN ({in_ids}) AND v.target IN ({rod_targets})", conn)
         rows = []
         for rec in recs.itertuples():
             exp = exps[exps.id == rec.experiment_id].iloc[0]
             mine = dict(zip(values[values.run_id == rec.run_id].target, values[values.run_id == rec.run_id].value))
             model = exp.config.get("model", {})
             rows.append({"experiment_id": rec.experiment_id, "experiment": exp["name"], "seed": rec.seed,
-                         "spring_k": mine.get("model.spring_k", model.get("spring_k")),
-                         "zeta": mine.get("model.zeta", model.get("zeta")), "height": rec.height})
-        return pd.DataFrame(rows, columns=["experiment_id", "experiment", "seed", "spring_k", "zeta", "height"])
+                         **{key: mine.get(target, model.get(key)) for key, target in zip(ROD_DESIGN, ROD_TARGETS)},
+                         "height": rec.height})
+        return pd.DataFrame(rows, columns=["experiment_id", "experiment", "seed", *ROD_DESIGN, "height"])
 
     # -- sweeps -------------------------------------------------------------
 
     def find_sweep(self, config_hash: str):
-        """(sweep id, spring_k, zeta, height arrays, wall_s) of a stored sweep, or None."""
+        """(sweep id, spring constants (N/m), damping ratios, heights (m), wall_s) of a stored
+        sweep, or None; the three arrays in point order."""
         with self.engine.connect() as conn:
             row = conn.execute(select(Sweep.id, Sweep.wall_s).where(Sweep.config_hash == config_hash)).first()
             if row is None:
                 return None
             points = conn.execute(
-                select(SweepPoint.spring_k, SweepPoint.zeta, SweepPoint.height)
+                select(SweepPoint.stiffness, SweepPoint.damping, SweepPoint.height)
                 .where(SweepPoint.sweep_id == row.id).order_by(SweepPoint.point)).all()
         arr = np.array(points, dtype=float).reshape(-1, 3)
         return row.id, arr[:, 0], arr[:, 1], arr[:, 2], row.wall_s
 
-    def write_sweep(self, spec, spring_k, zeta, height, wall_s: float) -> int:
-        """Store a sweep and all its points in one transaction; returns its id.
+    def write_sweep(self, spec, stiffness, damping, height, wall_s: float) -> int:
+        """Store a sweep and all its points in one transaction; returns its id. ``stiffness``,
+        ``damping``, ``height``: the points' spring constants (N/m), damping ratios and heights (m).
 
         An identical sweep stored meanwhile (another pogo) is kept, and its id returned.
         """
@@ -547,13 +558,15 @@ class Store:
             if sweep_id is None:
                 return conn.execute(select(Sweep.id).where(Sweep.config_hash == spec.config_hash)).scalar_one()
             conn.execute(insert(SweepPoint), [
-                {"sweep_id": sweep_id, "point": i, "spring_k": float(k), "zeta": float(z), "height": float(h)}
-                for i, (k, z, h) in enumerate(zip(spring_k, zeta, height))])
+                {"sweep_id": sweep_id, "point": i, STIFFNESS_COLUMN: float(k), DAMPING_COLUMN: float(z),
+                 "height": float(h)}
+                for i, (k, z, h) in enumerate(zip(stiffness, damping, height))])
         return sweep_id
 
     def latest_sweep(self, space: str, model: dict | None = None,
                      command: dict | None = None) -> pd.DataFrame | None:
-        """Points (spring_k, zeta, height) of the newest, finest sweep of a space, or None.
+        """Points of the newest, finest sweep of a space (columns: the rod's design keys,
+        physics.params.ROD_DESIGN, then height), or None.
 
         ``model`` and ``command`` (normalised config sections) restrict it to
         sweeps of that model and command: a ``model=paper_table`` sweep is never
@@ -572,7 +585,7 @@ class Store:
             if chosen is None:
                 return None
             return pd.read_sql_query(
-                select(SweepPoint.spring_k, SweepPoint.zeta, SweepPoint.height)
+                select(SweepPoint.stiffness, SweepPoint.damping, SweepPoint.height)
                 .where(SweepPoint.sweep_id == chosen).order_by(SweepPoint.point), conn)
 
     # -- ground truth ---------------------------------------------------------

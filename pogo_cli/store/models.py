@@ -14,6 +14,12 @@ from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, 
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from pogo_cli.physics.params import ROD_DESIGN
+
+#: The rod's design columns of ``sweep_points``, named by its design keys (physics.params.ROD_DESIGN):
+#: the spring constant (N/m), then the damping ratio.
+STIFFNESS_COLUMN, DAMPING_COLUMN = ROD_DESIGN
+
 #: JSON on SQLite, JSONB on PostgreSQL (migration 0006_postgresql).
 PortableJSON = JSON().with_variant(JSONB(), "postgresql")
 
@@ -116,12 +122,16 @@ class Sweep(Base):
 
 
 class SweepPoint(Base):
+    """One grid design of a sweep and its max height (m). ``stiffness`` (the spring constant,
+    N/m) and ``damping`` (the damping ratio) are the columns named by the rod's design keys
+    (STIFFNESS_COLUMN, DAMPING_COLUMN)."""
+
     __tablename__ = "sweep_points"
 
     sweep_id: Mapped[int] = mapped_column(ForeignKey("sweeps.id", ondelete="CASCADE"), primary_key=True)
     point: Mapped[int] = mapped_column(Integer, primary_key=True)
-    spring_k: Mapped[float] = mapped_column(Float)
-    zeta: Mapped[float] = mapped_column(Float)
+    stiffness: Mapped[float] = mapped_column(STIFFNESS_COLUMN, Float)
+    damping: Mapped[float] = mapped_column(DAMPING_COLUMN, Float)
     height: Mapped[float] = mapped_column(Float)
 
 
