@@ -23,6 +23,7 @@ import typer
 from pogo_cli import __version__, signals
 from pogo_cli.errors import PogoError, RuntimeFault, UsageError
 from pogo_cli.output import Format, render_rows
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS
 from pogo_cli.reports import artifacts
 
 app = typer.Typer(
@@ -33,6 +34,10 @@ app = typer.Typer(
     rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+#: The rod's design keys (physics.params.ROD_DESIGN): the spring constant, the damping ratio.
+_STIFFNESS, _DAMPING = ROD_DESIGN
+
 
 def _complete_overrides(ctx: typer.Context, incomplete: str) -> list[str]:
     """Shell completion of overrides: group options after ``group=``, else the keys of the
@@ -87,11 +92,12 @@ def _format_option(allowed: tuple[str, ...], what: str = "Output format"):
 
 @app.command()
 def simulate(
-    spring_k: Annotated[Optional[float], typer.Option("--spring-k",
-                                                      help="Spring constant alpha in N/m (>= 0).")] = None,
-    zeta: Annotated[Optional[float], typer.Option("--zeta", help="Damping ratio zeta (>= 0).")] = None,
+    stiffness: Annotated[Optional[float], typer.Option("--spring-k",
+                                                       help="Spring constant alpha in N/m (>= 0).")] = None,
+    damping: Annotated[Optional[float], typer.Option("--zeta",
+                                                     help=f"Damping ratio {_DAMPING} (>= 0).")] = None,
     designs: Annotated[Optional[Path], typer.Option("--designs",
-                                                    help="CSV file with columns spring_k,zeta; "
+                                                    help=f"CSV file with columns {','.join(ROD_DESIGN)}; "
                                                          "one output row per design.")] = None,
     actions: Annotated[Optional[Path], typer.Option("--actions",
                                                     help="CSV file with a column accel: one acceleration command "
@@ -127,17 +133,17 @@ def simulate(
     if actions is not None and designs is not None:
         raise UsageError("--actions cannot be combined with --designs")
     if actions is not None:
-        result = evaluate.evaluate_actions(actions, spring_k, zeta, overrides)
+        result = evaluate.evaluate_actions(actions, stiffness, damping, overrides)
     elif designs is not None:
-        if spring_k is not None or zeta is not None:
+        if stiffness is not None or damping is not None:
             raise UsageError("--designs cannot be combined with --spring-k/--zeta")
         table = evaluate.evaluate_designs_table(designs, overrides)
         sys.stdout.write(render_rows(evaluate.COLUMNS, table, fmt.value))
         return
-    elif spring_k is None or zeta is None:
+    elif stiffness is None or damping is None:
         raise UsageError("give --spring-k and --zeta, --designs FILE.csv, or --actions FILE.csv")
     else:
-        result = evaluate.evaluate_design(spring_k, zeta, overrides)
+        result = evaluate.evaluate_design(stiffness, damping, overrides)
     if fmt is Format.json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
         return
@@ -288,7 +294,7 @@ def sweep(
         store.close()
     result, grid_best, refined = done.result, done.grid_best, done.refined
     if fmt is Format.json:
-        keys = ("spring_k", "zeta", "max_height")
+        keys = (*ROD_DESIGN, "max_height")
         sys.stdout.write(json.dumps({
             "sweep_id": result.sweep_id, "space": spec.space.name, "resolution": resolution,
             "reused": result.reused, "wall_s": result.wall_s,
@@ -300,9 +306,9 @@ def sweep(
     sys.stdout.write(
         f"sweep {spec.space.name}: {resolution} x {resolution} = {resolution ** 2} designs in "
         f"{result.wall_s:.2f} s ({how} {result.sweep_id})\n"
-        f"best on grid: spring_k {grid_best[0]:.6g} N/m, zeta {grid_best[1]:.6g}, "
+        f"best on grid: {_STIFFNESS} {grid_best[0]:.6g} N/m, {_DAMPING} {grid_best[1]:.6g}, "
         f"max_height {grid_best[2]:.6f} m\n"
-        f"refined:      spring_k {refined[0]:.6g} N/m, zeta {refined[1]:.6g}, "
+        f"refined:      {_STIFFNESS} {refined[0]:.6g} N/m, {_DAMPING} {refined[1]:.6g}, "
         f"max_height {refined[2]:.6f} m\n")
     truth = {"stored": "stored as the optimum of this problem (reward height)",
              "replaced": "replaced a worse stored optimum of this problem (reward height)",
@@ -440,7 +446,7 @@ _LAYOUT = {
                         "wall_s", "status", "reused")),
 }
 #: The units of a control task's model design (a trajectory optimum's design).
-_MODEL_UNITS = {"spring_k": "N/m", "zeta": "-"}
+_MODEL_UNITS = dict(ROD_DESIGN_UNITS)
 
 
 def _finite_or_none(value: float):
@@ -558,7 +564,7 @@ def _truth_text(spec, found, status: str, beside=None, shown: int = 9) -> str:
         from pogo_cli.tasks.codesign.problem import bounds_hit
 
         hit = bounds_hit(spec.space, [found.design[name] for name in spec.space.names])
-        if hit:  # e.g. space=codesign's spring_k: heights still rise past it
+        if hit:  # e.g. space=codesign's spring constant: heights still rise past it
             notes.append(f"bounded: on {', '.join(hit)}; the optimum of the bounded space, not a physical limit")
     if kind == "joint" and beside.bounded_by:
         rows.append(("bounded", f"on {', '.join(beside.bounded_by)}: the optimum of the bounded space, not a "

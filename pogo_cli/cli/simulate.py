@@ -20,12 +20,17 @@ from pogo_cli.errors import RuntimeFault, UsageError
 from pogo_cli.physics.config import SPRING_K_MAX, ZETA_MAX, check_cost
 from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.physics.outcomes import UNITS as UNITS_OF
-from pogo_cli.physics.params import Design
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS, ROD_TARGETS, Design
 from pogo_cli.tasks.control.task import ControlTask
 from pogo_cli.tasks.design.problem import DesignProblem
 
-#: The design columns of `pogo simulate`; every outcome follows them.
-DESIGN_COLUMNS = ("spring_k", "zeta")
+#: The design columns of `pogo simulate` (the rod's design keys, physics.params.ROD_DESIGN: the
+#: spring constant, the damping ratio); every outcome follows them. A designs file's header names them.
+DESIGN_COLUMNS = ROD_DESIGN
+#: The same two values as the command line names them (the options, in DESIGN_COLUMNS' order).
+DESIGN_OPTIONS = ("--spring-k", "--zeta")
+#: A designs file's required header, as the messages spell it.
+_HEADER = ",".join(DESIGN_COLUMNS)
 #: Outcome columns: the contract of docs/usage/simulate.md first (max height, the four sums), then the others
 #: in physics.outcomes' order.
 OUTCOME_COLUMNS = ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
@@ -33,20 +38,22 @@ OUTCOME_COLUMNS = ("max_height", "sum_x", "sum_xdot", "sum_xa", "sum_xadot",
 #: Output columns of a design evaluation (docs/usage/simulate.md, outcomes added).
 COLUMNS = (*DESIGN_COLUMNS, *OUTCOME_COLUMNS)
 #: Unit of each output column ("" for dimensionless).
-UNITS = {"spring_k": "N/m", "zeta": "", **{n: UNITS_OF[n] for n in OUTCOME_COLUMNS}}
+UNITS = {**{key: "" if ROD_DESIGN_UNITS[key] == "-" else ROD_DESIGN_UNITS[key] for key in DESIGN_COLUMNS},
+         **{n: UNITS_OF[n] for n in OUTCOME_COLUMNS}}
 #: Largest designs file read (bytes); a sweep belongs in `pogo sweep`.
 MAX_DESIGNS_BYTES = 64 * 2**20
 
 
 def _problem(overrides: Sequence[str]):
-    """The design problem over (spring_k, zeta) with the overrides' model and command.
+    """The design problem over the rod's design (the spring constant, the damping ratio) with the
+    overrides' model and command.
 
     The whole config is validated (n_jobs, agent, ...), not only the physics:
     every command accepts exactly what `pogo run` accepts.
     """
     cfg = resolved(overrides)
-    rod = DesignSpace("designs", (DesignVariable("spring_k", "model.spring_k", 0.0, SPRING_K_MAX, "N/m"),
-                                  DesignVariable("zeta", "model.zeta", 0.0, ZETA_MAX, "-")))
+    rod = DesignSpace("designs", tuple(DesignVariable(key, target, 0.0, high, ROD_DESIGN_UNITS[key])
+                                       for key, target, high in zip(ROD_DESIGN, ROD_TARGETS, (SPRING_K_MAX, ZETA_MAX))))
     return cfg, replace(DesignProblem.from_config(cfg), space=rod)
 
 
@@ -58,22 +65,28 @@ def _finite_or_fail(values, what: str) -> None:
                            f"(design {int(np.argmax(bad)) + 1}); please report it")
 
 
-def evaluate_design(spring_k: float, zeta: float, overrides: Sequence[str] = ()) -> dict:
-    """Simulate one design (spring_k in N/m, zeta dimensionless): every outcome by name.
+def _values(design_input) -> tuple[float, float]:
+    """A validated design's (``schema.DesignInput``) values, in DESIGN_COLUMNS' order."""
+    return tuple(getattr(design_input, key) for key in DESIGN_COLUMNS)  # type: ignore[return-value]
 
-    Keys: ``spring_k``, ``zeta``, ``max_height`` (m), ``sums`` (eq. 4's four,
+
+def evaluate_design(stiffness: float, damping: float, overrides: Sequence[str] = ()) -> dict:
+    """Simulate one design (the spring constant in N/m, the damping ratio): every outcome by name.
+
+    Keys: DESIGN_COLUMNS, ``max_height`` (m), ``sums`` (eq. 4's four,
     the JSON contract of docs/usage/simulate.md), then every other outcome (physics.outcomes).
     """
     cfg, problem = _problem(overrides)
-    design_input = validate_design(spring_k, zeta, cfg.model, names=("--spring-k", "--zeta"))
-    outcomes = problem.evaluate([design_input.spring_k, design_input.zeta]).row(0)
+    design = _values(validate_design(stiffness, damping, cfg.model, names=DESIGN_OPTIONS))
+    outcomes = problem.evaluate(list(design)).row(0)
     _finite_or_fail(list(outcomes.values()), "simulate")
-    return _result(design_input.spring_k, design_input.zeta, outcomes)
+    return _result(design, outcomes)
 
 
-def _result(spring_k: float, zeta: float, outcomes: dict) -> dict:
-    """The design and its outcomes in docs/usage/simulate.md's JSON contract (the four sums as ``sums``)."""
-    result = {"spring_k": spring_k, "zeta": zeta, "max_height": outcomes["max_height"],
+def _result(design: Sequence[float], outcomes: dict) -> dict:
+    """The design (DESIGN_COLUMNS' values) and its outcomes in docs/usage/simulate.md's JSON contract
+    (the four sums as ``sums``)."""
+    result = {**dict(zip(DESIGN_COLUMNS, design)), "max_height": outcomes["max_height"],
               "sums": [outcomes[n] for n in ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]}
     result.update((n, outcomes[n]) for n in OUTCOME_COLUMNS if n not in result and not n.startswith("sum_"))
     return result
@@ -85,7 +98,7 @@ def design_row(result: dict) -> tuple:
     return tuple(result[c] if c in result else sums[c] for c in COLUMNS)
 
 
-def _decode(path: Path, raw: bytes, columns: str = "spring_k,zeta") -> str:
+def _decode(path: Path, raw: bytes, columns: str = _HEADER) -> str:
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
         raise UsageError(f"{path}: is UTF-16 text; save it as UTF-8 (CSV columns {columns})")
     try:
@@ -97,7 +110,7 @@ def _decode(path: Path, raw: bytes, columns: str = "spring_k,zeta") -> str:
 
 
 def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
-    """Spring constants (N/m) and damping ratios from a UTF-8 CSV with columns spring_k,zeta.
+    """Spring constants (N/m) and damping ratios from a UTF-8 CSV with the columns DESIGN_COLUMNS.
 
     ``model`` (a validated ``schema.ModelConfig``) adds the simulator's step
     budget to the per-design range checks.
@@ -114,7 +127,7 @@ def read_designs(path: Path, model=None) -> tuple[np.ndarray, np.ndarray]:
         raise UsageError(f"{path}: cannot read designs file ({exc.strerror})") from None
     text = _decode(path, raw)
     if not text.strip():
-        raise UsageError(f"{path}: the designs file is empty (need a header spring_k,zeta and rows)")
+        raise UsageError(f"{path}: the designs file is empty (need a header {_HEADER} and rows)")
     if "\x00" in text:
         raise UsageError(f"{path}: contains NUL bytes; not a CSV text file")
     designs = _read_valid_designs(text, model)
@@ -172,7 +185,7 @@ def _read_designs_by_row(path: Path, text: str, model) -> tuple[np.ndarray, np.n
             raise UsageError(f"{path}: duplicate column {', '.join(duplicates)} in the header")
         missing = [c for c in DESIGN_COLUMNS if c not in header]
         if missing:
-            raise UsageError(f"{path}: missing column {', '.join(missing)} (need spring_k,zeta)")
+            raise UsageError(f"{path}: missing column {', '.join(missing)} (need {_HEADER})")
         where = [header.index(c) for c in DESIGN_COLUMNS]
         ks, zs = [], []
         for row in reader:
@@ -193,7 +206,7 @@ def _read_designs_by_row(path: Path, text: str, model) -> tuple[np.ndarray, np.n
                 values.append(value)
             if model is not None:
                 checked = validate_design(values[0], values[1], model, where=f"{path} line {line_no}: ")
-                values = [checked.spring_k, checked.zeta]
+                values = list(_values(checked))
             ks.append(values[0])
             zs.append(values[1])
     except csv.Error as exc:
@@ -293,11 +306,11 @@ def read_actions(path: Path) -> np.ndarray:
     return np.array(values, dtype=np.float64)
 
 
-def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | None = None,
+def evaluate_actions(path: Path, stiffness: float | None = None, damping: float | None = None,
                      overrides: Sequence[str] = ()) -> dict:
     """Replay a command sequence (``read_actions``) on one design with the control settings.
 
-    The design is (spring_k N/m, zeta), else the model's nominal one. The
+    The design is (the spring constant in N/m, the damping ratio), else the model's nominal one. The
     commands go through the actuator's limit rule (pogo_cli.tasks.control); the keys
     are :func:`evaluate_design`'s, so a replayed trajectory and a design print
     alike. The file gives one command per control.horizon / control.dt period:
@@ -307,12 +320,11 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
     cfg = resolved(overrides)
     commands = read_actions(path)
     design = None
-    if spring_k is not None or zeta is not None:
-        if spring_k is None or zeta is None:
+    if stiffness is not None or damping is not None:
+        if stiffness is None or damping is None:
             raise UsageError("give both --spring-k and --zeta, or neither (the model's design)")
         # The control task's model (control.model over model): the one the replay simulates.
-        valid = validate_design(spring_k, zeta, cfg.control_model, names=("--spring-k", "--zeta"))
-        design = Design(valid.spring_k, valid.zeta)
+        design = Design(*_values(validate_design(stiffness, damping, cfg.control_model, names=DESIGN_OPTIONS)))
     task = ControlTask.from_config(cfg, design)
     count, landings = commands.shape[0], task.settings.landings
     # Fewer commands would simulate a shorter episode than the task's, unnoticed (one command:
@@ -328,4 +340,4 @@ def evaluate_actions(path: Path, spring_k: float | None = None, zeta: float | No
                          f"{task.steps} periods: {needs}")
     outcomes = task.evaluate(commands).row(0)
     _finite_or_fail(list(outcomes.values()), "simulate --actions")
-    return _result(task.model.spring_k, task.model.zeta, outcomes)
+    return _result(task.model.rod_design(), outcomes)

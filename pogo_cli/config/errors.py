@@ -17,6 +17,7 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 from pogo_cli.core.reward_config import RewardConfig, reward_kind
 from pogo_cli.errors import UsageError
 from pogo_cli.physics.config import DesignInput, ModelConfig, check_cost
+from pogo_cli.physics.params import ROD_DESIGN
 from pogo_cli.settings import describe
 
 _TAGGED = {"reward", "agent", "launcher", "codesign"}  # discriminated unions: pydantic puts the tag in the path
@@ -97,23 +98,24 @@ def validate_section(model: type[BaseModel], values: Any, prefix: str):
         raise UsageError(format_error(exc, None, prefix=f"{prefix}.")) from None
 
 
-def validate_design(spring_k: Any, zeta: Any, model: ModelConfig, where: str = "",
-                    names: tuple[str, str] = ("spring_k", "zeta")) -> DesignInput:
-    """A design inside the simulator's range and step budget.
+def validate_design(stiffness: Any, damping: Any, model: ModelConfig, where: str = "",
+                    names: tuple[str, str] = ROD_DESIGN) -> DesignInput:
+    """A design, the spring constant (N/m) and the damping ratio, inside the simulator's range
+    and step budget.
 
-    ``where`` prefixes the message (e.g. a file and line); ``names`` are what
-    the user calls the two values (CSV columns, or the CLI's --spring-k/--zeta).
+    ``where`` prefixes the message (e.g. a file and line); ``names`` are what the user calls
+    the two values (CSV columns, or the CLI's options), in :data:`ROD_DESIGN`'s order.
     """
     try:
-        design = DesignInput.model_validate({"spring_k": spring_k, "zeta": zeta})
+        design = DesignInput.model_validate(dict(zip(ROD_DESIGN, (stiffness, damping))))
     except ValidationError as exc:
         message = format_error(exc)
-        for field, name in zip(("spring_k", "zeta"), names):
+        for field, name in zip(ROD_DESIGN, names):
             if message.startswith(f"{field}:"):
                 message = name + message[len(field):]
         raise UsageError(f"{where}{message}") from None
     try:
-        check_cost(model, design.spring_k, design.zeta, keys=names)
+        check_cost(model, *(getattr(design, key) for key in ROD_DESIGN), keys=names)
     except UsageError as exc:
         raise UsageError(f"{where}{exc}") from None
     return design

@@ -432,7 +432,8 @@ def load(overrides: Sequence[str] = (), *, replay: bool = False):
     command makes: the one object an entry point composes and passes down.
 
     ``replay`` (``pogo simulate --actions``): the model's own design is what a replayed trajectory
-    simulates, so a design variable does not shadow ``model.spring_k`` / ``model.zeta`` there.
+    simulates, so a design variable does not shadow the model's spring constant or damping ratio
+    (physics.params.ROD_TARGETS) there.
     """
     composed = compose(overrides)
     cfg = validate(composed)

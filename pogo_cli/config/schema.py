@@ -92,7 +92,7 @@ from pogo_cli.physics.config import (
     check_cost,
     n_samples,
 )
-from pogo_cli.physics.params import ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, ROD_TARGETS, ModelParams
 from pogo_cli.settings import Int, Real, Section
 from pogo_cli.tasks import is_codesign, task_kind
 from pogo_cli.tasks.control.config import ControlConfig
@@ -219,14 +219,14 @@ class PogoConfig(Section):
             raise UsageError(f"codesign.steps: {self.codesign.steps} env steps is less than one episode "
                              f"({steps} steps of control.horizon)")
         worst = self.model.model_dump()
-        keys = {"spring_k": "model.spring_k", "zeta": "model.zeta"}
+        keys = dict(zip(ROD_DESIGN, ROD_TARGETS))  # each rod design key's name in a message
         for name, variable in self.space.variables.items():
             key = variable.target.partition(".")[2]
             worst[key] = variable.low if key in ("rod_mass", "actuator_mass") else variable.high
             if key in keys:
                 keys[key] = f"space.{name}.high"
         # The stiffest, most damped corner bounds every candidate's work over control.horizon.
-        check_settings(ModelParams(**worst), settings, keys=(keys["spring_k"], keys["zeta"]))
+        check_settings(ModelParams(**worst), settings, keys=tuple(keys[key] for key in ROD_DESIGN))
         self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):

@@ -20,7 +20,7 @@ from pogo_cli.core.space_config import SpaceConfig
 from pogo_cli.learners import reference_backend
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.config import CommandConfig, ModelConfig
-from pogo_cli.physics.params import ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS, ROD_TARGETS, ModelParams
 from pogo_cli.tasks.codesign.problem import CodesignProblem
 from pogo_cli.tasks.control.task import ControlTask
 from pogo_cli.tasks.design.problem import DesignProblem
@@ -40,17 +40,19 @@ CONTROL_BEFORE_0_7 = {"name": "pogo", "dt": 0.01, "horizon": 1.0, "travel": 0.00
 CODESIGN_BEFORE_0_8 = {"name": "none"}
 
 
-#: Units of the two variables of releases before 0.3.0, whose spaces held only bounds.
-_LEGACY_VARIABLES = {"spring_k": ("model.spring_k", "N/m"), "zeta": ("model.zeta", "-")}
-#: The nominal design the presets give since 0.3.0 (the model's spring_k and zeta).
-_LEGACY_NOMINAL = {"spring_k": 5760.0, "zeta": 0.01}
+#: Targets and units of the two variables of releases before 0.3.0 (the rod's design keys,
+#: physics.params.ROD_DESIGN), whose spaces held only bounds.
+_LEGACY_VARIABLES = {key: (target, ROD_DESIGN_UNITS[key]) for key, target in zip(ROD_DESIGN, ROD_TARGETS)}
+#: The nominal design the presets give since 0.3.0 (the model's spring constant, 5760 N/m, and
+#: damping ratio, 0.01).
+_LEGACY_NOMINAL = dict(zip(ROD_DESIGN, (5760.0, 0.01)))
 
 
 def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
     """A stored config in this release's format (a copy; older formats are converted).
 
-    0.1.0 and 0.2.0 spaces were ``{name, spring_k: {low, high}, zeta: {low, high}}``
-    and the model had no nominal design; both variables were always designed,
+    0.1.0 and 0.2.0 spaces were ``{name, <key>: {low, high}}`` for each of the rod's design
+    keys (physics.params.ROD_DESIGN) and the model had no nominal design; both variables were always designed,
     so the nominal values never entered a result.
     """
     config = json.loads(json.dumps(stored))

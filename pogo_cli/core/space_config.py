@@ -11,6 +11,7 @@ from __future__ import annotations
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from pogo_cli.physics.config import CommandConfig, ModelConfig, check_cost
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS, ROD_TARGETS
 from pogo_cli.settings import Real, Section, describe, field_adapter, keyed, message
 
 #: Keys of ``model`` that are not design parameters: they define the
@@ -74,9 +75,10 @@ class SpaceConfig(Section):
     def _variables(self) -> "SpaceConfig":
         variables = self.variables
         if not variables:
+            stiffness_key, stiffness_target = ROD_DESIGN[0], ROD_TARGETS[0]
             raise message("no design variables (give at least one, e.g. "
-                          "space.spring_k={target:model.spring_k,low:0,"
-                          "high:11520,unit:N/m})")
+                          f"space.{stiffness_key}={{target:{stiffness_target},low:0,"
+                          f"high:11520,unit:{ROD_DESIGN_UNITS[stiffness_key]}}})")
         seen: dict[str, str] = {}
         for name, variable in variables.items():
             if not name.isidentifier():
@@ -94,8 +96,8 @@ class SpaceConfig(Section):
 
 def check_space_cost(model: ModelConfig, space: SpaceConfig) -> None:
     """The stiffest, most damped design of a space (its worst corner) must fit the step budget."""
-    worst = {"spring_k": model.spring_k, "zeta": model.zeta}
-    keys = {"spring_k": "model.spring_k", "zeta": "model.zeta"}
+    worst = {key: getattr(model, key) for key in ROD_DESIGN}
+    keys = dict(zip(ROD_DESIGN, ROD_TARGETS))  # each rod design key's name in a message
     values = model.model_dump()
     for name, variable in space.variables.items():
         section, _, key = variable.target.partition(".")
@@ -105,4 +107,4 @@ def check_space_cost(model: ModelConfig, space: SpaceConfig) -> None:
                 worst[key] = variable.high
                 keys[key] = f"space.{name}.high"
     worst_model = ModelConfig.model_construct(**values)
-    check_cost(worst_model, worst["spring_k"], worst["zeta"], keys=(keys["spring_k"], keys["zeta"]))
+    check_cost(worst_model, *(worst[key] for key in ROD_DESIGN), keys=tuple(keys[key] for key in ROD_DESIGN))
