@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable
 
 from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.physics.params import ROD_DESIGN
 
 if TYPE_CHECKING:
     from pogo_cli.reports.build import ReportData
@@ -30,6 +31,8 @@ if TYPE_CHECKING:
 TABLE = "table"
 FIGURE = "figure"
 _BUILD = "pogo_cli.reports.build"
+#: The damping ratio's design key (physics.params.ROD_DESIGN): its learning curve's figure is named after it.
+_, _DAMPING = ROD_DESIGN
 
 
 class MissingData(RuntimeFault):
@@ -201,7 +204,7 @@ ARTIFACTS: tuple[Artifact, ...] = (
             "Reward against the episode, mean +- std over seeds, both rewards, one file per design space."),
     _figure("spring-vs-episode", _DESIGN, _paper_cases, "_draw_spring_vs_episode",
             "Spring constant against the episode, mean +- std over seeds, both rewards, one file per design space."),
-    _figure("zeta-vs-episode", _DESIGN, _paper_cases, "_draw_zeta_vs_episode",
+    _figure(f"{_DAMPING}-vs-episode", _DESIGN, _paper_cases, "_draw_damping_vs_episode",
             "Damping ratio against the episode, mean +- std over seeds, both rewards, one file per design space."),
     _figure("height-vs-time", _DESIGN, _paper_jumps, "_draw_height_vs_time",
             "The jump of the mean learned design of each of the paper's cases, height against time."),

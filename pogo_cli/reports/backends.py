@@ -22,6 +22,7 @@ import json
 import pandas as pd
 
 from pogo_cli.learners import reference_backend
+from pogo_cli.physics.params import ROD_DESIGN
 
 #: The reference backend every other one is compared against.
 REFERENCE = "sb3"
@@ -29,6 +30,8 @@ REFERENCE = "sb3"
 SPRING_K_MEAN_TOLERANCE = 0.01
 KS_P_MIN = 0.05
 HEIGHT_MEAN_TOLERANCE = 0.001
+#: The learned designs' rod columns (the spring constant in N/m, the damping ratio).
+_STIFFNESS, _DAMPING = ROD_DESIGN
 
 COLUMNS = ["space", "reward", "backend", "seeds", "reference_seeds",
            "spring_k_mean", "reference_spring_k_mean", "spring_k_mean_rel_diff",
@@ -50,8 +53,8 @@ def backends_table(experiments: pd.DataFrame, learned: pd.DataFrame, runs: pd.Da
     """One row per (experiment of a non-reference backend, its SB3 twin); empty when there is none.
 
     ``experiments``: the store's experiments (id, config, space, reward, agent);
-    ``learned``: v_learned_designs rows (experiment_id, seed, spring_k, zeta,
-    height); ``runs``: finished runs (experiment_id, wall_s).
+    ``learned``: v_learned_designs rows (experiment_id, seed, the rod's design columns
+    (physics.params.ROD_DESIGN), height); ``runs``: finished runs (experiment_id, wall_s).
     """
     # scipy.stats (0.75 s) only for this table: reports.build imports this module for every report.
     from scipy.stats import ks_2samp
@@ -77,16 +80,16 @@ def backends_table(experiments: pd.DataFrame, learned: pd.DataFrame, runs: pd.Da
                 mine = learned[learned.experiment_id == exp.id]
                 if mine.empty or ref.empty:
                     continue
-                ks = ks_2samp(mine.spring_k.to_numpy(), ref.spring_k.to_numpy())
-                k_diff = mine.spring_k.mean() / ref.spring_k.mean() - 1.0
+                ks = ks_2samp(mine[_STIFFNESS].to_numpy(), ref[_STIFFNESS].to_numpy())
+                k_diff = mine[_STIFFNESS].mean() / ref[_STIFFNESS].mean() - 1.0
                 h_diff = mine.height.mean() / ref.height.mean() - 1.0
                 equivalent = bool(abs(k_diff) <= SPRING_K_MEAN_TOLERANCE and ks.pvalue >= KS_P_MIN
                                   and abs(h_diff) <= HEIGHT_MEAN_TOLERANCE)
                 rows.append([exp.space, exp.reward, backend, len(mine), len(ref),
-                             mine.spring_k.mean(), ref.spring_k.mean(), k_diff,
-                             mine.spring_k.std(ddof=0), ref.spring_k.std(ddof=0),
+                             mine[_STIFFNESS].mean(), ref[_STIFFNESS].mean(), k_diff,
+                             mine[_STIFFNESS].std(ddof=0), ref[_STIFFNESS].std(ddof=0),
                              float(ks.statistic), float(ks.pvalue),
-                             mine.zeta.mean(), ref.zeta.mean(),
+                             mine[_DAMPING].mean(), ref[_DAMPING].mean(),
                              mine.height.mean(), ref.height.mean(), h_diff,
                              runs[runs.experiment_id == exp.id].wall_s.median(), ref_wall, equivalent])
     return pd.DataFrame(rows, columns=COLUMNS)

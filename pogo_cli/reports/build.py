@@ -31,6 +31,7 @@ from pogo_cli.learners import LEARNERS, learns_last_episode
 from pogo_cli.output import render_rows
 from pogo_cli.physics.command import JumpCommand
 from pogo_cli.physics.outcomes import UNITS
+from pogo_cli.physics.params import ROD_DESIGN, ROD_TARGETS
 from pogo_cli.reports import codesign, control, learners, pareto, tables
 from pogo_cli.reports.artifacts import FIGURE, TABLE, artifact, of_kind, unknown
 from pogo_cli.reports.artifacts import FIGURES as FIGURES
@@ -51,7 +52,10 @@ from pogo_cli.tasks.design.truth import truth_hash, truth_identity
 # FIGURES, TABLES, MissingData and figure_families are the registry's (reports.artifacts), kept here
 # for build's callers.
 SPACES = ("narrow", "broad")
-CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", "zeta-vs-episode")
+#: The rod's design keys (the spring constant, the damping ratio): the store's rod columns of the
+#: learned designs and episodes, and a controller task's fixed design.
+_STIFFNESS, _DAMPING = ROD_DESIGN
+CURVE_FIGURES = ("height-vs-episode", "reward-vs-episode", "spring-vs-episode", f"{_DAMPING}-vs-episode")
 #: The command that makes a co-design experiment.
 RUN_CODESIGN = "pogo run task=control codesign=alternating"
 #: The command that makes a controller experiment (and its ground truth).
@@ -247,7 +251,8 @@ class ReportData:
         judged = [e for e in loaded if e.optimum is not None]
         for exp in loaded:
             if exp.optimum is None:
-                design = f"model.spring_k={exp.task.model.spring_k:g} model.zeta={exp.task.model.zeta:g}"
+                values = _rod_design(exp.task.model)
+                design = " ".join(f"{target}={value:g}" for target, value in zip(ROD_TARGETS, values))
                 self.note(("no-trajectory-optimum", exp.experiment_id),
                           f"left out {exp.name}: no stored trajectory optimum of its task; run `pogo optimum "
                           f"task=control {design}` with its control overrides")
@@ -316,9 +321,9 @@ class ReportData:
             return pd.DataFrame()
         store = self._require_store("learning curves")
         episodes = store.episodes(reps.id.tolist(), columns="experiment_id, space, reward_name, "
-                                  "episode, spring_k, zeta, height, reward")
+                                  f"episode, {', '.join(ROD_DESIGN)}, height, reward")
         grouped = episodes.groupby(["experiment_id", "space", "reward_name", "episode"], sort=True)
-        stats = grouped[["spring_k", "zeta", "height", "reward"]].agg(["mean", lambda s: s.std(ddof=0)])
+        stats = grouped[[*ROD_DESIGN, "height", "reward"]].agg(["mean", lambda s: s.std(ddof=0)])
         stats.columns = [f"{col}_{'mean' if how == 'mean' else 'std'}" for col, how in stats.columns]
         return stats.reset_index()
 
@@ -612,10 +617,15 @@ class ReportData:
         return points
 
 
-def _simulate_mean_design(config: dict, spring_k: float, zeta: float):
+def _simulate_mean_design(config: dict, stiffness: float, damping: float):
     """The jump of a stored experiment's problem at one spring constant (N/m) and damping ratio."""
 
-    return stored_configs.design_problem(config).simulate_rod(spring_k, zeta)
+    return stored_configs.design_problem(config).simulate_rod(stiffness, damping)
+
+
+def _rod_design(model) -> tuple:
+    """A model's values of the rod's design keys (physics.params.ROD_DESIGN), as it holds them."""
+    return tuple(getattr(model, key) for key in ROD_DESIGN)
 
 
 def _config(experiment) -> dict:
@@ -746,11 +756,12 @@ def _draw_codesign_jump(data: ReportData) -> list[tuple[str, object]]:
     model, command = spec.parameters(design)
     f_model, f_command = fixed_spec.parameters(f_design)
     codesigned, paper = spec.simulate(design), fixed_spec.simulate(f_design)
+    (stiffness, _), (f_stiffness, _) = _rod_design(model), _rod_design(f_model)
     return [("codesign-jump", figures.codesign_jump(
         codesigned, paper,
-        f"co-designed: k {model.spring_k:.0f} N/m, pause {command.pause * 1e3:.0f} ms, strokes "
+        f"co-designed: k {stiffness:.0f} N/m, pause {command.pause * 1e3:.0f} ms, strokes "
         f"{command.stroke_down * 1e3:.1f}/{command.stroke_up * 1e3:.1f} mm ({best.height:.4f} m)",
-        f"paper's command: k {f_model.spring_k:.0f} N/m, pause {f_command.pause * 1e3:.0f} ms "
+        f"paper's command: k {f_stiffness:.0f} N/m, pause {f_command.pause * 1e3:.0f} ms "
         f"({fixed.height:.4f} m)"))]
 
 
@@ -761,7 +772,8 @@ def _control_groups(experiments) -> dict[str, list]:
     hashes: dict[str, str] = {}
     for exp in experiments:
         task = exp.task
-        stem = _slug(f"{task.settings.name}-k{task.model.spring_k:g}-zeta{task.model.zeta:g}-{task.settings.reward}")
+        stiffness, damping = _rod_design(task.model)
+        stem = _slug(f"{task.settings.name}-k{stiffness:g}-{_DAMPING}{damping:g}-{task.settings.reward}")
         if hashes.setdefault(stem, task.config_hash) != task.config_hash:
             stem = f"{stem}-{task.config_hash[:8]}"
         groups.setdefault(stem, []).append(exp)
@@ -784,7 +796,8 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
     for stem, case in _control_groups(data.controller_cases(name)).items():
         first = case[0]
         task = first.task
-        title = (f"control {task.settings.name}, k {task.model.spring_k:g} N/m, zeta {task.model.zeta:g}, "
+        stiffness, damping = _rod_design(task.model)
+        title = (f"control {task.settings.name}, k {stiffness:g} N/m, {_DAMPING} {damping:g}, "
                  f"reward {task.settings.reward}")
         stutter = task.stutter_rollout(first.command)
         listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
@@ -1170,7 +1183,7 @@ def _draw_height_vs_time(data: ReportData) -> list[tuple[str, object]]:
     for _, exp in data.representative.iterrows():
         rows = learned[learned.experiment_id == exp.id]
         label = f"{exp.space}, {figures.REWARD_LABELS.get(exp.reward, exp.reward).lower()}"
-        jumps[label] = _simulate_mean_design(exp.config, rows.spring_k.mean(), rows.zeta.mean())
+        jumps[label] = _simulate_mean_design(exp.config, rows[_STIFFNESS].mean(), rows[_DAMPING].mean())
     return [(name, figures.height_vs_time(jumps))]
 
 
@@ -1180,7 +1193,7 @@ _draw_design_space_broad = partial(_draw_design_space, "broad")
 _draw_height_vs_episode = partial(_draw_curves, "height-vs-episode")
 _draw_reward_vs_episode = partial(_draw_curves, "reward-vs-episode")
 _draw_spring_vs_episode = partial(_draw_curves, "spring-vs-episode")
-_draw_zeta_vs_episode = partial(_draw_curves, "zeta-vs-episode")
+_draw_damping_vs_episode = partial(_draw_curves, f"{_DAMPING}-vs-episode")
 _draw_learner_regret = partial(_draw_learners, "learner-regret")
 _draw_learner_ecdf = partial(_draw_learners, "learner-ecdf")
 _draw_control_learning_curves = partial(_draw_control, "control-learning-curves")

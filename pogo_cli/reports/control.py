@@ -28,6 +28,7 @@ from pogo_cli.config import stored_configs
 from pogo_cli.core.rewards import control_reward_unit
 from pogo_cli.errors import RuntimeFault
 from pogo_cli.physics.command import CommandParams
+from pogo_cli.physics.params import ROD_DESIGN
 from pogo_cli.tasks.control.task import ControlTask
 
 
@@ -114,7 +115,8 @@ def check_against_optimum(exp: ControllerExperiment) -> np.ndarray:
     return np.maximum(regret, 0.0)
 
 
-CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", "spring_k", "zeta", "seeds", "steps_per_seed",
+#: A controller task's fixed design sits in the rod's design columns (physics.params.ROD_DESIGN).
+CONTROLLERS_COLUMNS = ("experiment_id", "experiment", "learner", *ROD_DESIGN, "seeds", "steps_per_seed",
                        "final_height_mean", "final_height_std", "regret_mean", "regret_std", "regret_unit",
                        "relative_regret_median", "training_height_mean", "optimum_height",
                        "optimum_uncertainty", "seeds_at_optimum", "stutter_height", "s_per_seed")
@@ -146,7 +148,7 @@ def controllers_table(experiments: list[ControllerExperiment]) -> pd.DataFrame:
         relative = regret / exp.optimum.value if exp.optimum.value != 0 else np.full_like(regret, np.nan)
         # The exploring policy's last SMOOTHING_EPISODES training episodes, per seed, then averaged.
         training = exp.curves.groupby("run_id").max_height.apply(lambda h: h.iloc[-SMOOTHING_EPISODES:].mean())
-        rows.append((exp.experiment_id, exp.name, exp.agent, exp.task.model.spring_k, exp.task.model.zeta,
+        rows.append((exp.experiment_id, exp.name, exp.agent, *(getattr(exp.task.model, key) for key in ROD_DESIGN),
                      len(exp.seeds), exp.steps_per_seed, float(np.mean(exp.heights)), float(np.std(exp.heights)),
                      float(np.mean(regret)), float(np.std(regret)), return_unit(exp.task),
                      float(np.median(relative)),

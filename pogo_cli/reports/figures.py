@@ -12,11 +12,20 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from pogo_cli.physics.command import JumpCommand  # noqa: E402
+from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS  # noqa: E402
 from pogo_cli.physics.simulator import Jump  # noqa: E402
 from pogo_cli.reports import learners, pareto  # noqa: E402
 
 REWARD_LABELS = {"height": "Learn max height", "target": "Learn specified height"}
 _COMMAND_WINDOW_S = 0.16
+#: The rod's design keys (the spring constant, the damping ratio): the sweep's and the learned designs' columns.
+_STIFFNESS, _DAMPING = ROD_DESIGN
+#: Each rod design key as the paper's figures print it: its symbol in a title or legend, its axis label.
+#: Derived here from ROD_DESIGN (the physics owns the keys, the figures their display); the damping
+#: ratio's symbol is the LaTeX math of its key.
+_SYMBOL = {_STIFFNESS: "k", _DAMPING: rf"$\{_DAMPING}$"}
+_AXIS_LABEL = {_STIFFNESS: f"Spring constant ({ROD_DESIGN_UNITS[_STIFFNESS]})",
+               _DAMPING: f"Damping ratio {_SYMBOL[_DAMPING]}"}
 
 
 def _figure(width=6.4, height=4.0) -> tuple[Figure, plt.Axes]:
@@ -70,14 +79,19 @@ def impulse_decomposition(command: JumpCommand) -> Figure:
     return fig
 
 
+def _rod_design(jump: Jump) -> tuple[float, float]:
+    """The simulated design's spring constant (N/m) and damping ratio, as stored on the jump."""
+    return tuple(getattr(jump.design, key) for key in ROD_DESIGN)  # type: ignore[return-value]
+
+
 def stutter_jump(jump: Jump) -> Figure:
     """Paper Fig. 5, Example Stutter Jump: rod height (m) and actuator position (m) against time."""
     fig, ax = _figure()
     ax.plot(jump.t, jump.x, lw=1.5, label="Rod height $x$")
     ax.plot(jump.t, jump.x_a, lw=1.0, ls="--", label="Actuator position $x_a$")
     ax.axhline(0.0, color="k", lw=0.5)
-    d = jump.design
-    ax.set(title=f"Example Stutter Jump (k = {d.spring_k:g} N/m, $\\zeta$ = {d.zeta:g})",
+    k, z = _rod_design(jump)
+    ax.set(title=f"Example Stutter Jump ({_SYMBOL[_STIFFNESS]} = {k:g} N/m, {_SYMBOL[_DAMPING]} = {z:g})",
            xlabel="Time (s)", ylabel="Position (m)")
     ax.legend()
     ax.grid(alpha=0.3)
@@ -86,9 +100,9 @@ def stutter_jump(jump: Jump) -> Figure:
 
 def design_space(sweep: pd.DataFrame, learned: pd.DataFrame | None, space: str) -> Figure:
     """Paper Figs. 6-7: max height (m) over spring constant x damping ratio, learned designs overlaid."""
-    ks = np.unique(sweep.spring_k.to_numpy())
-    zs = np.unique(sweep.zeta.to_numpy())
-    heights = sweep.sort_values(["zeta", "spring_k"]).height.to_numpy().reshape(zs.size, ks.size)
+    ks = np.unique(sweep[_STIFFNESS].to_numpy())
+    zs = np.unique(sweep[_DAMPING].to_numpy())
+    heights = sweep.sort_values([_DAMPING, _STIFFNESS]).height.to_numpy().reshape(zs.size, ks.size)
     fig, ax = _figure(6.4, 4.8)
     # A uniform grid: an image (one raster) rather than 40,000 vector quads in the PDF.
     dk = (ks[-1] - ks[0]) / max(ks.size - 1, 1) / 2
@@ -98,20 +112,20 @@ def design_space(sweep: pd.DataFrame, learned: pd.DataFrame | None, space: str) 
     fig.colorbar(mesh, ax=ax, label="Max height (m)")
     if learned is not None and not learned.empty:
         for (reward,), group in learned.groupby(["reward_name"]):
-            ax.scatter(group.spring_k, group.zeta, s=14, edgecolor="w", linewidth=0.5, clip_on=False,
+            ax.scatter(group[_STIFFNESS], group[_DAMPING], s=14, edgecolor="w", linewidth=0.5, clip_on=False,
                        label=f"Learned: {REWARD_LABELS.get(reward, reward)} ({len(group)} seeds)")
         ax.legend(fontsize="small", loc="upper right")
     title = "Narrow" if space == "narrow" else "Broad" if space == "broad" else space
-    ax.set(title=f"Jumping Performance of {title} Design Space", xlabel="Spring constant (N/m)",
-           ylabel="Damping ratio $\\zeta$")
+    ax.set(title=f"Jumping Performance of {title} Design Space", xlabel=_AXIS_LABEL[_STIFFNESS],
+           ylabel=_AXIS_LABEL[_DAMPING])
     return fig
 
 
 CURVES = {
     "height": ("height", "Height (m)", "Height Reached During Training"),
     "reward": ("reward", "Reward", "Reward Received During Training"),
-    "spring": ("spring_k", "Spring constant (N/m)", "Spring Constant Selected During Training"),
-    "zeta": ("zeta", "Damping ratio $\\zeta$", "Damping Ratio Selected During Training"),
+    "spring": (_STIFFNESS, _AXIS_LABEL[_STIFFNESS], "Spring Constant Selected During Training"),
+    _DAMPING: (_DAMPING, _AXIS_LABEL[_DAMPING], "Damping Ratio Selected During Training"),
 }
 
 
@@ -145,9 +159,9 @@ def height_vs_time(jumps: dict[str, Jump]) -> Figure:
     """Paper Fig. 16, Height vs Time of Average Optimal Designs: one line per experiment."""
     fig, ax = _figure(6.4, 4.0 + 0.25 * len(jumps))
     for label, jump in jumps.items():
-        d = jump.design
+        k, z = _rod_design(jump)
         ax.plot(jump.t, jump.x, lw=1.3,
-                label=f"{label}: k = {d.spring_k:.4g} N/m, $\\zeta$ = {d.zeta:.3g}")
+                label=f"{label}: {_SYMBOL[_STIFFNESS]} = {k:.4g} N/m, {_SYMBOL[_DAMPING]} = {z:.3g}")
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set(title="Height vs Time of Average Optimal Designs", xlabel="Time (s)", ylabel="Height (m)")
     # Below the axes: the curves fill the whole plot area.

@@ -5,7 +5,7 @@ and the learned designs' heights (m) of the original code's 100-seed runs
 (the paper prints no heights; these come from the authors' run logs, docs/study.md).
 """
 
-# (space, reward) -> (k mean, k std, zeta mean, zeta std, height mean, height std)
+# (space, reward) -> (spring constant mean, std, damping ratio mean, std, height mean, std)
 LEARNED_PARAMS = {
     ("narrow", "height"): (3.62e3, 3.82e1, 3.37e-4, 2.11e-3, 0.11645, 0.00082),
     ("narrow", "target"): (7.74e3, 1.24e3, 4.55e-3, 6.49e-3, 0.09972, 0.00172),

@@ -7,8 +7,11 @@ import json
 import pandas as pd
 
 from pogo_cli.physics.command import CommandParams
-from pogo_cli.physics.params import ModelParams
+from pogo_cli.physics.params import ROD_DESIGN, ModelParams
 from pogo_cli.reports.published import LEARNED_PARAMS, TABLE_I
+
+#: The learned designs' rod columns (the spring constant in N/m, the damping ratio).
+_STIFFNESS, _DAMPING = ROD_DESIGN
 
 LEARNED_COLUMNS = [
     "experiment", "space", "reward", "seeds",
@@ -33,8 +36,8 @@ def learned_params(learned: pd.DataFrame, paper_cases: dict | None = None) -> pd
         case = (paper_cases or {}).get(int(_))
         paper = LEARNED_PARAMS.get(case, (None,) * 6)
         rows.append([name, space, reward, len(g),
-                     g.spring_k.mean(), g.spring_k.std(ddof=0), paper[0], paper[1],
-                     g.zeta.mean(), g.zeta.std(ddof=0), paper[2], paper[3],
+                     g[_STIFFNESS].mean(), g[_STIFFNESS].std(ddof=0), paper[0], paper[1],
+                     g[_DAMPING].mean(), g[_DAMPING].std(ddof=0), paper[2], paper[3],
                      g.height.mean(), g.height.std(ddof=0), paper[4], paper[5]])
     return pd.DataFrame(rows, columns=LEARNED_COLUMNS)
 
