@@ -34,7 +34,7 @@ def test_a_variable_can_be_added_and_bounds_changed_from_the_command_line():
     spec = build_run_spec(["space.spring_k.high=9000", "+space.pause={target:command.pause,low:0.05,"
                            "high:0.2,unit:s}"])
     assert spec.space.names == ("spring_k", "zeta", "pause")
-    assert spec.space.spring_k.high == 9000.0
+    assert spec.space.variable("model.spring_k").high == 9000.0
     assert tuple(spec.space.to_design([1.0, -1.0, 0.0])) == pytest.approx((9000.0, 0.0, 0.125))
 
 

@@ -23,3 +23,4 @@ control:
   reward: step_height
   height_scale: 0.1
   observe_design: false
+  n_envs: 1

@@ -11,4 +11,5 @@ landings: null               # the episode runs the whole horizon
 reward: max_height           # max_height | efficiency | apex (at the end) | step_height (every period; old name: height)
 height_scale: 0.1            # m, the observation's unit of rod height
 observe_design: false
+n_envs: 1                    # episodes a training steps at once (one kernel call); SB3's n_steps is per env
 model: {}                    # model keys the control task sets over model's (none: the paper's model)

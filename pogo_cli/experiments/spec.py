@@ -72,6 +72,9 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
         identity.pop("task", None)
         identity.pop("control", None)
     control = identity.get("control")
+    if isinstance(control, dict) and control.get("n_envs") == 1:
+        # One env is what every experiment stored before the key existed ran: their hashes stay.
+        control.pop("n_envs")
     if isinstance(control, dict) and isinstance(control.get("reward"), str):
         control["reward"] = identity_spelling(control["reward"])  # the spelling stored hashes used
     if not is_codesign(identity):

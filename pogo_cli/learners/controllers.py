@@ -105,7 +105,7 @@ def _recorder_class():
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
-                if "episode_return" in info:
+                if "episode_return" in info and not self.log.full:
                     self.log.add(info)
             return not self.log.full
 
@@ -145,16 +145,24 @@ def train_seed(spec, seed: int) -> SeedResult:
     import torch
 
     from pogo_cli.tasks.control.env import ControlEnv
+    from pogo_cli.tasks.control.vec_env import ControlVecEnv
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     task = spec.task
-    env = ControlEnv(task, training=True, design_bounds=_design_bounds(task))
+    n_envs = task.settings.n_envs
+    # One env: SB3 wraps it (DummyVecEnv), as every stored experiment of one env trained. More:
+    # one kernel call steps them all; SB3's n_steps and train_freq then count per env.
+    env = (ControlEnv(task, training=True, design_bounds=_design_bounds(task)) if n_envs == 1
+           else ControlVecEnv(task, n_envs, training=True, design_bounds=_design_bounds(task)))
     total_steps = spec.episodes * task.steps
     model = build_controller(spec.agent, env, seed, total_steps)
     log = ControlEpisodeLog(spec.episodes)
     with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):
-        model.learn(total_timesteps=total_steps, callback=_recorder_class()(log))
+        # The recorder stops learn at the budget's last episode. With n envs the others' episodes
+        # then in flight (at most n - 1, and any that end in that same step) are not recorded:
+        # the limit only makes room for them.
+        model.learn(total_timesteps=total_steps + (n_envs - 1) * task.steps, callback=_recorder_class()(log))
     if not log.full:
         raise RuntimeError(f"seed {seed}: {log.n} of {spec.episodes} episodes in {total_steps} steps")
     rollout = evaluation_rollout(model, task)

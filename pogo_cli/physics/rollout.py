@@ -391,6 +391,21 @@ def rollout_batch_serial(params, commands, actuator_start, out_returns, out_rows
     _rollout_rows(np.zeros(1, np.int64), params, commands, actuator_start, out_returns, out_rows)
 
 
+@jit.kernel(cache=True)
+def advance_envs(states, params, segs, commands, windows, rows, rewards):
+    """:func:`advance_period` of many episodes in one call, env i by its own row of each array:
+    ``states`` (n, STATE_SIZE), ``params`` (n, PARAMS_SIZE; envs may simulate other designs),
+    ``segs`` (n, 4, m) segment buffers, ``commands`` (n,) m/s^2, ``windows`` (n, 2, spp + 1),
+    ``rows`` (n, outcomes) written where an episode ended, ``rewards`` (n,) the periods'
+    rewards. An env whose episode has ended (``state[DONE]``) is left as it is, reward 0. Each
+    env's bits are those of advance_period on it alone (one env at a time, in index order)."""
+    for i in range(states.shape[0]):
+        if states[i, DONE] != 0.0:
+            rewards[i] = 0.0
+            continue
+        rewards[i] = advance_period(states[i], params[i], segs[i], commands[i], windows[i], rows[i])
+
+
 def outcome_values(state: np.ndarray, params: np.ndarray) -> np.ndarray:
     """The outcomes so far of the episode in ``state``, as a new row (physics.outcomes' order)."""
     row = np.empty(len(NAMES))

@@ -30,6 +30,10 @@ class ControlConfig(Section):
     reward: Literal["max_height", "step_height", "efficiency", "apex"]  # core.rewards.CONTROL_REWARDS
     height_scale: Real = Field(gt=0.0, le=100.0)        # m, the observation's unit of rod height
     observe_design: bool                                 # append the design's normalised variables
+    # Episodes a training steps at once, one kernel call for all (tasks.control.vec_env): how a
+    # seed trains, not what it solves, so no ground truth depends on it; part of an experiment's
+    # identity above 1 only (experiments stored before it ran one env and keep their hashes).
+    n_envs: Int = Field(ge=1, le=4096)
     # Model keys (ModelConfig's names and units) that only the control task applies over
     # ``model`` (co-design too, which builds on it): a preset's physics (control=crawlab's
     # g, A, V, linear spring) never reaches the design task. Left out of every dump, hence
@@ -43,7 +47,9 @@ class ControlConfig(Section):
     @classmethod
     def _stored_without_model(cls, values: Any) -> Any:
         if isinstance(values, Mapping) and "model" not in values:
-            return {**values, "model": {}}
+            values = {**values, "model": {}}
+        if isinstance(values, Mapping) and "n_envs" not in values:
+            values = {**values, "n_envs": 1}  # stored before 0.10: one env
         return values
 
     @field_validator("reward", mode="before")

@@ -52,6 +52,7 @@ class ControlSettings:
     reward: str
     height_scale: float
     observe_design: bool
+    n_envs: int = 1  # episodes stepped at once in training (ControlVecEnv); not in the task's identity
 
     @classmethod
     def from_config(cls, control) -> "ControlSettings":
@@ -138,7 +139,9 @@ class ControlTask:
         check_settings(model, settings)
         dump = cfg.model_dump(mode="json")  # control.model is never dumped: the identity is 0.8.0's
         # The reward's identity spelling (core.rewards.IDENTITY_SPELLING): stored optima keep their hashes.
-        control = {**dump["control"], "reward": identity_spelling(dump["control"]["reward"])}
+        # n_envs is how a training runs, not the task: no identity of the task holds it.
+        control = {**{k: v for k, v in dump["control"].items() if k != "n_envs"},
+                   "reward": identity_spelling(dump["control"]["reward"])}
         identity = {"model": {**effective.model_dump(mode="json"), **dict(zip(ROD_DESIGN, model.rod_design()))},
                     "control": control}
         return cls(model, settings, identity)
