@@ -19,8 +19,11 @@ ASSET = Path(__file__).parent / "assets" / "pogo-0.6.0.db"
 
 
 def test_the_shipped_control_preset_is_what_the_migration_writes():
-    # conf/control/pogo.yaml may change later; the frozen copy is what 0.7 shipped.
-    assert build_run_spec([]).config["control"] == CONTROL_BEFORE_0_7
+    # conf/control/pogo.yaml may change later; the frozen copy is what 0.7 shipped. n_envs came in
+    # 0.10, and a stored section without it reads as one env, the preset's value.
+    shipped = dict(build_run_spec([]).config["control"])
+    assert shipped.pop("n_envs") == 1
+    assert shipped == CONTROL_BEFORE_0_7
 
 
 def test_a_design_experiments_hash_leaves_the_task_and_control_out():

@@ -13,10 +13,32 @@ EPISODES = 400  # with the fused TD3 backend a seed takes over a second: a kill 
 ARGS = ["run", "seeds.count=3", f"episodes={EPISODES}", "n_jobs=1", "--quiet"]
 
 
+#: pogo's entry point with every thread's stack dumped on SIGUSR1 (faulthandler), so that a run
+#: that does not exit after its Ctrl-C shows where it waits (:func:`_communicate`).
+_DUMPING = ("import faulthandler, runpy, signal, sys; faulthandler.register(signal.SIGUSR1, all_threads=True); "
+            "sys.argv[0] = 'pogo'; runpy.run_module('pogo_cli.cli.main', run_name='__main__')")
+
+
 def _pogo(db, *args):
-    return subprocess.Popen([sys.executable, "-m", "pogo_cli.cli.main", *args, "--db", str(db)],
+    return subprocess.Popen([sys.executable, "-c", _DUMPING, *args, "--db", str(db)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
+
+
+def _communicate(proc, timeout):
+    """proc.communicate, but a run still going after ``timeout`` s fails the test with the stacks of
+    its threads (and the processes of its group), then is killed."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        group = subprocess.run(["ps", "-o", "pid,ppid,stat,etime,args", "-g", str(proc.pid)],
+                               capture_output=True, text=True).stdout
+        os.kill(proc.pid, signal.SIGUSR1)
+        time.sleep(2)
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        pytest.fail(f"pogo had not exited {timeout} s later; its process group:\n{group}\nits stderr, with the "
+                    f"stacks of its threads:\n{err[-20000:]}")
 
 
 def _stored_runs(db):
@@ -61,7 +83,7 @@ def test_sigkill_mid_run_loses_nothing_and_rerun_resumes(tmp_path):
     seeds = _check_complete_runs(db)
     assert 1 <= len(seeds) < 3
     rerun = _pogo(db, *ARGS)
-    out, err = rerun.communicate(timeout=300)
+    out, err = _communicate(rerun, 300)
     assert rerun.returncode == 0, err
     assert sorted(_check_complete_runs(db)) == [163, 1042, 7671]
     assert out.splitlines()[1].split()[:2] == ["narrow-height-td3", "3"]
@@ -85,7 +107,7 @@ def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name, n_jobs):
         os.killpg(proc.pid, sig)  # as a terminal's Ctrl-C: the parent and its workers
     else:
         proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
+    out, err = _communicate(proc, 60)
     deadline = time.monotonic() + 20
     while _group_alive(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -105,7 +127,7 @@ def test_ctrl_c_as_the_run_finishes_prints_one_line_and_one_exit_code(tmp_path):
     args = ["run", "seeds.count=2", "episodes=5", "n_jobs=2", "--quiet"]
     start = time.monotonic()
     first = _pogo(tmp_path / "timing.db", *args)
-    first.communicate(timeout=120)
+    _communicate(first, 120)
     total = time.monotonic() - start
     outcomes = set()
     for i, fraction in enumerate((0.7, 0.8, 0.85, 0.9, 0.95, 1.0)):
@@ -113,7 +135,7 @@ def test_ctrl_c_as_the_run_finishes_prints_one_line_and_one_exit_code(tmp_path):
         proc = _pogo(db, *args)
         time.sleep(total * fraction)
         os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        out, err = _communicate(proc, 60)
         assert "Traceback" not in err and "Exception ignored" not in err, err
         if proc.returncode == 0:
             assert err == "" and out.splitlines()[1].startswith("narrow-height-td3"), (out, err)

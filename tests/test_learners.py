@@ -57,7 +57,7 @@ def test_each_learner_spends_exactly_its_budget_and_is_reproducible_per_seed(age
     spec = _spec(agent)
     first, again, other = train_seed(spec, 11), train_seed(spec, 11), train_seed(spec, 12)
     assert first.episodes == BUDGET and first.design.shape == (BUDGET, 2)
-    for name in ("design", "spring_k", "zeta", "height", "reward", "sums"):
+    for name in ("design", "height", "reward", "sums"):
         np.testing.assert_array_equal(getattr(first, name), getattr(again, name), err_msg=name)
     np.testing.assert_array_equal(first.recommendation.design, again.recommendation.design)
     assert not np.array_equal(first.design, other.design)

@@ -87,10 +87,10 @@ def test_a_seed_is_reproducible_and_nsga2_evolves_its_population():
     spec = build_run_spec(["reward=height-energy", "agent=nsga2", "agent.population_size=8", "seeds.count=1",
                            "episodes=40"])
     a, b = train_seed(spec, 7), train_seed(spec, 7)
-    np.testing.assert_array_equal(a.design_matrix(), b.design_matrix())
+    np.testing.assert_array_equal(a.design, b.design)
     assert dict(a.objectives).keys() == {"height", "energy"}
     other = train_seed(spec, 8)
-    assert not np.array_equal(a.design_matrix(), other.design_matrix())
+    assert not np.array_equal(a.design, other.design)
     # Generation 1 (trials 0-7) is random; later generations are children of the best.
     first, later = a.objectives[0][1][:8], a.objectives[0][1][8:]
     assert later.max() >= first.max()

@@ -180,7 +180,7 @@ def test_fused_td3_follows_sb3s_td3_with_bootstrapped_targets():
 def test_a_fused_seed_is_deterministic_and_leaves_denormals_as_they_were():
     spec = build_run_spec(["episodes=130", "agent.backend=fused"])
     first, second = train_seed(spec, 1042), train_seed(spec, 1042)
-    assert np.array_equal(first.design_matrix(), second.design_matrix())
+    assert np.array_equal(first.design, second.design)
     assert np.array_equal(first.outcomes, second.outcomes)
     assert np.array_equal(first.recommendation.design, second.recommendation.design)
     tiny = torch.tensor([1e-39])

@@ -1,6 +1,7 @@
 # stable-baselines3 PPO, a step-level controller (task=control only); SB3 2.x's defaults written
 # out, but for n_steps: 1000 env steps per rollout (10 episodes of control=pogo).
 name: ppo
+backend: sb3                 # sb3 | jax (compiled with the env, seeds vmapped in one process)
 learning_rate: 0.0003
 n_steps: 1000
 batch_size: 100

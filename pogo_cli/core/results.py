@@ -19,6 +19,9 @@ class Recommendation:
     height: float
     reward: float
     outcomes: dict[str, float] | None = None  # every outcome of the design (physics.outcomes.UNITS)
+    #: The same outcomes as another physics backend simulated them (agent.backend=jax: the JAX
+    #: mirror's figures of the rollout the numba core judged), stored as kind ``backend_outcome``.
+    backend_outcomes: dict[str, float] | None = None
 
     def stored_values(self, result: "SeedResult") -> list[tuple[str, str, float]]:
         """(kind, name, value) rows of recommendation_values: its variables (named as
@@ -26,6 +29,7 @@ class Recommendation:
         rows = [("variable", name, float(v)) for name, v in zip(result.variables, self.design)]
         outcomes = self.outcomes if self.outcomes is not None else {"max_height": self.height}
         rows += [("outcome", name, float(v)) for name, v in outcomes.items()]
+        rows += [("backend_outcome", name, float(v)) for name, v in (self.backend_outcomes or {}).items()]
         rows.append(("objective", "reward", float(self.reward)))
         return rows
 

@@ -48,7 +48,7 @@ LEARNERS: dict[str, Learner] = {learner.name: learner for learner in (
             tasks=("design", "control")),
     # Controllers only: trained on ControlEnv; what they learned is their policy's rollout.
     Learner("sac", "pogo_cli.learners.controllers", "rollout", backends=("sb3",), tasks=("control",)),
-    Learner("ppo", "pogo_cli.learners.controllers", "rollout", tasks=("control",)),
+    Learner("ppo", "pogo_cli.learners.controllers", "rollout", backends=("sb3", "jax"), tasks=("control",)),
     # Samplers; those marked multi_objective also take several objectives, and what they
     # learn is then their front.
     *(Learner(name, "pogo_cli.learners.samplers", "recommendation", multi_objective=several)

@@ -87,6 +87,9 @@ class PPOConfig(Section):
     """stable-baselines3 PPO, a step-level controller (task=control); every setting explicit."""
 
     name: Literal["ppo"]
+    # SB3's PPO ("sb3", the reference: what every PPO experiment before the key ran) or the same
+    # algorithm compiled with the env in JAX and vmapped over seeds (pogo_cli.learners.jax_ppo).
+    backend: Literal["sb3", "jax"]
     learning_rate: Real = Field(gt=0.0, le=1.0)
     n_steps: Int = Field(ge=2, le=1_000_000)
     batch_size: Int = Field(ge=2, le=1_000_000)

@@ -139,8 +139,29 @@ def _design_bounds(task):
     return tuple((value, value) for value in task.model.rod_design())
 
 
+def seed_batches(spec, seeds) -> list[tuple[int, ...]]:
+    """How ``seeds`` train: one batch of all of them vmapped in one process with agent.backend=jax
+    (pogo_cli.learners.jax_control), else one seed a job."""
+    seeds = tuple(int(s) for s in seeds)
+    if getattr(spec.agent, "backend", None) == "jax":
+        return [seeds] if seeds else []
+    return [(seed,) for seed in seeds]
+
+
+def train_seeds(spec, seeds) -> list[SeedResult]:
+    """Train a batch of :func:`seed_batches`; SeedResults in the order of ``seeds``."""
+    if getattr(spec.agent, "backend", None) == "jax":
+        # JAX only in the worker that trains (its import and compiles cost seconds).
+        from pogo_cli.learners import jax_control
+
+        return jax_control.train_seeds(spec, seeds)
+    return [train_seed(spec, seed) for seed in seeds]
+
+
 def train_seed(spec, seed: int) -> SeedResult:
     """Train one controller for ``spec.episodes`` episodes on the spec's control task; one torch thread."""
+    if getattr(spec.agent, "backend", None) == "jax":
+        return train_seeds(spec, [seed])[0]
     # torch and the env (gymnasium) only when a seed trains, in the worker (see build_controller).
     import torch
 
@@ -166,16 +187,25 @@ def train_seed(spec, seed: int) -> SeedResult:
     if not log.full:
         raise RuntimeError(f"seed {seed}: {log.n} of {spec.episodes} episodes in {total_steps} steps")
     rollout = evaluation_rollout(model, task)
+    return seed_result(seed, task, log, rollout, time.perf_counter() - t0)
+
+
+def seed_result(seed: int, task, log: ControlEpisodeLog, rollout, wall_s: float,
+                backend_outcomes: dict[str, float] | None = None) -> SeedResult:
+    """A trained controller's SeedResult: its episodes (``log``) on the task's one design, and
+    its evaluation ``rollout`` (a control.task.Rollout, the numba core's) as the recommendation;
+    ``backend_outcomes``: that rollout's outcomes as another backend simulated it (stored beside)."""
     design = np.array(task.model.rod_design())  # the control task's one design: the rod's
-    n = spec.episodes
+    n = log.budget
     outcomes = rollout.outcomes
-    recommendation = Recommendation(design, outcomes["max_height"], rollout.episode_return, outcomes)
+    recommendation = Recommendation(design, outcomes["max_height"], rollout.episode_return, outcomes,
+                                    backend_outcomes=backend_outcomes)
     series = tuple(("sample", name, np.asarray(getattr(rollout, name), dtype=float)) for name in SAMPLE_SERIES)
     series += (("period", "command", rollout.commands.astype(float)), ("period", "reward", rollout.rewards))
     return SeedResult(seed, ROD_DESIGN, np.tile(design, (n, 1)),
                       log.outcomes[:, OUTCOME_NAMES.index("max_height")].copy(),
                       log.returns, log.outcomes[:, [OUTCOME_NAMES.index(s) for s in
                                                     ("sum_x", "sum_xdot", "sum_xa", "sum_xadot")]].copy(),
-                      log.started_at, datetime.now(timezone.utc), time.perf_counter() - t0,
+                      log.started_at, datetime.now(timezone.utc), wall_s,
                       recommendation=recommendation, outcomes=log.outcomes,
                       extra_values=(("episode", "steps", log.steps),), rollout=series)

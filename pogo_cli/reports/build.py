@@ -44,6 +44,7 @@ from pogo_cli.reports.control import BeatenOptimum, controllers_table, load_cont
 from pogo_cli.reports.learners import LearnerExperiment, SeedTrace, learners_table
 from pogo_cli.reports.pareto import ParetoExperiment, ParetoSeed, pareto_table
 from pogo_cli.tasks import task_kind
+from pogo_cli.tasks.control.config import ControlConfig
 from pogo_cli.tasks.control.task import ControlTask
 from pogo_cli.tasks.design import truth as design_truth
 from pogo_cli.tasks.design.problem import DesignProblem
@@ -572,8 +573,12 @@ class ReportData:
         config: its model and control presets with the keys that differ, checked to compose exactly
         that task (None where no such command is found)."""
         try:
+            # Keys the stored section lacks (added since it was stored) as this release reads them.
+            stored = config["control"]
+            read = ControlConfig.model_validate(stored).model_dump(mode="json")
+            control = {**{k: v for k, v in read.items() if k not in stored}, **stored}
             overrides = ["task=control", *self._preset_overrides("model", config["model"]),
-                         *self._preset_overrides("control", config["control"])]
+                         *self._preset_overrides("control", control)]
             if ControlTask.from_config(load(overrides)).config_hash == task.config_hash:
                 return shlex.join(["pogo", "optimum", *overrides, "--refresh"])
         except (UsageError, KeyError, TypeError, ValueError):

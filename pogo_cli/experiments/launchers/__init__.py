@@ -22,6 +22,24 @@ def train_seed(spec, seed: int):
     return trainer(spec.kind).train_seed(spec, seed)
 
 
+def seed_batches(spec, seeds: Iterable[int]) -> list[tuple[int, ...]]:
+    """The jobs ``seeds`` train in: a trainer that trains many seeds in one process (PPO on JAX,
+    vmapped) says how it groups them (``seed_batches``); otherwise one seed a job."""
+    grouping = getattr(trainer(spec.kind), "seed_batches", None)
+    seeds = list(seeds)
+    return grouping(spec, seeds) if grouping is not None else [(seed,) for seed in seeds]
+
+
+def train_batch(spec, seeds) -> list:
+    """Train one job of :func:`seed_batches` on this process; SeedResults in the order of ``seeds``.
+    Each is stored on its own by the parent, so a batch resumes seed by seed."""
+    module = trainer(spec.kind)
+    batch = getattr(module, "train_seeds", None)
+    if batch is not None:
+        return batch(spec, seeds)
+    return [module.train_seed(spec, seed) for seed in seeds]
+
+
 def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     """Train ``seeds`` of ``spec`` with its launcher; yields SeedResult / SeedFailure as they finish."""
     return importlib.import_module(LAUNCHERS[spec.launcher.name]).run_seeds(spec, seeds)

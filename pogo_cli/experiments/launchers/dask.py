@@ -19,12 +19,18 @@ from distributed.scheduler import KilledWorker
 
 from pogo_cli.core.results import SeedFailure
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.launchers import seed_batches, train_batch, train_seed
 
 
 def train_on_worker(spec, seed: int):
     """The task: one seed, trained on a Dask worker (torch with one thread, like a loky worker)."""
     return train_seed(spec, seed)
+
+
+def train_batch_on_worker(spec, seeds: tuple[int, ...]):
+    """The task of a batch of seeds that train together in one process (PPO on JAX): their
+    SeedResults, in order."""
+    return train_batch(spec, seeds)
 
 
 def connect(address: str, timeout_s: float):
@@ -83,19 +89,24 @@ def run_seeds(spec, seeds: Iterable[int], task: Callable = train_on_worker) -> I
     client = connect(spec.launcher.address, spec.launcher.connect_timeout_s)
     futures = {}
     try:
-        for seed in seeds:
-            key = f"pogo-{spec.config_hash[:16]}-seed-{seed}"
-            futures[client.submit(task, spec, seed, key=key, pure=False)] = seed
+        for batch in seed_batches(spec, seeds):
+            if len(batch) == 1:
+                key = f"pogo-{spec.config_hash[:16]}-seed-{batch[0]}"
+                futures[client.submit(task, spec, batch[0], key=key, pure=False)] = batch
+            else:
+                key = f"pogo-{spec.config_hash[:16]}-seeds-{'-'.join(map(str, batch))}"
+                futures[client.submit(train_batch_on_worker, spec, batch, key=key, pure=False)] = batch
         for future in as_completed(list(futures), loop=client.loop):
-            seed = futures[future]
+            batch = futures[future]
             try:
                 result = future.result()
             except KilledWorker as exc:
-                yield SeedFailure(seed, f"KilledWorker: its task killed the workers that ran it ({exc})")
+                for seed in batch:
+                    yield SeedFailure(seed, f"KilledWorker: its task killed the workers that ran it ({exc})")
                 continue
             finally:
                 future.release()
-            yield result
+            yield from (result if len(batch) > 1 else [result])
     finally:
         # Interrupted or failed: nothing left running on the cluster for us.
         pending = [f for f in futures if not f.done()]

@@ -8,16 +8,16 @@ import sys
 import warnings
 from typing import Iterable, Iterator
 
-from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.launchers import seed_batches, train_batch
 
 
-def train_in_worker(spec, seed, parent_pid):
+def train_in_worker(spec, seeds, parent_pid):
     if os.getpid() != parent_pid:
         # Ctrl-C reaches the whole process group; only the parent acts on it
         # (it reports what is stored and joblib then stops the workers).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # train_seed imports the trainer (torch) here, in the worker: the parent never loads it.
-    return train_seed(spec, seed)
+    # The trainer (torch, or JAX) is imported here, in the worker: the parent never loads it.
+    return train_batch(spec, seeds)
 
 
 def _spawn_workers_deaf_to_sigint() -> None:
@@ -72,9 +72,21 @@ def run_seeds(spec, seeds: Iterable[int]) -> Iterator:
     # the seeds still running; pogo's one line already says what is stored and how to resume.
     warnings.filterwarnings("ignore", message=r"\d+ tasks which were still being processed by the workers "
                             r"have been cancelled", category=UserWarning)
-    n_jobs = min(spec.n_jobs, len(seeds))
+    batches = seed_batches(spec, seeds)
+    n_jobs = min(spec.n_jobs, len(batches))
     parallel = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
-    return parallel(delayed(train_in_worker)(spec, seed, os.getpid()) for seed in seeds)
+    jobs = parallel(delayed(train_in_worker)(spec, batch, os.getpid()) for batch in batches)
+    return _each_seed(jobs)
+
+
+def _each_seed(jobs) -> Iterator:
+    """The SeedResults of each job as it finishes, one by one (the parent stores each on its own);
+    closing this closes joblib's generator at once, which cancels the jobs still running."""
+    try:
+        for results in jobs:
+            yield from results
+    finally:
+        jobs.close()
 
 
 def shutdown_workers() -> None:

@@ -1,0 +1,147 @@
+"""PPO on the control task in JAX (agent=ppo agent.backend=jax): many seeds in one process.
+
+The seeds of one call are vmapped together (pogo_cli.learners.jax_ppo over
+pogo_cli.tasks.control.jax_env), one jitted update for all of them at a time. Each seed
+stops as SB3's PPO does: at its budget's last finished episode (``episodes``), with the
+policy that collected that rollout (the rollout's partial update is never made); seeds that
+are done keep computing in the batch until the last one is, and what they compute then is
+thrown away. Every finished episode is recorded in the order the envs finished it.
+
+What is judged is the numba core's simulation: the final policy runs deterministically from
+the evaluation start in the JAX env, its commands are replayed by ``ControlTask.rollout``,
+and that rollout is the seed's recommendation; the JAX figures of the same rollout are
+stored beside it (kind ``backend_outcome``), and the seed fails if they disagree by more than
+the agreement of the two physics (1e-9, tests/test_jax_physics.py).
+
+JAX is imported only when a seed trains, in the worker (its import and first compile cost
+seconds); the worker never touches the database.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pogo_cli.learners.controllers import ControlEpisodeLog, seed_result
+from pogo_cli.physics.outcomes import NAMES
+from pogo_cli.resources import cache_dir
+
+#: How far the JAX and numba figures of the evaluation rollout may differ: max height and energy
+#: absolute (m, J), the others relative (tests/test_jax_physics.py shows far less).
+AGREEMENT = 1e-9
+
+
+def train_seed(spec, seed: int):
+    """One seed (a batch of one): see :func:`train_seeds`."""
+    return train_seeds(spec, [seed])[0]
+
+
+def train_seeds(spec, seeds) -> list:
+    """Train PPO for ``spec.episodes`` episodes on each of ``seeds``, vmapped in this process;
+    SeedResults in the order of ``seeds``."""
+    # JAX (with its compiler) only when seeds train, in the worker: the parent never loads it.
+    import jax
+    import jax.numpy as jnp
+
+    # The JAX modules import jax at their import: in the worker only, as above.
+    from pogo_cli.learners import jax_ppo
+    from pogo_cli.tasks.control.jax_env import ControlJaxEnv
+
+    _use_compilation_cache(jax)
+    t0 = time.perf_counter()
+    task = spec.task
+    wanted = [int(s) for s in seeds]
+    # XLA compiles a batch of one lane otherwise than a wider one (it drops the size-1 axis), and
+    # the lane's bits then differ; every width from two on gives each lane the same bits
+    # (tests/test_jax_ppo.py). A seed alone gets a twin lane, so it trains as in any batch and
+    # resumes to the same result.
+    seeds = wanted * 2 if len(wanted) == 1 else wanted
+    design_obs = np.zeros(2, np.float32) if task.settings.observe_design else None
+    env = ControlJaxEnv(task, training=True, design_obs=design_obs)
+    hyper = jax_ppo.PPOHyper.from_config(spec.agent, task.settings.n_envs)
+    init, update, network = jax_ppo.make(env, hyper)
+    runner = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(seed) for seed in seeds]))
+    step = jax.jit(jax.vmap(update))
+    logs = [ControlEpisodeLog(spec.episodes) for _ in seeds]
+    final = [None] * len(seeds)
+    while not all(log.full for log in logs):
+        before = runner.params
+        runner, (done, episode) = step(runner)
+        done = np.asarray(done)  # (seeds, n_steps, n_envs)
+        outcomes = np.asarray(episode.outcomes)
+        returns = np.asarray(episode.episode_return)
+        lengths = np.asarray(episode.steps)
+        for s, log in enumerate(logs):
+            if log.full:
+                continue
+            # Step by step, env by env: the order a VecEnv's infos report finished episodes in.
+            for t, e in np.argwhere(done[s]):
+                log.add({"outcomes": dict(zip(NAMES, outcomes[s, t, e].tolist())),
+                         "episode_return": float(returns[s, t, e]), "episode_steps": int(lengths[s, t, e])})
+                if log.full:
+                    final[s] = jax.tree_util.tree_map(lambda x, s=s: x[s], before)
+                    break
+    evaluate = jax.jit(_evaluation(task, network))
+    results = []
+    for seed, log, params in zip(seeds, logs, final):
+        commands, n_steps, jax_outcomes, jax_return = (np.asarray(x) for x in evaluate(params))
+        rollout = task.rollout(commands[:int(n_steps)])
+        mirror = dict(zip(NAMES, jax_outcomes.tolist()))
+        _check_agreement(seed, rollout, mirror, float(jax_return))
+        results.append(seed_result(seed, task, log, rollout, time.perf_counter() - t0, backend_outcomes=mirror))
+    return results[:len(wanted)]
+
+
+def _use_compilation_cache(jax) -> None:
+    """Keep XLA's compiled programs in pogo's cache folder (resources.cache_dir()/jax): the env
+    and the update take tens of seconds to compile, and a later process of the same shapes then
+    loads them instead. POGO_CACHE_DIR= (empty) turns it off, as for every cache of pogo."""
+    folder = cache_dir()
+    if folder is None or jax.config.jax_compilation_cache_dir:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(folder / "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def _evaluation(task, network):
+    """params -> (commands m/s^2 (steps,), the episode's length, its JAX outcomes, its JAX return): the
+    policy's mean action from the evaluation start, as SB3's predict(deterministic=True)."""
+    # JAX only in the worker, as train_seeds.
+    import jax
+    import jax.numpy as jnp
+
+    # The JAX modules import jax at their import: in the worker only, as above.
+    from pogo_cli.learners.jax_ppo import deterministic_actions
+    from pogo_cli.physics import jax_rollout as physics
+    from pogo_cli.tasks.control.jax_env import ControlJaxEnv
+
+    design_obs = np.zeros(2, np.float32) if task.settings.observe_design else None
+    env = ControlJaxEnv(task, training=False, design_obs=design_obs)
+
+    def run(params):
+        state = physics.reset(env.params, task.settings.actuator_start, env.steps)
+
+        def period(state, _):
+            action = deterministic_actions(network, params, env.observation(state))
+            command = jnp.clip(action[0].astype(jnp.float64), -1.0, 1.0) * task.accel_max
+            was_done = state.done
+            state, _, _ = physics.step(state, env.params, command)
+            return state, (command, ~was_done)
+
+        state, (commands, live) = jax.lax.scan(period, state, None, length=env.steps)
+        return commands, live.sum(), physics.outcomes(state, env.params), state.episode_return
+
+    return run
+
+
+def _check_agreement(seed: int, rollout, mirror: dict[str, float], mirror_return: float) -> None:
+    reference = rollout.outcomes
+    for name, value in reference.items():
+        scale = 1.0 if name in ("max_height", "energy") else max(1.0, abs(value))
+        if not abs(mirror[name] - value) <= AGREEMENT * scale:
+            raise RuntimeError(f"seed {seed}: the JAX physics gives {name} {mirror[name]!r} where the numba core "
+                               f"gives {value!r} for the same commands; please report it")
+    if not abs(mirror_return - rollout.episode_return) <= AGREEMENT * max(1.0, abs(rollout.episode_return)):
+        raise RuntimeError(f"seed {seed}: the JAX return {mirror_return!r} is not the numba core's "
+                           f"{rollout.episode_return!r}; please report it")

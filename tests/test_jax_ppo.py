@@ -1,0 +1,112 @@
+"""PPO on JAX (agent=ppo agent.backend=jax, issue 27): seeds vmapped in one process, each stored on
+its own, the same bits alone or in any batch, and the reference physics' figures judged.
+
+Every test here trains the same small shapes (100 steps per update, minibatches of 50), so XLA
+compiles them once per process and pogo's compilation cache serves later runs."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import numpy as np
+import pytest
+
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.learners import jax_ppo
+from pogo_cli.learners.controllers import seed_batches, train_seeds
+
+from clihelp import run_cli
+
+SMALL = ["task=control", "agent=ppo", "agent.backend=jax", "episodes=12", "agent.n_steps=100",
+         "agent.batch_size=50", "agent.n_epochs=2"]
+
+
+@pytest.fixture(scope="module")
+def three():
+    spec = build_run_spec([*SMALL, "seeds.count=3"])
+    return spec, train_seeds(spec, spec.seeds)
+
+
+def test_a_seed_alone_gives_the_bits_it_gives_in_a_batch(three):
+    spec, batch = three
+    alone = train_seeds(spec, [spec.seeds[1]])[0]
+    for a, b in zip(alone.stored_values(), batch[1].stored_values()):
+        assert a[:2] == b[:2]
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    assert alone.recommendation.stored_values(alone) == batch[1].recommendation.stored_values(batch[1])
+    np.testing.assert_array_equal(alone.rollout[1][2], batch[1].rollout[1][2])
+
+
+def test_each_seed_records_its_budget_and_the_reference_physics_judges_its_rollout(three):
+    spec, batch = three
+    assert [r.seed for r in batch] == list(spec.seeds)
+    assert len({tuple(r.height) for r in batch}) == 3  # three seeds, three runs
+    for result in batch:
+        assert result.episodes == 12
+        steps = dict((name, values) for _, name, values in result.extra_values)["steps"]
+        assert steps.tolist() == [100.0] * 12
+        rec = result.recommendation
+        # The stored outcomes are the numba core's replay; the JAX figures sit beside them.
+        commands = dict((name, values) for kind, name, values in result.rollout if kind == "period")["command"]
+        replay = spec.task.rollout(commands)
+        assert rec.outcomes == replay.outcomes and rec.reward == replay.episode_return
+        for name, value in rec.outcomes.items():
+            assert rec.backend_outcomes[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+
+
+def test_jax_trains_every_seed_of_a_call_in_one_batch():
+    spec = build_run_spec([*SMALL, "seeds.count=4"])
+    assert seed_batches(spec, spec.seeds) == [tuple(spec.seeds)]
+    sb3 = build_run_spec([*SMALL[:2], "seeds.count=2"])
+    assert seed_batches(sb3, sb3.seeds) == [(s,) for s in sb3.seeds]
+
+
+def test_the_cli_stores_each_seed_of_a_batch_and_resumes_the_missing_ones(capsys, tmp_path, three):
+    spec, batch = three
+    db = tmp_path / "jax.db"
+    assert run_cli(capsys, "run", *SMALL, "seeds.count=2", "n_jobs=1", "--quiet", "--db", str(db))[0] == 0
+    assert run_cli(capsys, "run", *SMALL, "seeds.count=3", "n_jobs=1", "--quiet", "--db", str(db))[0] == 0
+    conn = sqlite3.connect(db)
+    try:
+        heights = {seed: [h for (h,) in conn.execute(
+            "SELECT height FROM v_episodes WHERE seed = ? ORDER BY episode", (seed,))] for seed in spec.seeds}
+        kinds = {k for (k,) in conn.execute("SELECT DISTINCT kind FROM recommendation_values")}
+        hashes = {h for (h,) in conn.execute("SELECT config_hash FROM experiments")}
+    finally:
+        conn.close()
+    # Seeds 1-2 trained together, seed 3 alone on the rerun: each as in the batch of three.
+    for seed, result in zip(spec.seeds, batch):
+        assert heights[seed] == result.height.tolist()
+    assert "backend_outcome" in kinds and hashes == {spec.config_hash}
+
+
+def test_ppo_backend_is_part_of_the_identity_and_sb3_keeps_its_hash():
+    sb3 = build_run_spec(["task=control", "agent=ppo"])
+    explicit = build_run_spec(["task=control", "agent=ppo", "agent.backend=sb3"])
+    jax = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax"])
+    assert sb3.config_hash == explicit.config_hash != jax.config_hash
+    assert "backend" not in sb3.identity["agent"] or sb3.identity["agent"]["backend"] == "sb3"
+
+
+def test_the_gae_of_a_hand_made_rollout():
+    # Two envs, three steps; env 0 ends its episode at step 1 (no bootstrap past it).
+    import jax.numpy as jnp
+
+    hyper = jax_ppo.PPOHyper(3e-4, 3, 3, 1, 0.9, 0.5, 0.2, 0.0, 0.5, 0.5, (4,), n_envs=2)
+    values = np.array([[1.0, 2.0], [0.5, 1.0], [0.0, 3.0]])
+    rewards = np.array([[1.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    dones = np.array([[False, False], [True, False], [False, False]])
+    last = np.array([4.0, 2.0])
+    expected = np.zeros((3, 2))
+    for e in range(2):
+        gae, next_value = 0.0, last[e]
+        for t in (2, 1, 0):
+            not_done = 0.0 if dones[t, e] else 1.0
+            delta = rewards[t, e] + 0.9 * next_value * not_done - values[t, e]
+            gae = delta + 0.9 * 0.5 * not_done * gae
+            expected[t, e] = gae
+            next_value = values[t, e]
+    advantages, returns = jax_ppo.gae(hyper, jnp.asarray(values), jnp.asarray(rewards), jnp.asarray(dones),
+                                      jnp.asarray(last))
+    np.testing.assert_allclose(np.asarray(advantages), expected, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(returns), expected + values, rtol=1e-12)
