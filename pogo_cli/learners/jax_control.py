@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from pogo_cli.learners.controllers import ControlEpisodeLog, seed_result
+from pogo_cli.learners.control_log import ControlEpisodeLog, seed_result
 from pogo_cli.physics.outcomes import NAMES
 from pogo_cli.resources import cache_dir
 
