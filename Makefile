@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-slow test-all bench docs clean postgres
+.PHONY: run test test-slow test-all bench docs clean postgres chromium
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,13 +19,17 @@ run: $(STAMP)
 postgres:
 	sh scripts/ensure-postgres
 
+## Debian's Chromium, which the browser tests of `pogo report --html` drive (installed if missing).
+chromium:
+	sh scripts/ensure-chromium
+
 ## The checks of the code itself: ruff, and the layers as an import-linter contract (.importlinter).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
 
-## The lint, then all fast tests (a few minutes on 2 cores), SQLite and a real PostgreSQL server.
-test: $(STAMP) postgres lint
+## The lint, then all fast tests (a few minutes on 2 cores), SQLite, a real PostgreSQL server and Chromium.
+test: $(STAMP) postgres chromium lint
 	$(PY) -m pytest -q
 
 ## Slow tests (training end to end); CI runs these too.

@@ -6,10 +6,10 @@ Measured side by side in one run, on the control task (control=pogo, 100-step ep
   (ControlEnv in a DummyVecEnv, as SB3 wraps it), ControlVecEnv with N = 1, 16, 64, 256
   (one kernel call a step), and the JAX env jitted and vmapped over 1,024 and 16,384 envs
   (benchmarks.bench_jax_env);
-* PPO end to end (learning included) with the same settings (agent=ppo's: n_steps 1000 per
-  env, minibatches of 100, 10 epochs): SB3 on one env, SB3 on ControlVecEnv (16 envs; its
-  n_steps counts per env, so 64 steps per env keeps the update's size near 1,000), and JAX with
-  10 seeds of one env each vmapped in one process (compile time reported apart).
+* PPO end to end (learning included) with the same settings (agent=ppo's: 1,000 steps an
+  update, minibatches of 100, 10 epochs): SB3 on one env, SB3 on ControlVecEnv (10 envs of 100
+  steps each an update: SB3's n_steps counts per env), and JAX with 10 seeds of one env each
+  vmapped in one process (its first call, compiles included, reported apart).
 
 The ratio column is against SB3's single env, measured in the same run.
 """
@@ -56,11 +56,11 @@ def env_rates() -> list[tuple[str, float]]:
     rows = [("SB3 single env (DummyVecEnv of ControlEnv)", _steps_per_s_of(DummyVecEnv([lambda: ControlEnv(task)]), 1))]
     for n in (1, 16, 64, 256):
         rows.append((f"ControlVecEnv, N = {n}", _steps_per_s_of(ControlVecEnv(task, n), n)))
-    try:
-        from benchmarks.bench_jax_env import jax_env_rates
-    except ImportError:  # the JAX env's own benchmark is not there
-        return rows
-    rows += [(f"JAX env, vmapped over {n:,} envs", rate) for n, rate, _ in jax_env_rates(task, (1024, 16384))]
+    from benchmarks.bench_jax_env import BATCHES, _jax_steps_per_s
+
+    for n in BATCHES:
+        rate, compile_s = _jax_steps_per_s(task, n)
+        rows.append((f"JAX env, vmapped over {n:,} envs ({compile_s:.0f} s to compile)", rate))
     return rows
 
 
@@ -102,10 +102,10 @@ def run() -> None:
         print(f"{name:<48} {rate:>12,.0f} {rate / base:>10.1f}")
     print()
     single = _sb3_ppo_rate(1, 1000)
-    vector = _sb3_ppo_rate(16, 64)
+    vector = _sb3_ppo_rate(10, 100)
     jax_rate, compile_s = _jax_ppo_rate()
     print(f"{'PPO end to end, ' + f'{PPO_STEPS:,} steps a seed':<48} {'steps/s':>12} {'x SB3':>10}")
-    for name, rate in (("SB3, one env", single), ("SB3, ControlVecEnv of 16 (n_steps 64)", vector),
+    for name, rate in (("SB3, one env", single), ("SB3, ControlVecEnv of 10 (n_steps 100)", vector),
                        (f"JAX, {JAX_SEEDS} seeds vmapped (all seeds' steps)", jax_rate)):
         print(f"{name:<48} {rate:>12,.0f} {rate / single:>10.1f}")
     print(f"(JAX's first call, compiles included: {compile_s:.1f} s)")
