@@ -262,3 +262,39 @@ def test_a_finished_episode_is_left_as_it_is():
     assert bool(np.asarray(done).all()) and not np.asarray(reward).any()
     for old, new in zip(jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(after)):
         np.testing.assert_array_equal(np.asarray(old), np.asarray(new))
+
+
+def test_simulate_replays_actions_through_either_physics(capsys, tmp_path):
+    import json
+
+    from clihelp import run_cli
+
+    task = _task("control=crawlab")
+    commands = _pumping(task, 5)
+    path = tmp_path / "actions.csv"
+    path.write_text("accel\n" + "".join(f"{float(v)!r}\n" for v in commands))
+    outputs = {}
+    for physics in ("numba", "jax"):
+        code, out, err = run_cli(capsys, "simulate", "--actions", str(path), "--physics", physics,
+                                 "control=crawlab", "--format", "json")
+        assert (code, err) == (0, "")
+        outputs[physics] = json.loads(out)
+    numba, mirror = outputs["numba"], outputs["jax"]
+    assert list(numba) == list(mirror)
+    assert numba["max_height"] == task.rollout(commands).outcomes["max_height"]
+    assert abs(mirror["max_height"] - numba["max_height"]) <= 1e-9
+    assert abs(mirror["energy"] - numba["energy"]) <= 1e-9
+    for key in numba:
+        scale = np.maximum(1.0, np.abs(np.asarray(numba[key], dtype=float)))
+        assert np.all(np.abs(np.asarray(mirror[key], dtype=float) - np.asarray(numba[key], dtype=float))
+                      <= 1e-9 * scale), key
+
+
+def test_physics_jax_needs_actions(capsys):
+    from clihelp import run_cli
+
+    code, out, err = run_cli(capsys, "simulate", "--spring-k", "5760", "--zeta", "0.01", "--physics", "jax")
+    assert (code, out) == (2, "")
+    assert err == "pogo: error: --physics applies to --actions only (a design's jump has one simulator)\n"
+    code, _, err = run_cli(capsys, "simulate", "--spring-k", "5760", "--zeta", "0.01", "--physics", "cuda")
+    assert code == 2 and err == "pogo: error: --physics: 'cuda' is not numba or jax\n"

@@ -103,6 +103,10 @@ def simulate(
                                                     help="CSV file with a column accel: one acceleration command "
                                                          "(m/s^2) per control period (control.dt), replayed "
                                                          "through the actuator's limits on one design.")] = None,
+    physics: Annotated[str, typer.Option("--physics", metavar="[numba|jax]",
+                                         help="Which rollout core replays --actions: numba (the reference) or "
+                                              "jax (its JAX mirror, agent.backend=jax's physics), to compare "
+                                              "the two.")] = "numba",
     fmt: Annotated[str, _format_option(("text", "json", "csv"))] = "text",
     overrides: OverridesArg = None,
 ) -> None:
@@ -124,16 +128,22 @@ def simulate(
       pogo simulate --designs designs.csv --format csv
 
       pogo simulate --actions trajectory.csv --spring-k 3605 --zeta 0 control=pogo
+
+      pogo simulate --actions trajectory.csv --physics jax --format json
     """
     # The simulator and the config (numpy, pydantic) only when the command runs: `pogo --help` imports this module.
     from pogo_cli.cli import simulate as evaluate
     from pogo_cli.config import loader as config
 
+    if physics not in ("numba", "jax"):
+        raise UsageError(f"--physics: {physics!r} is not numba or jax")
+    if physics != "numba" and actions is None:
+        raise UsageError("--physics applies to --actions only (a design's jump has one simulator)")
     overrides = config.load(overrides or [], replay=actions is not None)  # composed and validated once
     if actions is not None and designs is not None:
         raise UsageError("--actions cannot be combined with --designs")
     if actions is not None:
-        result = evaluate.evaluate_actions(actions, stiffness, damping, overrides)
+        result = evaluate.evaluate_actions(actions, stiffness, damping, overrides, physics=physics)
     elif designs is not None:
         if stiffness is not None or damping is not None:
             raise UsageError("--designs cannot be combined with --spring-k/--zeta")

@@ -307,7 +307,7 @@ def read_actions(path: Path) -> np.ndarray:
 
 
 def evaluate_actions(path: Path, stiffness: float | None = None, damping: float | None = None,
-                     overrides: Sequence[str] = ()) -> dict:
+                     overrides: Sequence[str] = (), physics: str = "numba") -> dict:
     """Replay a command sequence (``read_actions``) on one design with the control settings.
 
     The design is (the spring constant in N/m, the damping ratio), else the model's nominal one. The
@@ -315,7 +315,8 @@ def evaluate_actions(path: Path, stiffness: float | None = None, damping: float 
     are :func:`evaluate_design`'s, so a replayed trajectory and a design print
     alike. The file gives one command per control.horizon / control.dt period:
     more or fewer is an error, except fewer whose episode control.landings
-    ends before they run out.
+    ends before they run out. ``physics``: ``numba`` (the rollout core) or ``jax`` (its JAX mirror,
+    physics.jax_rollout, which prints the same outcomes to rounding; docs/performance.md).
     """
     cfg = resolved(overrides)
     commands = read_actions(path)
@@ -338,6 +339,21 @@ def evaluate_actions(path: Path, stiffness: float | None = None, damping: float 
         raise UsageError(f"{path}: {count} command{'s' if count != 1 else ''}, but control.horizon "
                          f"{task.settings.horizon!r} s / control.dt {task.settings.dt!r} s is "
                          f"{task.steps} periods: {needs}")
-    outcomes = task.evaluate(commands).row(0)
+    if physics == "jax":
+        outcomes = _jax_outcomes(task, commands)
+    else:
+        outcomes = task.evaluate(commands).row(0)
     _finite_or_fail(list(outcomes.values()), "simulate --actions")
     return _result(task.model.rod_design(), outcomes)
+
+
+def _jax_outcomes(task: ControlTask, commands: np.ndarray) -> dict:
+    """The outcomes of ``commands`` (m/s^2) replayed by the JAX mirror of the rollout core."""
+    # JAX (and its compile, a few seconds) only for --physics jax.
+    from pogo_cli.physics import jax_rollout
+
+    # Commands after an episode's landings end it are ignored: the horizon is filled with zeros.
+    full = np.zeros(task.steps)
+    full[:commands.shape[0]] = np.clip(commands, -task.accel_max, task.accel_max)  # as ControlTask.rollout
+    _, row = jax_rollout.run_episode(task.rollout_params, full, task.settings.actuator_start)
+    return dict(zip(jax_rollout.OUTCOME_NAMES, np.asarray(row).tolist()))
