@@ -52,6 +52,7 @@ if not where.startswith(tree + os.sep):
 import numpy as np
 from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.core.results import SeedResult
+from pogo_cli.physics.params import ROD_DESIGN
 from pogo_cli.store import Store
 from pogo_cli.experiments.sweep import run_sweep, sweep_spec
 
@@ -90,9 +91,9 @@ for space in ("narrow", "broad"):
                     np.full(EPISODES, 1.0142336),                          # command_energy
                     sums,                                                  # sum_x .. sum_xadot
                 ])
-                result = SeedResult(seed, k, z, h, h.copy(), sums, now, now, 1.0, outcomes=outcomes)
+                result = SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0, outcomes=outcomes)
             else:
-                result = SeedResult(seed, k, z, h, h.copy(), sums, now, now, 1.0)
+                result = SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0)
             start = time.perf_counter()
             stored = store.write_seed(record.id, result)
             writes.append(time.perf_counter() - start)
