@@ -24,9 +24,9 @@ EPISODES = 1000
 
 def _build(path: str) -> float:
     from pogo_cli.core.results import SeedResult
-    from pogo_cli.physics.params import ROD_DESIGN
     from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.experiments.sweep import run_sweep, sweep_spec
+    from pogo_cli.physics.params import ROD_DESIGN
     from pogo_cli.store import Store
 
     store = Store.open(path)
@@ -42,7 +42,8 @@ def _build(path: str) -> float:
                 z = np.abs(0.01 * decay * rng.standard_normal(EPISODES))
                 h = 0.116 - 0.02 * decay * rng.random(EPISODES)
                 sums = np.column_stack([h * 500, h * 400, np.full(EPISODES, -0.719), np.full(EPISODES, 0.007)])
-                store.write_seed(record.id, SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0))
+                store.write_seed(record.id, SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums,
+                                                       now, now, 1.0))
     start = time.perf_counter()
     for space in ("narrow", "broad"):
         run_sweep(sweep_spec([f"space={space}"], 201), store)

@@ -91,7 +91,8 @@ for space in ("narrow", "broad"):
                     np.full(EPISODES, 1.0142336),                          # command_energy
                     sums,                                                  # sum_x .. sum_xadot
                 ])
-                result = SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0, outcomes=outcomes)
+                result = SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0,
+                                    outcomes=outcomes)
             else:
                 result = SeedResult(seed, ROD_DESIGN, np.column_stack([k, z]), h, h.copy(), sums, now, now, 1.0)
             start = time.perf_counter()
