@@ -10,8 +10,8 @@ import importlib
 import sys
 
 BENCHMARKS = ["bench_simulator", "bench_designs", "bench_kernel", "bench_td3", "bench_training", "bench_reports",
-              "bench_samplers", "bench_launchers", "bench_storage", "bench_startup", "bench_control", "bench_codesign",
-              "bench_jax_env", "bench_vector"]
+              "bench_html", "bench_samplers", "bench_launchers", "bench_storage", "bench_startup", "bench_control",
+              "bench_codesign", "bench_jax_env", "bench_vector"]
 
 
 def main(argv: list[str]) -> None:

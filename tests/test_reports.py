@@ -222,7 +222,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("args,contains", [
-    ((), "give exactly one of --table NAME, --figure NAME or --all"),
+    ((), "give exactly one of --table NAME, --figure NAME, --all or --html FILE.html"),
     (("--table", "learned-params", "--all"), "give exactly one"),
     (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, "
                                "model-params, learned-designs, learners, pareto, backends, controllers, codesign)"),

@@ -629,6 +629,9 @@ def report(
     fmt: Annotated[str, _format_option(("text", "markdown", "csv", "latex", "json"), "Table output format")] = "text",
     out: Annotated[Path, typer.Option("--out",
                                       help="Directory for figures and --all output.")] = Path("results/figures"),
+    html_page: Annotated[Optional[Path], typer.Option(
+        "--html", metavar="FILE.html", help="Write every table and figure --all would, with interactive figures "
+        "and an experiments overview, as one self-contained HTML page (no network needed).")] = None,
     db: DbOption = None,
 ) -> None:
     """Regenerate the paper's tables and figures from the database.
@@ -655,6 +658,14 @@ def report(
     what was skipped, and which experiments the learners and pareto tables
     leave out for lack of an optimum or a reference front.
 
+    --html FILE.html writes the same tables (their CSV cells) and figures
+    (inline SVG) as one page that opens from the file, with an overview of
+    every experiment (seeds stored and missing, budget, wall time, the `pogo
+    run` command that reproduces it, its config) and interactive figures;
+    seeds missing count up to seeds.count (default 100, e.g. `pogo report
+    --html r.html seeds.count=10`). The page is written to a temporary file
+    and renamed, never left half-written; its path goes to stdout.
+
     Examples:
 
       pogo report --table learned-params --format markdown
@@ -662,6 +673,8 @@ def report(
       pogo report --figure design-space-narrow --out figs
 
       pogo report --all
+
+      pogo report --html results/report.html
     """
     # The report builder and the store (pandas, pydantic, SQLAlchemy; matplotlib once a figure is
     # drawn) only when the command runs: `pogo --help` imports this module.
@@ -669,15 +682,20 @@ def report(
     from pogo_cli.reports import build
     from pogo_cli.store import Store
 
-    chosen = [bool(table), bool(figure), all_]
+    chosen = [bool(table), bool(figure), all_, html_page is not None]
     if sum(chosen) != 1:
-        raise UsageError("give exactly one of --table NAME, --figure NAME or --all")
+        raise UsageError("give exactly one of --table NAME, --figure NAME, --all or --html FILE.html")
     if table:
         artifacts.artifact(artifacts.TABLE, table)  # UsageError listing the registered names
     if figure and not artifacts.figure_families(figure):
         raise artifacts.unknown(artifacts.FIGURE, figure)
     if figure or all_:
         build.check_out_dir(out)
+    if html_page is not None:
+        # The page builder (pandas, matplotlib, plotly) only when the command runs, as above.
+        from pogo_cli.reports import html as html_report
+
+        html_report.check_html_path(html_page)  # before the database is read or anything drawn
 
     def warn(message: str) -> None:
         sys.stderr.write(message + "\n")
@@ -694,12 +712,15 @@ def report(
             sys.stdout.write(f"{path}\n")
         for line in build.describe(pairs, data):
             warn(line)
+    elif html_page is not None:
+        sys.stdout.write(f"{html_report.write_html(data, html_page, warn).path}\n")
     else:
         for path in build.report_all(data, out, warn):
             sys.stdout.write(f"{path}\n")
-        if data.beaten:  # everything else is written; a stale ground truth still fails the command
-            raise RuntimeFault(f"report --all: skipped {', '.join(data.beaten)}: a stored result beats "
-                               "its stored optimum; refresh it with the command named above")
+    if data.beaten:  # everything else is written; a stale ground truth still fails the command
+        flag = "--all" if all_ else "--html"
+        raise RuntimeFault(f"report {flag}: skipped {', '.join(data.beaten)}: a stored result beats "
+                           "its stored optimum; refresh it with the command named above")
 
 
 @app.command()
