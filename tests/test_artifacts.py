@@ -24,8 +24,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 def test_every_artifact_is_registered_once_with_a_kind_a_caption_and_a_build():
     names = [(a.kind, a.name) for a in ARTIFACTS]
-    assert len(names) == len(set(names)) == 31
-    assert len({a.name for a in ARTIFACTS if a.kind == FIGURE}) == 22
+    assert len(names) == len(set(names)) == 33
+    assert len({a.name for a in ARTIFACTS if a.kind == FIGURE}) == 23
     for a in ARTIFACTS:
         assert a.kind in (TABLE, FIGURE)
         assert re.fullmatch(r"[a-z0-9]+(-[a-z0-9]+)*", a.name), a.name

@@ -200,9 +200,9 @@ def test_every_registered_artifact_has_a_section():
 
 
 #: The sections each fixture database fills (the page fixture's params).
-EXPECTED_SECTIONS = {"paper": ["overview", "paper", "controllers"],
+EXPECTED_SECTIONS = {"paper": ["overview", "paper", "controllers", "budget"],
                      "pareto": ["overview", "paper", "learners", "pareto"],
-                     "codesign": ["overview", "paper", "codesign"]}
+                     "codesign": ["overview", "paper", "codesign", "budget"]}
 
 
 def test_the_navigation_lists_exactly_the_sections_present(page, request):

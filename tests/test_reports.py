@@ -113,7 +113,9 @@ EXPECTED_AXES = {
                                   if f not in ("codesign-jump", "learner-regret", "learner-ecdf",  # or fronts
                                                "pareto", "pareto-regret",  # (test_report_pareto)
                                                # or co-design runs and a joint optimum (test_codesign_reports)
-                                               "codesign-designs", "codesign-heights", "codesign-trajectory")])
+                                               "codesign-designs", "codesign-heights", "codesign-trajectory",
+                                               # or runs at two budgets (test_budget_report)
+                                               "regret-vs-budget")])
 def test_every_figure_renders_from_fixtures(db, capsys, tmp_path, name):
     code, out, err = run_cli(capsys, "report", "--figure", name, "--out", str(tmp_path), "--db", str(db))
     assert code == 0, err
@@ -176,6 +178,8 @@ def test_missing_data_names_the_command(capsys, tmp_path):
 
 NO_CONTROLLERS = "no finished controller runs in the database; run `pogo run task=control agent=td3`"
 NO_CODESIGN = "no finished co-design runs in the database; run `pogo run task=control codesign=alternating`"
+NO_BUDGET = ("no finished controller or co-design runs in the database; run `pogo run task=control agent=td3` or "
+             "`pogo run task=control codesign=alternating`")
 NO_TWIN = ("no TD3 experiment has an agent.backend=sb3 twin (the same config with another backend); run "
            "e.g. `pogo run agent.backend=sb3 name=narrow-height-td3-sb3`")
 
@@ -194,6 +198,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
                    f"skipped table backends: {NO_TWIN}\n"
                    f"skipped table controllers: {NO_CONTROLLERS}\n"
                    f"skipped table codesign: {NO_CODESIGN}\n"
+                   f"skipped table budget: {NO_BUDGET}\n"
                    "skipped figure design-space-narrow: no sweep of the narrow space; run `pogo sweep space=narrow`\n"
                    "skipped figure design-space-broad: no sweep of the broad space; run `pogo sweep space=broad`\n"
                    "figure variables-vs-episode-narrow-height-td3: experiment 1 narrow-height-td3 (agent td3, "
@@ -212,7 +217,8 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
                    f"skipped figure control-trajectories: {NO_CONTROLLERS}\n"
                    f"skipped figure codesign-designs: {NO_CODESIGN}\n"
                    f"skipped figure codesign-heights: {NO_CODESIGN}\n"
-                   f"skipped figure codesign-trajectory: {NO_CODESIGN}\n")
+                   f"skipped figure codesign-trajectory: {NO_CODESIGN}\n"
+                   f"skipped figure regret-vs-budget: {NO_BUDGET}\n")
     written = {Path(p).name for p in out.splitlines()}
     assert {"learned-params.csv", "learned-params.md", "learned-params.tex", "model-params.csv",
             "jump-command.png", "height-vs-time.pdf", "zeta-vs-episode-broad.png"} <= written
@@ -225,7 +231,7 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     ((), "give exactly one of --table NAME, --figure NAME, --all or --html FILE.html"),
     (("--table", "learned-params", "--all"), "give exactly one"),
     (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, "
-                               "model-params, learned-designs, learners, pareto, backends, controllers, codesign)"),
+                               "model-params, learned-designs, learners, pareto, backends, controllers, codesign, budget)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

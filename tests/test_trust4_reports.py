@@ -123,9 +123,10 @@ def test_report_all_skips_what_a_stale_optimum_judges_and_goes_on(tmp_path, caps
     assert f"skipped table controllers: {line}" in lines
     assert f"skipped figure control-learning-curves: {line}" in lines
     assert f"skipped figure control-trajectories: {line}" in lines
-    assert lines[-1] == ("pogo: error: report --all: skipped table controllers, figure control-learning-curves, "
-                         "figure control-trajectories: a stored result beats its stored optimum; refresh it with "
-                         "the command named above")
+    assert f"skipped table budget: {line}" in lines
+    assert lines[-1] == ("pogo: error: report --all: skipped table controllers, table budget, figure "
+                         "control-learning-curves, figure control-trajectories, figure regret-vs-budget: a stored "
+                         "result beats its stored optimum; refresh it with the command named above")
     # Everything else was still written, and its paths printed.
     written = {Path(p).name for p in out.splitlines()}
     assert {"model-params.csv", "jump-command.png", "stutter-jump.pdf"} <= written

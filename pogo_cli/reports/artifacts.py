@@ -146,7 +146,16 @@ def _codesign_cases(data: ReportData) -> bool:  # co-design experiments with a j
     return bool(data.codesign_cases("codesign"))
 
 
+def _budget_cases(data: ReportData) -> bool:  # controller or co-design experiments with a ground truth
+    return bool(data.budget_problems("budget"))
+
+
+def _budget_curves(data: ReportData) -> bool:  # ... of a learner or method run at two budgets or more
+    return bool(data.budget_curves("regret-vs-budget"))
+
+
 _DESIGN, _CONTROL, _CODESIGN = ("design",), ("control",), ("codesign",)
+_LEARNED_CONTROL = ("control", "codesign")
 
 
 def _table(name: str, tasks: tuple[str, ...], needs, build: str, caption: str) -> Artifact:
@@ -186,6 +195,10 @@ ARTIFACTS: tuple[Artifact, ...] = (
     _table("codesign", _CODESIGN, _codesign_cases, "_table_codesign",
            "Each concurrent-design method's final design and height against the joint optimum, env steps to reach "
            "1/0.1 % of it, with the stutter command's and the co-designed command's optima below."),
+    _table("budget", _LEARNED_CONTROL, _budget_cases, "_table_budget",
+           "Regret against budget: per controller task and co-design problem, each learner's or method's "
+           "experiments by budget, with the relative regret's median and IQR, the seeds within 5 and 1 % of the "
+           "ground truth, the env steps to reach 5 and 1 %, and the wall time."),
     _figure("jump-command", (), _always, "_draw_jump_command",
             "The paper's Fig. 2: the stutter jump command, the actuator's acceleration against time."),
     _figure("actuator-motion", (), _always, "_draw_actuator_motion",
@@ -234,6 +247,10 @@ ARTIFACTS: tuple[Artifact, ...] = (
             "One file per co-design space and control task: height against env steps, median and IQR."),
     _figure("codesign-trajectory", _CODESIGN, _codesign_cases, "_draw_codesign_trajectory",
             "One file per co-design space and control task: the best co-designed jump beside the stutter."),
+    _figure("regret-vs-budget", _LEARNED_CONTROL, _budget_curves, "_draw_regret_vs_budget",
+            "One file per controller task and co-design problem: each learner's or method's median relative "
+            "regret with its 25-75 % band against the budget, log-log, with the stutter (and the co-designed "
+            "command) as lines."),
 )
 
 BY_NAME: dict[tuple[str, str], Artifact] = {(a.kind, a.name): a for a in ARTIFACTS}

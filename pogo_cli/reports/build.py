@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
 import re
 import shlex
@@ -32,7 +33,7 @@ from pogo_cli.output import render_rows
 from pogo_cli.physics.command import JumpCommand
 from pogo_cli.physics.outcomes import UNITS
 from pogo_cli.physics.params import ROD_DESIGN, ROD_TARGETS
-from pogo_cli.reports import codesign, control, learners, pareto, tables
+from pogo_cli.reports import budget, codesign, control, learners, pareto, tables
 from pogo_cli.reports.artifacts import FIGURE, TABLE, artifact, of_kind, unknown
 from pogo_cli.reports.artifacts import FIGURES as FIGURES
 from pogo_cli.reports.artifacts import TABLES as TABLES
@@ -261,6 +262,65 @@ class ReportData:
             raise MissingData(f"{what}: no stored trajectory optimum for any controller experiment; run "
                               "`pogo optimum task=control` with their overrides")
         return judged
+
+    def budget_problems(self, what: str) -> list:
+        """The controller and co-design experiments with a stored ground truth as regret-against-budget
+        problems (reports.budget.BudgetProblem): one per controller task and per co-design problem,
+        controllers first; MissingData naming the commands where there are neither."""
+        if "_budget" in self.__dict__:
+            return self.__dict__["_budget"]
+        problems, missing = [], []
+        store = self._require_store(what)
+        runs = store.finished_runs()
+        try:
+            groups = _control_groups(self.controller_cases(what))
+        except MissingData as exc:
+            missing.append(str(exc).split(": ", 1)[1])
+            groups = {}
+        for stem, case in groups.items():
+            first = case[0]
+            stutter = first.task.stutter_rollout(first.command)
+            optimum = first.optimum.value
+            references = [(f"stutter command ({stutter.outcomes['max_height']:.4f} m)",
+                           (optimum - stutter.episode_return) / optimum if optimum else math.nan)]
+            problems.append(budget.BudgetProblem(stem, _control_title(first.task),
+                                                 budget.group_series(case, "control", runs), references))
+        try:
+            cases = self.codesign_cases(what)
+        except MissingData as exc:
+            missing.append(str(exc).split(": ", 1)[1])
+            cases = {}
+        for key, case in cases.items():
+            first = case[0]
+            problem = first.problem
+            optimum = first.optimum.value
+            references = [(label.split(",")[0] + f" ({height:.4f} m)",
+                           (optimum - value) / optimum if optimum else math.nan)
+                          for label, _, height, value in self.codesign_references(first)]
+            problems.append(budget.BudgetProblem(
+                f"{problem.space.name}-{problem.base.settings.name}-{key[:8]}", _codesign_title(problem),
+                budget.group_series(case, "codesign", runs), references))
+        if not problems:
+            if all(m.startswith("no finished") for m in missing):
+                raise MissingData(f"{what}: no finished controller or co-design runs in the database; run "
+                                  f"`{RUN_CONTROL}` or `{RUN_CODESIGN}`")
+            raise MissingData(f"{what}: " + "; and ".join(missing))
+        self.__dict__["_budget"] = problems
+        return problems
+
+    def budget_curves(self, what: str) -> list:
+        """The budget problems (:meth:`budget_problems`) with a series at two budgets or more, the
+        others noted as left out; MissingData naming the command where there are none."""
+        problems = self.budget_problems(what)
+        drawn = [p for p in problems if any(len(s.points) > 1 for s in p.series)]
+        for p in problems:
+            if drawn and p not in drawn:
+                self.note(("one-budget", p.key), f"{what}: left out {p.title}: each of its learners or methods "
+                          "was run at one budget only")
+        if not drawn:
+            raise MissingData(f"{what}: no learner or co-design method was run at two budgets or more; run e.g. "
+                              "`pogo run -m task=control agent=ppo episodes=100,1000`")
+        return drawn
 
     @cached_property
     def paper_cases(self) -> dict[int, tuple[str, str]]:
@@ -785,6 +845,17 @@ def _control_groups(experiments) -> dict[str, list]:
     return groups
 
 
+def _control_title(task) -> str:
+    stiffness, damping = _rod_design(task.model)
+    return (f"control {task.settings.name}, k {stiffness:g} N/m, {_DAMPING} {damping:g}, "
+            f"reward {task.settings.reward}")
+
+
+def _codesign_title(problem) -> str:
+    return (f"space {problem.space.name}, control {problem.base.settings.name}, "
+            f"reward {problem.base.settings.reward}")
+
+
 def _controller_label(exp, case) -> str:
     """The learner where one experiment per learner shares the figure, else the experiment's name
     (and id, where names repeat too): a label never stands for two experiments."""
@@ -801,9 +872,7 @@ def _draw_control(name: str, data: ReportData) -> list[tuple[str, object]]:
     for stem, case in _control_groups(data.controller_cases(name)).items():
         first = case[0]
         task = first.task
-        stiffness, damping = _rod_design(task.model)
-        title = (f"control {task.settings.name}, k {stiffness:g} N/m, {_DAMPING} {damping:g}, "
-                 f"reward {task.settings.reward}")
+        title = _control_title(task)
         stutter = task.stutter_rollout(first.command)
         listed = ", ".join(f"{e.experiment_id} {_printable(e.name)}" for e in case)
         data.described[f"{name}-{stem}"] = f"{title}: experiment{'s' if len(case) > 1 else ''} {listed}"
@@ -856,8 +925,7 @@ def _draw_codesign(name: str, data: ReportData) -> list[tuple[str, object]]:
         first = case[0]
         problem = first.problem
         stem = f"{name}-{problem.space.name}-{problem.base.settings.name}-{key[:8]}"
-        title = (f"space {problem.space.name}, control {problem.base.settings.name}, "
-                 f"reward {problem.base.settings.reward}")
+        title = _codesign_title(problem)
         data.described[stem] = f"{title}: experiments " + ", ".join(
             f"{e.experiment_id} {_printable(e.name)}" for e in case)
         for exp in case:
@@ -1119,6 +1187,30 @@ def _table_codesign(data: ReportData) -> pd.DataFrame:
             codesign.check_against_optimum(exp)
         frames.append(codesign.codesign_table(case, data.codesign_references(case[0])))
     return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
+
+
+def _table_budget(data: ReportData) -> pd.DataFrame:
+    return budget.budget_table(data.budget_problems("budget"))
+
+
+def _draw_regret_vs_budget(data: ReportData) -> list[tuple[str, object]]:
+    # matplotlib only when a figure is drawn (see _draw_variable_curves).
+    from pogo_cli.reports import figures
+
+    name = "regret-vs-budget"
+    pairs = []
+    for problem in data.budget_curves(name):
+        lines = {}
+        for s in problem.series:
+            budgets = np.array([p.budget for p in s.points], dtype=float)
+            quantiles = np.array([np.percentile(p.relative, [50, 25, 75]) for p in s.points])
+            lines[f"{s.label} ({min(len(p.regret) for p in s.points)}+ seeds)"] = (
+                budgets, quantiles[:, 0], quantiles[:, 1], quantiles[:, 2])
+        stem = f"{name}-{problem.key}"
+        data.described[stem] = f"{problem.title}: " + ", ".join(
+            f"{s.label} at {', '.join(f'{p.budget:,}' for p in s.points)} steps" for s in problem.series)
+        pairs.append((stem, figures.regret_vs_budget(lines, problem.references, budget.TARGETS, problem.title)))
+    return pairs
 
 
 def _draw_jump_command(data: ReportData) -> list[tuple[str, object]]:

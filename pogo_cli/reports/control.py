@@ -62,6 +62,8 @@ class ControllerExperiment:
     #: The `pogo optimum ... --refresh` command that searches this task's optimum again (None:
     #: none composes exactly its task; the message then says "with the experiment's overrides").
     refresh: str | None = None
+    #: Its stored config (the normalised dump).
+    config: dict | None = None
 
     @property
     def steps_per_seed(self) -> float:
@@ -97,7 +99,7 @@ def load_controllers(store, experiments: pd.DataFrame) -> list[ControllerExperim
             int(exp.id), str(exp["name"]), str(exp.agent), task, command, mine.seed.to_numpy(),
             mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
             mine.wall_s.to_numpy(float), wide[["run_id", "episode", "steps", "max_height"]],
-            store.find_truth("trajectory", task.config_hash, steps=task.steps)))
+            store.find_truth("trajectory", task.config_hash, steps=task.steps), config=config))
     return out
 
 

@@ -372,3 +372,34 @@ def codesign_heights(grid: np.ndarray, bands: dict[str, tuple], optimum_height: 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
+
+
+#: Where a relative regret of 0 (the ground truth reached) is drawn on the regret-vs-budget log axis.
+BUDGET_REGRET_FLOOR = 1e-4
+
+
+def regret_vs_budget(series: dict[str, tuple], references: list[tuple[str, float]], targets: tuple[float, ...],
+                     title: str) -> Figure:
+    """Median relative regret of the final rollouts against the budget (env steps per seed), with the
+    25-75 % band over seeds, one line per series (label -> (budgets, median, q25, q75)); log-log.
+    ``references``: (label, relative regret) drawn as horizontal lines (the stutter command, the
+    co-designed command); ``targets``: relative regrets marked as dotted lines (5 %, 1 %)."""
+    floor = BUDGET_REGRET_FLOOR
+    fig, ax = _figure(8.4, 4.4)
+    for i, (label, (budgets, median, low, high)) in enumerate(series.items()):
+        color = f"C{i % 10}"
+        ax.plot(budgets, np.maximum(median, floor), color=color, lw=1.5, marker="o", ms=4, label=label)
+        ax.fill_between(budgets, np.maximum(low, floor), np.maximum(high, floor), color=color, alpha=0.2, lw=0)
+    for j, (label, relative) in enumerate(references):
+        ax.axhline(max(relative, floor), color=("k", "0.45")[j % 2], lw=1.0, ls=("--", "-.")[j % 2],
+                   label=f"{label} ({relative * 100:.1f} %)")
+    for target in targets:
+        ax.axhline(target, color="0.6", lw=0.8, ls=":")
+        ax.annotate(f"{target * 100:g} %", (1.0, target), xycoords=("axes fraction", "data"), xytext=(-22, 2),
+                    textcoords="offset points", fontsize=7, color="0.4")
+    ax.set(xscale="log", yscale="log", xlabel="Budget (env steps per seed)",
+           ylabel="Relative regret of the final rollout\n(median, 25-75 % of seeds)", title=title)
+    ax.set_ylim(bottom=floor * 0.5)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig

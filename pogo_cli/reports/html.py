@@ -71,6 +71,7 @@ ARTIFACT_SECTIONS: dict[str, str] = {
     **dict.fromkeys(("controllers", "control-learning-curves", "control-trajectories"), "controllers"),
     **dict.fromkeys(("codesign", "codesign-jump", "codesign-designs", "codesign-heights", "codesign-trajectory"),
                     "codesign"),
+    **dict.fromkeys(("budget", "regret-vs-budget"), "budget"),
 }
 
 #: The groups of a stored config, in the order the reproducing command names them: the task

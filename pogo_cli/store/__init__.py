@@ -794,9 +794,9 @@ class Store:
                      ].sort_values(["experiment_id", "run_id", "episode", "position"]).reset_index(drop=True)
 
     def finished_runs(self) -> pd.DataFrame:
-        """Finished runs (run_id, experiment_id, seed, wall_s) with their recommendation's
-        reward and height (NaN for runs stored before 0.4.0, which made none)."""
-        query = ("SELECT r.id AS run_id, r.experiment_id, r.seed, r.wall_s, "
+        """Finished runs (run_id, experiment_id, seed, wall_s, started_at, finished_at) with their
+        recommendation's reward and height (NaN for runs stored before 0.4.0, which made none)."""
+        query = ("SELECT r.id AS run_id, r.experiment_id, r.seed, r.wall_s, r.started_at, r.finished_at, "
                  "c.reward AS recommended_reward, c.height AS recommended_height "
                  "FROM runs r LEFT JOIN recommendations c ON c.run_id = r.id "
                  "WHERE r.status = 'finished' ORDER BY r.experiment_id, r.id")
