@@ -231,7 +231,8 @@ def test_all_draws_what_it_can_and_lists_what_it_skipped(capsys, tmp_path):
     ((), "give exactly one of --table NAME, --figure NAME, --all or --html FILE.html"),
     (("--table", "learned-params", "--all"), "give exactly one"),
     (("--table", "table-iii"), "--table table-iii: unknown table (valid: learned-params, hyperparameters, "
-                               "model-params, learned-designs, learners, pareto, backends, controllers, codesign, budget)"),
+                               "model-params, learned-designs, learners, pareto, backends, controllers, codesign, "
+                               "budget)"),
     (("--figure", "fig-99"), "--figure fig-99: unknown figure (valid: jump-command,"),
     (("--table", "model-params", "--format", "xlsx"), "--format"),
     (("--table", "model-params", "model=nope"), "model=nope: unknown model"),

@@ -250,6 +250,99 @@ def run(
     _FINISHED = f"{stored} of {total} seeds are stored in {where}"
 
 
+@app.command()
+def tune(
+    overrides: OverridesArg = None,
+    trials: Annotated[int, typer.Option("--trials", help="Complete or pruned trials the study ends with.")] = 20,
+    seeds: Annotated[int, typer.Option("--seeds", help="Tuning seeds per trial (trained one after another; "
+                                                        "the pruner may stop a trial after any of them).")] = 3,
+    seed_base: Annotated[int, typer.Option("--seed-base", help="Base of the tuning seeds' list; it must share no "
+                                                               "seed with the results' list.")] = 20261221,
+    study: Annotated[Optional[str], typer.Option("--study", help="The study's name [default: the experiment's "
+                                                                 "name + -tune].", show_default=False)] = None,
+    storage: Annotated[Optional[str], typer.Option("--storage", help="Optuna storage URL [default: DB.optuna.db "
+                                                                     "beside a SQLite --db].",
+                                                   show_default=False)] = None,
+    preset: Annotated[Optional[str], typer.Option("--preset", help="The preset the best settings are written to, "
+                                                                   "conf/agent_task/NAME.yaml [default: "
+                                                                   "AGENT-TASK-tuned].", show_default=False)] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", help="A searched setting in Hydra's Optuna-sweeper "
+                                                                       "grammar, replacing the learner's space: "
+                                                                       "KEY=choice(a,b) | interval(lo,hi) | "
+                                                                       "tag(log,interval(lo,hi)) | range(lo,hi).",
+                                                       show_default=False)] = None,
+    pruner: Annotated[str, typer.Option("--pruner", help="median or none.")] = "median",
+    startup_trials: Annotated[int, typer.Option("--startup-trials", help="Trials before TPE models and the "
+                                                                         "pruner prunes.")] = 5,
+    db: DbOption = None,
+) -> None:
+    """Tune a learner's hyperparameters on a task (Optuna TPE, median pruner): every trial is an experiment
+    on the tuning seeds, and the best settings become a preset that `pogo run` names.
+
+    Trial 0 is the learner's own settings. Rerunning the same command resumes the study. Prints one line
+    per trial on stderr, then the trials, the best and the preset.
+
+    Examples:
+
+      pogo tune task=control agent=ppo episodes=300 --trials 20
+
+      pogo tune task=control agent=ppo episodes=100 --param 'agent.learning_rate=tag(log,interval(1e-5,1e-2))'
+
+      pogo run task=control agent=ppo agent_task=ppo-control-tuned
+    """
+    # Optuna, the orchestrator and the store only when the command runs: `pogo --help` imports this module.
+    from pogo_cli.experiments import orchestrate
+    from pogo_cli.experiments import tune as tuning
+    from pogo_cli.store import Store
+
+    overrides = overrides or []
+
+    def say(record) -> None:
+        value = "-" if record.value is None else f"{record.value:.6g}"
+        sys.stderr.write(f"trial {record.number} {record.state.lower()} ({record.seeds} seeds, {value}) "
+                         f"{record.experiment}{': ' + record.note if record.state == 'FAIL' else ''}\n")
+
+    store = Store.open(db)
+    signals.install()
+    try:
+        result = tuning.tune(overrides, store, trials=trials, seeds=seeds, seed_base=seed_base, study_name=study,
+                             storage=storage, preset=preset, params=param or (), pruner=pruner,
+                             startup_trials=startup_trials, progress=say)
+    except (orchestrate.Interrupted, KeyboardInterrupt) as stop:
+        signals.ignore()
+        name = getattr(stop, "signal_name", None) or signals.received() or "SIGINT"
+        orchestrate.shutdown_workers()
+        store.close()
+        sys.stderr.write(f"pogo: interrupted ({name}): the study keeps its finished trials and the cut trial's "
+                         "stored seeds; rerun the same command to resume\n")
+        raise SystemExit(signals.EXIT_CODES[name]) from None
+    orchestrate.shutdown_workers()
+    store.close()
+    sys.stdout.write(render_tune(result))
+
+
+def render_tune(result) -> str:
+    """`pogo tune`'s report: the trials (settings, state, seeds, value), the best, the seed lists and the
+    preset."""
+    keys = sorted({k for t in result.trials for k in t.params})
+    rows = [(t.number, t.state.lower(), t.seeds, "" if t.value is None else t.value,
+             *(t.params.get(k, "") for k in keys)) for t in result.trials]
+    text = render_rows(("trial", "state", "seeds", "mean_reward", *keys), rows, "text")
+    lines = [f"study      {result.study} ({result.storage}): {len(result.trials)} trials, "
+             f"{result.new_trials} run now" + (f", trial {', '.join(map(str, result.resumed))} resumed"
+                                              if result.resumed else "")]
+    if result.best is None:
+        lines.append("best       none: no trial completed")
+    else:
+        settings = " ".join(f"{k}={v}" for k, v in result.best.params.items())
+        lines.append(f"best       trial {result.best.number}: mean final reward {result.best.value:.6g} over "
+                     f"{result.best.seeds} seeds ({settings})")
+        lines.append(f"preset     {result.preset} (pogo run ... agent_task={result.preset.stem})")
+    lines.append(f"seeds      tuning {result.tuning_seeds}; results' first {len(result.results_seeds)} "
+                 f"{result.results_seeds[:10]}{' ...' if len(result.results_seeds) > 10 else ''}: none shared")
+    return text + "\n".join(lines) + "\n"
+
+
 #: What a signal during interpreter exit reports, set by a command that finished its work.
 _FINISHED: str | None = None
 
