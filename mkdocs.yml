@@ -52,6 +52,7 @@ nav:
       - "pogo run": usage/run.md
       - "pogo sweep": usage/sweep.md
       - "pogo optimum": usage/optimum.md
+      - "pogo tune": usage/tune.md
       - "pogo report": usage/report.md
       - "pogo sql": usage/sql.md
       - "pogo config show": usage/config.md

@@ -39,7 +39,16 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import numpy as np
+import optuna
+import yaml
+from optuna.trial import TrialState
+
+from pogo_cli.config.loader import compose
 from pogo_cli.errors import RuntimeFault, UsageError
+from pogo_cli.experiments import orchestrate
+from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.resources import config_dir
 
 #: The base of the tuning seeds' list (numpy.random.default_rng(base).integers(0, 10000, count), as
 #: every seed list); checked to share no seed with the results' list (seeds.base of the config).
@@ -212,7 +221,6 @@ def study_storage_url(db_url: str, storage: str | None) -> str:
 def tuning_seeds(base: int, count: int, results_base: int) -> list[int]:
     """The tuning seeds (pogo's seed list of ``base``); UsageError if one is among the first
     RESULT_SEEDS_CHECKED seeds of the results' list (``results_base``)."""
-    import numpy as np
 
     seeds = [int(s) for s in np.random.default_rng(base).integers(0, 10000, size=count)]
     results = {int(s) for s in np.random.default_rng(results_base).integers(0, 10000, size=RESULT_SEEDS_CHECKED)}
@@ -256,14 +264,12 @@ class TuneResult:
 
 
 def make_sampler(seed: int, startup_trials: int):
-    import optuna
 
     return optuna.samplers.TPESampler(seed=seed, n_startup_trials=startup_trials, multivariate=True)
 
 
 def make_pruner(startup_trials: int, pruner: str):
     """The median pruner (warm-up: none, every seed after the first can stop a trial), or none."""
-    import optuna
 
     if pruner == "none":
         return optuna.pruners.NopPruner()
@@ -320,10 +326,7 @@ def tune(overrides: Sequence[str], store, *, trials: int, seeds: int, seed_base:
     """Tune the learner of ``overrides`` (a `pogo run` command's) until the study holds ``trials``
     complete or pruned trials, each on the first ``seeds`` tuning seeds; store every trial's seeds
     in ``store``; write the best settings as a preset. Returns what the study holds."""
-    import optuna
 
-    from pogo_cli.experiments import orchestrate
-    from pogo_cli.experiments.spec import build_run_spec
 
     run_experiment = run_experiment or (lambda spec: orchestrate.run_experiment(spec, store, progress=False))
     if trials < 1 or seeds < 1:
@@ -335,7 +338,6 @@ def tune(overrides: Sequence[str], store, *, trials: int, seeds: int, seed_base:
         if item.split("=", 1)[0].lstrip("+~") in ("seeds.base", "seeds.count", "name", "seeds"):
             raise UsageError(f"pogo tune: {item}: the tuning seeds and the trials' names are pogo tune's "
                              "(--seeds, --seed-base, --study)")
-    from pogo_cli.config.loader import compose
 
     learner = compose(overrides)["agent"]["name"]
     space = search_space(learner, params)
@@ -345,7 +347,7 @@ def tune(overrides: Sequence[str], store, *, trials: int, seeds: int, seed_base:
         if item.split("=", 1)[0].lstrip("+~") in keys:
             raise UsageError(f"pogo tune: {item} is a searched setting; leave it out or drop it from the space")
     seed_list = tuning_seeds(seed_base, seeds, base_spec.seed_base)
-    results_list = [int(s) for s in __import__("numpy").random.default_rng(base_spec.seed_base).integers(
+    results_list = [int(s) for s in np.random.default_rng(base_spec.seed_base).integers(
         0, 10000, size=min(base_spec.seed_count, RESULT_SEEDS_CHECKED))]
     study_name = study_name or f"{base_spec.name}-tune"
     if not _PRESET_NAME.fullmatch(study_name):
@@ -418,7 +420,6 @@ def _check_study(study, overrides, seed_base, seeds, space) -> None:
 def _resume_cut_trials(study) -> list[int]:
     """Trials left running by a crash or a Ctrl-C: marked failed and their settings enqueued, so the
     next trials retry them (pogo resumes their stored seeds)."""
-    from optuna.trial import TrialState
 
     cut = [t for t in study.trials if t.state == TrialState.RUNNING]
     for t in cut:
@@ -430,9 +431,7 @@ def _resume_cut_trials(study) -> list[int]:
 
 def _run_trial(study, trial, values, overrides, name, seed_base, seed_list, store, run_experiment, build):
     """Train a trial's seeds one by one, reporting the mean final reward after each; prune or finish."""
-    from optuna.trial import TrialState
 
-    from pogo_cli.experiments import orchestrate
 
     common = [*overrides, *_overrides_of(values), f"seeds.base={seed_base}", f"name={name}"]
     try:
@@ -482,7 +481,6 @@ def _record(t) -> TrialRecord:
 # -- the preset -------------------------------------------------------------------------------------
 
 def _preset_path(name: str) -> Path:
-    from pogo_cli.resources import config_dir
 
     path = config_dir() / "agent_task" / f"{name}.yaml"
     if path.exists() and _PRESET_HEADER not in path.read_text().split("\n", 2)[1]:
@@ -494,9 +492,7 @@ def _preset_path(name: str) -> Path:
 def write_preset(path: Path, study, best: TrialRecord, overrides) -> Path:
     """The best trial's agent settings as ``conf/agent_task/<preset>.yaml`` (every key of its
     validated agent config but ``name``), written atomically, with a header saying where it came from."""
-    import yaml
 
-    from pogo_cli.experiments.spec import build_run_spec
 
     spec = build_run_spec([*overrides, *_overrides_of(best.params)])
     agent = {k: v for k, v in spec.config["agent"].items() if k != "name"}
