@@ -258,3 +258,60 @@ def test_optimum_codesign_text_is_exact_for_a_stored_optimum(codesign_db, capsys
         "height (the spread of its 2 outer restarts: a regret below it is at the optimum)",
         f"end                not rising when the horizon ends ({end.end_velocity:.3g} m/s)",
         "commands           100 periods of 0.01 s (optimum_points, kind command)"]
+
+
+@pytest.mark.parametrize("lowered", [False, True])
+def test_seed_agreement_against_hand_computations(codesign_db, capsys, tmp_path, lowered):
+    """Each variable's range over seeds, the seeds at the optimum's design (every variable within 2 %
+    of its range, normalised over the space's bounds), and whether the seeds that jump within 5 % of
+    the optimum's height agree (their designs' widest normalised range within 2 %). ``lowered``: the
+    joint optimum's height set to the lowest final height (its value kept), so that every seed
+    jumps high and each method's agreement is decided."""
+    import shutil
+    import sqlite3
+
+    path, problem = codesign_db
+    if lowered:
+        shutil.copy(path, tmp_path / "c.db")
+        path = str(tmp_path / "c.db")
+        with sqlite3.connect(path) as conn:
+            (low,), = conn.execute("SELECT min(value) FROM recommendation_values WHERE kind = 'outcome' AND "
+                                   "name = 'max_height'").fetchall()
+            conn.execute("UPDATE optima SET height = ? WHERE config LIKE '{\"task\": \"codesign\"%'", (low,))
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", path)
+    assert code == 0, err
+    rows = json.loads(out)
+    store = Store.open(path)
+    try:
+        optimum = _stored_joint(store, problem)
+        runs = store.finished_runs()
+        recs = store.recommendation_frame(runs.experiment_id.unique())
+    finally:
+        store.close()
+    bounds = {v.name: (v.low, v.high) for v in problem.space.variables}
+    names = list(problem.names)
+    for row, (eid, mine) in zip(rows, runs.groupby("experiment_id")):
+        mine = mine.sort_values("seed")
+        designs = np.array([[recs[(recs.experiment_id == eid) & (recs.seed == s) & (recs.name == n)].value.iloc[0]
+                             for n in names] for s in mine.seed])
+        unit = np.array([[(d[j] - bounds[n][0]) / (bounds[n][1] - bounds[n][0]) for j, n in enumerate(names)]
+                         for d in designs])
+        best = np.array([(optimum.vector[j] - bounds[n][0]) / (bounds[n][1] - bounds[n][0])
+                         for j, n in enumerate(names)])
+        for j, n in enumerate(names):
+            assert row[f"{n}_range"] == pytest.approx(designs[:, j].max() - designs[:, j].min(), rel=1e-12, abs=1e-12)
+        at = [bool(np.all(np.abs(u - best) <= 0.02 + 1e-9)) for u in unit]
+        assert row["seeds_at_optimum_design"] == sum(at)
+        assert row["fraction_at_optimum_design"] == pytest.approx(sum(at) / len(at), rel=1e-12)
+        high = mine.recommended_height.to_numpy() >= 0.95 * optimum.height
+        assert row["high_seeds"] == int(high.sum())
+        if high.sum() >= 2:
+            spread = max(unit[high, j].max() - unit[high, j].min() for j in range(len(names)))
+            assert row["high_seeds_spread"] == pytest.approx(spread, rel=1e-9, abs=1e-12)
+            assert row["high_seeds_agree"] == (spread <= 0.02)
+        else:
+            assert row["high_seeds_spread"] is None and row["high_seeds_agree"] is None
+    assert rows[-1]["high_seeds"] == 0 and rows[-1]["high_seeds_agree"] is None
+    if lowered:
+        assert [r["high_seeds"] for r in rows[:4]] == [2] * 4
+        assert all(isinstance(r["high_seeds_agree"], bool) for r in rows[:4])

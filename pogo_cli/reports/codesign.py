@@ -8,7 +8,9 @@
   the optimum's height (median over the seeds that did; how many did), and
   the env steps until an episode first jumped above the stutter command at its design optimum
   (median over the seeds that did) and how many seeds' final rollouts end above it, seconds per
-  seed, and the bounds the optimum sits on (a bounded optimum). Below them, the references without learning: the fixed
+  seed, and the bounds the optimum sits on (a bounded optimum); then how the seeds agree
+  (:func:`seed_agreement`: each variable's range, the seeds at the optimum's design within 2 %,
+  whether the seeds that jump within 5 % of the optimum agree). Below them, the references without learning: the fixed
   stutter command at its design optimum over the same space, and the
   co-designed open-loop command (``space=codesign``'s optimum), both as
   episodes of the same control task. A final rollout above the joint
@@ -39,9 +41,15 @@ TIE = 1e-12
 SMOOTHING_EPISODES = 10
 #: Relative distances to the optimum's height of the table's "steps to reach" columns.
 REACH = (0.01, 0.001)
+#: Seed agreement: a design is at the joint optimum's when each variable is within this fraction of
+#: its range of the optimum's (normalised units, [0, 1] over each variable's bounds).
+DESIGN_AGREEMENT = 0.02
+#: Seed agreement: the seeds that jump high are those whose final rollout is within this fraction of
+#: the joint optimum's height.
+HIGH_JUMP = 0.05
 #: The codesign table's integer columns (ids, env steps of the budget, seed counts).
 INTEGER_COLUMNS = ("experiment_id", "budget_steps", "seeds", "seeds_within_1pct", "seeds_within_0.1pct",
-                   "seeds_above_stutter")
+                   "seeds_above_stutter", "seeds_at_optimum_design", "high_seeds")
 
 
 @dataclass
@@ -135,6 +143,26 @@ def steps_to_height(exp: CodesignExperiment, target: float) -> tuple[float, int]
     return (float(np.median(reached)) if reached else float("nan")), len(reached)
 
 
+def seed_agreement(exp: CodesignExperiment) -> dict:
+    """How the seeds' final designs agree (see the module): the range of each variable (its units),
+    the seeds whose design is at the joint optimum's (every variable within DESIGN_AGREEMENT of its
+    range), and for the seeds that jump high (final height within HIGH_JUMP of the optimum's) how
+    many they are, the widest spread of their designs (the largest range of a variable over them,
+    normalised units) and whether they agree (that spread within DESIGN_AGREEMENT; None for fewer
+    than two such seeds)."""
+    normalised = (np.array([exp.problem.unit(d) for d in exp.designs]).reshape(len(exp.designs), -1) + 1.0) / 2.0
+    optimum = (exp.problem.unit(exp.optimum.vector) + 1.0) / 2.0
+    at_optimum = np.all(np.abs(normalised - optimum) <= DESIGN_AGREEMENT + 1e-12, axis=1)
+    high = exp.heights >= (1.0 - HIGH_JUMP) * exp.optimum.height
+    spread = float(np.max(np.ptp(normalised[high], axis=0))) if high.sum() >= 1 else float("nan")
+    out = {f"{n}_range": float(np.ptp(exp.designs[:, j])) for j, n in enumerate(exp.problem.names)}
+    out.update(seeds_at_optimum_design=int(at_optimum.sum()),
+               fraction_at_optimum_design=float(at_optimum.mean()) if len(at_optimum) else float("nan"),
+               high_seeds=int(high.sum()), high_seeds_spread=spread if high.sum() >= 2 else float("nan"),
+               high_seeds_agree=bool(spread <= DESIGN_AGREEMENT + 1e-12) if high.sum() >= 2 else None)
+    return out
+
+
 def codesign_table(experiments: list[CodesignExperiment], references: list[tuple]) -> pd.DataFrame:
     """One row per co-design experiment, then one per reference (see the module). ``references``:
     (label, design dict, max height m, return) each."""
@@ -146,7 +174,8 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                "final_height_mean", "final_height_std", "regret_mean", "regret_std", "relative_regret_median",
                "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct",
                "steps_to_stutter", "seeds_above_stutter", "optimum_height",
-               "optimum_bounded_by", "s_per_seed"]
+               "optimum_bounded_by", "s_per_seed", *[f"{n}_range" for n in names], "seeds_at_optimum_design",
+               "fraction_at_optimum_design", "high_seeds", "high_seeds_spread", "high_seeds_agree"]
     rows = []
     for exp in experiments:
         regret = check_against_optimum(exp)
@@ -170,7 +199,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "steps_to_stutter": above[0], "seeds_above_stutter": finals_above,
                      "optimum_height": exp.optimum.height,
                      "optimum_bounded_by": "; ".join(exp.optimum.bounded_by(exp.problem)) or "-",
-                     "s_per_seed": float(np.mean(exp.wall_s))})
+                     "s_per_seed": float(np.mean(exp.wall_s)), **seed_agreement(exp)})
     optimum = experiments[0].optimum if experiments else None
     for label, design, height, value in references:
         regret = optimum.value - value if optimum is not None else np.nan
@@ -183,7 +212,10 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "seeds_within_0.1pct": 0, "steps_to_stutter": np.nan, "seeds_above_stutter": 0,
                      "optimum_height": optimum.height if optimum is not None else np.nan,
                      "optimum_bounded_by": "; ".join(optimum.bounded_by(experiments[0].problem)) or "-"
-                     if optimum is not None else "-", "s_per_seed": np.nan})
+                     if optimum is not None else "-", "s_per_seed": np.nan,
+                     **{f"{n}_range": np.nan for n in names}, "seeds_at_optimum_design": 0,
+                     "fraction_at_optimum_design": np.nan, "high_seeds": 0, "high_seeds_spread": np.nan,
+                     "high_seeds_agree": None})
     frame = pd.DataFrame(rows, columns=columns)
     # Counts stay integers where a reference row lacks them (NaN would make the column float:
     # experiment_id 1.0, budget_steps 300.0 in CSV and JSON); the missing ones print blank.
