@@ -362,3 +362,24 @@ def test_0_7_databases_keep_their_hashes_resume_and_take_codesign_experiments(tm
         after = conn.execute("SELECT id, config_hash FROM experiments ORDER BY id").fetchall()
     assert counts == [(1, 2), (2, 3), (3, 1)]  # both resumed in place, one new experiment
     assert after[:2] == [(i, h) for i, _, h in before]
+
+
+def test_alternating_with_its_designers_rollouts_apart_trains_the_controller_the_whole_budget():
+    """codesign.designer_budget=apart (the authors' schedule): the controller trains codesign.steps
+    env steps, a design update every design_every of them, and the designer's rollouts are recorded
+    (phase evaluation) beside the budget, not spent from it."""
+    spec = _spec("alternating", "codesign.designer_budget=apart")
+    result = train_seed(spec, 2)
+    extra = _extra(result)
+    evaluation = extra["phase"] == 1.0
+    # 1200 controller steps, an update after each 300 but the last: 3 updates of 3 rollouts.
+    assert extra["steps"][~evaluation].sum() == 1200.0 and extra["budget_spent"][-1] == 1200.0
+    assert extra["steps"][evaluation].tolist() == [100.0] * 9
+    assert extra["budget_spent"][evaluation].tolist() == [300.0] * 3 + [600.0] * 3 + [900.0] * 3
+    assert extra["budget_spent"][~evaluation].tolist() == [100.0 * k for k in range(1, 13)]
+    designs = result.design
+    np.testing.assert_array_equal(designs[3], [5760.0, 0.01])  # the current design is evaluated first
+    # The shared default's identity is every earlier experiment's; apart is another experiment.
+    shared = _spec("alternating")
+    assert "designer_budget" not in json.dumps(shared.identity)
+    assert spec.identity["codesign"]["designer_budget"] == "apart" and spec.config_hash != shared.config_hash

@@ -315,3 +315,24 @@ def test_seed_agreement_against_hand_computations(codesign_db, capsys, tmp_path,
     if lowered:
         assert [r["high_seeds"] for r in rows[:4]] == [2] * 4
         assert all(isinstance(r["high_seeds_agree"], bool) for r in rows[:4])
+
+
+def test_the_codesign_table_says_where_the_designers_rollouts_went(codesign_db, capsys):
+    path, _ = codesign_db
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", path)
+    assert code == 0, err
+    rows = json.loads(out)
+    # alternating: 3 updates of 3 rollouts of 100 steps, from the budget; the others: nested's
+    # candidates' judging rollouts (evaluations too), none for distribution and as-action.
+    assert [r["designer_budget"] for r in rows] == ["shared", "-", "-", "-", "-"]
+    store = Store.open(path)
+    try:
+        long = store.episode_values(kinds=["episode"], names=["steps", "phase"])
+    finally:
+        store.close()
+    wide = long.pivot_table(index=["experiment_id", "run_id", "episode"], columns="name", values="value").reset_index()
+    for row in rows[:4]:
+        mine = wide[wide.experiment_id == row["experiment_id"]]
+        per_run = mine[mine.phase == 1.0].groupby("run_id").steps.sum().reindex(mine.run_id.unique(), fill_value=0)
+        assert row["evaluation_steps_per_seed"] == pytest.approx(per_run.mean(), rel=1e-12)
+    assert rows[0]["evaluation_steps_per_seed"] == 300.0

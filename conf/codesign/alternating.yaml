@@ -12,3 +12,4 @@ codesign:
   steps: 30000                 # simulated env steps per seed, design evaluations included
   design_every: 3000           # controller env steps between design updates
   designer_evaluations: 10     # rollouts (of control.horizon each) per design update
+  designer_budget: shared      # shared: its rollouts are spent from steps; apart: recorded beside them (the authors')

@@ -26,12 +26,20 @@ class BudgetExceeded(RuntimeError):
 
 class StepLedger:
     """Env steps spent of ``budget``, and every episode they made (its design (d,), outcomes,
-    return, steps, phase)."""
+    return, steps, phase).
 
-    def __init__(self, budget: int, dim: int):
+    ``apart``: phases whose steps are recorded beside the budget rather than spent from it
+    (``codesign.designer_budget=apart``: the authors' schedule, where the design learner's
+    rollouts do not come out of the controller's steps); they are counted in :attr:`beside`.
+    """
+
+    def __init__(self, budget: int, dim: int, apart: tuple[str, ...] = ()):
         self.budget = int(budget)
         self.dim = int(dim)
+        self.apart = frozenset(apart)
         self.spent = 0
+        #: Env steps of the ``apart`` phases: simulated, recorded, not spent from the budget.
+        self.beside = 0
         self._designs: list[np.ndarray] = []
         self._outcomes: list[np.ndarray] = []
         self._returns: list[float] = []
@@ -46,9 +54,12 @@ class StepLedger:
     def remaining(self) -> int:
         return self.budget - self.spent
 
-    def spend(self, steps: int = 1) -> None:
+    def spend(self, steps: int = 1, phase: str = "train") -> None:
         if steps < 0:
             raise ValueError("steps must be >= 0")
+        if phase in self.apart:
+            self.beside += steps
+            return
         if self.spent + steps > self.budget:
             raise BudgetExceeded(f"{self.spent + steps} env steps of a budget of {self.budget}")
         self.spent += steps
@@ -125,7 +136,7 @@ def rollout(predict, env, ledger: StepLedger | None, design, *, phase: str = "ev
     start: the final ``info`` plus ``commands`` (m/s^2). With a ledger, its steps are spent (it must
     hold a whole episode) and the episode recorded."""
     steps = env.unwrapped.max_episode_steps
-    if ledger is not None and ledger.remaining < steps:
+    if ledger is not None and phase not in ledger.apart and ledger.remaining < steps:
         raise BudgetExceeded(f"a {steps}-step evaluation with {ledger.remaining} env steps left")
     observation, _ = env.reset(seed=0)
     commands = []
@@ -136,7 +147,7 @@ def rollout(predict, env, ledger: StepLedger | None, design, *, phase: str = "ev
         if terminated or truncated:
             break
     if ledger is not None:
-        ledger.spend(info["episode_steps"])
+        ledger.spend(info["episode_steps"], phase)
         ledger.record(getattr(env.unwrapped, "current_design", None) if design is None else design, info, phase)
     return {**info, "commands": np.array(commands, dtype=float)}
 

@@ -88,6 +88,19 @@ class AlternatingCodesign(_CodesignMethod):
     # The current design is evaluated first: one evaluation could only keep it.
     designer_evaluations: Int = Field(ge=2, le=1_000_000)
     designer: AgentConfig
+    #: shared: the designer's rollouts are spent from ``steps`` (one budget for everything, as every
+    #: method); apart: ``steps`` are the controller's alone, and the designer's rollouts are
+    #: recorded beside them (the authors' schedule: 750 updates of 1,000 rollouts beside 750,000
+    #: controller steps).
+    designer_budget: Literal["shared", "apart"]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _stored_before_designer_budget(cls, data: Any) -> Any:
+        # An alternating config stored before 0.10 spent its designer's rollouts from its budget.
+        if isinstance(data, Mapping) and "designer_budget" not in data:
+            return {**data, "designer_budget": "shared"}
+        return data
 
     @model_validator(mode="before")
     @classmethod
@@ -102,8 +115,23 @@ class AlternatingCodesign(_CodesignMethod):
             raise keyed("designer.name", f"{name} trains controllers, not designs; use one of {able}")
         return data
 
+    @property
+    def update_cost(self) -> int:
+        """Env steps a design update spends from ``steps``: none when its rollouts are apart."""
+        return 0 if self.designer_budget == "apart" else self.designer_evaluations
+
     def check(self, cfg: "PogoConfig", steps: int) -> None:
         c = self
+        if c.designer_budget == "apart":
+            if c.design_every >= c.steps:
+                raise UsageError(f"codesign.design_every: {c.design_every} controller steps leave no design "
+                                 f"update in codesign.steps ({c.steps})")
+            starts = getattr(c.designer, "learning_starts", None)
+            if starts is not None and starts >= c.designer_evaluations - 1:
+                raise UsageError(f"codesign.designer.learning_starts: {starts} random designs "
+                                 f"of the {c.designer_evaluations - 1} TD3 chooses per update leave it nothing to "
+                                 f"learn; set it below {c.designer_evaluations - 1}")
+            return
         if c.designer_evaluations * steps >= c.steps:
             raise UsageError(f"codesign.designer_evaluations: {c.designer_evaluations} rollouts of "
                              f"{steps} steps leave no training in codesign.steps ({c.steps})")
@@ -118,7 +146,7 @@ class AlternatingCodesign(_CodesignMethod):
                              f"learn; set it below {c.designer_evaluations - 1}")
 
     def controller_budget(self, cfg: "PogoConfig", steps: int) -> tuple[int, int, str, str]:
-        chunks = alternating_training_chunks(self.steps, self.design_every, self.designer_evaluations * steps)
+        chunks = alternating_training_chunks(self.steps, self.design_every, self.update_cost * steps)
         budget, chunk = sum(chunks), max(chunks)
         where = (f"the controller's {budget} training steps of codesign.steps={self.steps} "
                  f"(in chunks of at most {chunk}: codesign.design_every)")

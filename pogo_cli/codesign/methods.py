@@ -217,7 +217,7 @@ def train_alternating(spec, seed: int, ledger: StepLedger):
     ledger.current = lambda: design
     env = BudgetedEnv(_control_env(problem, design, training=True), ledger, design)
     model = _controller(spec, env, seed, problem.budget)
-    update_cost = s.designer_evaluations * problem.episode_steps
+    update_cost = s.update_cost * problem.episode_steps  # 0 when the designer's rollouts are apart
     rng = np.random.default_rng(seed)
     while ledger.remaining > 0:
         _learn(model, ledger, min(s.design_every, ledger.remaining))
@@ -358,7 +358,9 @@ def train_seed(spec, seed: int) -> SeedResult:
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
     problem = spec.task
-    ledger = StepLedger(problem.budget, problem.dim)
+    # codesign.designer_budget=apart: the design learner's rollouts recorded beside the budget.
+    apart = ("evaluation",) if getattr(problem.settings, "designer_budget", "shared") == "apart" else ()
+    ledger = StepLedger(problem.budget, problem.dim, apart)
     with denormals_flushed(getattr(spec.agent, "backend", None) == "fused"):  # as every TD3 seed trains
         train = globals()[CODESIGN_METHODS[problem.method].train]
         design, predict, _ = train(spec, seed, ledger)

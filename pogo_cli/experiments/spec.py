@@ -80,6 +80,11 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
     if not is_codesign(identity):
         # No concurrent design: what every experiment stored before 0.8 was (hashes unchanged).
         identity.pop("codesign", None)
+    codesign = identity.get("codesign")
+    if isinstance(codesign, dict) and codesign.get("designer_budget") == "shared":
+        # The designer's rollouts spent from the budget: what every alternating experiment stored
+        # before the key existed ran (hashes unchanged).
+        codesign.pop("designer_budget")
     return identity
 
 

@@ -143,6 +143,16 @@ def steps_to_height(exp: CodesignExperiment, target: float) -> tuple[float, int]
     return (float(np.median(reached)) if reached else float("nan")), len(reached)
 
 
+def evaluation_steps(exp: CodesignExperiment) -> float:
+    """Env steps of design-evaluation rollouts per seed (mean): spent from the budget, or, under
+    ``codesign.designer_budget=apart``, recorded beside it."""
+    if "phase" not in exp.curves or "steps" not in exp.curves:
+        return float("nan")
+    evaluation = exp.curves[exp.curves.phase == 1.0]
+    per_run = evaluation.groupby("run_id").steps.sum().reindex(exp.curves.run_id.unique(), fill_value=0.0)
+    return float(per_run.mean())
+
+
 def seed_agreement(exp: CodesignExperiment) -> dict:
     """How the seeds' final designs agree (see the module): the range of each variable (its units),
     the seeds whose design is at the joint optimum's (every variable within DESIGN_AGREEMENT of its
@@ -175,7 +185,8 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                "steps_to_1pct", "seeds_within_1pct", "steps_to_0.1pct", "seeds_within_0.1pct",
                "steps_to_stutter", "seeds_above_stutter", "optimum_height",
                "optimum_bounded_by", "s_per_seed", *[f"{n}_range" for n in names], "seeds_at_optimum_design",
-               "fraction_at_optimum_design", "high_seeds", "high_seeds_spread", "high_seeds_agree"]
+               "fraction_at_optimum_design", "high_seeds", "high_seeds_spread", "high_seeds_agree",
+               "designer_budget", "evaluation_steps_per_seed"]
     rows = []
     for exp in experiments:
         regret = check_against_optimum(exp)
@@ -199,7 +210,9 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      "steps_to_stutter": above[0], "seeds_above_stutter": finals_above,
                      "optimum_height": exp.optimum.height,
                      "optimum_bounded_by": "; ".join(exp.optimum.bounded_by(exp.problem)) or "-",
-                     "s_per_seed": float(np.mean(exp.wall_s)), **seed_agreement(exp)})
+                     "s_per_seed": float(np.mean(exp.wall_s)), **seed_agreement(exp),
+                     "designer_budget": getattr(exp.problem.settings, "designer_budget", "-"),
+                     "evaluation_steps_per_seed": evaluation_steps(exp)})
     optimum = experiments[0].optimum if experiments else None
     for label, design, height, value in references:
         regret = optimum.value - value if optimum is not None else np.nan
@@ -215,7 +228,7 @@ def codesign_table(experiments: list[CodesignExperiment], references: list[tuple
                      if optimum is not None else "-", "s_per_seed": np.nan,
                      **{f"{n}_range": np.nan for n in names}, "seeds_at_optimum_design": 0,
                      "fraction_at_optimum_design": np.nan, "high_seeds": 0, "high_seeds_spread": np.nan,
-                     "high_seeds_agree": None})
+                     "high_seeds_agree": None, "designer_budget": "-", "evaluation_steps_per_seed": np.nan})
     frame = pd.DataFrame(rows, columns=columns)
     # Counts stay integers where a reference row lacks them (NaN would make the column float:
     # experiment_id 1.0, budget_steps 300.0 in CSV and JSON); the missing ones print blank.
