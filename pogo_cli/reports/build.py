@@ -1204,7 +1204,9 @@ def _draw_regret_vs_budget(data: ReportData) -> list[tuple[str, object]]:
         for s in problem.series:
             budgets = np.array([p.budget for p in s.points], dtype=float)
             quantiles = np.array([np.percentile(p.relative, [50, 25, 75]) for p in s.points])
-            lines[f"{s.label} ({min(len(p.regret) for p in s.points)}+ seeds)"] = (
+            counts = sorted({len(p.regret) for p in s.points})
+            seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+            lines[f"{s.label} ({seeds} seeds)"] = (
                 budgets, quantiles[:, 0], quantiles[:, 1], quantiles[:, 2])
         stem = f"{name}-{problem.key}"
         data.described[stem] = f"{problem.title}: " + ", ".join(

@@ -399,7 +399,10 @@ def regret_vs_budget(series: dict[str, tuple], references: list[tuple[str, float
                     textcoords="offset points", fontsize=7, color="0.4")
     ax.set(xscale="log", yscale="log", xlabel="Budget (env steps per seed)",
            ylabel="Relative regret of the final rollout\n(median, 25-75 % of seeds)", title=title)
-    ax.set_ylim(bottom=floor * 0.5)
+    # Down to the lowest band (at least to the 1 % line), not to the floor unless a seed reached it.
+    lowest = min([min(targets, default=floor), *(float(np.min(np.maximum(low, floor)))
+                                                 for _, _, low, _ in series.values())])
+    ax.set_ylim(bottom=max(floor * 0.5, lowest * 0.5))
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
