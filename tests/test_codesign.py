@@ -383,3 +383,10 @@ def test_alternating_with_its_designers_rollouts_apart_trains_the_controller_the
     shared = _spec("alternating")
     assert "designer_budget" not in json.dumps(shared.identity)
     assert spec.identity["codesign"]["designer_budget"] == "apart" and spec.config_hash != shared.config_hash
+
+
+def test_codesign_refuses_several_envs_rather_than_ignore_them(capsys):
+    for method in METHODS:
+        err = assert_usage_error(capsys, "run", *method_overrides(method, "control.n_envs=2"), "--db", ":memory:")
+        assert err == (f"pogo: error: control.n_envs: codesign={method} trains its controller on one env; set "
+                       "control.n_envs=1 (several envs per kernel call are for task=control without co-design)\n")

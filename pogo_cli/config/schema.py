@@ -227,6 +227,11 @@ class PogoConfig(Section):
                 keys[key] = f"space.{name}.high"
         # The stiffest, most damped corner bounds every candidate's work over control.horizon.
         check_settings(ModelParams(**worst), settings, keys=tuple(keys[key] for key in ROD_DESIGN))
+        if self.control.n_envs != 1:
+            # The methods' budget ledger, design switches and per-episode designs step one env.
+            raise UsageError(f"control.n_envs: codesign={self.codesign.name} trains its controller on one env; "
+                             "set control.n_envs=1 (several envs per kernel call are for task=control without "
+                             "co-design)")
         self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):
