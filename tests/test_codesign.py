@@ -390,3 +390,9 @@ def test_codesign_refuses_several_envs_rather_than_ignore_them(capsys):
         err = assert_usage_error(capsys, "run", *method_overrides(method, "control.n_envs=2"), "--db", ":memory:")
         assert err == (f"pogo: error: control.n_envs: codesign={method} trains its controller on one env; set "
                        "control.n_envs=1 (several envs per kernel call are for task=control without co-design)\n")
+
+
+def test_codesign_refuses_the_jax_backend_rather_than_train_sb3(capsys):
+    err = assert_usage_error(capsys, "run", *method_overrides("nested", "agent.backend=jax"), "--db", ":memory:")
+    assert err == ("pogo: error: agent.backend: codesign=nested trains its controller with stable-baselines3; set "
+                   "agent.backend=sb3 (the JAX path is for task=control without co-design)\n")

@@ -232,6 +232,10 @@ class PogoConfig(Section):
             raise UsageError(f"control.n_envs: codesign={self.codesign.name} trains its controller on one env; "
                              "set control.n_envs=1 (several envs per kernel call are for task=control without "
                              "co-design)")
+        if getattr(self.agent, "backend", None) == "jax":
+            raise UsageError(f"agent.backend: codesign={self.codesign.name} trains its controller with "
+                             "stable-baselines3; set agent.backend=sb3 (the JAX path is for task=control without "
+                             "co-design)")
         self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):
