@@ -70,6 +70,7 @@ nav:
       - Height against energy: results/pareto.md
       - A learned controller: results/control.md
       - Concurrent design: results/codesign.md
+      - Regret against budget: results/budget.md
   - Performance: performance.md
   - The study: study.md
   - Architecture:

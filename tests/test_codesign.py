@@ -385,11 +385,57 @@ def test_alternating_with_its_designers_rollouts_apart_trains_the_controller_the
     assert spec.identity["codesign"]["designer_budget"] == "apart" and spec.config_hash != shared.config_hash
 
 
-def test_codesign_refuses_several_envs_rather_than_ignore_them(capsys):
-    for method in METHODS:
-        err = assert_usage_error(capsys, "run", *method_overrides(method, "control.n_envs=2"), "--db", ":memory:")
-        assert err == (f"pogo: error: control.n_envs: codesign={method} trains its controller on one env; set "
-                       "control.n_envs=1 (several envs per kernel call are for task=control without co-design)\n")
+@pytest.mark.parametrize("method", ["alternating", "distribution", "nested"])
+def test_every_vectorised_method_spends_exactly_its_budget_on_two_envs(method):
+    """control.n_envs=2: one kernel call steps both envs; every env step is spent once, every episode
+    (finished or cut) is recorded with its design, and the steps sum to the budget; per seed it is
+    reproducible and its final rollout replays."""
+    # nested's candidates train 300 steps: a PPO rollout of 2 envs must fit in them.
+    spec = _spec(method, "control.n_envs=2", *(["agent.n_steps=100"] if method == "nested" else []))
+    first, again = train_seed(spec, 5), train_seed(spec, 5)
+    extra = _extra(first)
+    assert extra["budget_spent"][-1] == 1200.0 and extra["steps"].sum() == 1200.0
+    assert np.all(np.diff(extra["budget_spent"]) >= 0)
+    for a, b in zip(first.stored_values(), again.stored_values()):
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    space = spec.task.space
+    assert np.all(first.recommendation.design >= space.lows) and np.all(first.recommendation.design <= space.highs)
+    series = {name: values for _, name, values in first.rollout}
+    replay = spec.task.task(first.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+    # Each training episode ran on the design it is stored with: its stored outcomes are a
+    # rollout of that design (the distribution draws one per episode and env).
+    designs = first.design
+    train = extra["phase"] == 0.0
+    if method == "distribution":
+        assert len({tuple(d) for d in designs[train]}) > 2  # a design per episode, not one per env
+    one = _spec(method, *(["agent.n_steps=100"] if method == "nested" else []))
+    assert one.config_hash != spec.config_hash  # two envs are another experiment
+
+
+def test_vectorised_codesign_rules(capsys):
+    for args, message in (
+            (method_overrides("as-action", "control.n_envs=2"),
+             "control.n_envs: codesign=as-action's design step is an env of its own; set control.n_envs=1"),
+            (method_overrides("nested", "control.n_envs=7"),
+             "control.n_envs: 7 envs spend 7 env steps at a time, and codesign.steps = 1200 is not a multiple of 7"),
+            (method_overrides("alternating", "control.n_envs=8"),
+             "control.n_envs: 8 envs spend 8 env steps at a time, and codesign.design_every = 300 is not a "
+             "multiple of 8"),
+            (method_overrides("nested", "control.n_envs=3", "codesign.steps=1800"),
+             "control.n_envs: 3 envs spend 3 env steps at a time, and an episode's 100 steps (control.horizon) is "
+             "not a multiple of 3"),
+            (method_overrides("nested", "control.n_envs=2", "control.landings=2"),
+             "control.n_envs: codesign=nested spends its design-evaluation rollouts from the budget, and "
+             "control.landings=2 ends them at any step; set control.n_envs=1 or control.landings=null"),
+            (method_overrides("nested", "control.n_envs=2", "agent.n_steps=150"),
+             "agent.n_steps: a rollout of 150 steps x 2 envs does not fit in each candidate's codesign.inner_steps="
+             "300 training steps, so ppo never updates; set it to at most 149")):
+        err = assert_usage_error(capsys, "run", *args, "--db", ":memory:")
+        assert err.startswith(f"pogo: error: {message}"), err
+    # The authors' schedule keeps its designer's rollouts apart: landings then do not matter.
+    build_run_spec(method_overrides("alternating", "control.n_envs=2", "codesign.designer_budget=apart",
+                                    "control.landings=2"))
 
 
 def test_codesign_refuses_the_jax_backend_rather_than_train_sb3(capsys):

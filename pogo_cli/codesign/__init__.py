@@ -16,18 +16,20 @@ from dataclasses import dataclass
 class CodesignMethod:
     """One concurrent-design method: its ``name`` (the ``codesign`` config's), the function of
     pogo_cli.codesign.methods that trains one seed of it (``train(spec, seed, ledger) -> (design,
-    predict, info)``), and whether its final design is the policy's own first action
-    (``policy_designs``: the design is not handed to the final rollout, the policy picks it)."""
+    predict, info)``), whether its final design is the policy's own first action
+    (``policy_designs``: the design is not handed to the final rollout, the policy picks it), and
+    whether its controller can train on N envs per kernel call (``vectorised``, control.n_envs)."""
 
     name: str
     train: str
     policy_designs: bool = False
+    vectorised: bool = True
 
 
 CODESIGN_METHODS: dict[str, CodesignMethod] = {method.name: method for method in (
     CodesignMethod("alternating", "train_alternating"),
     CodesignMethod("distribution", "train_distribution"),
     CodesignMethod("nested", "train_nested"),
-    CodesignMethod("as-action", "train_as_action", policy_designs=True),
+    CodesignMethod("as-action", "train_as_action", policy_designs=True, vectorised=False),
 )}
 METHOD_NAMES = tuple(CODESIGN_METHODS)

@@ -52,9 +52,9 @@ class NoCodesign(Section):
         return budget, budget, f"the budget of {budget} env steps (episodes={cfg.budget} x {steps} steps)", \
             "raise episodes"
 
-    def longest_rollout(self, chunk: int) -> int:
-        """The longest PPO rollout that fits a training chunk: SB3 collects a whole rollout past the
-        control task's budget."""
+    def longest_rollout(self, chunk: int, n_envs: int = 1) -> int:
+        """The longest PPO rollout (env steps, all envs) that fits a training chunk: SB3 collects a
+        whole rollout past the control task's budget."""
         return chunk
 
 
@@ -71,10 +71,10 @@ class _CodesignMethod(Section):
         """As :meth:`NoCodesign.controller_budget`: here the whole ``codesign.steps``."""
         return self.steps, self.steps, f"the budget of codesign.steps={self.steps} env steps", "raise codesign.steps"
 
-    def longest_rollout(self, chunk: int) -> int:
-        """A co-design ledger stops a rollout at its chunk's last step, before the rollout is
-        stored: one step short of the chunk."""
-        return chunk - 1
+    def longest_rollout(self, chunk: int, n_envs: int = 1) -> int:
+        """A co-design ledger stops a rollout at its chunk's last (vector) step, before the rollout
+        is stored: one step of every env short of the chunk."""
+        return chunk - n_envs
 
 
 class AlternatingCodesign(_CodesignMethod):

@@ -162,6 +162,21 @@ def _control_env(problem, design, *, training: bool):
     return ControlEnv(problem.task(design), training=training, design_unit=problem.unit(design))
 
 
+def _training_env(problem, design, ledger: StepLedger):
+    """The budgeted training env on ``design``: one ControlEnv (SB3 wraps it, as every stored
+    experiment trained), or control.n_envs of them stepped by one kernel call."""
+    n_envs = problem.base.settings.n_envs
+    if n_envs == 1:
+        return BudgetedEnv(_control_env(problem, design, training=True), ledger, design)
+    # The vector budget (SB3's VecEnvWrapper) only for several envs, in the worker.
+    from pogo_cli.codesign.vec_budget import BudgetedVecEnv
+    from pogo_cli.tasks.control.vec_env import ControlVecEnv
+
+    unit = problem.unit(design)
+    venv = ControlVecEnv(problem.task(design), n_envs, training=True, design_units=[unit] * n_envs)
+    return BudgetedVecEnv(venv, ledger, design)
+
+
 def _predictor(model):
     return lambda observation: model.predict(observation, deterministic=True)[0]
 
@@ -173,8 +188,8 @@ def _learn(model, ledger: StepLedger, steps: int) -> None:
         return
     if hasattr(model, "replay_buffer"):
         model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    else:
-        model.learn(total_timesteps=steps + model.n_steps, reset_num_timesteps=False,
+    else:  # room for one more whole rollout of every env, stopped at the count
+        model.learn(total_timesteps=steps + model.n_steps * model.n_envs, reset_num_timesteps=False,
                     callback=stop_at(ledger, ledger.spent + steps))
 
 
@@ -182,11 +197,15 @@ def _controller(spec, env, seed: int, total_steps: int):
     return build_controller(spec.agent, env, seed, total_steps)
 
 
-def _switch_design(model, env: BudgetedEnv, problem, design) -> None:
-    """The training env's next episodes on ``design`` (the one in flight is recorded, cut)."""
+def _switch_design(model, env, problem, design) -> None:
+    """The training env's next episodes on ``design`` (the ones in flight are recorded, cut)."""
     env.flush()
     env.design = np.asarray(design, dtype=float)
-    env.env.unwrapped.set_task(problem.task(design), problem.unit(design))
+    if isinstance(env, BudgetedEnv):
+        env.env.unwrapped.set_task(problem.task(design), problem.unit(design))
+    else:  # N envs: every one on the design
+        n = env.num_envs
+        env.venv.set_tasks([problem.task(design)] * n, [problem.unit(design)] * n)
     model._last_obs = model.env.reset()
     if hasattr(model, "_last_episode_starts"):
         model._last_episode_starts = np.ones((model.env.num_envs,), dtype=bool)
@@ -215,7 +234,7 @@ def train_alternating(spec, seed: int, ledger: StepLedger):
     s = problem.settings
     design = problem.design(np.zeros(problem.dim))
     ledger.current = lambda: design
-    env = BudgetedEnv(_control_env(problem, design, training=True), ledger, design)
+    env = _training_env(problem, design, ledger)
     model = _controller(spec, env, seed, problem.budget)
     update_cost = s.update_cost * problem.episode_steps  # 0 when the designer's rollouts are apart
     rng = np.random.default_rng(seed)
@@ -243,24 +262,41 @@ def train_distribution(spec, seed: int, ledger: StepLedger):
              "z": None, "batch_z": [], "batch_r": []}
     ledger.current = lambda: problem.design(state["mean"])
     centre = problem.design(state["mean"])
-    env = BudgetedEnv(_control_env(problem, centre, training=True), ledger, centre)
+    env = _training_env(problem, centre, ledger)
 
-    def draw():
-        z = state["mean"] + np.exp(state["log_std"]) * rng.standard_normal(problem.dim)
-        state["z"] = z
-        env.design = problem.design(z)  # clipped to the space
-        env.env.unwrapped.set_task(problem.task(env.design), np.clip(z, -1.0, 1.0))
+    def sample():
+        return state["mean"] + np.exp(state["log_std"]) * rng.standard_normal(problem.dim)
 
-    def finished(info):
-        state["batch_z"].append(state["z"])
+    def learn_from(z, info):
+        state["batch_z"].append(z)
         state["batch_r"].append(info["episode_return"])
         if len(state["batch_r"]) >= s.update_episodes:
             state["mean"], state["log_std"] = distribution_step(state["mean"], state["log_std"], state["batch_z"],
                                                                 state["batch_r"], s.learning_rate, s.min_std)
             state["batch_z"], state["batch_r"] = [], []
 
-    env.on_reset = draw
-    env.on_episode = finished
+    if isinstance(env, BudgetedEnv):
+        def draw():
+            z = sample()
+            state["z"] = z
+            env.design = problem.design(z)  # clipped to the space
+            env.env.unwrapped.set_task(problem.task(env.design), np.clip(z, -1.0, 1.0))
+
+        env.on_reset = draw
+        env.on_episode = lambda info: learn_from(state["z"], info)
+    else:
+        # N envs: each draws its next design as its episode starts (inside the vector step, so
+        # from the distribution as it was before that step's finished episodes update it).
+        zs, ended = [None] * env.num_envs, [None] * env.num_envs
+
+        def draw_for(i):
+            ended[i] = zs[i]
+            zs[i] = sample()
+            design = problem.design(zs[i])  # clipped to the space
+            return design, problem.task(design), np.clip(zs[i], -1.0, 1.0)
+
+        env.draw = draw_for
+        env.on_episode = lambda i, info: learn_from(ended[i], info)
     model = _controller(spec, env, seed, problem.budget)  # its first reset draws the first design
     _learn(model, ledger, ledger.remaining)
     env.flush()
@@ -289,7 +325,7 @@ def train_nested(spec, seed: int, ledger: StepLedger):
                 break
             unit = optimizer.ask()
             design = problem.design(unit)
-            env = BudgetedEnv(_control_env(problem, design, training=True), ledger, design)
+            env = _training_env(problem, design, ledger)
             model = _controller(spec, env, int(rng.integers(2**31 - 1)), s.inner_steps)
             _learn(model, ledger, s.inner_steps)
             env.flush()

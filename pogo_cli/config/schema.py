@@ -29,6 +29,7 @@ from typing import Any, Literal, Mapping, Optional
 
 from pydantic import Field, ValidationError, model_validator
 
+from pogo_cli.codesign import CODESIGN_METHODS
 from pogo_cli.codesign.config import (
     AlternatingCodesign,
     AsActionCodesign,
@@ -228,10 +229,7 @@ class PogoConfig(Section):
         # The stiffest, most damped corner bounds every candidate's work over control.horizon.
         check_settings(ModelParams(**worst), settings, keys=tuple(keys[key] for key in ROD_DESIGN))
         if self.control.n_envs != 1:
-            # The methods' budget ledger, design switches and per-episode designs step one env.
-            raise UsageError(f"control.n_envs: codesign={self.codesign.name} trains its controller on one env; "
-                             "set control.n_envs=1 (several envs per kernel call are for task=control without "
-                             "co-design)")
+            self._check_codesign_envs(steps)
         if getattr(self.agent, "backend", None) == "jax":
             raise UsageError(f"agent.backend: codesign={self.codesign.name} trains its controller with "
                              "stable-baselines3; set agent.backend=sb3 (the JAX path is for task=control without "
@@ -241,6 +239,29 @@ class PogoConfig(Section):
         if train_freq is not None and tuple(train_freq) != (1, "step"):
             raise UsageError(f"agent.train_freq: codesign counts its budget per env step, and {self.agent.name} "
                              f"collecting {list(train_freq)} would overrun it; use [1, step]")
+
+    def _check_codesign_envs(self, steps: int) -> None:
+        """N envs per kernel call (control.n_envs) spend N env steps at a time: every training chunk
+        and every design-evaluation rollout must be a multiple of N for the ledger to end exactly
+        at the budget (pogo_cli.codesign.vec_budget)."""
+        n, c, method = self.control.n_envs, self.codesign, self.codesign.name
+        if not CODESIGN_METHODS[method].vectorised:
+            raise UsageError(f"control.n_envs: codesign={method}'s design step is an env of its own; set "
+                             "control.n_envs=1")
+        chunks = [(f"codesign.steps = {c.steps}", c.steps)]
+        chunks += [(f"codesign.{key} = {getattr(c, key)}", getattr(c, key)) for key in ("design_every", "inner_steps")
+                   if hasattr(c, key)]
+        rollouts_spent = method == "nested" or getattr(c, "designer_budget", "apart") == "shared"
+        if rollouts_spent:
+            if self.control.landings is not None:
+                raise UsageError(f"control.n_envs: codesign={method} spends its design-evaluation rollouts from "
+                                 f"the budget, and control.landings={self.control.landings} ends them at any "
+                                 "step; set control.n_envs=1 or control.landings=null")
+            chunks.append((f"an episode's {steps} steps (control.horizon)", steps))
+        for what, value in chunks:
+            if value % n:
+                raise UsageError(f"control.n_envs: {n} envs spend {n} env steps at a time, and {what} is not a "
+                                 f"multiple of {n}")
 
     def _check_controller_updates(self) -> None:
         """A controller must make at least one update in its budget, or SB3 trains nothing and says
@@ -258,10 +279,12 @@ class PogoConfig(Section):
                              f"updates; set it below {budget} or {fix}")
         # In the control task SB3 collects a whole rollout past the budget; a co-design ledger
         # stops it at the chunk's last step, before the rollout is stored: one step short.
-        longest = self.codesign.longest_rollout(chunk)
-        if rollout is not None and rollout > longest:
-            raise UsageError(f"agent.n_steps: a rollout of {rollout} steps does not fit in {where}, so "
-                             f"{name} never updates; set it to at most {longest} or {fix}")
+        n_envs = self.control.n_envs
+        longest = self.codesign.longest_rollout(chunk, n_envs)
+        if rollout is not None and rollout * n_envs > longest:
+            size = f"{rollout} steps" if n_envs == 1 else f"{rollout} steps x {n_envs} envs"
+            raise UsageError(f"agent.n_steps: a rollout of {size} does not fit in {where}, so "
+                             f"{name} never updates; set it to at most {longest // n_envs} or {fix}")
 
     def check_learner_objectives(self) -> None:
         """A reward of several objectives needs a learner that takes them (checked where a run

@@ -53,6 +53,11 @@ class ControlVecEnv(VecEnv):
         self._k = np.zeros(n_envs, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * n_envs
         self._actions = np.zeros((n_envs, 1), dtype=np.float32)
+        #: Envs whose episode in flight was recorded cut (end_episodes): none until their next start.
+        self._cut = np.zeros(n_envs, dtype=bool)
+        #: A co-design method's hook: called with env i as each of its episodes starts, it may return
+        #: (task, design_unit) for that episode (a design drawn per episode), or None to keep env i's.
+        self.next_task = None
         self._set_tasks([task] * n_envs)
 
     # -- the tasks --------------------------------------------------------------
@@ -78,6 +83,17 @@ class ControlVecEnv(VecEnv):
         for env, task, unit in zip(self._envs, tasks, units):
             env.set_task(task, unit)
         self._set_tasks(tasks)
+
+    def _set_env_task(self, i: int, task: ControlTask, design_unit=None) -> None:
+        """Env i on ``task`` (the settings must be the first task's) from its next start."""
+        env = self._envs[i]
+        env.set_task(task, design_unit)
+        self.tasks[i] = task
+        self._params[i] = task.rollout_params
+        self._accel_max[i] = task.accel_max
+        self._velocity_max[i] = task.velocity_max
+        self._velocity_scale[i] = env._velocity_scale
+        self._design_obs[i] = env._design_obs
 
     # -- VecEnv -------------------------------------------------------------------
 
@@ -141,7 +157,7 @@ class ControlVecEnv(VecEnv):
         ControlEnv.partial_episode), or None for an env that has not stepped since its reset."""
         found: list[dict | None] = []
         for i in range(self.num_envs):
-            if self._k[i] == 0:
+            if self._k[i] == 0 or self._cut[i]:
                 found.append(None)
                 continue
             row = core.outcome_values(self._states[i], self._params[i])
@@ -149,7 +165,17 @@ class ControlVecEnv(VecEnv):
                           "episode_return": float(self._states[i, core.RETURN]), "episode_steps": int(self._k[i])})
         return found
 
+    def end_episodes(self) -> None:
+        """The episodes in flight were recorded cut: :meth:`partial_episodes` gives None for them
+        until each env starts its next."""
+        self._cut[:] = True
+
     def _start(self, i: int) -> None:
+        if self.next_task is not None:
+            chosen = self.next_task(i)
+            if chosen is not None:
+                self._set_env_task(i, *chosen)
+        self._cut[i] = False
         task = self.tasks[i]
         start = task.settings.actuator_start
         if self.training and task.settings.actuator_start_training == "uniform":
