@@ -17,6 +17,8 @@ import numpy as np
 
 #: Env steps of each method's measurement (its budget) and of the baseline training.
 STEPS = 3000
+#: Env steps of the vector-env rows (several PPO updates on 1 env and on 10).
+VECTOR_STEPS = 30000
 
 
 def _best(function, repeats: int) -> float:
@@ -93,6 +95,19 @@ def run() -> dict:
               f"{spec.agent_name} on one design (baseline): {wall / base:.2f}x")
         results[f"{method}_s"] = wall
         results[f"{method}_ratio"] = wall / base
+    # N envs per kernel call (control.n_envs): the distribution's PPO on 10 envs of 100-step
+    # rollouts against 1 env of 1000 (the same 1000 transitions an update), the same budget.
+    walls = {}
+    for n_envs, n_steps in ((1, 1000), (10, 100)):
+        spec = build_run_spec(["task=control", "codesign=distribution", f"codesign.steps={VECTOR_STEPS}",
+                               f"control.n_envs={n_envs}", f"agent.n_steps={n_steps}"])
+        start = time.perf_counter()
+        train_seed(spec, spec.seeds[0])
+        walls[n_envs] = time.perf_counter() - start
+    print(f"distribution (ppo), {VECTOR_STEPS} env steps: {VECTOR_STEPS / walls[1]:7.0f} steps/s on 1 env (baseline), "
+          f"{VECTOR_STEPS / walls[10]:7.0f} steps/s on 10 envs in one kernel call: {walls[1] / walls[10]:.2f}x")
+    results["distribution_1env_steps_per_s"] = VECTOR_STEPS / walls[1]
+    results["distribution_10envs_steps_per_s"] = VECTOR_STEPS / walls[10]
     return results
 
 
