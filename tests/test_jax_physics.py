@@ -185,10 +185,15 @@ def _targeted(task: ControlTask) -> dict[str, np.ndarray]:
             "into the bottom of the travel": np.full(task.steps, -task.accel_max)}
 
 
-#: A known disagreement, and why issue 27 stays open: where the actuator rests within rounding of
-#: the end of its travel, the limit rule's braking time depends on the last bit, and XLA's compile
-#: of the vmapped step rounds there otherwise than numba (a few random sequences in a thousand,
-#: up to 2e-5 relative in the sums, 2e-8 m in max height). Not strict: another CPU's XLA may agree.
+#: A known disagreement, and why issue 27 stays open. Traced on the one sequence of this test's
+#: random set that disagrees (a square wave of +-0.74 A, 2 periods each way): the actuator's state
+#: agrees bit for bit at every period's end, and the rod's to 2.4e-14 m (XLA's exp and log differ
+#: from numba's libm in the last bit); but the motion is periodic, so its hops and power peaks repeat
+#: within rounding, and which repeat holds the maximum (and so the refined peak power, the energy's
+#: integral on either side of a near-zero power, the max height's sample) is decided by those last
+#: bits: up to 2e-5 relative in peak power, 4e-9 m in max height. The numba core is no better
+#: conditioned there (an outcome that picks one of two equal candidates); a 1-ulp change of its own
+#: parameters moves those outcomes by 1e-12. Not strict: another CPU's XLA may agree.
 TIES = pytest.mark.xfail(reason="limit-rule ties round otherwise under XLA (issue 27)", strict=False)
 
 
