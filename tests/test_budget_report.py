@@ -92,6 +92,7 @@ def test_the_budget_table_is_the_hand_computation(budget_db, capsys):
         assert row["experiment_id"] == str(s["id"]) and row["seeds"] == "3" and row["kind"] == "control"
         assert row["learner"] == "ppo" and row["backend"] == "sb3" and row["regret_unit"] == "m"
         assert float(row["steps_per_seed"]) == float(row["budget_steps"])  # 100-step episodes
+        assert float(row["simulated_steps_per_seed"]) == float(row["budget_steps"])
         for column, q in (("median", 50), ("q25", 25), ("q75", 75)):
             assert float(row[f"regret_{column}"]) == pytest.approx(np.percentile(regret, q), rel=1e-12)
             assert float(row[f"relative_regret_{column}"]) == pytest.approx(np.percentile(relative, q), rel=1e-12)

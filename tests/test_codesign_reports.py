@@ -336,3 +336,33 @@ def test_the_codesign_table_says_where_the_designers_rollouts_went(codesign_db, 
         per_run = mine[mine.phase == 1.0].groupby("run_id").steps.sum().reindex(mine.run_id.unique(), fill_value=0)
         assert row["evaluation_steps_per_seed"] == pytest.approx(per_run.mean(), rel=1e-12)
     assert rows[0]["evaluation_steps_per_seed"] == 300.0
+
+
+def test_the_budget_table_counts_the_designers_rollouts_apart(codesign_db, capsys, tmp_path):
+    """Co-design rows of `--table budget`: the budget is codesign.steps, and the simulated steps add
+    the design rollouts that codesign.designer_budget=apart keeps beside it."""
+    import csv
+    import io
+    import shutil
+
+    from pogo_cli.cli.main import main
+
+    path, _ = codesign_db
+    db = str(tmp_path / "apart.db")
+    shutil.copy(path, db)
+    with pytest.raises(SystemExit) as info:
+        main(["run", *method_overrides("alternating", "codesign.designer_budget=apart"), "seeds.count=2",
+              "n_jobs=1", "--quiet", "--db", db])
+    assert info.value.code in (0, None)
+    code, out, err = run_cli(capsys, "report", "--table", "budget", "--format", "csv", "--db", db)
+    assert code == 0, err
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert [r["kind"] for r in rows] == ["codesign"] * 5
+    by_series = {r["series"]: r for r in rows}
+    shared = by_series["alternating (cmaes designer), td3"]
+    assert shared["budget_steps"] == "1200" and float(shared["simulated_steps_per_seed"]) == 1200.0
+    apart = next(r for name, r in by_series.items() if "designer_budget" in name)
+    assert apart["series"] == 'alternating (cmaes designer), td3, codesign.designer_budget="apart"'
+    # 1200 controller steps; an update after each 300 but the last: 3 of 3 rollouts of 100 steps.
+    assert apart["budget_steps"] == "1200" and float(apart["steps_per_seed"]) == 1200.0
+    assert float(apart["simulated_steps_per_seed"]) == 2100.0

@@ -40,7 +40,7 @@ _NOT_IN_SERIES = ("name", "seeds", "n_jobs", "launcher")
 
 BUDGET_COLUMNS = (
     "problem", "series", "kind", "learner", "backend", "experiment_id", "budget_steps", "seeds",
-    "steps_per_seed", "regret_median", "regret_q25", "regret_q75", "regret_unit",
+    "steps_per_seed", "simulated_steps_per_seed", "regret_median", "regret_q25", "regret_q75", "regret_unit",
     "relative_regret_median", "relative_regret_q25", "relative_regret_q75",
     "seeds_within_5pct", "seeds_within_1pct", "steps_to_5pct", "seeds_reached_5pct",
     "steps_to_1pct", "seeds_reached_1pct", "budget_to_5pct", "budget_to_1pct",
@@ -70,6 +70,9 @@ class BudgetPoint:
     steps_per_seed: float
     wall_s: float
     s_per_seed: float
+    #: Every env step its episodes simulated per seed: the budget's, and under
+    #: codesign.designer_budget=apart the design rollouts' beside it too (equal-total-steps comparisons).
+    simulated_per_seed: float = math.nan
 
 
 @dataclass
@@ -158,7 +161,7 @@ def control_point(exp: control.ControllerExperiment, runs: pd.DataFrame) -> Budg
     budget = int(exp.config["episodes"]) * int(exp.task.steps)
     return BudgetPoint(exp.experiment_id, budget, regret, _relative(regret, exp.optimum.value), exp.heights,
                        reached, exp.steps_per_seed, wall_seconds(mine.started_at, mine.finished_at),
-                       float(np.mean(exp.wall_s)))
+                       float(np.mean(exp.wall_s)), exp.steps_per_seed)
 
 
 def codesign_point(exp: codesign.CodesignExperiment, runs: pd.DataFrame) -> BudgetPoint:
@@ -167,9 +170,11 @@ def codesign_point(exp: codesign.CodesignExperiment, runs: pd.DataFrame) -> Budg
     mine = runs[runs.experiment_id == exp.experiment_id]
     reached = {f: _first_reach(exp.curves, "spent", (1.0 - f) * exp.optimum.height) for f in TARGETS}
     spent = exp.curves.groupby("run_id").spent.max()
+    simulated = exp.curves.groupby("run_id").steps.sum() if "steps" in exp.curves else spent
     return BudgetPoint(exp.experiment_id, int(exp.budget), regret, _relative(regret, exp.optimum.value),
                        exp.heights, reached, float(spent.mean()) if len(spent) else math.nan,
-                       wall_seconds(mine.started_at, mine.finished_at), float(np.mean(exp.wall_s)))
+                       wall_seconds(mine.started_at, mine.finished_at), float(np.mean(exp.wall_s)),
+                       float(simulated.mean()) if len(simulated) else math.nan)
 
 
 def group_series(problem_experiments: list, kind: str, runs: pd.DataFrame) -> list[BudgetSeries]:
@@ -251,7 +256,8 @@ def budget_table(problems: list[BudgetProblem]) -> pd.DataFrame:
             for p in s.points:
                 row = {"problem": problem.title, "series": s.label, "kind": s.kind, "learner": s.learner,
                        "backend": s.backend, "experiment_id": p.experiment_id, "budget_steps": p.budget,
-                       "seeds": len(p.regret), "steps_per_seed": p.steps_per_seed}
+                       "seeds": len(p.regret), "steps_per_seed": p.steps_per_seed,
+                       "simulated_steps_per_seed": p.simulated_per_seed}
                 row["regret_median"], row["regret_q25"], row["regret_q75"] = _quantiles(p.regret)
                 row["regret_unit"] = s.regret_unit
                 (row["relative_regret_median"], row["relative_regret_q25"],
