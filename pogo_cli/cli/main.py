@@ -256,8 +256,10 @@ def tune(
     trials: Annotated[int, typer.Option("--trials", help="Complete or pruned trials the study ends with.")] = 20,
     seeds: Annotated[int, typer.Option("--seeds", help="Tuning seeds per trial (trained one after another; "
                                                         "the pruner may stop a trial after any of them).")] = 3,
-    seed_base: Annotated[int, typer.Option("--seed-base", help="Base of the tuning seeds' list; it must share no "
-                                                               "seed with the results' list.")] = 20261221,
+    seed_base: Annotated[Optional[int], typer.Option("--seed-base", help="Base of the tuning seeds' list; it must "
+                                                                         "share no seed with the results' list "
+                                                                         "[default: 20261221].",
+                                                     show_default=False)] = None,
     study: Annotated[Optional[str], typer.Option("--study", help="The study's name [default: the experiment's "
                                                                  "name + -tune].", show_default=False)] = None,
     storage: Annotated[Optional[str], typer.Option("--storage", help="Optuna storage URL [default: DB.optuna.db "
@@ -305,7 +307,8 @@ def tune(
     store = Store.open(db)
     signals.install()
     try:
-        result = tuning.tune(overrides, store, trials=trials, seeds=seeds, seed_base=seed_base, study_name=study,
+        result = tuning.tune(overrides, store, trials=trials, seeds=seeds,
+                             seed_base=tuning.TUNING_SEED_BASE if seed_base is None else seed_base, study_name=study,
                              storage=storage, preset=preset, params=param or (), pruner=pruner,
                              startup_trials=startup_trials, progress=say)
     except (orchestrate.Interrupted, KeyboardInterrupt) as stop:
