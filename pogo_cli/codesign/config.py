@@ -126,11 +126,7 @@ class AlternatingCodesign(_CodesignMethod):
             if c.design_every >= c.steps:
                 raise UsageError(f"codesign.design_every: {c.design_every} controller steps leave no design "
                                  f"update in codesign.steps ({c.steps})")
-            starts = getattr(c.designer, "learning_starts", None)
-            if starts is not None and starts >= c.designer_evaluations - 1:
-                raise UsageError(f"codesign.designer.learning_starts: {starts} random designs "
-                                 f"of the {c.designer_evaluations - 1} TD3 chooses per update leave it nothing to "
-                                 f"learn; set it below {c.designer_evaluations - 1}")
+            self._check_designer_starts()
             return
         if c.designer_evaluations * steps >= c.steps:
             raise UsageError(f"codesign.designer_evaluations: {c.designer_evaluations} rollouts of "
@@ -139,6 +135,10 @@ class AlternatingCodesign(_CodesignMethod):
             raise UsageError(f"codesign.design_every: {c.design_every} training steps, then "
                              f"{c.designer_evaluations} rollouts of {steps} steps, leave no room in codesign.steps "
                              f"({c.steps}) for a design update with training after it")
+        self._check_designer_starts()
+
+    def _check_designer_starts(self) -> None:
+        c = self
         starts = getattr(c.designer, "learning_starts", None)  # TD3's random designs per update
         if starts is not None and starts >= c.designer_evaluations - 1:
             raise UsageError(f"codesign.designer.learning_starts: {starts} random designs "
