@@ -690,7 +690,37 @@ def _advance_rod(state: EnvState, segments, t_stop, k_end, ph: _Physics):
         last_x=state.x_end, last_v=state.v_end, mode=jnp.full((), _PASS, _I))
     carry = begin_segment(carry, ~state.done)
     carry = _merge(carry, state.done, dict(mode=jnp.full((), _DONE, _I)))
-    return lax.while_loop(lambda cr: cr["mode"] != _DONE, body, carry)
+    return _packed_while(lambda cr: cr["mode"] != _DONE, body, carry)
+
+
+def _packed_while(cond, body, carry: dict) -> dict:
+    """``lax.while_loop(cond, body, carry)`` with the carry's entries packed into one array per
+    dtype. The loop body computes the same values from the same operands (bit for bit); packed,
+    XLA's CPU compiler fuses its elementwise work into far fewer kernels than with sixty separate
+    loop variables, and a micro-step costs that many kernel launches."""
+    keys = list(carry)
+    groups: dict[str, list[str]] = {}
+    for key in keys:
+        groups.setdefault(jnp.asarray(carry[key]).dtype.name, []).append(key)
+    shapes = {key: jnp.shape(carry[key]) for key in keys}
+
+    def pack(cr):
+        return {dtype: jnp.concatenate([jnp.ravel(jnp.asarray(cr[k], dtype)) for k in names])
+                for dtype, names in groups.items()}
+
+    def unpack(packed):
+        out = {}
+        for dtype, names in groups.items():
+            at = 0
+            for k in names:
+                size = int(np.prod(shapes[k], dtype=np.int64))
+                out[k] = packed[dtype][at:at + size].reshape(shapes[k])
+                at += size
+        return out
+
+    final = lax.while_loop(lambda packed: cond(unpack(packed)), lambda packed: pack(body(unpack(packed))),
+                           pack(carry))
+    return unpack(final)
 
 
 # -- outcomes and rewards ---------------------------------------------------------------
