@@ -413,7 +413,7 @@ def test_every_vectorised_method_spends_exactly_its_budget_on_two_envs(method):
     assert one.config_hash != spec.config_hash  # two envs are another experiment
 
 
-def test_vectorised_codesign_rules(capsys):
+def test_vectorised_codesign_rules(capsys, tmp_path):
     for args, message in (
             (method_overrides("as-action", "control.n_envs=2"),
              "control.n_envs: codesign=as-action's design step is an env of its own; set control.n_envs=1"),
@@ -431,14 +431,16 @@ def test_vectorised_codesign_rules(capsys):
             (method_overrides("nested", "control.n_envs=2", "agent.n_steps=150"),
              "agent.n_steps: a rollout of 150 steps x 2 envs does not fit in each candidate's codesign.inner_steps="
              "300 training steps, so ppo never updates; set it to at most 149")):
-        err = assert_usage_error(capsys, "run", *args, "--db", ":memory:")
+        err = assert_usage_error(capsys, "run", *args, "--db", str(tmp_path / "refused.db"))
         assert err.startswith(f"pogo: error: {message}"), err
+    assert not (tmp_path / "refused.db").exists()  # refused before any database is made
     # The authors' schedule keeps its designer's rollouts apart: landings then do not matter.
     build_run_spec(method_overrides("alternating", "control.n_envs=2", "codesign.designer_budget=apart",
                                     "control.landings=2"))
 
 
-def test_codesign_refuses_the_jax_backend_rather_than_train_sb3(capsys):
-    err = assert_usage_error(capsys, "run", *method_overrides("nested", "agent.backend=jax"), "--db", ":memory:")
+def test_codesign_refuses_the_jax_backend_rather_than_train_sb3(capsys, tmp_path):
+    err = assert_usage_error(capsys, "run", *method_overrides("nested", "agent.backend=jax"), "--db",
+                             str(tmp_path / "refused.db"))
     assert err == ("pogo: error: agent.backend: codesign=nested trains its controller with stable-baselines3; set "
                    "agent.backend=sb3 (the JAX path is for task=control without co-design)\n")
