@@ -130,7 +130,9 @@ def test_ctrl_c_as_the_run_finishes_prints_one_line_and_one_exit_code(tmp_path):
     _communicate(first, 120)
     total = time.monotonic() - start
     outcomes = set()
-    for i, fraction in enumerate((0.7, 0.8, 0.85, 0.9, 0.95, 1.0)):
+    # The first two land well inside the run even where the machine's load makes the later runs
+    # faster than the timing run; the others around its end.
+    for i, fraction in enumerate((0.3, 0.5, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0)):
         db = tmp_path / f"late{i}.db"
         proc = _pogo(db, *args)
         time.sleep(total * fraction)
