@@ -67,6 +67,10 @@ def databases(tmp_path_factory, pg_server):
         control = build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200", "agent.batch_size=50",
                                   "agent.n_epochs=2", "episodes=3", "seeds.count=2", "n_jobs=1"])
         orchestrate.run_experiment(control, store, progress=False)
+        # The same controller at a second budget: the budget table's series and its figure.
+        orchestrate.run_experiment(build_run_spec(["task=control", "agent=ppo", "agent.n_steps=200",
+                                                   "agent.batch_size=50", "agent.n_epochs=2", "episodes=4",
+                                                   "seeds.count=2", "n_jobs=1"]), store, progress=False)
         store.write_truth(find_trajectory_optimum(
             control.task, restarts=2, max_restarts=2, de_evaluations=600, switch_evaluations=100,
             period_evaluations=800))
