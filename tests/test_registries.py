@@ -23,6 +23,7 @@ COMPARISON = re.compile(rf"""(==|!=)\s*["']({_QUOTED})["']|["']({_QUOTED})["']\s
 OTHER_MEANING = (
     'settings.restart_strategy == "none"',  # CMA-ES's restart strategy, not a co-design method
     'parts[0] == "codesign"',  # the codesign config section of an override's key
+    'pruner == "none"',  # `pogo tune --pruner none`: Optuna's pruner choice, not a co-design method
 )
 
 

@@ -312,18 +312,19 @@ def test_all_on_a_missing_database_names_each_skipped_table_and_figure(capsys, t
     why = f"no pogo database yet; run `{RUN_ALL}` first"
     assert err == "".join(
         [f"skipped table {t}: {why}\n" for t in ("learned-params", "hyperparameters", "learned-designs",
-                                                 "learners", "pareto", "backends", "controllers", "codesign")]
+                                                 "learners", "pareto", "backends", "controllers", "codesign",
+                                                 "budget")]
         + [f"skipped figure {f}: {why}\n" for f in ("design-space-narrow", "design-space-broad",
                                                     *build.CURVE_FIGURES, "height-vs-time",
                                                     "variables-vs-episode", "codesign-jump",
                                                     "learner-regret", "learner-ecdf", "pareto",
                                                     "pareto-regret", "control-learning-curves",
                                                     "control-trajectories", "codesign-designs", "codesign-heights",
-                                                    "codesign-trajectory")])
+                                                    "codesign-trajectory", "regret-vs-budget")])
 
 
 @pytest.mark.parametrize("table", ["learned-params", "hyperparameters", "learned-designs", "learners", "pareto",
-                                   "backends", "controllers", "codesign"])
+                                   "backends", "controllers", "codesign", "budget"])
 def test_each_table_on_a_missing_database_names_itself(capsys, tmp_path, table):
     code, out, err = run_cli(capsys, "report", "--table", table, "--db", str(tmp_path / "missing.db"))
     assert (code, out) == (1, "")

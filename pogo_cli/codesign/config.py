@@ -64,6 +64,12 @@ class _CodesignMethod(Section):
 
     steps: Int = Field(ge=1, le=100_000_000)
 
+    @property
+    def spends_rollouts(self) -> bool:
+        """Whether design-evaluation rollouts are spent from ``steps`` (nested's candidates,
+        alternating's designer unless its rollouts are apart)."""
+        return False
+
     def check(self, cfg: "PogoConfig", steps: int) -> None:
         """The method's own rules on a config whose episodes take ``steps`` env steps."""
 
@@ -114,6 +120,10 @@ class AlternatingCodesign(_CodesignMethod):
             able = ", ".join(n for n in AGENT_NAMES if designs in LEARNERS[n].tasks)
             raise keyed("designer.name", f"{name} trains controllers, not designs; use one of {able}")
         return data
+
+    @property
+    def spends_rollouts(self) -> bool:
+        return self.designer_budget == "shared"
 
     @property
     def update_cost(self) -> int:
@@ -184,6 +194,10 @@ class NestedCodesign(_CodesignMethod):
     inner_steps: Int = Field(ge=1, le=100_000_000)
     popsize: Optional[Int] = Field(ge=2, le=10_000)  # None: 4 + floor(3 ln d)
     sigma0: Real = Field(gt=0.0, le=10.0)             # normalised design units
+
+    @property
+    def spends_rollouts(self) -> bool:
+        return True  # each candidate is judged by a rollout from the budget
 
     def check(self, cfg: "PogoConfig", steps: int) -> None:
         if self.inner_steps + steps > self.steps:

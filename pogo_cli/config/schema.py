@@ -251,8 +251,7 @@ class PogoConfig(Section):
         chunks = [(f"codesign.steps = {c.steps}", c.steps)]
         chunks += [(f"codesign.{key} = {getattr(c, key)}", getattr(c, key)) for key in ("design_every", "inner_steps")
                    if hasattr(c, key)]
-        rollouts_spent = method == "nested" or getattr(c, "designer_budget", "apart") == "shared"
-        if rollouts_spent:
+        if c.spends_rollouts:
             if self.control.landings is not None:
                 raise UsageError(f"control.n_envs: codesign={method} spends its design-evaluation rollouts from "
                                  f"the budget, and control.landings={self.control.landings} ends them at any "

@@ -177,26 +177,28 @@ def codesign_point(exp: codesign.CodesignExperiment, runs: pd.DataFrame) -> Budg
                        float(simulated.mean()) if len(simulated) else math.nan)
 
 
-def group_series(problem_experiments: list, kind: str, runs: pd.DataFrame) -> list[BudgetSeries]:
-    """The experiments of one problem (ControllerExperiment or CodesignExperiment, all of ``kind``)
-    as series, in the order their first experiment was stored; each series' points by budget. Two
-    experiments of one series at the same budget (the same config under two names) stay apart:
-    the later becomes a series of its own, labelled with its name."""
+def group_series(problem_experiments: list, runs: pd.DataFrame) -> list[BudgetSeries]:
+    """The experiments of one problem (all ControllerExperiment or all CodesignExperiment) as series,
+    in the order their first experiment was stored; each series' points by budget. Two experiments
+    of one series at the same budget (the same config under two names) stay apart: the later
+    becomes a series of its own, labelled with its name."""
     series: dict[str, BudgetSeries] = {}
     budgets: dict[str, set] = {}
+    is_codesign = any(isinstance(e, codesign.CodesignExperiment) for e in problem_experiments)
+    kind = "codesign" if is_codesign else "control"  # the task kinds' names (pogo_cli.tasks.TASKS)
+    budget_key = ("codesign", "steps") if is_codesign else ("episodes",)
     for exp in sorted(problem_experiments, key=lambda e: e.experiment_id):
         config = exp.config
         agent = config["agent"]
-        if kind == "control":
-            point = control_point(exp, runs)
-            key = series_key(config, ("episodes",))
-            label = _label(agent["name"], agent.get("backend"))
-            unit = control.return_unit(exp.task)
-        else:
+        key = series_key(config, budget_key)
+        if is_codesign:
             point = codesign_point(exp, runs)
-            key = series_key(config, ("codesign", "steps"))
             label = _label(agent["name"], agent.get("backend"), exp.label)
             unit = control.return_unit(exp.problem.base)
+        else:
+            point = control_point(exp, runs)
+            label = _label(agent["name"], agent.get("backend"))
+            unit = control.return_unit(exp.task)
         if point.budget in budgets.get(key, set()):
             key = f"{key}#{exp.experiment_id}"
             label = f"{label}, {exp.name} (#{exp.experiment_id})"
@@ -205,7 +207,7 @@ def group_series(problem_experiments: list, kind: str, runs: pd.DataFrame) -> li
             series[key] = BudgetSeries(label, kind, agent["name"], agent.get("backend") or "-", unit,
                                        exp.optimum.height, config)
         series[key].points.append(point)
-    _tell_apart(list(series.values()), ("codesign", "steps") if kind == "codesign" else ("episodes",))
+    _tell_apart(list(series.values()), budget_key)
     for s in series.values():
         s.points.sort(key=lambda p: p.budget)
     return list(series.values())

@@ -284,7 +284,7 @@ class ReportData:
             references = [(f"stutter command ({stutter.outcomes['max_height']:.4f} m)",
                            (optimum - stutter.episode_return) / optimum if optimum else math.nan)]
             problems.append(budget.BudgetProblem(stem, _control_title(first.task),
-                                                 budget.group_series(case, "control", runs), references))
+                                                 budget.group_series(case, runs), references))
         try:
             cases = self.codesign_cases(what)
         except MissingData as exc:
@@ -299,7 +299,7 @@ class ReportData:
                           for label, _, height, value in self.codesign_references(first)]
             problems.append(budget.BudgetProblem(
                 f"{problem.space.name}-{problem.base.settings.name}-{key[:8]}", _codesign_title(problem),
-                budget.group_series(case, "codesign", runs), references))
+                budget.group_series(case, runs), references))
         if not problems:
             if all(m.startswith("no finished") for m in missing):
                 raise MissingData(f"{what}: no finished controller or co-design runs in the database; run "
