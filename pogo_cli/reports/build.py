@@ -1310,23 +1310,33 @@ def check_out_dir(out: Path) -> None:
     for root and read-only mounts; the probe leaves nothing behind.
     """
     out = out.expanduser().absolute()
-    for part in out.parts:
+    check_writable_folder(out, "--out", out, "the directory is not writable",
+                          lambda existing: f"cannot create it in {existing}")
+
+
+def check_writable_folder(folder: Path, option: str, shown, not_writable: str,
+                          cannot_create: Callable[[Path], str]) -> None:
+    """UsageError (one line, ``option shown: ...``) where ``folder`` (absolute) has a component too
+    long for the file system, or its nearest existing part is a file or cannot be written (probed
+    with a temporary file there, which leaves nothing behind); ``not_writable`` says the folder
+    itself cannot be written, ``cannot_create(existing)`` that it cannot be made in ``existing``."""
+    for part in folder.parts:
         if len(os.fsencode(part)) > 255:
-            raise UsageError("--out: a path component is longer than the file system allows")
-    existing = out
+            raise UsageError(f"{option}: a path component is longer than the file system allows")
+    existing = folder
     try:
-        existing = next(p for p in [out, *out.parents] if p.exists())
+        existing = next(p for p in [folder, *folder.parents] if p.exists())
         if not existing.is_dir():
-            raise UsageError(f"--out {out}: {existing} is a file, not a directory")
+            raise UsageError(f"{option} {shown}: {existing} is a file, not a directory")
         with tempfile.TemporaryFile(dir=existing):
             pass
     except UsageError:
         raise
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:
-            raise UsageError("--out: the path is longer than the file system allows") from None
-        what = "the directory is not writable" if existing == out else f"cannot create it in {existing}"
-        raise UsageError(f"--out {out}: {what} ({exc.strerror})") from None
+            raise UsageError(f"{option}: the path is longer than the file system allows") from None
+        what = not_writable if existing == folder else cannot_create(existing)
+        raise UsageError(f"{option} {shown}: {what} ({exc.strerror})") from None
 
 
 def save_figures(pairs, out: Path) -> list[Path]:

@@ -18,7 +18,6 @@ in the same folder and renamed over the target, so a failure leaves no half-writ
 from __future__ import annotations
 
 import csv
-import errno
 import html
 import io
 import json
@@ -112,26 +111,13 @@ def check_html_path(path: Path) -> None:
     the probe leaves nothing behind.
     """
     target = path.expanduser().absolute()
-    for part in target.parts:
-        if len(os.fsencode(part)) > 255:
-            raise UsageError("--html: a path component is longer than the file system allows")
+    if any(len(os.fsencode(part)) > 255 for part in target.parts):  # before is_dir, which raises on one
+        raise UsageError("--html: a path component is longer than the file system allows")
     if target.is_dir():
         raise UsageError(f"--html {path}: is a directory; give a file name, e.g. {path / 'report.html'}")
     folder = target.parent
-    existing = folder
-    try:
-        existing = next(p for p in [folder, *folder.parents] if p.exists())
-        if not existing.is_dir():
-            raise UsageError(f"--html {path}: {existing} is a file, not a directory")
-        with tempfile.TemporaryFile(dir=existing):
-            pass
-    except UsageError:
-        raise
-    except OSError as exc:
-        if exc.errno == errno.ENAMETOOLONG:
-            raise UsageError("--html: the path is longer than the file system allows") from None
-        what = f"cannot write in {existing}" if existing == folder else f"cannot create {folder} in {existing}"
-        raise UsageError(f"--html {path}: {what} ({exc.strerror})") from None
+    build.check_writable_folder(folder, "--html", path, f"cannot write in {folder}",
+                                lambda existing: f"cannot create {folder} in {existing}")
 
 
 def _write_atomically(path: Path, parts: list[str]) -> int:
