@@ -7,6 +7,8 @@ compiles them once per process and pogo's compilation cache serves later runs.""
 from __future__ import annotations
 
 import sqlite3
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -110,3 +112,23 @@ def test_the_gae_of_a_hand_made_rollout():
                                       jnp.asarray(last))
     np.testing.assert_allclose(np.asarray(advantages), expected, rtol=1e-12)
     np.testing.assert_allclose(np.asarray(returns), expected + values, rtol=1e-12)
+
+
+def test_initialising_a_batch_of_seeds_never_deadlocks():
+    # Vmapped, the networks' orthogonal initialisation deadlocked XLA's CPU thread pool within a few
+    # calls on a two-core machine (jax_control.init_seeds), which hung CI. A child process, so that
+    # a deadlock fails this test instead of hanging the suite.
+    script = (
+        "from pogo_cli.experiments.spec import build_run_spec\n"
+        "from pogo_cli.learners import jax_ppo\n"
+        "from pogo_cli.learners.jax_control import init_seeds\n"
+        "from pogo_cli.tasks.control.jax_env import ControlJaxEnv\n"
+        "import jax\n"
+        f"spec = build_run_spec({SMALL!r})\n"
+        "env = ControlJaxEnv(spec.task, training=True, design_obs=None)\n"
+        "init = jax_ppo.make(env, jax_ppo.PPOHyper.from_config(spec.agent, spec.task.settings.n_envs))[0]\n"
+        "for i in range(300):\n"
+        "    jax.block_until_ready(init_seeds(init, [i, i + 1, i + 2][:2 + i % 2]))\n"
+        "print('initialised', i + 1)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout == "initialised 300\n", done.stderr[-2000:]

@@ -42,7 +42,6 @@ def train_seeds(spec, seeds) -> list:
     SeedResults in the order of ``seeds``."""
     # JAX (with its compiler) only when seeds train, in the worker: the parent never loads it.
     import jax
-    import jax.numpy as jnp
 
     # The JAX modules import jax at their import: in the worker only, as above.
     from pogo_cli.learners import jax_ppo
@@ -61,7 +60,7 @@ def train_seeds(spec, seeds) -> list:
     env = ControlJaxEnv(task, training=True, design_obs=design_obs)
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, task.settings.n_envs)
     init, update, network = jax_ppo.make(env, hyper)
-    runner = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(seed) for seed in seeds]))
+    runner = init_seeds(init, seeds)
     step = jax.jit(jax.vmap(update))
     logs = [ControlEpisodeLog(spec.episodes) for _ in seeds]
     final = [None] * len(seeds)
@@ -91,6 +90,24 @@ def train_seeds(spec, seeds) -> list:
         _check_agreement(seed, rollout, mirror, float(jax_return))
         results.append(seed_result(seed, task, log, rollout, time.perf_counter() - t0, backend_outcomes=mirror))
     return results[:len(wanted)]
+
+
+def init_seeds(init, seeds):
+    """The Runners of ``seeds``, stacked along a leading seed axis, as ``jax.jit(jax.vmap(init))``
+    gives them (bit for bit, checked on all 88 leaves of three seeds), one seed at a time.
+
+    Not vmapped because that deadlocks XLA's CPU runtime: the networks' orthogonal initialisation
+    takes a QR factorisation per layer; vmapped, each is a batched LAPACK call that splits its batch
+    over the intra-op thread pool and blocks its pool thread until the parts are done. With two
+    such calls running at once on a two-thread pool (this machine's), both threads wait for work
+    that only they could do, and the run hangs for ever (gdb: both ``tf_XLAEigen`` threads in
+    ``jax::ParallelBatchMap``). A QR of one matrix runs on its own thread."""
+    import jax
+    import jax.numpy as jnp
+
+    one = jax.jit(init)
+    runners = [one(jax.random.PRNGKey(seed)) for seed in seeds]
+    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *runners)
 
 
 def _use_compilation_cache(jax) -> None:
