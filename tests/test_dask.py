@@ -35,9 +35,12 @@ def _rows(db, name):
             "ON x.id = r.experiment_id WHERE x.name = ? ORDER BY r.seed, e.episode", (name,)).fetchall()
 
 
-@pytest.mark.parametrize("agent", ["td3", "cmaes", "ppo"])
+@pytest.mark.parametrize("agent", ["td3", "cmaes", "ppo", "ppo-jax"])
 def test_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, agent):
-    args = [f"agent={agent}", "seeds.count=3", "episodes=12", "--quiet"]
+    # ppo-jax: PPO on JAX, whose three seeds train as one vmapped batch in one Dask task.
+    backend = ["agent.backend=jax"] if agent == "ppo-jax" else []
+    agent = agent.removesuffix("-jax")
+    args = [f"agent={agent}", *backend, "seeds.count=3", "episodes=12", "--quiet"]
     if agent == "td3":
         args.append("agent.learning_starts=6")
     if agent == "ppo":  # a controller (task=control): 12 episodes of 100 steps
