@@ -102,6 +102,7 @@ def init_seeds(init, seeds):
     such calls running at once on a two-thread pool (this machine's), both threads wait for work
     that only they could do, and the run hangs for ever (gdb: both ``tf_XLAEigen`` threads in
     ``jax::ParallelBatchMap``). A QR of one matrix runs on its own thread."""
+    # JAX only in the worker, as train_seeds.
     import jax
     import jax.numpy as jnp
 
