@@ -15,6 +15,7 @@ entry, not a shape), so the step compiles once per session.
 """
 
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -293,6 +294,19 @@ def test_simulate_replays_actions_through_either_physics(capsys, tmp_path):
         scale = np.maximum(1.0, np.abs(np.asarray(numba[key], dtype=float)))
         assert np.all(np.abs(np.asarray(mirror[key], dtype=float) - np.asarray(numba[key], dtype=float))
                       <= 1e-9 * scale), key
+
+
+@TIES
+def test_the_sequence_a_training_found_to_disagree():
+    # The final policy of a tuning trial (PPO on JAX, seed 8397, control=pogo; 2026-12-21): nearly
+    # bang-bang commands that drive the rod onto the stop. There the two physics parted by 1.8e-8 J
+    # of energy, 3.3e-8 J/kg of command energy and 3e-7 relative in sum_xdot, while the max height
+    # agreed to 3e-14 m: the limit rule took a tie otherwise. The seed was stored with a warning
+    # (learners/jax_control.disagreements); this keeps the case until the mirror agrees on it.
+    commands = np.loadtxt(Path(__file__).parent / "assets" / "jax_disagreement_commands.csv", skiprows=1)
+    task = _task()
+    assert commands.shape == (task.steps,) and np.all(np.abs(commands) <= task.accel_max)
+    _assert_agree(task, commands[None, :])
 
 
 def test_physics_jax_needs_actions(capsys):

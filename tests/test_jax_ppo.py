@@ -132,3 +132,27 @@ def test_initialising_a_batch_of_seeds_never_deadlocks():
         "print('initialised', i + 1)\n")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout == "initialised 300\n", done.stderr[-2000:]
+
+
+def test_a_seed_whose_figures_disagree_is_stored_with_a_warning(monkeypatch):
+    from pogo_cli.learners import jax_control
+
+    spec = build_run_spec([*SMALL, "seeds.count=1"])
+    monkeypatch.setattr(jax_control, "disagreements", lambda rollout, mirror, ret: ["the JAX physics gives x"])
+    with pytest.warns(RuntimeWarning, match=r"^seed \d+: the JAX physics gives x \(the numba figure is the one "
+                                            r"stored and judged; please report it\)$"):
+        (result,) = train_seeds(spec, spec.seeds)
+    assert result.episodes == 12 and result.recommendation.backend_outcomes is not None
+
+
+def test_disagreements_name_each_outcome_beyond_the_agreement():
+    from pogo_cli.learners.jax_control import AGREEMENT, disagreements
+
+    spec = build_run_spec(SMALL)
+    rollout = spec.task.rollout(np.full(spec.task.steps, spec.task.accel_max))
+    exact = dict(rollout.outcomes)
+    assert disagreements(rollout, exact, rollout.episode_return) == []
+    off = dict(exact, energy=exact["energy"] + 2 * AGREEMENT, peak_power=exact["peak_power"] * (1 + 0.5 * AGREEMENT))
+    assert disagreements(rollout, off, rollout.episode_return + 1.0) == [
+        f"the JAX physics gives energy {off['energy']!r} where the numba core gives {exact['energy']!r}",
+        f"the JAX return {rollout.episode_return + 1.0!r} is not the numba core's {rollout.episode_return!r}"]

@@ -10,8 +10,11 @@ thrown away. Every finished episode is recorded in the order the envs finished i
 What is judged is the numba core's simulation: the final policy runs deterministically from
 the evaluation start in the JAX env, its commands are replayed by ``ControlTask.rollout``,
 and that rollout is the seed's recommendation; the JAX figures of the same rollout are
-stored beside it (kind ``backend_outcome``), and the seed fails if they disagree by more than
-the agreement of the two physics (1e-9, tests/test_jax_physics.py).
+stored beside it (kind ``backend_outcome``). Where they disagree by more than the agreement of
+the two physics (1e-9, tests/test_jax_physics.py), a RuntimeWarning names the seed, the outcome
+and both figures, and the seed is still stored: what it is judged by is the numba figure, and a
+batch of seeds (an hour's training at 750,000 steps) is not thrown away for a mirror's last
+digits. tests/assets/jax_disagreement_commands.csv holds the one sequence seen so far to do so.
 
 JAX is imported only when a seed trains, in the worker (its import and first compile cost
 seconds); the worker never touches the database.
@@ -20,6 +23,7 @@ seconds); the worker never touches the database.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
@@ -87,7 +91,9 @@ def train_seeds(spec, seeds) -> list:
         commands, n_steps, jax_outcomes, jax_return = (np.asarray(x) for x in evaluate(params))
         rollout = task.rollout(commands[:int(n_steps)])
         mirror = dict(zip(NAMES, jax_outcomes.tolist()))
-        _check_agreement(seed, rollout, mirror, float(jax_return))
+        for disagreement in disagreements(rollout, mirror, float(jax_return)):
+            warnings.warn(f"seed {seed}: {disagreement} (the numba figure is the one stored and judged; "
+                          "please report it)", RuntimeWarning, stacklevel=1)
         results.append(seed_result(seed, task, log, rollout, time.perf_counter() - t0, backend_outcomes=mirror))
     return results[:len(wanted)]
 
@@ -153,13 +159,15 @@ def _evaluation(task, network):
     return run
 
 
-def _check_agreement(seed: int, rollout, mirror: dict[str, float], mirror_return: float) -> None:
-    reference = rollout.outcomes
-    for name, value in reference.items():
+def disagreements(rollout, mirror: dict[str, float], mirror_return: float) -> list[str]:
+    """Where the JAX figures of a rollout (``mirror``, physics.outcomes.NAMES' units; its return in
+    the reward's) differ from the numba core's ``rollout`` by more than :data:`AGREEMENT` (max height
+    m and energy J absolute, the others relative): one phrase each, naming both figures."""
+    found = []
+    for name, value in rollout.outcomes.items():
         scale = 1.0 if name in ("max_height", "energy") else max(1.0, abs(value))
         if not abs(mirror[name] - value) <= AGREEMENT * scale:
-            raise RuntimeError(f"seed {seed}: the JAX physics gives {name} {mirror[name]!r} where the numba core "
-                               f"gives {value!r} for the same commands; please report it")
+            found.append(f"the JAX physics gives {name} {mirror[name]!r} where the numba core gives {value!r}")
     if not abs(mirror_return - rollout.episode_return) <= AGREEMENT * max(1.0, abs(rollout.episode_return)):
-        raise RuntimeError(f"seed {seed}: the JAX return {mirror_return!r} is not the numba core's "
-                           f"{rollout.episode_return!r}; please report it")
+        found.append(f"the JAX return {mirror_return!r} is not the numba core's {rollout.episode_return!r}")
+    return found
