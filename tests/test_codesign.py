@@ -437,10 +437,3 @@ def test_vectorised_codesign_rules(capsys, tmp_path):
     # The authors' schedule keeps its designer's rollouts apart: landings then do not matter.
     build_run_spec(method_overrides("alternating", "control.n_envs=2", "codesign.designer_budget=apart",
                                     "control.landings=2"))
-
-
-def test_codesign_refuses_the_jax_backend_rather_than_train_sb3(capsys, tmp_path):
-    err = assert_usage_error(capsys, "run", *method_overrides("nested", "agent.backend=jax"), "--db",
-                             str(tmp_path / "refused.db"))
-    assert err == ("pogo: error: agent.backend: codesign=nested trains its controller with stable-baselines3; set "
-                   "agent.backend=sb3 (the JAX path is for task=control without co-design)\n")

@@ -384,8 +384,29 @@ def final_measurement(spec, design, predict):
     return np.asarray(design, dtype=float), replay
 
 
+def seed_batches(spec, seeds) -> list[tuple[int, ...]]:
+    """How ``seeds`` train: with agent.backend=jax all of them in one batch (the method's JAX
+    module vmaps them together), else one seed a job."""
+    seeds = tuple(int(s) for s in seeds)
+    if getattr(spec.agent, "backend", None) == "jax":
+        return [seeds] if seeds else []
+    return [(seed,) for seed in seeds]
+
+
+def train_seeds(spec, seeds) -> list[SeedResult]:
+    """Train a batch of :func:`seed_batches`; SeedResults in the order of ``seeds``."""
+    if getattr(spec.agent, "backend", None) == "jax":
+        # JAX (seconds to import, more to compile) only in the worker that trains a JAX batch.
+        import importlib
+
+        return importlib.import_module(CODESIGN_METHODS[spec.task.method].jax).train_seeds(spec, list(seeds))
+    return [train_seed(spec, seed) for seed in seeds]
+
+
 def train_seed(spec, seed: int) -> SeedResult:
     """One seed of ``spec``'s co-design method on its budget; one torch thread."""
+    if getattr(spec.agent, "backend", None) == "jax":
+        return train_seeds(spec, [seed])[0]
     # torch (2 s) only when a seed trains, in the worker: the envs and distribution_step here are
     # used without it (tests, benchmarks).
     import torch

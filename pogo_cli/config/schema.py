@@ -230,10 +230,10 @@ class PogoConfig(Section):
         check_settings(ModelParams(**worst), settings, keys=tuple(keys[key] for key in ROD_DESIGN))
         if self.control.n_envs != 1:
             self._check_codesign_envs(steps)
-        if getattr(self.agent, "backend", None) == "jax":
-            raise UsageError(f"agent.backend: codesign={self.codesign.name} trains its controller with "
-                             "stable-baselines3; set agent.backend=sb3 (the JAX path is for task=control without "
-                             "co-design)")
+        if getattr(self.agent, "backend", None) == "jax" and CODESIGN_METHODS[method].jax is None:
+            able = ", ".join(name for name, m in CODESIGN_METHODS.items() if m.jax is not None)
+            raise UsageError(f"agent.backend: codesign={method} trains its controller with stable-baselines3; "
+                             f"set agent.backend=sb3 (the JAX path is for task=control and codesign={able})")
         self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):

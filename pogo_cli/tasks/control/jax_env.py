@@ -11,6 +11,7 @@ and the finished episode's record (:class:`Episode`).
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import NamedTuple
 
@@ -56,6 +57,15 @@ class ControlJaxEnv:
         self._design_obs = jnp.asarray(np.zeros(0) if design_obs is None else np.asarray(design_obs, np.float32),
                                        jnp.float32)
         self.observation_size = 5 + int(self._design_obs.shape[0])
+
+    def with_params(self, params) -> "ControlJaxEnv":
+        """This env on another design: ``params`` is that design's task.rollout_params (a traced
+        array under jit and vmap, so one compiled env serves every design of a space). The
+        observation and the action do not depend on the design (the actuator and the scales are
+        the space's), so only the physics' parameters change."""
+        env = copy.copy(self)
+        env.params = params
+        return env
 
     def reset(self, key):
         start = jax.random.uniform(key, (), jnp.float64, self._travel_low, 0.0) if self._uniform_start \

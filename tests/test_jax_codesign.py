@@ -1,0 +1,138 @@
+"""Co-design methods on the JAX path (codesign=... agent=ppo agent.backend=jax, issue 27 part 3):
+the budget ledger's rules exactly as on the SB3 path, the same bits alone or in a batch, the numba
+core judging every evaluation and the final rollout, and resume per seed from the CLI.
+
+The shapes are small and the same in every test (rollouts of 200 steps, minibatches of 50), so
+XLA compiles them once per process."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import numpy as np
+import pytest
+
+from pogo_cli.codesign import CODESIGN_METHODS
+from pogo_cli.codesign.methods import seed_batches, train_seeds
+from pogo_cli.experiments.launchers import train_seed
+from pogo_cli.experiments.spec import build_run_spec
+
+from clihelp import assert_usage_error, run_cli
+
+#: codesign=nested on 1,200 steps: 3 candidates of 300 training + 100 evaluation steps, no steps left.
+NESTED = ["task=control", "codesign=nested", "codesign.steps=1200", "codesign.inner_steps=300", "agent.n_steps=200",
+          "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]"]
+JAX = ["agent.backend=jax"]
+
+
+def _extra(result):
+    return {name: values for kind, name, values in result.extra_values if kind == "episode"}
+
+
+@pytest.fixture(scope="module")
+def nested_pair():
+    spec = build_run_spec([*NESTED, *JAX, "seeds.count=2"])
+    return spec, train_seeds(spec, spec.seeds)
+
+
+def test_the_jax_methods_are_registered_once_and_batch_their_seeds():
+    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["nested"]
+    spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
+    assert seed_batches(spec, spec.seeds) == [tuple(spec.seeds)]
+    sb3 = build_run_spec([*NESTED, "seeds.count=3"])
+    assert seed_batches(sb3, sb3.seeds) == [(seed,) for seed in sb3.seeds]
+    assert spec.config_hash != sb3.config_hash  # the backend is part of the experiment
+
+
+def test_nested_on_jax_spends_its_budget_as_the_sb3_path_does(nested_pair):
+    spec, (first, _) = nested_pair
+    extra = _extra(first)
+    assert extra["budget_spent"][-1] == 1200.0 and extra["steps"].sum() == 1200.0
+    # The ledger of the SB3 path, episode for episode: 3 training episodes of 100 steps, then the
+    # candidate's 100-step evaluation, for each of the 3 candidates.
+    sb3 = _extra(train_seed(build_run_spec(NESTED), spec.seeds[0]))
+    for name in ("budget_spent", "steps", "phase"):
+        np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
+    assert extra["phase"].tolist() == [0, 0, 0, 1] * 3
+    # Each candidate's training episodes and its evaluation ran on its design.
+    designs = first.design.reshape(3, 4, 2)
+    assert all((designs[c] == designs[c, 0]).all() for c in range(3))
+    assert len({tuple(d) for d in designs[:, 0]}) == 3
+
+
+def test_the_evaluations_and_the_final_rollout_are_the_numba_cores(nested_pair):
+    spec, (first, _) = nested_pair
+    problem = spec.task
+    # The best candidate (the highest evaluation return) is the final design.
+    extra = _extra(first)
+    evaluations = np.flatnonzero(extra["phase"] == 1.0)
+    best = evaluations[np.argmax(first.reward[evaluations])]
+    np.testing.assert_array_equal(first.recommendation.design, first.design[best])
+    # The final rollout is stored as the numba core simulates its commands on that design.
+    series = {name: values for _, name, values in first.rollout}
+    replay = problem.task(first.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+    assert first.recommendation.reward == replay.episode_return
+    space = problem.space
+    assert np.all(first.recommendation.design >= space.lows) and np.all(first.recommendation.design <= space.highs)
+
+
+def test_a_seed_gives_the_same_bits_alone_and_in_a_batch(nested_pair):
+    spec, pair = nested_pair
+    alone = train_seeds(spec, [spec.seeds[1]])[0]
+    for a, b in zip(alone.stored_values(), pair[1].stored_values()):
+        assert a[:2] == b[:2]
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    assert alone.recommendation.stored_values(alone) == pair[1].recommendation.stored_values(pair[1])
+    assert not np.array_equal(pair[0].design, pair[1].design)  # two seeds, two searches
+
+
+def test_nested_on_jax_gives_the_steps_too_few_for_a_candidate_to_the_best_controller():
+    # 1,350 steps: 3 candidates of 400, then 150 more steps on the best candidate's controller.
+    spec = build_run_spec([*NESTED, *JAX, "codesign.steps=1350"])
+    result = train_seeds(spec, [spec.seeds[0]])[0]
+    extra = _extra(result)
+    assert extra["budget_spent"][-1] == 1350.0 and extra["steps"].sum() == 1350.0
+    # After the 3 candidates: one whole episode and a cut one of 50 steps, on the final design.
+    assert extra["steps"][-2:].tolist() == [100.0, 50.0] and extra["phase"][-2:].tolist() == [0.0, 0.0]
+    np.testing.assert_array_equal(result.design[-1], result.recommendation.design)
+
+
+def test_nested_on_jax_spends_exactly_its_budget_on_two_envs():
+    spec = build_run_spec([*NESTED, *JAX, "control.n_envs=2", "agent.n_steps=100"])
+    result = train_seeds(spec, [spec.seeds[0]])[0]
+    extra = _extra(result)
+    assert extra["budget_spent"][-1] == 1200.0 and extra["steps"].sum() == 1200.0
+    assert np.all(np.diff(extra["budget_spent"]) >= 0)
+    sb3 = _extra(train_seed(build_run_spec([*NESTED, "control.n_envs=2", "agent.n_steps=100"]), spec.seeds[0]))
+    for name in ("budget_spent", "steps", "phase"):
+        np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
+
+
+def test_a_method_without_a_jax_path_is_refused_before_anything_is_made(capsys, tmp_path):
+    err = assert_usage_error(capsys, "run", "task=control", "codesign=distribution", "agent.backend=jax", "--db",
+                             str(tmp_path / "refused.db"))
+    assert not (tmp_path / "refused.db").exists()
+    assert err == ("pogo: error: agent.backend: codesign=distribution trains its controller with stable-baselines3; "
+                   "set agent.backend=sb3 (the JAX path is for task=control and codesign=nested)\n")
+
+
+def test_the_cli_stores_each_seed_of_a_jax_batch_and_resumes_the_missing_ones(tmp_path, capsys):
+    db = str(tmp_path / "r.db")
+    args = ["run", *NESTED, *JAX, "n_jobs=1", "--quiet", "--db", db]
+    code, _, err = run_cli(capsys, *args, "seeds.count=2")
+    assert code == 0, err
+    with sqlite3.connect(db) as conn:
+        before = conn.execute("SELECT * FROM episode_values ORDER BY run_id, kind, name, first_episode").fetchall()
+    code, _, err = run_cli(capsys, *args, "seeds.count=3")
+    assert code == 0, err
+    with sqlite3.connect(db) as conn:
+        after = conn.execute("SELECT * FROM episode_values ORDER BY run_id, kind, name, first_episode").fetchall()
+        spent = conn.execute("SELECT run_id, MAX(value), SUM(CASE WHEN name = 'steps' THEN value END) FROM "
+                             "v_episode_values WHERE kind = 'episode' AND name IN ('budget_spent', 'steps') "
+                             "GROUP BY run_id").fetchall()
+        seeds = [row[0] for row in conn.execute("SELECT seed FROM runs ORDER BY id")]
+    assert set(before) <= set(after)  # the first two seeds untouched: only the third trained
+    assert [row[1:] for row in spent] == [(1200.0, 1200.0)] * 3
+    spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
+    assert seeds == list(spec.seeds)
