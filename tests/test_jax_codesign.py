@@ -22,7 +22,12 @@ from clihelp import assert_usage_error, run_cli
 #: codesign=nested on 1,200 steps: 3 candidates of 300 training + 100 evaluation steps, no steps left.
 NESTED = ["task=control", "codesign=nested", "codesign.steps=1200", "codesign.inner_steps=300", "agent.n_steps=200",
           "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]"]
+#: codesign=alternating with PPO on 1,200 steps: 300 training, 3 evaluations, 300 training, 300 more.
+ALTERNATING = ["task=control", "codesign=alternating", "agent=ppo", "codesign.steps=1200", "codesign.design_every=300",
+               "codesign.designer_evaluations=3", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2",
+               "agent.net_arch=[16,16]"]
 JAX = ["agent.backend=jax"]
+LEDGER = ("budget_spent", "steps", "phase")
 
 
 def _extra(result):
@@ -36,7 +41,7 @@ def nested_pair():
 
 
 def test_the_jax_methods_are_registered_once_and_batch_their_seeds():
-    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["nested"]
+    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["alternating", "nested"]
     spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
     assert seed_batches(spec, spec.seeds) == [tuple(spec.seeds)]
     sb3 = build_run_spec([*NESTED, "seeds.count=3"])
@@ -109,12 +114,45 @@ def test_nested_on_jax_spends_exactly_its_budget_on_two_envs():
         np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
 
 
+@pytest.mark.parametrize("settings", [
+    [],  # the steps too few for a third design update train on from where the envs were
+    ["codesign.steps=1450", "codesign.design_every=250"],  # chunks that end inside episodes
+    ["control.n_envs=2", "agent.n_steps=100"],
+    ["codesign.designer_budget=apart"],  # the designer's rollouts recorded beside the budget
+], ids=["shared", "cut-episodes", "two-envs", "apart"])
+def test_alternating_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
+    spec = build_run_spec([*ALTERNATING, *JAX, *settings])
+    result = train_seeds(spec, [spec.seeds[0]])[0]
+    extra = _extra(result)
+    sb3 = _extra(train_seed(build_run_spec([*ALTERNATING, *settings]), spec.seeds[0]))
+    for name in LEDGER:
+        np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
+    assert extra["budget_spent"][-1] == spec.task.budget  # every env step of the budget spent once
+    # Every spent step belongs to a recorded episode: all of them, or (apart) the controller's.
+    spent = extra["phase"] == 0.0 if "codesign.designer_budget=apart" in settings else slice(None)
+    assert extra["steps"][spent].sum() == spec.task.budget
+    # The final rollout is the numba core's on the final design.
+    series = {name: values for _, name, values in result.rollout}
+    replay = spec.task.task(result.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+
+
+def test_alternating_on_jax_gives_a_seed_the_same_bits_alone_and_in_a_batch():
+    spec = build_run_spec([*ALTERNATING, *JAX, "codesign.steps=1450", "codesign.design_every=250", "seeds.count=2"])
+    pair = train_seeds(spec, spec.seeds)
+    alone = train_seeds(spec, [spec.seeds[1]])[0]
+    for a, b in zip(alone.stored_values(), pair[1].stored_values()):
+        assert a[:2] == b[:2]
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    assert alone.recommendation.stored_values(alone) == pair[1].recommendation.stored_values(pair[1])
+
+
 def test_a_method_without_a_jax_path_is_refused_before_anything_is_made(capsys, tmp_path):
     err = assert_usage_error(capsys, "run", "task=control", "codesign=distribution", "agent.backend=jax", "--db",
                              str(tmp_path / "refused.db"))
     assert not (tmp_path / "refused.db").exists()
     assert err == ("pogo: error: agent.backend: codesign=distribution trains its controller with stable-baselines3; "
-                   "set agent.backend=sb3 (the JAX path is for task=control and codesign=nested)\n")
+                   "set agent.backend=sb3 (the JAX path is for task=control and codesign=alternating, nested)\n")
 
 
 def test_the_cli_stores_each_seed_of_a_jax_batch_and_resumes_the_missing_ones(tmp_path, capsys):

@@ -19,8 +19,8 @@ class CodesignMethod:
     predict, info)``), whether its final design is the policy's own first action
     (``policy_designs``: the design is not handed to the final rollout, the policy picks it), and
     whether its controller can train on N envs per kernel call (``vectorised``, control.n_envs), and
-    the module that trains a batch of its seeds with JAX PPO controllers (``jax``: agent=ppo
-    agent.backend=jax; None where the method has no JAX path yet)."""
+    the function of pogo_cli.codesign.jax_methods that trains a batch of its seeds with JAX PPO
+    controllers (``jax``: agent=ppo agent.backend=jax; None where the method has no JAX path yet)."""
 
     name: str
     train: str
@@ -30,9 +30,9 @@ class CodesignMethod:
 
 
 CODESIGN_METHODS: dict[str, CodesignMethod] = {method.name: method for method in (
-    CodesignMethod("alternating", "train_alternating"),
+    CodesignMethod("alternating", "train_alternating", jax="train_alternating"),
     CodesignMethod("distribution", "train_distribution"),
-    CodesignMethod("nested", "train_nested", jax="pogo_cli.codesign.jax_nested"),
+    CodesignMethod("nested", "train_nested", jax="train_nested"),
     CodesignMethod("as-action", "train_as_action", policy_designs=True, vectorised=False),
 )}
 METHOD_NAMES = tuple(CODESIGN_METHODS)

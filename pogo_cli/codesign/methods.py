@@ -397,9 +397,9 @@ def train_seeds(spec, seeds) -> list[SeedResult]:
     """Train a batch of :func:`seed_batches`; SeedResults in the order of ``seeds``."""
     if getattr(spec.agent, "backend", None) == "jax":
         # JAX (seconds to import, more to compile) only in the worker that trains a JAX batch.
-        import importlib
+        from pogo_cli.codesign import jax_methods
 
-        return importlib.import_module(CODESIGN_METHODS[spec.task.method].jax).train_seeds(spec, list(seeds))
+        return getattr(jax_methods, CODESIGN_METHODS[spec.task.method].jax)(spec, list(seeds))
     return [train_seed(spec, seed) for seed in seeds]
 
 

@@ -139,7 +139,9 @@ class Rollout(NamedTuple):
 def make(env: JaxEnv, hyper: PPOHyper):
     """(init(key) -> Runner, update(runner) -> (runner, (done, episode))) for one seed; vmap
     both over keys for many seeds. ``done`` (n_steps, n_envs) marks the steps that ended an
-    episode, ``episode`` what each recorded there (garbage where ``done`` is False)."""
+    episode, ``episode`` what each recorded there (at the other steps: the episode in flight so
+    far). ``update.until(runner, k)`` is the same update that also returns the envs' (state,
+    observation) after the rollout's k-th step, for a budget that ends inside a rollout."""
     network = ActorCritic(hyper.net_arch)
     optimiser = optax.chain(optax.clip_by_global_norm(hyper.max_grad_norm),
                             optax.adam(hyper.learning_rate, eps=1e-5))
@@ -192,6 +194,24 @@ def make(env: JaxEnv, hyper: PPOHyper):
 
     def update(runner: Runner):
         runner, rollout = jax.lax.scan(_env_step, runner, None, length=n_steps)
+        return _learn(runner, rollout)
+
+    def update_until(runner: Runner, snapshot_at):
+        # The envs' state after ``snapshot_at`` of the rollout's steps (1 to n_steps; any other
+        # value keeps the state the rollout started from): where a budget ends inside a rollout.
+        def step(carry, t):
+            runner, snapshot = carry
+            runner, transition = _env_step(runner, None)
+            taken = jax.tree_util.tree_map(lambda new, old: jnp.where(t + 1 == snapshot_at, new, old),
+                                           (runner.env_state, runner.obs), snapshot)
+            return (runner, taken), transition
+
+        (runner, snapshot), rollout = jax.lax.scan(step, (runner, (runner.env_state, runner.obs)),
+                                                   jnp.arange(n_steps))
+        runner, stream = _learn(runner, rollout)
+        return runner, stream, snapshot
+
+    def _learn(runner: Runner, rollout: Rollout):
         _, _, last_value = network.apply(runner.params, runner.obs)
         advantages, targets = gae(hyper, rollout.value, rollout.reward, rollout.done, last_value)
         flat = lambda x: x.reshape(n_steps * n_envs, *x.shape[2:])  # noqa: E731 (SB3's (step, env) order)
@@ -201,6 +221,7 @@ def make(env: JaxEnv, hyper: PPOHyper):
                                                  jnp.stack(epoch_keys))
         return runner._replace(params=params, opt_state=opt_state, key=key), (rollout.done, rollout.episode)
 
+    update.until = update_until
     return init, update, network
 
 

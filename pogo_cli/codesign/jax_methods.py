@@ -1,26 +1,27 @@
-"""codesign=nested on the JAX path (agent=ppo agent.backend=jax): every seed's CMA-ES population
-trains its fresh PPO controllers in one vmapped call.
+"""The co-design methods on the JAX path (agent=ppo agent.backend=jax): the PPO controllers of a
+batch of seeds trained as lanes of one vmapped update (pogo_cli.learners.jax_ppo over
+pogo_cli.tasks.control.jax_env), each lane its own design's rollout parameters, networks,
+optimiser state, envs and key. Registered in pogo_cli.codesign.CODESIGN_METHODS (``jax``).
 
-The method is :func:`pogo_cli.codesign.methods.train_nested`'s, step for step, with the inner
-PPO trainings of one generation, over every seed of the batch, run as lanes of one jitted
-update (pogo_cli.learners.jax_ppo over pogo_cli.tasks.control.jax_env; each lane its own
-design's rollout parameters, networks, optimiser state, envs and key). The candidates of a
-generation are independent (each a fresh controller on its own design), so training them side
-by side changes nothing but the time; the seeds of a batch run their generations in lockstep
-(the schedule of candidates is the budget's alone, the same for every seed).
+- ``nested``: every seed's CMA-ES generation trains its candidates side by side (each a fresh
+  controller on its own design, so training them together changes nothing but the time); the
+  seeds run their generations in lockstep.
+- ``alternating``: the seeds' controllers train chunk by chunk side by side; between chunks each
+  seed's design learner spends its rollouts of its frozen controller on the host.
 
-What stays on the host, in the order the SB3 path has it: each seed's CMA-ES (the ``cmaes``
-package, its asks and tells), its random stream (the CMA-ES seed, then one controller seed per
-candidate), and its :class:`~pogo_cli.codesign.budget.StepLedger`, which is fed candidate by
-candidate: the training episodes the lane finished (in the order a VecEnv reports them), the
-one the budget cut (its outcomes so far), then the candidate's evaluation rollout. Each
-candidate stops as SB3's PPO does under the ledger: after ``inner_steps`` env steps, with the
-policy of its last finished rollout (a rollout the limit ends or cuts is never learned from).
+Each is the SB3 path's method (pogo_cli.codesign.methods), step for step. What stays on the
+host, in the SB3 path's order: each seed's random stream, its design learner (the ``cmaes``
+package's asks and tells, or codesign.designer's search) and its
+:class:`~pogo_cli.codesign.budget.StepLedger`, fed lane by lane: the training episodes the lane
+finished (in the order a VecEnv reports them), the ones a chunk's end cut (their outcomes so
+far), then the design rollouts. A controller stops as SB3's PPO does under the ledger: at its
+chunk's last step, with the policy of its last rollout finished before it (a rollout the limit
+ends or cuts is never learned from), its envs where the limit left them.
 
-What is judged is the numba core, closed loop: every evaluation rollout (a candidate's fitness)
-and the final measurement run the policy's deterministic action on the numba ``ControlEnv``,
-as the SB3 path does; only the training episodes are the JAX physics' (which agrees with the
-numba core to 1e-9, tests/test_jax_physics.py).
+What is judged is the numba core, closed loop: every design-evaluation rollout and the final
+measurement run the policy's deterministic action on the numba ``ControlEnv``, as the SB3 path
+does; only the training episodes are the JAX physics' (which agrees with the numba core to
+1e-9, tests/test_jax_physics.py).
 """
 
 from __future__ import annotations
@@ -54,8 +55,8 @@ class _Lanes:
         def lane_init(key, params):
             return jax_ppo.make(self.template.with_params(params), hyper)[0](key)
 
-        def lane_update(runner, params):
-            return jax_ppo.make(self.template.with_params(params), hyper)[1](runner)
+        def lane_update(runner, params, snapshot_at):
+            return jax_ppo.make(self.template.with_params(params), hyper)[1].until(runner, snapshot_at)
 
         def restart(runner, params):
             env = self.template.with_params(params)
@@ -83,37 +84,54 @@ def _stack(trees):
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *trees)
 
 
+def _select(lanes, new, old):
+    """``new``'s lanes where ``lanes`` (a bool per lane) holds, else ``old``'s (stacked pytrees)."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(lanes.reshape(-1, *[1] * (a.ndim - 1)), a, b), new, old)
+
+
 def _lane(tree, i: int):
     return jax.tree_util.tree_map(lambda x: x[i], tree)
 
 
-def _train(lanes: _Lanes, runner, params: jax.Array, steps: int):
-    """Run every lane's PPO for ``steps`` env steps (rounded up to whole rollouts): (the Runners
-    after 0, 1, ... updates, the steps' stream (done, outcomes, returns, lengths), each (lanes,
-    rollouts * n_steps, n_envs)). What a lane keeps of a limit is :func:`_learned`'s."""
-    rollouts = math.ceil(steps / lanes.hyper.rollout_size)
+def _train(lanes: _Lanes, runner, params: jax.Array, limits):
+    """Run every lane's PPO to its limit (env steps; ``limits`` one per lane), in whole rollouts
+    to the largest: (the Runners after 0, 1, ... updates, the envs' (state, observation) at each
+    lane's limit, the steps' stream (done, outcomes, returns, lengths), each (lanes, rollouts *
+    n_steps, n_envs)). What a lane keeps of it is :func:`_learned`'s."""
+    hyper = lanes.hyper
+    limits = np.asarray(limits, dtype=np.int64)
+    rollouts = math.ceil(int(limits.max()) / hyper.rollout_size)
+    at_limit = None
     runners, stream = [runner], []
-    for _ in range(rollouts):
-        runner, (done, episode) = lanes.update(runner, params)
+    for k in range(rollouts):
+        # The vector step (of n_envs env steps) of this rollout that ends each lane's budget.
+        step = jnp.asarray(limits // hyper.n_envs - k * hyper.n_steps, jnp.int32)
+        runner, (done, episode), snapshot = lanes.update(runner, params, step)
+        inside = jnp.asarray((limits > k * hyper.rollout_size) & (limits <= (k + 1) * hyper.rollout_size))
+        at_limit = snapshot if at_limit is None else _select(inside, snapshot, at_limit)
         runners.append(runner)
         stream.append((np.asarray(done), np.asarray(episode.outcomes), np.asarray(episode.episode_return),
                        np.asarray(episode.steps)))
     joined = tuple(np.concatenate([part[i] for part in stream], axis=1) for i in range(4))
-    return runners, joined
+    return runners, at_limit, joined
 
 
-def _learned(runners, lane: int, steps: int, rollout_size: int):
-    """Lane ``lane``'s Runner after a limit of ``steps`` env steps, as SB3's PPO under the ledger
-    ends: rollout k is learned from only if its last step comes before the limit (the ledger's
-    callback stops collection at the limit's step, before the rollout is complete), so
-    ceil(steps / rollout_size) - 1 updates are made."""
-    return _lane(runners[max(math.ceil(steps / rollout_size) - 1, 0)], lane)
+def _learned(runners, at_limit, lane: int, steps: int, rollout_size: int):
+    """Lane ``lane``'s Runner at its limit of ``steps`` env steps, as SB3's PPO under the ledger
+    leaves it: rollout k is learned from only if its last step comes before the limit (the
+    ledger's callback stops collection at the limit's step, before the rollout is complete), so
+    ceil(steps / rollout_size) - 1 updates are made; the envs are where the limit left them."""
+    updates = max(math.ceil(steps / rollout_size) - 1, 0)
+    learned = _lane(runners[updates], lane)
+    env_state, obs = _lane(at_limit, lane)
+    return learned._replace(env_state=env_state, obs=obs, key=_lane(runners[-1], lane).key)
 
 
-def _feed(ledger: StepLedger, design, stream, lane: int, steps: int, n_envs: int) -> None:
+def _feed(ledger: StepLedger, design, stream, lane: int, steps: int, n_envs: int, *, flush: bool = True) -> None:
     """Spend and record lane ``lane``'s first ``steps`` env steps of ``stream`` as BudgetedEnv
     (one env) or BudgetedVecEnv (several) would have: the finished episodes in the order the
-    envs report them, then every episode in flight (cut by the limit) with its outcomes so far."""
+    envs report them, then (``flush``) every episode in flight, cut by the limit, with its
+    outcomes so far."""
     done, outcomes, returns, lengths = (part[lane] for part in stream)
     periods = steps // n_envs
     for t in range(periods):
@@ -121,7 +139,7 @@ def _feed(ledger: StepLedger, design, stream, lane: int, steps: int, n_envs: int
         for e in np.flatnonzero(done[t]).tolist():
             ledger.record(design, _info(outcomes[t, e], returns[t, e], lengths[t, e]), "train")
     last = periods - 1
-    for e in range(n_envs):
+    for e in range(n_envs if flush else 0):
         if last >= 0 and not done[last, e] and lengths[last, e] > 0:
             ledger.record(design, _info(outcomes[last, e], returns[last, e], lengths[last, e]), "train")
 
@@ -131,7 +149,7 @@ def _info(outcomes, episode_return, steps) -> dict:
             "episode_steps": int(steps)}
 
 
-class _Seed:
+class _NestedSeed:
     """One seed's host side: its random stream, CMA-ES, ledger and best candidate so far."""
 
     def __init__(self, problem, seed: int, popsize: int, sigma0: float):
@@ -151,7 +169,7 @@ class _Seed:
         self.ledger.current = lambda: self.best["design"]
 
 
-def train_seeds(spec, seeds) -> list:
+def train_nested(spec, seeds) -> list:
     """Train codesign=nested with JAX PPO controllers for each of ``seeds``, every generation's
     candidates of every seed vmapped together; SeedResults in the order of ``seeds``."""
     # The SeedResult and the final measurement are the SB3 path's (numba's closed loop); imported
@@ -167,7 +185,7 @@ def train_seeds(spec, seeds) -> list:
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
     rollout_size = hyper.rollout_size
     lanes = _Lanes(problem, hyper)
-    batch = [_Seed(problem, int(seed), popsize, s.sigma0) for seed in seeds]
+    batch = [_NestedSeed(problem, int(seed), popsize, s.sigma0) for seed in seeds]
     per_candidate = s.inner_steps + problem.episode_steps
     # Every generation is padded to one width (copies of its first lane, thrown away), so the
     # update compiles once; a batch of one lane would compile otherwise (jax_control.train_seeds).
@@ -201,12 +219,13 @@ def train_seeds(spec, seeds) -> list:
         padded = params + [params[0]] * (width - len(params))
         seeds_padded = controller_seeds + [controller_seeds[0]] * (width - len(controller_seeds))
         stacked = jnp.asarray(np.stack(padded))
-        runners, stream = _train(lanes, lanes.runners(seeds_padded, padded), stacked, s.inner_steps)
+        runners, at_limit, stream = _train(lanes, lanes.runners(seeds_padded, padded), stacked,
+                                           [s.inner_steps] * width)
         told = {id(one): [] for one, _ in plan}
         for lane, one in enumerate(lanes_of):
             design = designs[lane]
             _feed(one.ledger, design, stream, lane, s.inner_steps, n_envs)
-            trained = _learned(runners, lane, s.inner_steps, rollout_size)
+            trained = _learned(runners, at_limit, lane, s.inner_steps, rollout_size)
             info = rollout(lanes.predictor(trained.params), _eval_env(problem, design), one.ledger, design)
             if info["episode_return"] > one.best["value"]:
                 one.best.update(value=info["episode_return"], design=design, runner=trained, params=params[lane])
@@ -238,11 +257,12 @@ def _train_best_further(lanes: _Lanes, batch, problem, n_envs: int, rollout_size
     padded = more + [more[0]] * (width - len(more))
     params = jnp.asarray(np.stack([one.best["params"] for one in padded]))
     runner = lanes.restart(_stack([one.best["runner"] for one in padded]), params)
-    runners, stream = _train(lanes, runner, params, max(one.ledger.remaining for one in more))
+    limits = [one.ledger.remaining for one in padded]
+    runners, at_limit, stream = _train(lanes, runner, params, limits)
     for lane, one in enumerate(more):
-        steps = one.ledger.remaining
+        steps = limits[lane]
         _feed(one.ledger, one.best["design"], stream, lane, steps, n_envs)
-        one.best["runner"] = _learned(runners, lane, steps, rollout_size)
+        one.best["runner"] = _learned(runners, at_limit, lane, steps, rollout_size)
 
 
 def _eval_env(problem, design):
@@ -250,3 +270,82 @@ def _eval_env(problem, design):
     from pogo_cli.codesign.methods import _control_env
 
     return _control_env(problem, design, training=False)
+
+
+# -- alternating ---------------------------------------------------------------------------
+
+class _AlternatingSeed:
+    """One seed's host side: its random stream (a designer seed per design update), its ledger,
+    its current design and what its controller does next (``train``: a chunk of ``design_every``;
+    ``last``: the steps too few for a design update, on from where the chunk left the envs)."""
+
+    def __init__(self, problem, seed: int, apart):
+        self.seed = seed
+        self.started = datetime.now(timezone.utc)
+        self.rng = np.random.default_rng(seed)
+        self.ledger = StepLedger(problem.budget, problem.dim, apart)
+        self.design = problem.design(np.zeros(problem.dim))
+        self.ledger.current = lambda: self.design
+        self.next = "train"
+
+
+def train_alternating(spec, seeds) -> list:
+    """Train codesign=alternating with a JAX PPO controller for each of ``seeds`` (the seeds'
+    controllers vmapped together, chunk by chunk); SeedResults in the order of ``seeds``.
+
+    methods.train_alternating's loop per seed: the controller trains ``design_every`` env steps
+    on the current design, then (while a design update and training after it fit the budget) a
+    fresh design learner spends ``designer_evaluations`` rollouts of the frozen controller (the
+    numba core, closed loop) and its best design becomes the current one, the envs starting
+    fresh episodes on it; the steps too few for another update train on from where they were."""
+    # The SB3 path's designer step, final measurement and SeedResult: imported here because
+    # pogo_cli.codesign.methods imports this module only inside a seed's training.
+    from pogo_cli.codesign.methods import _seed_result, choose_design, final_measurement
+
+    _use_compilation_cache(jax)
+    t0 = time.perf_counter()
+    problem = spec.task
+    s = problem.settings
+    n_envs = problem.base.settings.n_envs
+    hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
+    lanes = _Lanes(problem, hyper)
+    apart = ("evaluation",) if s.designer_budget == "apart" else ()
+    update_cost = s.update_cost * problem.episode_steps  # 0 when the designer's rollouts are apart
+    batch = [_AlternatingSeed(problem, int(seed), apart) for seed in seeds]
+    # A batch of one lane would compile otherwise (jax_control.train_seeds): a twin, thrown away.
+    padded = batch + [batch[0]] * (max(len(batch), 2) - len(batch))
+    params = np.stack([np.asarray(problem.task(one.design).rollout_params) for one in padded])
+    runner = lanes.runners([one.seed for one in padded], params)
+    while any(one.next != "done" for one in batch):
+        limits = [0 if one.next == "done" else
+                  min(s.design_every, one.ledger.remaining) if one.next == "train" else one.ledger.remaining
+                  for one in padded]
+        runners, at_limit, stream = _train(lanes, runner, jnp.asarray(params), limits)
+        kept, fresh = [], np.zeros(len(padded), dtype=bool)
+        for lane, one in enumerate(padded):
+            if lane >= len(batch) or limits[lane] == 0:
+                kept.append(_lane(runners[0], lane))
+                continue
+            last = one.next == "last" or one.ledger.remaining - limits[lane] <= update_cost
+            continues = one.next == "train" and last and one.ledger.remaining - limits[lane] > 0
+            _feed(one.ledger, one.design, stream, lane, limits[lane], n_envs, flush=not continues)
+            trained = _learned(runners, at_limit, lane, limits[lane], rollout_size=hyper.rollout_size)
+            kept.append(trained)
+            if continues:
+                one.next = "last"
+            elif last:
+                one.next, one.controller = "done", trained
+            else:
+                one.design = choose_design(problem, s.designer, lanes.predictor(trained.params), one.ledger,
+                                           one.design, s.designer_evaluations, int(one.rng.integers(2**31 - 1)))
+                params[lane] = problem.task(one.design).rollout_params
+                fresh[lane] = True
+        runner = _stack(kept)
+        if fresh.any():  # fresh episodes on the new designs (methods._switch_design)
+            restarted = lanes.restart(runner, jnp.asarray(params))
+            runner = _select(jnp.asarray(fresh), restarted, runner)
+    results = []
+    for one in batch:
+        design, replay = final_measurement(spec, one.design, lanes.predictor(one.controller.params))
+        results.append(_seed_result(spec, one.seed, one.ledger, design, replay, one.started, time.perf_counter() - t0))
+    return results
