@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import sqlite3
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pogo_cli.codesign import CODESIGN_METHODS
-from pogo_cli.codesign.methods import seed_batches, train_seeds
+from pogo_cli.codesign import CODESIGN_METHODS, jax_methods
+from pogo_cli.codesign.methods import distribution_step, seed_batches, train_seeds
 from pogo_cli.experiments.launchers import train_seed
 from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.tasks.codesign.jax_design import DesignParams
 
 from clihelp import assert_usage_error, run_cli
 
@@ -26,6 +29,9 @@ NESTED = ["task=control", "codesign=nested", "codesign.steps=1200", "codesign.in
 ALTERNATING = ["task=control", "codesign=alternating", "agent=ppo", "codesign.steps=1200", "codesign.design_every=300",
                "codesign.designer_evaluations=3", "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2",
                "agent.net_arch=[16,16]"]
+#: codesign=distribution on 1,200 steps: 12 episodes, the distribution updated every 3.
+DISTRIBUTION = ["task=control", "codesign=distribution", "codesign.steps=1200", "codesign.update_episodes=3",
+                "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]"]
 JAX = ["agent.backend=jax"]
 LEDGER = ("budget_spent", "steps", "phase")
 
@@ -41,7 +47,8 @@ def nested_pair():
 
 
 def test_the_jax_methods_are_registered_once_and_batch_their_seeds():
-    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["alternating", "nested"]
+    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["alternating", "distribution",
+                                                                                  "nested"]
     spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
     assert seed_batches(spec, spec.seeds) == [tuple(spec.seeds)]
     sb3 = build_run_spec([*NESTED, "seeds.count=3"])
@@ -147,12 +154,86 @@ def test_alternating_on_jax_gives_a_seed_the_same_bits_alone_and_in_a_batch():
     assert alone.recommendation.stored_values(alone) == pair[1].recommendation.stored_values(pair[1])
 
 
+@pytest.mark.parametrize("settings", [
+    ["space=narrow"], ["space=broad"], ["space=spring"], ["space=narrow", "control=crawlab"]])
+def test_a_designs_rollout_parameters_in_jax_are_the_hosts_bit_for_bit(settings):
+    problem = build_run_spec([*DISTRIBUTION, *settings]).task
+    units = np.random.default_rng(1).uniform(-1.3, 1.3, (2000, problem.dim))  # outside the box too
+    units[:3] = np.array([-1.0, 0.0, 1.0])[:, None]  # the corners and the centre
+    designs, params = (np.asarray(x) for x in jax.jit(jax.vmap(DesignParams(problem)))(units))
+    np.testing.assert_array_equal(designs, [problem.design(unit) for unit in units])
+    np.testing.assert_array_equal(params, [problem.task(problem.design(unit)).rollout_params for unit in units])
+
+
+def test_the_jax_distribution_step_is_the_numpy_one():
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        mean, log_std = rng.uniform(-1, 1, 2), rng.uniform(-3, 0, 2)
+        samples, returns = rng.normal(mean, np.exp(log_std), (5, 2)), rng.normal(0, 1, 5)
+        if rng.random() < 0.2:
+            returns[:] = 0.3  # equal returns: no step
+        ours = jax_methods.distribution_step(jnp.asarray(mean), jnp.asarray(log_std), jnp.asarray(samples),
+                                             jnp.asarray(returns), 0.1, 0.05)
+        for a, b in zip(ours, distribution_step(mean, log_std, samples, returns, 0.1, 0.05)):
+            np.testing.assert_allclose(np.asarray(a), b, rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_the_distribution_env_learns_from_its_episodes_in_the_order_they_finish(n_envs):
+    """Step the vector env with random actions and replay its records on the host: every
+    update_episodes finished episodes (env by env within a step) move the distribution by the
+    numpy distribution_step, and each record's estimate is the distribution before its episode."""
+    spec = build_run_spec([*DISTRIBUTION, f"control.n_envs={n_envs}", "control.landings=2"])
+    problem, s = spec.task, spec.task.settings
+    env = jax_methods.DistributionVecEnv(problem, n_envs)
+    state, _ = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    step = jax.jit(env.step)
+    keys = jax.random.split(jax.random.PRNGKey(1), 1200 // n_envs)
+    actions = jax.random.uniform(jax.random.PRNGKey(2), (len(keys), n_envs, 1), minval=-1.0, maxval=1.0)
+    mean, log_std = np.zeros(2), np.full(2, np.log(s.init_std))
+    batch_z, batch_r, finished = [], [], 0
+    for key, action in zip(keys, actions):
+        state, obs, _, done, record = step(key, state, action)
+        assert obs.shape == (n_envs, 7)
+        for e in np.flatnonzero(np.asarray(done)):
+            np.testing.assert_allclose(np.asarray(record.current[e]), mean, rtol=1e-13, atol=1e-15)
+            batch_z.append(np.asarray(record.z[e]))
+            batch_r.append(float(record.episode_return[e]))
+            finished += 1
+            if len(batch_r) == s.update_episodes:
+                mean, log_std = distribution_step(mean, log_std, batch_z, batch_r, s.learning_rate, s.min_std)
+                batch_z, batch_r = [], []
+        np.testing.assert_allclose(np.asarray(state.mean), mean, rtol=1e-13, atol=1e-15)
+    assert finished > 12 and not np.allclose(mean, 0.0)  # landings end episodes early; it moved
+
+
+@pytest.mark.parametrize("settings", [[], ["control.n_envs=2", "agent.n_steps=100"],
+                                      ["codesign.steps=1250", "codesign.update_episodes=4"]],
+                         ids=["one-env", "two-envs", "cut-episode"])
+def test_distribution_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
+    spec = build_run_spec([*DISTRIBUTION, *JAX, *settings])
+    result = train_seeds(spec, [spec.seeds[0]])[0]
+    extra = _extra(result)
+    sb3 = _extra(train_seed(build_run_spec([*DISTRIBUTION, *settings]), spec.seeds[0]))
+    for name in LEDGER:
+        np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
+    assert extra["budget_spent"][-1] == spec.task.budget and extra["steps"].sum() == spec.task.budget
+    assert len({tuple(d) for d in result.design}) == len(result.design)  # a design drawn per episode
+    # The estimate moves every update_episodes episodes, and the final design is its last value.
+    current = np.stack([values for kind, _, values in result.extra_values if kind == "current"], axis=1)
+    assert len({tuple(c) for c in current}) > 2
+    series = {name: values for _, name, values in result.rollout}
+    replay = spec.task.task(result.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+
+
 def test_a_method_without_a_jax_path_is_refused_before_anything_is_made(capsys, tmp_path):
-    err = assert_usage_error(capsys, "run", "task=control", "codesign=distribution", "agent.backend=jax", "--db",
+    err = assert_usage_error(capsys, "run", "task=control", "codesign=as-action", "agent.backend=jax", "--db",
                              str(tmp_path / "refused.db"))
     assert not (tmp_path / "refused.db").exists()
-    assert err == ("pogo: error: agent.backend: codesign=distribution trains its controller with stable-baselines3; "
-                   "set agent.backend=sb3 (the JAX path is for task=control and codesign=alternating, nested)\n")
+    assert err == ("pogo: error: agent.backend: codesign=as-action trains its controller with stable-baselines3; "
+                   "set agent.backend=sb3 (the JAX path is for task=control and codesign=alternating, distribution, "
+                   "nested)\n")
 
 
 def test_the_cli_stores_each_seed_of_a_jax_batch_and_resumes_the_missing_ones(tmp_path, capsys):

@@ -31,7 +31,7 @@ class CodesignMethod:
 
 CODESIGN_METHODS: dict[str, CodesignMethod] = {method.name: method for method in (
     CodesignMethod("alternating", "train_alternating", jax="train_alternating"),
-    CodesignMethod("distribution", "train_distribution"),
+    CodesignMethod("distribution", "train_distribution", jax="train_distribution"),
     CodesignMethod("nested", "train_nested", jax="train_nested"),
     CodesignMethod("as-action", "train_as_action", policy_designs=True, vectorised=False),
 )}

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from datetime import datetime, timezone
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -127,21 +128,27 @@ def _learned(runners, at_limit, lane: int, steps: int, rollout_size: int):
     return learned._replace(env_state=env_state, obs=obs, key=_lane(runners[-1], lane).key)
 
 
-def _feed(ledger: StepLedger, design, stream, lane: int, steps: int, n_envs: int, *, flush: bool = True) -> None:
+def _feed(ledger: StepLedger, design, stream, lane: int, steps: int, n_envs: int, *, flush: bool = True,
+          design_of=None) -> None:
     """Spend and record lane ``lane``'s first ``steps`` env steps of ``stream`` as BudgetedEnv
     (one env) or BudgetedVecEnv (several) would have: the finished episodes in the order the
     envs report them, then (``flush``) every episode in flight, cut by the limit, with its
-    outcomes so far."""
-    done, outcomes, returns, lengths = (part[lane] for part in stream)
+    outcomes so far. Each is recorded with ``design``, or ``design_of(t, e, cut)`` (the design of
+    env e's episode at vector step t, which also sets the method's current estimate on the
+    ledger; ``cut``: the episode is one the limit cut)."""
+    done, outcomes, returns, lengths = (part[lane] for part in stream[:4])
     periods = steps // n_envs
-    for t in range(periods):
-        ledger.spend(n_envs)
-        for e in np.flatnonzero(done[t]).tolist():
-            ledger.record(design, _info(outcomes[t, e], returns[t, e], lengths[t, e]), "train")
+    spent = ledger.spent
+    for t, e in np.argwhere(done[:periods]).tolist():
+        ledger.spend(spent + (t + 1) * n_envs - ledger.spent)
+        ledger.record(design if design_of is None else design_of(t, e, False),
+                      _info(outcomes[t, e], returns[t, e], lengths[t, e]), "train")
+    ledger.spend(spent + periods * n_envs - ledger.spent)
     last = periods - 1
-    for e in range(n_envs if flush else 0):
-        if last >= 0 and not done[last, e] and lengths[last, e] > 0:
-            ledger.record(design, _info(outcomes[last, e], returns[last, e], lengths[last, e]), "train")
+    for e in range(n_envs if flush and last >= 0 else 0):
+        if not done[last, e] and lengths[last, e] > 0:
+            ledger.record(design if design_of is None else design_of(last, e, True),
+                          _info(outcomes[last, e], returns[last, e], lengths[last, e]), "train")
 
 
 def _info(outcomes, episode_return, steps) -> dict:
@@ -349,3 +356,198 @@ def train_alternating(spec, seeds) -> list:
         design, replay = final_measurement(spec, one.design, lanes.predictor(one.controller.params))
         results.append(_seed_result(spec, one.seed, one.ledger, design, replay, one.started, time.perf_counter() - t0))
     return results
+
+
+# -- distribution ----------------------------------------------------------------------------
+
+def distribution_step(mean, log_std, samples, returns, learning_rate: float, min_std: float):
+    """pogo_cli.codesign.methods.distribution_step in JAX (the same operations; jittable): one
+    natural-gradient step of the Gaussian over the normalised design from ``samples`` (n, d) and
+    their ``returns`` (n,); equal returns leave it where it is."""
+    spread = returns.std()
+    advantage = (returns - returns.mean()) / jnp.where(spread > 0.0, spread, 1.0)
+    std = jnp.exp(log_std)
+    eps = (samples - mean) / std
+    new_mean = mean + learning_rate * std * (advantage[:, None] * eps).mean(axis=0)
+    new_log_std = log_std + learning_rate * (advantage[:, None] * (eps ** 2 - 1.0)).mean(axis=0) / 2.0
+    # Equal returns carry no direction; tested as equality, since the two libraries' std of equal
+    # values can differ in rounding (numpy's 0, XLA's 1e-17).
+    moved = (spread > 0.0) & jnp.any(returns != returns[0])
+    return (jnp.where(moved, jnp.clip(new_mean, -1.0, 1.0), mean),
+            jnp.where(moved, jnp.maximum(new_log_std, math.log(min_std)), log_std))
+
+
+class DistributionState(NamedTuple):
+    """A seed's envs and its design distribution: each env's physics state, rollout parameters
+    and drawn point (normalised, unclipped: the distribution's sample); the Gaussian's mean and
+    log-std (d,); the finished episodes not yet learned from (their points and returns)."""
+
+    physics: Any
+    params: jax.Array
+    z: jax.Array
+    mean: jax.Array
+    log_std: jax.Array
+    batch_z: jax.Array
+    batch_return: jax.Array
+    count: jax.Array
+
+
+class DistributionEpisode(NamedTuple):
+    """An env's step record (:class:`~pogo_cli.tasks.control.jax_env.Episode`'s fields), with the
+    point its episode was drawn at and the distribution's mean when the episode was recorded."""
+
+    outcomes: jax.Array
+    episode_return: jax.Array
+    steps: jax.Array
+    z: jax.Array
+    current: jax.Array
+
+
+class DistributionVecEnv:
+    """codesign=distribution's ``num_envs`` training envs as one vector env (jax_ppo's protocol):
+    each episode's design is drawn from the seed's Gaussian, N(mean, exp(log_std)^2), and every
+    ``update_episodes`` finished episodes (in the order the envs finish them) move it by
+    :func:`distribution_step`, as methods.train_distribution does. With several envs, the envs that
+    finish at one step draw their next designs before that step's episodes update the
+    distribution (BudgetedVecEnv draws inside the vector step); with one, after (BudgetedEnv draws
+    at the reset that follows). The observation is ControlEnv's with the drawn point, clipped to
+    [-1, 1], appended (control.observe_design)."""
+
+    def __init__(self, problem, num_envs: int):
+        # The CodesignProblem's parameters of a design in jitted code (a JAX module: the worker's).
+        from pogo_cli.tasks.codesign.jax_design import DesignParams
+
+        s = problem.settings
+        centre = problem.task(problem.design(np.zeros(problem.dim)))
+        self.control = ControlJaxEnv(centre, training=True)  # its observation without the design
+        self.design_params = DesignParams(problem)
+        self.num_envs = int(num_envs)
+        self.dim = problem.dim
+        self.observation_size = self.control.observation_size + self.dim
+        self._update_episodes = int(s.update_episodes)
+        self._learning_rate = float(s.learning_rate)
+        self._min_std = float(s.min_std)
+        self._init_log_std = math.log(s.init_std)
+        self._draw_first = self.num_envs > 1
+
+    def _observe(self, physics_state, z):
+        unit = jnp.clip(z.astype(jnp.float32), -1.0, 1.0)
+        return jnp.concatenate([self.control.observation(physics_state), unit])
+
+    def _draw(self, key, mean, log_std):
+        z = mean + jnp.exp(log_std) * jax.random.normal(key, (self.num_envs, self.dim), jnp.float64)
+        return z, jax.vmap(self.design_params)(z)[1]
+
+    def _start(self, keys, params):
+        return jax.vmap(lambda key, p: self.control.with_params(p).reset(key))(keys, params)[0]
+
+    def reset(self, key):
+        k_draw, k_env = jax.random.split(key)
+        mean = jnp.zeros(self.dim, jnp.float64)
+        log_std = jnp.full(self.dim, self._init_log_std, jnp.float64)
+        z, params = self._draw(k_draw, mean, log_std)
+        physics_state = self._start(jax.random.split(k_env, self.num_envs), params)
+        state = DistributionState(physics_state, params, z, mean, log_std,
+                                  jnp.zeros((self._update_episodes, self.dim), jnp.float64),
+                                  jnp.zeros(self._update_episodes, jnp.float64), jnp.asarray(0, jnp.int32))
+        return state, jax.vmap(self._observe)(physics_state, z)
+
+    def step(self, key, state: DistributionState, actions):
+        k_draw, k_env = jax.random.split(key)
+        after, reward, done, episode = jax.vmap(lambda s, p, a: self.control.with_params(p).advance(s, a))(
+            state.physics, state.params, actions)
+        drawn_before = self._draw(k_draw, state.mean, state.log_std)
+
+        def learn(carry, finished):
+            mean, log_std, batch_z, batch_return, count = carry
+            ended, z, episode_return = finished
+            current = mean  # the ledger's estimate as this episode is recorded, before it is learned from
+            batch_z2 = batch_z.at[count].set(z)
+            batch_return2 = batch_return.at[count].set(episode_return)
+            full = count + 1 == self._update_episodes
+            stepped = distribution_step(mean, log_std, batch_z2, batch_return2, self._learning_rate, self._min_std)
+            mean = jnp.where(ended & full, stepped[0], mean)
+            log_std = jnp.where(ended & full, stepped[1], log_std)
+            batch_z = jnp.where(ended, batch_z2, batch_z)
+            batch_return = jnp.where(ended, batch_return2, batch_return)
+            count = jnp.where(ended, jnp.where(full, 0, count + 1), count)
+            return (mean, log_std, batch_z, batch_return, count), current
+
+        (mean, log_std, batch_z, batch_return, count), current = jax.lax.scan(
+            learn, (state.mean, state.log_std, state.batch_z, state.batch_return, state.count),
+            (done, state.z, episode.episode_return))
+        z_next, params_next = drawn_before if self._draw_first else self._draw(k_draw, mean, log_std)
+        fresh = self._start(jax.random.split(k_env, self.num_envs), params_next)
+        physics_state = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(done.reshape(-1, *[1] * (new.ndim - 1)), new, old), fresh, after)
+        z = jnp.where(done[:, None], z_next, state.z)
+        params = jnp.where(done[:, None], params_next, state.params)
+        record = DistributionEpisode(episode.outcomes, episode.episode_return, episode.steps, state.z, current)
+        state = DistributionState(physics_state, params, z, mean, log_std, batch_z, batch_return, count)
+        return state, jax.vmap(self._observe)(physics_state, z), reward, done, record
+
+
+def train_distribution(spec, seeds) -> list:
+    """Train codesign=distribution with a JAX PPO controller for each of ``seeds``: each seed's
+    design distribution, envs and policy in one jitted loop (:class:`DistributionVecEnv` under
+    jax_ppo), the seeds vmapped; SeedResults in the order of ``seeds``."""
+    # The SB3 path's final measurement and SeedResult: imported here because
+    # pogo_cli.codesign.methods imports this module only inside a seed's training.
+    from pogo_cli.codesign.methods import _seed_result, final_measurement
+
+    _use_compilation_cache(jax)
+    t0 = time.perf_counter()
+    started = datetime.now(timezone.utc)
+    problem = spec.task
+    n_envs = problem.base.settings.n_envs
+    hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
+    env = DistributionVecEnv(problem, n_envs)
+    init, update, network = jax_ppo.make(env, hyper)
+    seeds = [int(seed) for seed in seeds]
+    padded = seeds + seeds[:max(len(seeds), 2) - len(seeds)]  # a twin for one (jax_control.train_seeds)
+    one_init = jax.jit(init)  # one seed at a time (jax_control.init_seeds says why)
+    runner = _stack([one_init(jax.random.PRNGKey(seed)) for seed in padded])
+    step = jax.jit(jax.vmap(update.until))
+    act = jax.jit(lambda params, obs: jax_ppo.deterministic_actions(network, params, obs))
+    ledgers = [StepLedger(problem.budget, problem.dim) for _ in seeds]
+    estimates = [{"unit": np.zeros(problem.dim)} for _ in seeds]
+    for ledger, estimate in zip(ledgers, estimates):
+        ledger.current = lambda estimate=estimate: problem.design(estimate["unit"])
+    budget = problem.budget
+    rollouts = math.ceil(budget / hyper.rollout_size)
+    learned = runner  # the Runner after the updates SB3 makes: all but the last rollout's
+    for k in range(rollouts):
+        limit_step = budget // n_envs - k * hyper.n_steps  # the vector step of this rollout the budget ends at
+        before = runner
+        runner, (done, record), snapshot = step(runner, jnp.full(len(padded), limit_step, jnp.int32))
+        if k < rollouts - 1:
+            learned = runner
+        else:
+            learned = before._replace(env_state=snapshot[0], obs=snapshot[1])
+        part = (np.asarray(done), np.asarray(record.outcomes), np.asarray(record.episode_return),
+                np.asarray(record.steps))
+        z, current = np.asarray(record.z), np.asarray(record.current)
+        steps = min(hyper.rollout_size, budget - k * hyper.rollout_size)
+        last = k == rollouts - 1
+        final_mean = np.asarray(learned.env_state.mean)
+        for lane, (ledger, estimate) in enumerate(zip(ledgers, estimates)):
+            def design_of(t, e, cut, lane=lane, estimate=estimate, z=z, current=current, final_mean=final_mean):
+                # A cut episode is recorded at the budget's end (BudgetedEnv.flush), when the
+                # estimate is the distribution's final mean.
+                estimate["unit"] = final_mean[lane] if cut else current[lane, t, e]
+                return problem.design(z[lane, t, e])
+
+            _feed(ledger, None, part, lane, steps, n_envs, flush=last, design_of=design_of)
+    results = []
+    final = learned.env_state  # the distribution where the budget left it
+    for lane, (seed, ledger) in enumerate(zip(seeds, ledgers)):
+        mean = np.asarray(final.mean[lane])
+        design, replay = final_measurement(spec, problem.design(mean),
+                                           _predictor(act, _lane(learned.params, lane)))
+        results.append(_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
+    return results
+
+
+def _predictor(act, params):
+    """observation -> action (1,) in [-1, 1] of a policy's ``params`` (SB3's deterministic predict)."""
+    return lambda observation: np.asarray(act(params, jnp.asarray(observation, jnp.float32)))

@@ -38,7 +38,10 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 
 class JaxEnv(Protocol):
-    """A batch-free env as gymnax's: pure functions of an explicit state."""
+    """A batch-free env as gymnax's: pure functions of an explicit state. PPO steps ``n_envs`` of
+    them vmapped, or takes a vector env instead: one with a ``num_envs`` attribute, whose
+    ``reset(key)`` and ``step(key, state, actions (num_envs, 1))`` handle all its envs at once (the
+    co-design methods' envs that share a design distribution, pogo_cli.codesign.jax_methods)."""
 
     observation_size: int
 
@@ -148,10 +151,21 @@ def make(env: JaxEnv, hyper: PPOHyper):
     n_envs, n_steps = hyper.n_envs, hyper.n_steps
     n_minibatches = hyper.rollout_size // hyper.batch_size
 
+    if getattr(env, "num_envs", None) is not None:  # a vector env steps its n_envs itself
+        if env.num_envs != n_envs:
+            raise ValueError(f"a vector env of {env.num_envs} envs for n_envs={n_envs}")
+        reset_envs, step_envs = env.reset, env.step
+    else:
+        def reset_envs(key):
+            return jax.vmap(env.reset)(jax.random.split(key, n_envs))
+
+        def step_envs(key, env_state, actions):
+            return jax.vmap(env.step)(jax.random.split(key, n_envs), env_state, actions)
+
     def init(key):
         key, k_net, k_env = jax.random.split(key, 3)
         params = network.init(k_net, jnp.zeros((env.observation_size,), jnp.float32))
-        env_state, obs = jax.vmap(env.reset)(jax.random.split(k_env, n_envs))
+        env_state, obs = reset_envs(k_env)
         return Runner(params, optimiser.init(params), env_state, obs, key)
 
     def _env_step(runner: Runner, _):
@@ -159,8 +173,7 @@ def make(env: JaxEnv, hyper: PPOHyper):
         mean, log_std, value = network.apply(runner.params, runner.obs)
         action = mean + jnp.exp(log_std) * jax.random.normal(k_action, mean.shape)
         log_prob = _log_prob(action, mean, log_std)
-        env_state, obs, reward, done, episode = jax.vmap(env.step)(
-            jax.random.split(k_env, n_envs), runner.env_state, jnp.clip(action, -1.0, 1.0))
+        env_state, obs, reward, done, episode = step_envs(k_env, runner.env_state, jnp.clip(action, -1.0, 1.0))
         # SB3 keeps the reward as float32 (its buffers), and so does the advantage here.
         step = Rollout(runner.obs, action, log_prob, value, reward.astype(jnp.float32), done, episode)
         return runner._replace(env_state=env_state, obs=obs, key=key), step

@@ -74,15 +74,25 @@ class ControlJaxEnv:
         return state, self.observation(state)
 
     def step(self, key, state, action):
+        after, reward, done, episode = self.advance(state, action)
+        fresh, fresh_obs = self.reset(key)
+        next_state, obs = self.continue_or_restart(done, after, fresh, fresh_obs)
+        return next_state, obs, reward, done, episode
+
+    def advance(self, state, action):
+        """One period of ``action`` (1,) in [-1, 1], no reset: (the state after it, the reward,
+        whether the episode ended, the episode's record so far (:class:`Episode`))."""
         a = jnp.asarray(action, jnp.float32)[0].astype(jnp.float64)
         # jnp.clip keeps NaN, as ControlEnv's comparison chain does.
         command = jnp.clip(a, -1.0, 1.0) * self._accel_max
         after, reward, done = physics.step(state, self.params, command)
         episode = Episode(physics.outcomes(after, self.params), after.episode_return, after.period)
-        fresh, fresh_obs = self.reset(key)
+        return after, reward, done, episode
+
+    def continue_or_restart(self, done, after, fresh, fresh_obs):
+        """(state, observation): the next episode's first (``fresh``) where ``done``, else ``after``'s."""
         next_state = jax.tree_util.tree_map(lambda new, old: jnp.where(done, new, old), fresh, after)
-        obs = jnp.where(done, fresh_obs, self.observation(after))
-        return next_state, obs, reward, done, episode
+        return next_state, jnp.where(done, fresh_obs, self.observation(after))
 
     def observation(self, state) -> jax.Array:
         """ControlEnv._observation of ``state`` (float32, (observation_size,))."""
