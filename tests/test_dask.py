@@ -62,6 +62,25 @@ def test_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, agent):
     assert code == 0 and _rows(remote, name) == rows
 
 
+@pytest.mark.parametrize("method", ["nested", "distribution"])
+def test_a_jax_codesign_batch_on_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, method):
+    """A co-design method on the JAX path: its two seeds train as one vmapped batch in one Dask task."""
+    args = ["task=control", f"codesign={method}", "agent.backend=jax", "codesign.steps=1200", "agent.n_steps=200",
+            "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]", "seeds.count=2", "--quiet",
+            *(["codesign.inner_steps=300"] if method == "nested" else ["codesign.update_episodes=3"])]
+    local, remote = str(tmp_path / "local.db"), str(tmp_path / "dask.db")
+    assert run_cli(capsys, "run", *args, "--db", local)[0] == 0
+    code, _, err = run_cli(capsys, "run", *args, "launcher=dask", f"launcher.address={cluster.scheduler_address}",
+                           "--db", remote)
+    assert code == 0, err
+    name = f"codesign-{method}-narrow-pogo-ppo"
+    rows = _rows(remote, name)
+    assert len(rows) == 2 * 12 and rows == _rows(local, name)
+    query = "SELECT seed, kind, name, idx, value FROM v_rollout_values ORDER BY seed, kind, name, idx"
+    with sqlite3.connect(remote) as a, sqlite3.connect(local) as b:
+        assert a.execute(query).fetchall() == b.execute(query).fetchall()
+
+
 def kill_one_seed(spec, seed):
     """A task that kills its worker process for one seed, and trains the others."""
     if seed == KILLER_SEED:
