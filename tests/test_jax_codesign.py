@@ -32,6 +32,9 @@ ALTERNATING = ["task=control", "codesign=alternating", "agent=ppo", "codesign.st
 #: codesign=distribution on 1,200 steps: 12 episodes, the distribution updated every 3.
 DISTRIBUTION = ["task=control", "codesign=distribution", "codesign.steps=1200", "codesign.update_episodes=3",
                 "agent.n_steps=200", "agent.batch_size=50", "agent.n_epochs=2", "agent.net_arch=[16,16]"]
+#: codesign=as-action on 1,200 steps: 11 episodes of 101 steps (the design step first), 89 steps cut.
+AS_ACTION = ["task=control", "codesign=as-action", "codesign.steps=1200", "agent.n_steps=200", "agent.batch_size=50",
+             "agent.n_epochs=2", "agent.net_arch=[16,16]"]
 JAX = ["agent.backend=jax"]
 LEDGER = ("budget_spent", "steps", "phase")
 
@@ -47,8 +50,7 @@ def nested_pair():
 
 
 def test_the_jax_methods_are_registered_once_and_batch_their_seeds():
-    assert [name for name, method in CODESIGN_METHODS.items() if method.jax] == ["alternating", "distribution",
-                                                                                  "nested"]
+    assert all(method.jax for method in CODESIGN_METHODS.values())
     spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
     assert seed_batches(spec, spec.seeds) == [tuple(spec.seeds)]
     sb3 = build_run_spec([*NESTED, "seeds.count=3"])
@@ -227,13 +229,80 @@ def test_distribution_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
     np.testing.assert_array_equal(replay.x, series["x"])
 
 
-def test_a_method_without_a_jax_path_is_refused_before_anything_is_made(capsys, tmp_path):
+def test_the_as_action_env_in_jax_steps_as_the_numba_one():
+    """The same actions through DesignAsActionEnv (numba) and AsActionEnv (JAX): the same
+    observations, rewards and ends, the design step's included, over three episodes."""
+    from pogo_cli.codesign.methods import DesignAsActionEnv
+
+    problem = build_run_spec(AS_ACTION).task
+    reference = DesignAsActionEnv(problem, training=True)
+    env = jax_methods.AsActionEnv(problem)
+    obs, _ = reference.reset(seed=0)
+    state, ours = env.reset(jax.random.PRNGKey(0))
+    np.testing.assert_array_equal(np.asarray(ours), obs)
+    np.testing.assert_array_equal(np.asarray(env.first_observation()), obs)
+    step = jax.jit(env.step)
+    actions = np.random.default_rng(3).uniform(-1, 1, (300, 3)).astype(np.float32)  # into a third episode
+    for t, action in enumerate(actions):
+        obs, reward, terminated, _, _ = reference.step(action)
+        state, ours, our_reward, done, _ = step(jax.random.PRNGKey(t), state, jnp.asarray(action))
+        if terminated:
+            obs, _ = reference.reset()
+        assert bool(done) == terminated
+        np.testing.assert_allclose(np.asarray(ours), obs, rtol=0, atol=1e-6, err_msg=str(t))
+        assert float(our_reward) == pytest.approx(reward, rel=1e-9, abs=1e-12)
+    assert reference.current_design.tolist() == problem.design(np.asarray(state.point, np.float64)).tolist()
+
+
+@pytest.mark.parametrize("settings", [[], ["codesign.steps=1213"]], ids=["cut-episode", "cut-after-the-design-step"])
+def test_as_action_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
+    spec = build_run_spec([*AS_ACTION, *JAX, *settings])
+    result = train_seeds(spec, [spec.seeds[0]])[0]
+    extra = _extra(result)
+    sb3 = _extra(train_seed(build_run_spec([*AS_ACTION, *settings]), spec.seeds[0]))
+    for name in LEDGER:
+        np.testing.assert_array_equal(extra[name], sb3[name], err_msg=name)
+    assert extra["budget_spent"][-1] == spec.task.budget and extra["steps"].sum() == spec.task.budget
+    # The final design is the final policy's own first action, the last estimate recorded.
+    current = np.stack([values for kind, _, values in result.extra_values if kind == "current"], axis=1)
+    np.testing.assert_array_equal(current[-1], result.recommendation.design)
+    series = {name: values for _, name, values in result.rollout}
+    replay = spec.task.task(result.recommendation.design).rollout(series["command"])
+    np.testing.assert_array_equal(replay.x, series["x"])
+
+
+@pytest.mark.parametrize("method", ["distribution", "as-action"])
+def test_a_seed_of_a_one_loop_method_gives_the_same_bits_alone_and_in_a_batch(method):
+    spec = build_run_spec([*(DISTRIBUTION if method == "distribution" else AS_ACTION), *JAX, "seeds.count=2"])
+    pair = train_seeds(spec, spec.seeds)
+    alone = train_seeds(spec, [spec.seeds[1]])[0]
+    for a, b in zip(alone.stored_values(), pair[1].stored_values()):
+        assert a[:2] == b[:2]
+        np.testing.assert_array_equal(a[2], b[2], err_msg=str(a[:2]))
+    assert alone.recommendation.stored_values(alone) == pair[1].recommendation.stored_values(pair[1])
+
+
+def test_a_method_without_a_jax_path_is_refused_before_anything_is_made(capsys, tmp_path, monkeypatch):
+    import dataclasses
+
+    # Every method has one today: a method registered without one is refused in one line.
+    monkeypatch.setitem(CODESIGN_METHODS, "as-action", dataclasses.replace(CODESIGN_METHODS["as-action"], jax=None))
     err = assert_usage_error(capsys, "run", "task=control", "codesign=as-action", "agent.backend=jax", "--db",
                              str(tmp_path / "refused.db"))
     assert not (tmp_path / "refused.db").exists()
     assert err == ("pogo: error: agent.backend: codesign=as-action trains its controller with stable-baselines3; "
                    "set agent.backend=sb3 (the JAX path is for task=control and codesign=alternating, distribution, "
                    "nested)\n")
+
+
+def test_a_space_beyond_the_rod_is_refused_on_the_jax_path(capsys, tmp_path):
+    mass = "+space.mass={target:model.actuator_mass,low:0.1,high:0.3,unit:kg}"
+    err = assert_usage_error(capsys, "run", "task=control", "codesign=nested", "agent.backend=jax", mass, "--db",
+                             str(tmp_path / "refused.db"))
+    assert err == ("pogo: error: space.mass: sets model.actuator_mass, and the JAX path designs the rod only "
+                   "(spring_k, zeta); set agent.backend=sb3 or use a space of those keys\n")
+    assert not (tmp_path / "refused.db").exists()
+    build_run_spec(["task=control", "codesign=nested", mass])  # the SB3 path takes it
 
 
 def test_the_cli_stores_each_seed_of_a_jax_batch_and_resumes_the_missing_ones(tmp_path, capsys):

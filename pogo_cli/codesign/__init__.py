@@ -33,6 +33,6 @@ CODESIGN_METHODS: dict[str, CodesignMethod] = {method.name: method for method in
     CodesignMethod("alternating", "train_alternating", jax="train_alternating"),
     CodesignMethod("distribution", "train_distribution", jax="train_distribution"),
     CodesignMethod("nested", "train_nested", jax="train_nested"),
-    CodesignMethod("as-action", "train_as_action", policy_designs=True, vectorised=False),
+    CodesignMethod("as-action", "train_as_action", policy_designs=True, vectorised=False, jax="train_as_action"),
 )}
 METHOD_NAMES = tuple(CODESIGN_METHODS)

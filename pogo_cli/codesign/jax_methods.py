@@ -551,3 +551,149 @@ def train_distribution(spec, seeds) -> list:
 def _predictor(act, params):
     """observation -> action (1,) in [-1, 1] of a policy's ``params`` (SB3's deterministic predict)."""
     return lambda observation: np.asarray(act(params, jnp.asarray(observation, jnp.float32)))
+
+
+# -- design as action ---------------------------------------------------------------------------
+
+class AsActionState(NamedTuple):
+    """An as-action env: its physics state and rollout parameters (the chosen design's; the
+    centre's before the choice), the chosen point (normalised, float64; observed as float32), whether the
+    next step is the design step, and the episode's env steps so far (the design step included)."""
+
+    physics: Any
+    params: jax.Array
+    point: jax.Array
+    choosing: jax.Array
+    steps: jax.Array
+
+
+class AsActionEpisode(NamedTuple):
+    """An as-action env's step record: :class:`~pogo_cli.tasks.control.jax_env.Episode`'s fields
+    (a design step's: no outcomes, return 0, 1 step), and the episode's chosen point."""
+
+    outcomes: jax.Array
+    episode_return: jax.Array
+    steps: jax.Array
+    point: jax.Array
+
+
+class AsActionEnv:
+    """methods.DesignAsActionEnv in JAX (jax_ppo's single-env protocol): step 0 of each episode
+    reads the design part of the action (the command first, then the d design variables, all in
+    [-1, 1]), simulates nothing, rewards 0 and counts as an env step; the control task runs on
+    that design after it. The observation is ControlEnv's, then the chosen point (0 before the
+    choice), then 1 at the design step and 0 after."""
+
+    def __init__(self, problem):
+        # The CodesignProblem's parameters of a design in jitted code (a JAX module: the worker's).
+        from pogo_cli.tasks.codesign.jax_design import DesignParams
+
+        self.problem = problem
+        self.control = ControlJaxEnv(problem.base, training=True)
+        self.design_params = DesignParams(problem)
+        self.dim = problem.dim
+        self._observe_design = bool(problem.base.settings.observe_design)
+        self._control_size = self.control.observation_size + (self.dim if self._observe_design else 0)
+        self.observation_size = self._control_size + self.dim + 1
+        self.action_size = 1 + self.dim
+
+    def _observe(self, physics_state, point, choosing):
+        unit = point.astype(jnp.float32)
+        control = self.control.observation(physics_state)
+        if self._observe_design:  # ControlEnv's own design observation (control.observe_design)
+            control = jnp.concatenate([control, unit])
+        control = jnp.where(choosing, jnp.zeros_like(control), control)
+        return jnp.concatenate([control, unit, jnp.where(choosing, 1.0, 0.0).astype(jnp.float32)[None]])
+
+    def reset(self, key):
+        params = self.control.params
+        physics_state, _ = self.control.reset(key)
+        point = jnp.zeros(self.dim, jnp.float64)
+        state = AsActionState(physics_state, params, point, jnp.asarray(True), jnp.asarray(0, jnp.int32))
+        return state, self._observe(physics_state, point, state.choosing)
+
+    def step(self, key, state: AsActionState, action):
+        k_start, k_reset = jax.random.split(key)
+        a = jnp.clip(jnp.asarray(action, jnp.float32).astype(jnp.float64), -1.0, 1.0)
+        steps = state.steps + 1
+        # The design step: the design of the action's design part, a fresh episode on it.
+        _, chosen_params = self.design_params(a[1:])
+        started, _ = self.control.with_params(chosen_params).reset(k_start)
+        # A control step on the chosen design.
+        after, reward, done, episode = self.control.with_params(state.params).advance(state.physics, a[:1])
+        choosing = state.choosing
+        done = ~choosing & done
+        physics_state = jax.tree_util.tree_map(lambda new, old: jnp.where(choosing, new, old), started, after)
+        params = jnp.where(choosing, chosen_params, state.params)
+        point = jnp.where(choosing, a[1:], state.point)
+        # A design step's record is an episode cut right after it: nothing simulated, one step spent.
+        outcomes = jnp.where(choosing, jnp.zeros_like(episode.outcomes), episode.outcomes)
+        episode_return = jnp.where(choosing, 0.0, episode.episode_return)
+        record = AsActionEpisode(outcomes, episode_return, steps, point)
+        fresh, fresh_obs = self.reset(k_reset)
+        going = AsActionState(physics_state, params, point, jnp.asarray(False), steps)
+        next_state = jax.tree_util.tree_map(lambda new, old: jnp.where(done, new, old), fresh, going)
+        obs = jnp.where(done, fresh_obs, self._observe(physics_state, point, jnp.asarray(False)))
+        return next_state, obs, jnp.where(choosing, 0.0, reward), done, record
+
+    def first_observation(self):
+        """The design step's observation (the same at every episode's start)."""
+        return self._observe(self.control.reset(jax.random.PRNGKey(0))[0], jnp.zeros(self.dim, jnp.float64),
+                             jnp.asarray(True))
+
+
+def train_as_action(spec, seeds) -> list:
+    """Train codesign=as-action with a JAX PPO policy for each of ``seeds`` (:class:`AsActionEnv`
+    under jax_ppo, the seeds vmapped); SeedResults in the order of ``seeds``."""
+    # The SB3 path's final measurement and SeedResult: imported here because
+    # pogo_cli.codesign.methods imports this module only inside a seed's training.
+    from pogo_cli.codesign.methods import _seed_result, final_measurement
+
+    _use_compilation_cache(jax)
+    t0 = time.perf_counter()
+    started = datetime.now(timezone.utc)
+    problem = spec.task
+    n_envs = problem.base.settings.n_envs
+    hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
+    env = AsActionEnv(problem)
+    init, update, network = jax_ppo.make(env, hyper)
+    seeds = [int(seed) for seed in seeds]
+    padded = seeds + seeds[:max(len(seeds), 2) - len(seeds)]  # a twin for one (jax_control.train_seeds)
+    one_init = jax.jit(init)  # one seed at a time (jax_control.init_seeds says why)
+    runner = _stack([one_init(jax.random.PRNGKey(seed)) for seed in padded])
+    step = jax.jit(jax.vmap(update.until))
+    act = jax.jit(lambda params, obs: jax_ppo.deterministic_actions(network, params, obs))
+    choose = jax.jit(jax.vmap(lambda params: jax_ppo.deterministic_actions(network, params, env.first_observation())))
+    ledgers = [StepLedger(problem.budget, problem.dim) for _ in seeds]
+    estimates = [{"unit": np.zeros(problem.dim)} for _ in seeds]
+    for ledger, estimate in zip(ledgers, estimates):
+        # Its current design: what the deterministic policy would choose now (methods.train_as_action).
+        ledger.current = lambda estimate=estimate: problem.design(estimate["unit"])
+    budget = problem.budget
+    rollouts = math.ceil(budget / hyper.rollout_size)
+    learned = runner
+    for k in range(rollouts):
+        limit_step = budget // n_envs - k * hyper.n_steps
+        before = runner
+        policy_units = np.asarray(choose(runner.params))[:, 1:]  # the policy that collects this rollout
+        runner, (done, record), snapshot = step(runner, jnp.full(len(padded), limit_step, jnp.int32))
+        learned = runner if k < rollouts - 1 else before._replace(env_state=snapshot[0], obs=snapshot[1])
+        last = k == rollouts - 1
+        final_units = np.asarray(choose(learned.params))[:, 1:]
+        chosen_points = np.asarray(record.point)  # each step's episode's chosen point
+        part = (np.asarray(done), np.asarray(record.outcomes), np.asarray(record.episode_return),
+                np.asarray(record.steps))
+        steps = min(hyper.rollout_size, budget - k * hyper.rollout_size)
+        for lane, (ledger, estimate) in enumerate(zip(ledgers, estimates)):
+            def design_of(t, e, cut, lane=lane, estimate=estimate, chosen=chosen_points[lane],
+                          policy=policy_units[lane], final=final_units[lane]):
+                # A cut episode is recorded after the training (BudgetedEnv.flush), with the final policy.
+                estimate["unit"] = final if cut else policy
+                return problem.design(chosen[t, e])
+
+            _feed(ledger, None, part, lane, steps, n_envs, flush=last, design_of=design_of)
+    results = []
+    for lane, (seed, ledger) in enumerate(zip(seeds, ledgers)):
+        design, replay = final_measurement(spec, None, _predictor(act, _lane(learned.params, lane)))
+        results.append(_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
+    return results

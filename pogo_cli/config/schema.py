@@ -230,15 +230,26 @@ class PogoConfig(Section):
         check_settings(ModelParams(**worst), settings, keys=tuple(keys[key] for key in ROD_DESIGN))
         if self.control.n_envs != 1:
             self._check_codesign_envs(steps)
-        if getattr(self.agent, "backend", None) == "jax" and CODESIGN_METHODS[method].jax is None:
-            able = ", ".join(name for name, m in CODESIGN_METHODS.items() if m.jax is not None)
-            raise UsageError(f"agent.backend: codesign={method} trains its controller with stable-baselines3; "
-                             f"set agent.backend=sb3 (the JAX path is for task=control and codesign={able})")
+        if getattr(self.agent, "backend", None) == "jax":
+            self._check_codesign_jax()
         self.codesign.check(self, steps)
         train_freq = getattr(self.agent, "train_freq", None)
         if train_freq is not None and tuple(train_freq) != (1, "step"):
             raise UsageError(f"agent.train_freq: codesign counts its budget per env step, and {self.agent.name} "
                              f"collecting {list(train_freq)} would overrun it; use [1, step]")
+
+    def _check_codesign_jax(self) -> None:
+        """agent.backend=jax: the method has a JAX path, and the space designs the rod only (its
+        parameters are built inside the jitted loop: pogo_cli.tasks.codesign.jax_design)."""
+        method = self.codesign.name
+        if CODESIGN_METHODS[method].jax is None:
+            able = ", ".join(name for name, m in CODESIGN_METHODS.items() if m.jax is not None)
+            raise UsageError(f"agent.backend: codesign={method} trains its controller with stable-baselines3; "
+                             f"set agent.backend=sb3 (the JAX path is for task=control and codesign={able})")
+        for name, variable in self.space.variables.items():
+            if variable.target.partition(".")[2] not in ROD_DESIGN:
+                raise UsageError(f"space.{name}: sets {variable.target}, and the JAX path designs the rod only "
+                                 f"({', '.join(ROD_DESIGN)}); set agent.backend=sb3 or use a space of those keys")
 
     def _check_codesign_envs(self, steps: int) -> None:
         """N envs per kernel call (control.n_envs) spend N env steps at a time: every training chunk

@@ -49,7 +49,8 @@ class JaxEnv(Protocol):
         """(state, observation) of a new episode."""
 
     def step(self, key: jax.Array, state: Any, action: jax.Array) -> tuple[Any, jax.Array, jax.Array, jax.Array, Any]:
-        """(state, observation, reward, done, episode): one step of ``action`` (1,) in [-1, 1]; at a
+        """(state, observation, reward, done, episode): one step of ``action`` (``action_size``, 1
+        unless the env has that attribute) in [-1, 1]; at a
         done step the returned state and observation are the next episode's first (auto-reset),
         and ``episode`` is what the finished episode recorded (its outcomes, return, length)."""
 
@@ -99,15 +100,16 @@ class _MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """SB3's MlpPolicy for a 1-d Box action: the action's mean, its log std and the value."""
+    """SB3's MlpPolicy for a Box action of ``action_size``: the action's mean, its log std and the value."""
 
     net_arch: tuple[int, ...]
+    action_size: int = 1
 
     @nn.compact
     def __call__(self, obs):
-        mean = _MLP(self.net_arch, 1, 0.01, name="policy")(obs)
+        mean = _MLP(self.net_arch, self.action_size, 0.01, name="policy")(obs)
         value = _MLP(self.net_arch, 1, 1.0, name="value")(obs)[..., 0]
-        log_std = self.param("log_std", nn.initializers.zeros, (1,))
+        log_std = self.param("log_std", nn.initializers.zeros, (self.action_size,))
         return mean, jnp.broadcast_to(log_std, mean.shape), value
 
 
@@ -145,7 +147,8 @@ def make(env: JaxEnv, hyper: PPOHyper):
     episode, ``episode`` what each recorded there (at the other steps: the episode in flight so
     far). ``update.until(runner, k)`` is the same update that also returns the envs' (state,
     observation) after the rollout's k-th step, for a budget that ends inside a rollout."""
-    network = ActorCritic(hyper.net_arch)
+    # An env's action is one command unless it says otherwise (as-action's design step).
+    network = ActorCritic(hyper.net_arch, int(getattr(env, "action_size", 1)))
     optimiser = optax.chain(optax.clip_by_global_norm(hyper.max_grad_norm),
                             optax.adam(hyper.learning_rate, eps=1e-5))
     n_envs, n_steps = hyper.n_envs, hyper.n_steps
