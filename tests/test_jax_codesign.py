@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from pogo_cli.codesign import CODESIGN_METHODS, jax_methods
-from pogo_cli.codesign.methods import distribution_step, seed_batches, train_seeds
+from pogo_cli.codesign.methods import distribution_step
+from pogo_cli.codesign.trainer import seed_batches, train_seeds
 from pogo_cli.experiments.launchers import train_seed
 from pogo_cli.experiments.spec import build_run_spec
 from pogo_cli.tasks.codesign.jax_design import DesignParams

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pogo_cli.codesign.budget import StepLedger, rollout
+from pogo_cli.codesign.methods import choose_design, codesign_seed_result, control_env, final_measurement
 from pogo_cli.learners import jax_ppo
 from pogo_cli.learners.jax_control import _use_compilation_cache
 from pogo_cli.physics.outcomes import NAMES
@@ -179,10 +180,6 @@ class _NestedSeed:
 def train_nested(spec, seeds) -> list:
     """Train codesign=nested with JAX PPO controllers for each of ``seeds``, every generation's
     candidates of every seed vmapped together; SeedResults in the order of ``seeds``."""
-    # The SeedResult and the final measurement are the SB3 path's (numba's closed loop); imported
-    # here because pogo_cli.codesign.methods imports this module only inside a seed's training.
-    from pogo_cli.codesign.methods import _seed_result, final_measurement
-
     _use_compilation_cache(jax)
     t0 = time.perf_counter()
     problem = spec.task
@@ -249,7 +246,8 @@ def train_nested(spec, seeds) -> list:
     results = []
     for one in batch:
         design, replay = final_measurement(spec, one.best["design"], lanes.predictor(one.best["runner"].params))
-        results.append(_seed_result(spec, one.seed, one.ledger, design, replay, one.started, time.perf_counter() - t0))
+        wall_s = time.perf_counter() - t0
+        results.append(codesign_seed_result(spec, one.seed, one.ledger, design, replay, one.started, wall_s))
     return results
 
 
@@ -273,10 +271,8 @@ def _train_best_further(lanes: _Lanes, batch, problem, n_envs: int, rollout_size
 
 
 def _eval_env(problem, design):
-    # The numba ControlEnv the SB3 path evaluates on (methods._control_env), from the evaluation start.
-    from pogo_cli.codesign.methods import _control_env
-
-    return _control_env(problem, design, training=False)
+    # The numba ControlEnv the SB3 path evaluates on, from the evaluation start.
+    return control_env(problem, design, training=False)
 
 
 # -- alternating ---------------------------------------------------------------------------
@@ -305,10 +301,6 @@ def train_alternating(spec, seeds) -> list:
     fresh design learner spends ``designer_evaluations`` rollouts of the frozen controller (the
     numba core, closed loop) and its best design becomes the current one, the envs starting
     fresh episodes on it; the steps too few for another update train on from where they were."""
-    # The SB3 path's designer step, final measurement and SeedResult: imported here because
-    # pogo_cli.codesign.methods imports this module only inside a seed's training.
-    from pogo_cli.codesign.methods import _seed_result, choose_design, final_measurement
-
     _use_compilation_cache(jax)
     t0 = time.perf_counter()
     problem = spec.task
@@ -354,7 +346,8 @@ def train_alternating(spec, seeds) -> list:
     results = []
     for one in batch:
         design, replay = final_measurement(spec, one.design, lanes.predictor(one.controller.params))
-        results.append(_seed_result(spec, one.seed, one.ledger, design, replay, one.started, time.perf_counter() - t0))
+        wall_s = time.perf_counter() - t0
+        results.append(codesign_seed_result(spec, one.seed, one.ledger, design, replay, one.started, wall_s))
     return results
 
 
@@ -491,10 +484,6 @@ def train_distribution(spec, seeds) -> list:
     """Train codesign=distribution with a JAX PPO controller for each of ``seeds``: each seed's
     design distribution, envs and policy in one jitted loop (:class:`DistributionVecEnv` under
     jax_ppo), the seeds vmapped; SeedResults in the order of ``seeds``."""
-    # The SB3 path's final measurement and SeedResult: imported here because
-    # pogo_cli.codesign.methods imports this module only inside a seed's training.
-    from pogo_cli.codesign.methods import _seed_result, final_measurement
-
     _use_compilation_cache(jax)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
@@ -544,7 +533,7 @@ def train_distribution(spec, seeds) -> list:
         mean = np.asarray(final.mean[lane])
         design, replay = final_measurement(spec, problem.design(mean),
                                            _predictor(act, _lane(learned.params, lane)))
-        results.append(_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
+        results.append(codesign_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
     return results
 
 
@@ -645,10 +634,6 @@ class AsActionEnv:
 def train_as_action(spec, seeds) -> list:
     """Train codesign=as-action with a JAX PPO policy for each of ``seeds`` (:class:`AsActionEnv`
     under jax_ppo, the seeds vmapped); SeedResults in the order of ``seeds``."""
-    # The SB3 path's final measurement and SeedResult: imported here because
-    # pogo_cli.codesign.methods imports this module only inside a seed's training.
-    from pogo_cli.codesign.methods import _seed_result, final_measurement
-
     _use_compilation_cache(jax)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
@@ -695,5 +680,5 @@ def train_as_action(spec, seeds) -> list:
     results = []
     for lane, (seed, ledger) in enumerate(zip(seeds, ledgers)):
         design, replay = final_measurement(spec, None, _predictor(act, _lane(learned.params, lane)))
-        results.append(_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
+        results.append(codesign_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0))
     return results

@@ -158,7 +158,7 @@ class DesignAsActionEnv(gym.Env):
                                np.array([1.0 if self._choosing else 0.0], dtype=np.float32)]).astype(np.float32)
 
 
-def _control_env(problem, design, *, training: bool):
+def control_env(problem, design, *, training: bool):
     return ControlEnv(problem.task(design), training=training, design_unit=problem.unit(design))
 
 
@@ -167,7 +167,7 @@ def _training_env(problem, design, ledger: StepLedger):
     experiment trained), or control.n_envs of them stepped by one kernel call."""
     n_envs = problem.base.settings.n_envs
     if n_envs == 1:
-        return BudgetedEnv(_control_env(problem, design, training=True), ledger, design)
+        return BudgetedEnv(control_env(problem, design, training=True), ledger, design)
     # The vector budget (SB3's VecEnvWrapper) only for several envs, in the worker.
     from pogo_cli.codesign.vec_budget import BudgetedVecEnv
     from pogo_cli.tasks.control.vec_env import ControlVecEnv
@@ -219,7 +219,7 @@ def choose_design(problem, designer, predict, ledger: StepLedger, current, evalu
     evaluated = []
 
     def evaluate(design):
-        env = _control_env(problem, design, training=False)
+        env = control_env(problem, design, training=False)
         info = rollout(predict, env, ledger, design)
         evaluated.append((float(info["episode_return"]), np.asarray(design, dtype=float)))
         return float(info["episode_return"])
@@ -329,7 +329,7 @@ def train_nested(spec, seed: int, ledger: StepLedger):
             model = _controller(spec, env, int(rng.integers(2**31 - 1)), s.inner_steps)
             _learn(model, ledger, s.inner_steps)
             env.flush()
-            info = rollout(_predictor(model), _control_env(problem, design, training=False), ledger, design)
+            info = rollout(_predictor(model), control_env(problem, design, training=False), ledger, design)
             if info["episode_return"] > best["value"]:
                 best.update(value=info["episode_return"], design=design, info=info, model=model, env=env)
             told.append((unit, -float(info["episode_return"])))  # cmaes minimises
@@ -375,7 +375,7 @@ def final_measurement(spec, design, predict):
         task = env.task
         design = env.current_design
     else:
-        env = _control_env(problem, design, training=False)
+        env = control_env(problem, design, training=False)
         info = rollout(predict, env, None, design)
         task = env.task
     replay = task.rollout(info["commands"])
@@ -384,29 +384,8 @@ def final_measurement(spec, design, predict):
     return np.asarray(design, dtype=float), replay
 
 
-def seed_batches(spec, seeds) -> list[tuple[int, ...]]:
-    """How ``seeds`` train: with agent.backend=jax all of them in one batch (the method's JAX
-    module vmaps them together), else one seed a job."""
-    seeds = tuple(int(s) for s in seeds)
-    if getattr(spec.agent, "backend", None) == "jax":
-        return [seeds] if seeds else []
-    return [(seed,) for seed in seeds]
-
-
-def train_seeds(spec, seeds) -> list[SeedResult]:
-    """Train a batch of :func:`seed_batches`; SeedResults in the order of ``seeds``."""
-    if getattr(spec.agent, "backend", None) == "jax":
-        # JAX (seconds to import, more to compile) only in the worker that trains a JAX batch.
-        from pogo_cli.codesign import jax_methods
-
-        return getattr(jax_methods, CODESIGN_METHODS[spec.task.method].jax)(spec, list(seeds))
-    return [train_seed(spec, seed) for seed in seeds]
-
-
 def train_seed(spec, seed: int) -> SeedResult:
-    """One seed of ``spec``'s co-design method on its budget; one torch thread."""
-    if getattr(spec.agent, "backend", None) == "jax":
-        return train_seeds(spec, [seed])[0]
+    """One seed of ``spec``'s co-design method on its budget (SB3's controllers); one torch thread."""
     # torch (2 s) only when a seed trains, in the worker: the envs and distribution_step here are
     # used without it (tests, benchmarks).
     import torch
@@ -422,10 +401,10 @@ def train_seed(spec, seed: int) -> SeedResult:
         train = globals()[CODESIGN_METHODS[problem.method].train]
         design, predict, _ = train(spec, seed, ledger)
     design, replay = final_measurement(spec, design, predict)
-    return _seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0)
+    return codesign_seed_result(spec, seed, ledger, design, replay, started, time.perf_counter() - t0)
 
 
-def _seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
+def codesign_seed_result(spec, seed, ledger, design, replay, started, wall_s) -> SeedResult:
     problem = spec.task
     a = ledger.arrays()
     names = problem.names

@@ -97,7 +97,7 @@ def learns_last_episode(name: str) -> bool:
 def train_seed(spec, seed: int):
     """Train one seed of a design-task ``spec`` with its agent's module; returns a SeedResult
     (never touches the DB). The control task's seeds train in pogo_cli.learners.controllers, and
-    co-design's in pogo_cli.codesign.methods: pogo_cli.tasks.TASKS names each kind's trainer."""
+    co-design's in pogo_cli.codesign.trainer: pogo_cli.tasks.TASKS names each kind's trainer."""
     return importlib.import_module(AGENTS[spec.agent_name]).train_seed(spec, seed)
 
 

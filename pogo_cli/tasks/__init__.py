@@ -31,7 +31,7 @@ TASKS: dict[str, TaskKind] = {kind.name: kind for kind in (
     TaskKind("control", "pogo_cli.tasks.control.task:ControlTask", trainer="pogo_cli.learners.controllers",
              learner_task="control", truth="pogo_cli.tasks.control.truth", label="task=control",
              unused=dict(_CONTROL_UNUSED), controls=True, searches_space=False, summary="controllers"),
-    TaskKind("codesign", "pogo_cli.tasks.codesign.problem:CodesignProblem", trainer="pogo_cli.codesign.methods",
+    TaskKind("codesign", "pogo_cli.tasks.codesign.problem:CodesignProblem", trainer="pogo_cli.codesign.trainer",
              learner_task="control", truth="pogo_cli.tasks.codesign.truth", label="codesign",
              unused={"reward": _CONTROL_UNUSED["reward"], "env": _CONTROL_UNUSED["env"],
                      "episodes": "not used by codesign (its budget is codesign.steps, in env steps)"},
