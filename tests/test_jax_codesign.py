@@ -325,3 +325,30 @@ def test_the_cli_stores_each_seed_of_a_jax_batch_and_resumes_the_missing_ones(tm
     assert [row[1:] for row in spent] == [(1200.0, 1200.0)] * 3
     spec = build_run_spec([*NESTED, *JAX, "seeds.count=3"])
     assert seeds == list(spec.seeds)
+
+
+def test_the_reports_name_the_jax_backend(tmp_path, capsys):
+    import json
+
+    from pogo_cli.store import Store
+    from pogo_cli.tasks.codesign.truth import joint
+
+    db = str(tmp_path / "r.db")
+    for backend in ([], JAX):
+        code, _, err = run_cli(capsys, "run", *NESTED, *backend, "seeds.count=2", "n_jobs=1", "--quiet", "--db", db)
+        assert code == 0, err
+    problem = build_run_spec(NESTED).task
+    store = Store.open(db)
+    try:
+        top = float(store.episode_values(kinds=["outcome"], names=["max_height"]).value.max()) * 1.01
+        assert store.write_truth(joint(problem, np.array([5760.0, 0.01]), np.zeros(100), top, top, "test", 1, 0.0,
+                                       (top, top), (top, top)))
+    finally:
+        store.close()
+    code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", db)
+    assert code == 0, err
+    assert [(row["method"], row["learner"]) for row in json.loads(out)][:2] == [("nested", "ppo"),
+                                                                              ("nested", "ppo (jax)")]
+    code, out, err = run_cli(capsys, "report", "--table", "budget", "--format", "json", "--db", db)
+    assert code == 0, err
+    assert sorted({row["series"] for row in json.loads(out)}) == ["nested, ppo", "nested, ppo (jax)"]

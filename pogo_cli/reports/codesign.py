@@ -104,8 +104,11 @@ def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
         values["column"] = np.where(values.kind == "current", "current_" + values.name, values.name)
         wide = values.pivot_table(index=["run_id", "seed", "episode"], columns="column", values="value").reset_index()
         wide = wide.sort_values(["run_id", "episode"]).rename(columns={"budget_spent": "spent"})
+        # The controller learner, and its backend where that is not SB3's ("ppo (jax)"), as the budget table.
+        backend = (config.get("agent") or {}).get("backend")
+        agent = str(exp.agent) if backend in (None, "sb3", "fused") else f"{exp.agent} ({backend})"
         out.append(CodesignExperiment(
-            int(exp.id), str(exp["name"]), problem.method, str(exp.agent), problem, config, mine.seed.to_numpy(),
+            int(exp.id), str(exp["name"]), problem.method, agent, problem, config, mine.seed.to_numpy(),
             designs, mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),
             mine.wall_s.to_numpy(float), wide,
             store.find_truth("joint", problem.config_hash, names=problem.names, steps=problem.episode_steps)))
