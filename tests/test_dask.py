@@ -62,7 +62,7 @@ def test_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, agent):
     assert code == 0 and _rows(remote, name) == rows
 
 
-@pytest.mark.parametrize("method", ["nested", "distribution"])
+@pytest.mark.parametrize("method", ["nested", pytest.param("distribution", marks=pytest.mark.slow)])
 def test_a_jax_codesign_batch_on_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, method):
     """A co-design method on the JAX path: its two seeds train as one vmapped batch in one Dask task."""
     args = ["task=control", f"codesign={method}", "agent.backend=jax", "codesign.steps=1200", "agent.n_steps=200",

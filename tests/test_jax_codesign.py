@@ -102,6 +102,7 @@ def test_a_seed_gives_the_same_bits_alone_and_in_a_batch(nested_pair):
     assert not np.array_equal(pair[0].design, pair[1].design)  # two seeds, two searches
 
 
+@pytest.mark.slow
 def test_nested_on_jax_gives_the_steps_too_few_for_a_candidate_to_the_best_controller():
     # 1,350 steps: 3 candidates of 400, then 150 more steps on the best candidate's controller.
     spec = build_run_spec([*NESTED, *JAX, "codesign.steps=1350"])
@@ -113,6 +114,7 @@ def test_nested_on_jax_gives_the_steps_too_few_for_a_candidate_to_the_best_contr
     np.testing.assert_array_equal(result.design[-1], result.recommendation.design)
 
 
+@pytest.mark.slow
 def test_nested_on_jax_spends_exactly_its_budget_on_two_envs():
     spec = build_run_spec([*NESTED, *JAX, "control.n_envs=2", "agent.n_steps=100"])
     result = train_seeds(spec, [spec.seeds[0]])[0]
@@ -127,8 +129,8 @@ def test_nested_on_jax_spends_exactly_its_budget_on_two_envs():
 @pytest.mark.parametrize("settings", [
     [],  # the steps too few for a third design update train on from where the envs were
     ["codesign.steps=1450", "codesign.design_every=250"],  # chunks that end inside episodes
-    ["control.n_envs=2", "agent.n_steps=100"],
-    ["codesign.designer_budget=apart"],  # the designer's rollouts recorded beside the budget
+    pytest.param(["control.n_envs=2", "agent.n_steps=100"], marks=pytest.mark.slow),
+    pytest.param(["codesign.designer_budget=apart"], marks=pytest.mark.slow),  # its rollouts beside the budget
 ], ids=["shared", "cut-episodes", "two-envs", "apart"])
 def test_alternating_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
     spec = build_run_spec([*ALTERNATING, *JAX, *settings])
@@ -147,6 +149,7 @@ def test_alternating_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
     np.testing.assert_array_equal(replay.x, series["x"])
 
 
+@pytest.mark.slow
 def test_alternating_on_jax_gives_a_seed_the_same_bits_alone_and_in_a_batch():
     spec = build_run_spec([*ALTERNATING, *JAX, "codesign.steps=1450", "codesign.design_every=250", "seeds.count=2"])
     pair = train_seeds(spec, spec.seeds)
@@ -210,7 +213,8 @@ def test_the_distribution_env_learns_from_its_episodes_in_the_order_they_finish(
     assert finished > 12 and not np.allclose(mean, 0.0)  # landings end episodes early; it moved
 
 
-@pytest.mark.parametrize("settings", [[], ["control.n_envs=2", "agent.n_steps=100"],
+@pytest.mark.parametrize("settings", [[],
+                                      pytest.param(["control.n_envs=2", "agent.n_steps=100"], marks=pytest.mark.slow),
                                       ["codesign.steps=1250", "codesign.update_episodes=4"]],
                          ids=["one-env", "two-envs", "cut-episode"])
 def test_distribution_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
@@ -255,7 +259,8 @@ def test_the_as_action_env_in_jax_steps_as_the_numba_one():
     assert reference.current_design.tolist() == problem.design(np.asarray(state.point, np.float64)).tolist()
 
 
-@pytest.mark.parametrize("settings", [[], ["codesign.steps=1213"]], ids=["cut-episode", "cut-after-the-design-step"])
+@pytest.mark.parametrize("settings", [[], pytest.param(["codesign.steps=1213"], marks=pytest.mark.slow)],
+                         ids=["cut-episode", "cut-after-the-design-step"])
 def test_as_action_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
     spec = build_run_spec([*AS_ACTION, *JAX, *settings])
     result = train_seeds(spec, [spec.seeds[0]])[0]
@@ -272,6 +277,7 @@ def test_as_action_on_jax_spends_its_budget_as_the_sb3_path_does(settings):
     np.testing.assert_array_equal(replay.x, series["x"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["distribution", "as-action"])
 def test_a_seed_of_a_one_loop_method_gives_the_same_bits_alone_and_in_a_batch(method):
     spec = build_run_spec([*(DISTRIBUTION if method == "distribution" else AS_ACTION), *JAX, "seeds.count=2"])

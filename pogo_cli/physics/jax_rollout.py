@@ -69,6 +69,7 @@ from jax import lax  # noqa: E402
 from pogo_cli.physics import actuator as _actuator  # noqa: E402
 from pogo_cli.physics import rollout as _core  # noqa: E402
 from pogo_cli.physics.outcomes import NAMES  # noqa: E402
+from pogo_cli.physics.stepping import STEP_RATE as _STEP_RATE  # noqa: E402
 
 FLIGHT, CONTACT, STOP = 0, 1, 2
 _TOL = _actuator.ENVELOPE_TOL
@@ -861,6 +862,29 @@ def outcomes(state: EnvState, params) -> jax.Array:
     """The episode's outcomes so far (physics.outcomes.NAMES' order and units; physics.rollout.outcome_row):
     NaN for a failed simulation."""
     return _outcome_row(state, _Physics.of(params))
+
+
+def with_rod_design(params, rod, model, *, min_substeps: int, static_start: bool):
+    """The rollout parameter array ``params`` (physics.rollout.model_params of ``model``, a
+    ModelParams) on another rod design ``rod`` (ROD_DESIGN's values: N/m and the damping ratio;
+    traced or not), computed as the host computes them: the spring constant, the damping
+    coefficient (Design.damping_coefficient), the contact sub-steps (physics.stepping.substeps, at
+    least ``min_substeps``) and, with ``static_start``, the rod's start on its static compression
+    (ModelParams.static_compression, the stop capping it). Bit for bit the host's array (tested)."""
+    spring_k, zeta = rod
+    m = float(model.total_mass)
+    limit = float(model.compression_limit)
+    damping = 2.0 * zeta * jnp.sqrt(spring_k * m)
+    stiffness = spring_k + 3.0 * float(model.spring_cubic) * limit * limit
+    rate = jnp.sqrt(stiffness / m) + damping / m
+    n_sub = jnp.maximum(min_substeps, jnp.ceil(float(model.sample_interval) * rate / _STEP_RATE))
+    params = jnp.asarray(params).at[_core.P_ALPHA].set(spring_k).at[_core.P_C].set(damping)
+    params = params.at[_core.P_N_SUB].set(n_sub)
+    if static_start:
+        safe = jnp.where(spring_k == 0.0, 1.0, spring_k)
+        static = jnp.where(spring_k == 0.0, 0.0, -m * float(model.gravity) / safe)
+        params = params.at[_core.P_X0].set(jnp.maximum(static, -limit))
+    return params
 
 
 def run_episode(params, commands, actuator_start):
