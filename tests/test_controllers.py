@@ -21,7 +21,7 @@ def _spec(agent, *extra, episodes=EPISODES):
     return build_run_spec(["task=control", f"agent={agent}", f"episodes={episodes}", *FAST[agent], *extra])
 
 
-@pytest.mark.parametrize("agent", ["td3", "sac", "ppo"])
+@pytest.mark.parametrize("agent", ["td3", pytest.param("sac", marks=pytest.mark.slow), "ppo"])
 def test_each_controller_spends_exactly_its_budget_and_is_reproducible_per_seed(agent):
     spec = _spec(agent)
     first, again, other = train_seed(spec, 11), train_seed(spec, 11), train_seed(spec, 12)

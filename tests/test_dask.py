@@ -35,7 +35,7 @@ def _rows(db, name):
             "ON x.id = r.experiment_id WHERE x.name = ? ORDER BY r.seed, e.episode", (name,)).fetchall()
 
 
-@pytest.mark.parametrize("agent", ["td3", "cmaes", "ppo", "ppo-jax"])
+@pytest.mark.parametrize("agent", ["td3", "cmaes", "ppo", pytest.param("ppo-jax", marks=pytest.mark.slow)])
 def test_dask_gives_the_rows_of_a_local_run(cluster, capsys, tmp_path, agent):
     # ppo-jax: PPO on JAX, whose three seeds train as one vmapped batch in one Dask task.
     backend = ["agent.backend=jax"] if agent == "ppo-jax" else []

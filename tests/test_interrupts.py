@@ -119,6 +119,7 @@ def test_interrupt_reports_what_is_stored(tmp_path, sig, code, name, n_jobs):
                    f"in {db}; rerun the same command to resume\n")
 
 
+@pytest.mark.slow  # 30 Ctrl-Cs at the last moment of a run: about a minute
 def test_ctrl_c_as_the_run_finishes_prints_one_line_and_one_exit_code(tmp_path):
     # Ctrl-C around the moment the last seed is stored (committing, summarising,
     # shutting workers down, interpreter exit): either the run completed before the

@@ -128,7 +128,7 @@ def test_nested_on_jax_spends_exactly_its_budget_on_two_envs():
 
 @pytest.mark.parametrize("settings", [
     [],  # the steps too few for a third design update train on from where the envs were
-    ["codesign.steps=1450", "codesign.design_every=250"],  # chunks that end inside episodes
+    pytest.param(["codesign.steps=1450", "codesign.design_every=250"], marks=pytest.mark.slow),  # cut episodes
     pytest.param(["control.n_envs=2", "agent.n_steps=100"], marks=pytest.mark.slow),
     pytest.param(["codesign.designer_budget=apart"], marks=pytest.mark.slow),  # its rollouts beside the budget
 ], ids=["shared", "cut-episodes", "two-envs", "apart"])

@@ -3,6 +3,7 @@
 import json
 import math
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -34,6 +35,7 @@ SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
+@pytest.mark.slow  # 150 composed configs: about 30 s
 @SETTINGS
 @given(overrides)
 def test_validation_either_accepts_or_names_a_key(items):
@@ -58,6 +60,7 @@ def _finite_json(node):
             _finite_json(value)
 
 
+@pytest.mark.slow  # 150 simulations through the CLI: about 20 s
 @SETTINGS
 @given(spring_k=finite_or_not, zeta=finite_or_not,
        items=st.lists(st.sampled_from(["model=paper_table", "model.sample_interval=0.01",
