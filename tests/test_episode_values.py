@@ -80,6 +80,7 @@ def test_every_kind_of_double_reads_back_bit_for_bit(db_url):
         store.close()
 
 
+@pytest.mark.slow  # 40 databases: about 11 s
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=140))
 def test_any_finite_doubles_read_back_through_the_sqlite_view(tmp_path_factory, values):

@@ -299,6 +299,7 @@ def test_the_overview_lists_the_databases_experiments(page):
 
 # -- through the CLI ---------------------------------------------------------------------------------
 
+@pytest.mark.slow  # a whole page and a whole --all of the paper database: about 20 s
 def test_html_from_the_cli_warns_as_all_does(paper_db, capsys, tmp_path):
     page_path = tmp_path / "deeper" / "report.html"
     code, out, err = run_cli(capsys, "report", "--html", str(page_path), "--db", str(paper_db))

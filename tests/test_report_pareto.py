@@ -306,6 +306,7 @@ def test_a_missing_front_names_the_command(dbs, capsys, tmp_path):
     assert (code, out, err) == (1, "", f"pogo: error: pareto-regret: {why}\n")
 
 
+@pytest.mark.slow  # every artefact of the mixed database: about 13 s
 def test_all_on_a_mixed_database(dbs, capsys, tmp_path):
     db = str(dbs["mixed"])
     # The single-objective tables judge only the TD3 experiment, never a multi-objective one.
