@@ -3,7 +3,8 @@
 Baseline, measured in this run: each method with SB3's PPO (``agent.backend=sb3``; on 10 envs
 per kernel call where the method allows it, ``control.n_envs=10 agent.n_steps=100``, else one
 env), one seed at a time as a worker trains it. Against it: the same method and settings with
-``agent.backend=jax``, SEEDS seeds vmapped in one call, timed twice in this process: the first
+``agent.backend=jax`` on each agent.physics (the numba core through XLA's FFI, the default, and
+the XLA mirror), SEEDS seeds vmapped in one call, timed twice in this process: the first
 call compiles (or loads pogo's compilation cache), the second is what each later batch of the
 same shapes costs. Every figure counts all the seeds' env steps, design evaluations included.
 """
@@ -40,21 +41,22 @@ def run() -> dict:
         start = time.perf_counter()
         train_seeds(sb3, sb3.seeds[:1])
         sb3_rate = STEPS / (time.perf_counter() - start)
-        spec = build_run_spec([*_settings(method), "agent.backend=jax"])
-        seeds = spec.seeds[:SEEDS]
-        walls = []
-        for _ in range(2):
-            start = time.perf_counter()
-            train_seeds(spec, seeds)
-            walls.append(time.perf_counter() - start)
-        first, warm = (SEEDS * STEPS / wall for wall in walls)
-        print(f"{method:12s} SB3 (baseline) {sb3_rate:7.0f} steps/s one seed; JAX, {SEEDS} seeds vmapped: "
-              f"{first:7.0f} steps/s with the compile ({walls[0]:.0f} s), {warm:7.0f} warm ({walls[1]:.0f} s): "
-              f"{warm / sb3_rate:.2f}x")
         results[f"{method}_sb3_steps_per_s"] = sb3_rate
-        results[f"{method}_jax_first_steps_per_s"] = first
-        results[f"{method}_jax_steps_per_s"] = warm
-        results[f"{method}_ratio"] = warm / sb3_rate
+        print(f"{method:12s} SB3 (baseline) {sb3_rate:7.0f} steps/s one seed")
+        for physics in ("numba", "jax"):
+            spec = build_run_spec([*_settings(method), "agent.backend=jax", f"agent.physics={physics}"])
+            seeds = spec.seeds[:SEEDS]
+            walls = []
+            for _ in range(2):
+                start = time.perf_counter()
+                train_seeds(spec, seeds)
+                walls.append(time.perf_counter() - start)
+            first, warm = (SEEDS * STEPS / wall for wall in walls)
+            print(f"{'':12s} JAX on {physics:5s} physics, {SEEDS} seeds vmapped: {first:7.0f} steps/s with the "
+                  f"compile ({walls[0]:.0f} s), {warm:7.0f} warm ({walls[1]:.0f} s): {warm / sb3_rate:.2f}x")
+            results[f"{method}_jax_{physics}_first_steps_per_s"] = first
+            results[f"{method}_jax_{physics}_steps_per_s"] = warm
+            results[f"{method}_jax_{physics}_ratio"] = warm / sb3_rate
     return results
 
 

@@ -1,6 +1,7 @@
-"""The JAX control env (physics.jax_rollout): env steps per second, jitted and vmapped, beside numba's env.
+"""The JAX control env: env steps per second, jitted and vmapped, beside numba's env.
 
-The JAX step (one 10 ms control period of control=pogo) is jitted with a
+On each agent.physics: the numba core called through XLA's FFI (physics.jax_numba) and its XLA
+mirror (physics.jax_rollout). The JAX step (one 10 ms control period of control=pogo) is jitted with a
 lax.scan over STEPS_PER_CALL periods, vmapped over 1,024 and 16,384 envs
 driven by random commands (uniform in [-A, A], drawn inside the jitted call,
 as a PureJaxRL rollout does); the compile time is reported apart. Baseline,
@@ -18,6 +19,8 @@ from benchmarks.timing import best_of
 
 #: Batch sizes (envs) of the vmapped rows.
 BATCHES = (1024, 16384)
+#: agent.physics values measured, and how a row names each.
+PHYSICS = {"numba": "the numba core (FFI)", "jax": "the XLA mirror"}
 #: Periods per jitted call: a rollout's length in a PureJaxRL-style learner.
 STEPS_PER_CALL = 20
 
@@ -44,12 +47,15 @@ def _numba_steps_per_s(task) -> float:
     return commands.size / best_of(episodes, 3)
 
 
-def _jax_steps_per_s(task, n: int) -> tuple[float, float]:
-    """(steps per second, compile and first call s) of the JAX env jitted and vmapped over ``n`` envs."""
+def _jax_steps_per_s(task, n: int, physics: str = "jax") -> tuple[float, float]:
+    """(steps per second, compile and first call s) of the JAX env jitted and vmapped over ``n``
+    envs, on agent.physics ``physics`` (the XLA mirror, or the numba core through XLA's FFI)."""
     import jax
     import jax.numpy as jnp
 
-    from pogo_cli.physics import jax_rollout
+    from pogo_cli.tasks.control.jax_env import physics_module
+
+    jax_rollout = physics_module(physics)
 
     params = jnp.asarray(task.rollout_params)
 
@@ -85,12 +91,13 @@ def run() -> dict:
     numba_rate = _numba_steps_per_s(task)
     print(f"numba core, one env (baseline):          {numba_rate:12,.0f} steps/s")
     results = {"numba_steps_per_s": numba_rate}
-    for n in BATCHES:
-        rate, compile_s = _jax_steps_per_s(task, n)
-        print(f"JAX env, jit + vmap over {n:6d} envs:     {rate:12,.0f} steps/s "
-              f"({rate / numba_rate:.2f}x numba's one env; compile and first call {compile_s:.1f} s)")
-        results[f"jax_{n}_steps_per_s"] = rate
-        results[f"jax_{n}_compile_s"] = compile_s
+    for physics in PHYSICS:
+        for n in BATCHES:
+            rate, compile_s = _jax_steps_per_s(task, n, physics)
+            print(f"JAX env on {PHYSICS[physics]:<18}, vmap over {n:6d} envs: {rate:12,.0f} steps/s "
+                  f"({rate / numba_rate:.2f}x numba's one env; compile and first call {compile_s:.1f} s)")
+            results[f"jax_{physics}_{n}_steps_per_s"] = rate
+            results[f"jax_{physics}_{n}_compile_s"] = compile_s
     return results
 
 

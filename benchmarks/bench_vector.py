@@ -56,11 +56,12 @@ def env_rates() -> list[tuple[str, float]]:
     rows = [("SB3 single env (DummyVecEnv of ControlEnv)", _steps_per_s_of(DummyVecEnv([lambda: ControlEnv(task)]), 1))]
     for n in (1, 16, 64, 256):
         rows.append((f"ControlVecEnv, N = {n}", _steps_per_s_of(ControlVecEnv(task, n), n)))
-    from benchmarks.bench_jax_env import BATCHES, _jax_steps_per_s
+    from benchmarks.bench_jax_env import BATCHES, PHYSICS, _jax_steps_per_s
 
-    for n in BATCHES:
-        rate, compile_s = _jax_steps_per_s(task, n)
-        rows.append((f"JAX env, vmapped over {n:,} envs ({compile_s:.0f} s to compile)", rate))
+    for physics, named in PHYSICS.items():
+        for n in (10, *BATCHES):
+            rate, compile_s = _jax_steps_per_s(task, n, physics)
+            rows.append((f"JAX env on {named}, {n:,} envs ({compile_s:.0f} s to compile)", rate))
     return rows
 
 
@@ -76,15 +77,14 @@ def _sb3_ppo_rate(n_envs: int, n_steps: int) -> float:
     return PPO_STEPS / (time.perf_counter() - start)
 
 
-def _jax_ppo_rate() -> tuple[float, float]:
+def _jax_ppo_rate(physics: str) -> tuple[float, float]:
     from pogo_cli.experiments.spec import build_run_spec
     from pogo_cli.learners.jax_control import train_seeds
 
-    spec = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax", f"episodes={PPO_STEPS // 100}",
-                           f"seeds.count={JAX_SEEDS}"])
+    jax = ["task=control", "agent=ppo", "agent.backend=jax", f"agent.physics={physics}", f"seeds.count={JAX_SEEDS}"]
+    spec = build_run_spec([*jax, f"episodes={PPO_STEPS // 100}"])
     # A first call of a tenth of the budget pays the compiles (and warms pogo's XLA cache).
-    small = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax", "episodes=10",
-                            f"seeds.count={JAX_SEEDS}"])
+    small = build_run_spec([*jax, "episodes=10"])
     start = time.perf_counter()
     train_seeds(small, small.seeds)
     first = time.perf_counter() - start
@@ -103,12 +103,15 @@ def run() -> None:
     print()
     single = _sb3_ppo_rate(1, 1000)
     vector = _sb3_ppo_rate(10, 100)
-    jax_rate, compile_s = _jax_ppo_rate()
-    print(f"{'PPO end to end, ' + f'{PPO_STEPS:,} steps a seed':<48} {'steps/s':>12} {'x SB3':>10}")
+    core_rate, core_compile_s = _jax_ppo_rate("numba")
+    mirror_rate, mirror_compile_s = _jax_ppo_rate("jax")
+    print(f"{'PPO end to end, ' + f'{PPO_STEPS:,} steps a seed':<60} {'steps/s':>12} {'x SB3':>10}")
     for name, rate in (("SB3, one env", single), ("SB3, ControlVecEnv of 10 (n_steps 100)", vector),
-                       (f"JAX, {JAX_SEEDS} seeds vmapped (all seeds' steps)", jax_rate)):
-        print(f"{name:<48} {rate:>12,.0f} {rate / single:>10.1f}")
-    print(f"(JAX's first call, compiles included: {compile_s:.1f} s)")
+                       (f"JAX on the numba core (FFI), {JAX_SEEDS} seeds vmapped (all seeds' steps)", core_rate),
+                       (f"JAX on the XLA mirror, {JAX_SEEDS} seeds vmapped (all seeds' steps)", mirror_rate)):
+        print(f"{name:<60} {rate:>12,.0f} {rate / single:>10.1f}")
+    print(f"(JAX's first call, compiles included: {core_compile_s:.1f} s on the core, {mirror_compile_s:.1f} s "
+          "on the mirror)")
 
 
 if __name__ == "__main__":

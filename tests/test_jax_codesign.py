@@ -191,7 +191,7 @@ def test_the_distribution_env_learns_from_its_episodes_in_the_order_they_finish(
     numpy distribution_step, and each record's estimate is the distribution before its episode."""
     spec = build_run_spec([*DISTRIBUTION, f"control.n_envs={n_envs}", "control.landings=2"])
     problem, s = spec.task, spec.task.settings
-    env = jax_methods.DistributionVecEnv(problem, n_envs)
+    env = jax_methods.DistributionVecEnv(problem, n_envs, "numba")
     state, _ = jax.jit(env.reset)(jax.random.PRNGKey(0))
     step = jax.jit(env.step)
     keys = jax.random.split(jax.random.PRNGKey(1), 1200 // n_envs)
@@ -241,7 +241,7 @@ def test_the_as_action_env_in_jax_steps_as_the_numba_one():
 
     problem = build_run_spec(AS_ACTION).task
     reference = DesignAsActionEnv(problem, training=True)
-    env = jax_methods.AsActionEnv(problem)
+    env = jax_methods.AsActionEnv(problem, "numba")
     obs, _ = reference.reset(seed=0)
     state, ours = env.reset(jax.random.PRNGKey(0))
     np.testing.assert_array_equal(np.asarray(ours), obs)
@@ -354,7 +354,17 @@ def test_the_reports_name_the_jax_backend(tmp_path, capsys):
     code, out, err = run_cli(capsys, "report", "--table", "codesign", "--format", "json", "--db", db)
     assert code == 0, err
     assert [(row["method"], row["learner"]) for row in json.loads(out)][:2] == [("nested", "ppo"),
-                                                                              ("nested", "ppo (jax)")]
+                                                                              ("nested", "ppo (jax+numba)")]
     code, out, err = run_cli(capsys, "report", "--table", "budget", "--format", "json", "--db", db)
     assert code == 0, err
-    assert sorted({row["series"] for row in json.loads(out)}) == ["nested, ppo", "nested, ppo (jax)"]
+    assert sorted({row["series"] for row in json.loads(out)}) == ["nested, ppo", "nested, ppo (jax+numba)"]
+
+
+def test_a_learner_is_named_with_its_backend_and_on_jax_its_physics():
+    from pogo_cli.reports.control import learner_label
+
+    assert learner_label({"name": "ppo", "backend": "sb3", "physics": "numba"}) == "ppo"
+    assert learner_label({"name": "td3", "backend": "fused"}) == "td3"
+    assert learner_label({"name": "ppo", "backend": "jax", "physics": "numba"}) == "ppo (jax+numba)"
+    assert learner_label({"name": "ppo", "backend": "jax", "physics": "jax"}) == "ppo (jax)"
+    assert learner_label({"name": "ppo", "backend": "jax"}) == "ppo (jax)"  # stored before agent.physics

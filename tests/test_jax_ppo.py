@@ -48,12 +48,12 @@ def test_each_seed_records_its_budget_and_the_reference_physics_judges_its_rollo
         steps = dict((name, values) for _, name, values in result.extra_values)["steps"]
         assert steps.tolist() == [100.0] * 12
         rec = result.recommendation
-        # The stored outcomes are the numba core's replay; the JAX figures sit beside them.
+        # The stored outcomes are the numba core's replay; the env stepped that core (agent.physics=numba),
+        # so there are no other figures to store beside them.
         commands = dict((name, values) for kind, name, values in result.rollout if kind == "period")["command"]
         replay = spec.task.rollout(commands)
         assert rec.outcomes == replay.outcomes and rec.reward == replay.episode_return
-        for name, value in rec.outcomes.items():
-            assert rec.backend_outcomes[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+        assert rec.backend_outcomes is None
 
 
 def test_jax_trains_every_seed_of_a_call_in_one_batch():
@@ -79,7 +79,7 @@ def test_the_cli_stores_each_seed_of_a_batch_and_resumes_the_missing_ones(capsys
     # Seeds 1-2 trained together, seed 3 alone on the rerun: each as in the batch of three.
     for seed, result in zip(spec.seeds, batch):
         assert heights[seed] == result.height.tolist()
-    assert "backend_outcome" in kinds and hashes == {spec.config_hash}
+    assert "backend_outcome" not in kinds and hashes == {spec.config_hash}
 
 
 def test_ppo_backend_is_part_of_the_identity_and_sb3_keeps_its_hash():
@@ -88,6 +88,46 @@ def test_ppo_backend_is_part_of_the_identity_and_sb3_keeps_its_hash():
     jax = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax"])
     assert sb3.config_hash == explicit.config_hash != jax.config_hash
     assert "backend" not in sb3.identity["agent"] or sb3.identity["agent"]["backend"] == "sb3"
+
+
+def test_physics_is_in_the_identity_only_where_it_is_not_what_its_backend_stepped_before_the_key():
+    from pogo_cli.experiments.spec import experiment_hash
+
+    def without_physics(spec):
+        return experiment_hash({**spec.identity, "agent": {k: v for k, v in spec.identity["agent"].items()
+                                                           if k != "physics"}})
+
+    sb3 = build_run_spec(["task=control", "agent=ppo"])
+    mirror = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax", "agent.physics=jax"])
+    core = build_run_spec(["task=control", "agent=ppo", "agent.backend=jax"])
+    assert sb3.agent.physics == core.agent.physics == "numba"
+    # SB3 stepped the numba core and the JAX backend its mirror before 0.10: those hashes stay.
+    assert sb3.config_hash == without_physics(sb3) and mirror.config_hash == without_physics(mirror)
+    assert len({sb3.config_hash, mirror.config_hash, core.config_hash}) == 3
+
+
+def test_sb3_on_the_mirror_is_refused(capsys):
+    code, out, err = run_cli(capsys, "run", "task=control", "agent=ppo", "agent.physics=jax")
+    assert (code, out) == (2, "")
+    assert err == ("pogo: error: agent.physics: SB3's PPO steps the numba core; jax (the XLA mirror) needs "
+                   "agent.backend=jax\n")
+
+
+def test_an_old_jax_command_rerun_names_the_experiment_on_the_mirror(capsys, tmp_path):
+    from pogo_cli.store import Store
+
+    db = tmp_path / "old.db"
+    old = build_run_spec([*SMALL, "agent.physics=jax", "seeds.count=1"])
+    store = Store.open(str(db))
+    try:
+        store.open_experiment(old)  # as 0.9 stored it: agent.backend=jax then stepped the mirror
+    finally:
+        store.close()
+    code, _, err = run_cli(capsys, "run", *SMALL, "seeds.count=1", "--quiet", "--db", str(db))
+    assert code == 0
+    assert err.splitlines()[0] == (
+        f"pogo: note: starting a new experiment {old.name}; the stored experiment 1 ({old.name}, 0 finished "
+        "seeds) is the same but for agent.physics, jax by default before 0.10: add agent.physics=jax to resume it")
 
 
 def test_the_gae_of_a_hand_made_rollout():
@@ -125,7 +165,7 @@ def test_initialising_a_batch_of_seeds_never_deadlocks():
         "from pogo_cli.tasks.control.jax_env import ControlJaxEnv\n"
         "import jax\n"
         f"spec = build_run_spec({SMALL!r})\n"
-        "env = ControlJaxEnv(spec.task, training=True, design_obs=None)\n"
+        "env = ControlJaxEnv(spec.task, training=True, design_obs=None, physics='numba')\n"
         "init = jax_ppo.make(env, jax_ppo.PPOHyper.from_config(spec.agent, spec.task.settings.n_envs))[0]\n"
         "for i in range(300):\n"
         "    jax.block_until_ready(init_seeds(init, [i, i + 1, i + 2][:2 + i % 2]))\n"
@@ -134,15 +174,25 @@ def test_initialising_a_batch_of_seeds_never_deadlocks():
     assert done.returncode == 0 and done.stdout == "initialised 300\n", done.stderr[-2000:]
 
 
-def test_a_seed_whose_figures_disagree_is_stored_with_a_warning(monkeypatch):
+def test_on_the_mirror_its_figures_are_stored_beside_and_a_disagreement_warns(monkeypatch):
     from pogo_cli.learners import jax_control
 
-    spec = build_run_spec([*SMALL, "seeds.count=1"])
-    monkeypatch.setattr(jax_control, "disagreements", lambda rollout, mirror, ret: ["the JAX physics gives x"])
+    spec = build_run_spec([*SMALL, "agent.physics=jax", "seeds.count=1"])
+    found = []
+    real = jax_control.disagreements
+
+    def disagreeing(rollout, mirror, ret):
+        found.append(real(rollout, mirror, ret))
+        return ["the JAX physics gives x"]
+
+    monkeypatch.setattr(jax_control, "disagreements", disagreeing)
     with pytest.warns(RuntimeWarning, match=r"^seed \d+: the JAX physics gives x \(the numba figure is the one "
                                             r"stored and judged; please report it\)$"):
         (result,) = train_seeds(spec, spec.seeds)
-    assert result.episodes == 12 and result.recommendation.backend_outcomes is not None
+    rec = result.recommendation
+    assert result.episodes == 12 and found and all(f == [] for f in found)  # the mirror agrees with the replay
+    for name, value in rec.outcomes.items():
+        assert rec.backend_outcomes[name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
 
 
 def test_disagreements_name_each_outcome_beyond_the_agreement():

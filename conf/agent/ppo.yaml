@@ -2,6 +2,8 @@
 # out, but for n_steps: 1000 env steps per rollout (10 episodes of control=pogo).
 name: ppo
 backend: sb3                 # sb3 | jax (compiled with the env, seeds vmapped in one process)
+physics: numba               # what the env steps: numba (the core; with backend=jax through XLA's FFI, CPU only)
+                             # | jax (its XLA mirror, backend=jax only: any device, a GPU included)
 learning_rate: 0.0003
 n_steps: 1000
 batch_size: 100

@@ -48,9 +48,9 @@ class _Lanes:
     update of many Runners each on its own parameters, a fresh episode for every env of a Runner,
     and the policy's deterministic action."""
 
-    def __init__(self, problem, hyper: jax_ppo.PPOHyper):
+    def __init__(self, problem, hyper: jax_ppo.PPOHyper, physics: str):
         centre = problem.task(problem.design(np.zeros(problem.dim)))
-        self.template = ControlJaxEnv(centre, training=True)
+        self.template = ControlJaxEnv(centre, training=True, physics=physics)
         self.hyper = hyper
         _, _, self.network = jax_ppo.make(self.template, hyper)
 
@@ -188,7 +188,7 @@ def train_nested(spec, seeds) -> list:
     n_envs = problem.base.settings.n_envs
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
     rollout_size = hyper.rollout_size
-    lanes = _Lanes(problem, hyper)
+    lanes = _Lanes(problem, hyper, spec.agent.physics)
     batch = [_NestedSeed(problem, int(seed), popsize, s.sigma0) for seed in seeds]
     per_candidate = s.inner_steps + problem.episode_steps
     # Every generation is padded to one width (copies of its first lane, thrown away), so the
@@ -307,7 +307,7 @@ def train_alternating(spec, seeds) -> list:
     s = problem.settings
     n_envs = problem.base.settings.n_envs
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
-    lanes = _Lanes(problem, hyper)
+    lanes = _Lanes(problem, hyper, spec.agent.physics)
     apart = ("evaluation",) if s.designer_budget == "apart" else ()
     update_cost = s.update_cost * problem.episode_steps  # 0 when the designer's rollouts are apart
     batch = [_AlternatingSeed(problem, int(seed), apart) for seed in seeds]
@@ -406,13 +406,13 @@ class DistributionVecEnv:
     at the reset that follows). The observation is ControlEnv's with the drawn point, clipped to
     [-1, 1], appended (control.observe_design)."""
 
-    def __init__(self, problem, num_envs: int):
+    def __init__(self, problem, num_envs: int, physics: str):
         # The CodesignProblem's parameters of a design in jitted code (a JAX module: the worker's).
         from pogo_cli.tasks.codesign.jax_design import DesignParams
 
         s = problem.settings
         centre = problem.task(problem.design(np.zeros(problem.dim)))
-        self.control = ControlJaxEnv(centre, training=True)  # its observation without the design
+        self.control = ControlJaxEnv(centre, training=True, physics=physics)  # its observation without the design
         self.design_params = DesignParams(problem)
         self.num_envs = int(num_envs)
         self.dim = problem.dim
@@ -490,7 +490,7 @@ def train_distribution(spec, seeds) -> list:
     problem = spec.task
     n_envs = problem.base.settings.n_envs
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
-    env = DistributionVecEnv(problem, n_envs)
+    env = DistributionVecEnv(problem, n_envs, spec.agent.physics)
     init, update, network = jax_ppo.make(env, hyper)
     seeds = [int(seed) for seed in seeds]
     padded = seeds + seeds[:max(len(seeds), 2) - len(seeds)]  # a twin for one (jax_control.train_seeds)
@@ -573,12 +573,12 @@ class AsActionEnv:
     that design after it. The observation is ControlEnv's, then the chosen point (0 before the
     choice), then 1 at the design step and 0 after."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, physics: str):
         # The CodesignProblem's parameters of a design in jitted code (a JAX module: the worker's).
         from pogo_cli.tasks.codesign.jax_design import DesignParams
 
         self.problem = problem
-        self.control = ControlJaxEnv(problem.base, training=True)
+        self.control = ControlJaxEnv(problem.base, training=True, physics=physics)
         self.design_params = DesignParams(problem)
         self.dim = problem.dim
         self._observe_design = bool(problem.base.settings.observe_design)
@@ -640,7 +640,7 @@ def train_as_action(spec, seeds) -> list:
     problem = spec.task
     n_envs = problem.base.settings.n_envs
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, n_envs)
-    env = AsActionEnv(problem)
+    env = AsActionEnv(problem, spec.agent.physics)
     init, update, network = jax_ppo.make(env, hyper)
     seeds = [int(seed) for seed in seeds]
     padded = seeds + seeds[:max(len(seeds), 2) - len(seeds)]  # a twin for one (jax_control.train_seeds)

@@ -26,9 +26,13 @@ def train_seeds(spec, seeds) -> list[SeedResult]:
     """Train a job of :func:`seed_batches`; SeedResults in the order of ``seeds``."""
     if _jax(spec):
         # JAX (seconds to import, more to compile) only in the worker that trains a JAX batch.
-        from pogo_cli.codesign import jax_methods
+        import jax
 
-        return getattr(jax_methods, CODESIGN_METHODS[spec.task.method].jax)(spec, list(seeds))
+        from pogo_cli.codesign import jax_methods
+        from pogo_cli.learners.jax_control import on_physics_device
+
+        with on_physics_device(jax, spec.agent.physics):
+            return getattr(jax_methods, CODESIGN_METHODS[spec.task.method].jax)(spec, list(seeds))
     return [train_seed(spec, seed) for seed in seeds]
 
 

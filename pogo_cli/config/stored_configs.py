@@ -81,6 +81,8 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         backend = reference_backend(agent["name"])
         if backend is not None:  # before 0.6 every learner with backends ran its reference one
             agent.setdefault("backend", backend)
+        if agent["name"] == "ppo":  # before 0.10 SB3 stepped the numba core, the JAX backend its XLA mirror
+            agent.setdefault("physics", "jax" if agent.get("backend") == "jax" else "numba")
     return config
 
 

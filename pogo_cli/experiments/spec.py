@@ -89,8 +89,10 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
 
 
 #: Defaults that changed, as (key in agent, the value every experiment stored before the change
-#: ran, the release that changed it): a rerun of an old command starts a new experiment.
-CHANGED_AGENT_DEFAULTS = (("backend", "sb3", "0.6"),)
+#: ran, the release that changed it, the agent settings it applies under): a rerun of an old
+#: command starts a new experiment.
+CHANGED_AGENT_DEFAULTS = (("backend", "sb3", "0.6", {}),
+                          ("physics", "jax", "0.10", {"name": "ppo", "backend": "jax"}))
 
 
 def former_default_hashes(spec) -> list[tuple[str, str, str]]:
@@ -98,13 +100,13 @@ def former_default_hashes(spec) -> list[tuple[str, str, str]]:
     the identity with that key at its former value, for each changed default ``spec`` differs in."""
     found = []
     agent = spec.identity.get("agent")
-    for key, before, release in CHANGED_AGENT_DEFAULTS:
-        if isinstance(agent, dict) and key in agent and agent[key] != before:
+    for key, before, release, applies in CHANGED_AGENT_DEFAULTS:
+        if not isinstance(agent, dict) or any(agent.get(k) != v for k, v in applies.items()):
+            continue
+        if key in agent and agent[key] != before:
             old = {**spec.identity, "agent": {**agent, key: before}}
             found.append((f"agent.{key}={before}", experiment_hash(old), release))
     return found
-
-
 
 
 def canonical_variable_order(variables) -> tuple[str, ...]:
@@ -124,13 +126,23 @@ def experiment_hash(identity: dict[str, Any]) -> str:
 
     ``agent.backend`` is left out when it is the learner's reference backend:
     what every experiment stored before the key existed ran, so their hashes
-    stay and they resume (migration 0008_td3_backend).
+    stay and they resume (migration 0008_td3_backend). ``agent.physics`` is left
+    out where it is what its backend stepped before the key existed (0.10): the
+    numba core under SB3, the XLA mirror under JAX.
     """
     agent = identity.get("agent")
     if isinstance(agent, dict) and "backend" in agent and isinstance(agent.get("name"), str) \
             and agent["backend"] == reference_backend(agent["name"]):
         identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "backend"}}
+    agent = identity.get("agent")
+    if isinstance(agent, dict) and "physics" in agent \
+            and agent["physics"] == _PHYSICS_BEFORE_THE_KEY.get(agent.get("backend", "sb3")):
+        identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "physics"}}
     return identity_hash(identity, EXPERIMENT)
+
+
+#: What each PPO backend's env stepped before agent.physics existed (0.10).
+_PHYSICS_BEFORE_THE_KEY = {"sb3": "numba", "jax": "jax"}
 
 
 @dataclass(frozen=True)

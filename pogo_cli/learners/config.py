@@ -90,6 +90,10 @@ class PPOConfig(Section):
     # SB3's PPO ("sb3", the reference: what every PPO experiment before the key ran) or the same
     # algorithm compiled with the env in JAX and vmapped over seeds (pogo_cli.learners.jax_ppo).
     backend: Literal["sb3", "jax"]
+    # What the env steps (pogo_cli.tasks.control.jax_env.PHYSICS): the numba core (SB3's always; on
+    # the JAX backend called through XLA's FFI, CPU only), or its XLA mirror (agent.backend=jax only:
+    # what every JAX experiment before the key ran; a GPU needs it).
+    physics: Literal["numba", "jax"]
     learning_rate: Real = Field(gt=0.0, le=1.0)
     n_steps: Int = Field(ge=2, le=1_000_000)
     batch_size: Int = Field(ge=2, le=1_000_000)
@@ -101,6 +105,13 @@ class PPOConfig(Section):
     vf_coef: Real = Field(ge=0.0, le=100.0)
     max_grad_norm: Real = Field(gt=0.0, le=1000.0)
     net_arch: NetArch
+
+    @model_validator(mode="after")
+    def _physics_of_backend(self) -> "PPOConfig":
+        if self.backend == "sb3" and self.physics != "numba":
+            raise keyed("physics", f"SB3's PPO steps the numba core; {self.physics} (the XLA mirror) needs "
+                                   "agent.backend=jax")
+        return self
 
     @model_validator(mode="after")
     def _whole_minibatches(self) -> "PPOConfig":

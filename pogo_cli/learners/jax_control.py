@@ -7,10 +7,13 @@ policy that collected that rollout (the rollout's partial update is never made);
 are done keep computing in the batch until the last one is, and what they compute then is
 thrown away. Every finished episode is recorded in the order the envs finished it.
 
+The env steps agent.physics: the numba core itself through XLA's FFI (``numba``, the default,
+CPU only: the numba env's transitions bit for bit) or its XLA mirror (``jax``, any device).
+
 What is judged is the numba core's simulation: the final policy runs deterministically from
 the evaluation start in the JAX env, its commands are replayed by ``ControlTask.rollout``,
-and that rollout is the seed's recommendation; the JAX figures of the same rollout are
-stored beside it (kind ``backend_outcome``). Where they disagree by more than the agreement of
+and that rollout is the seed's recommendation. On the mirror, the JAX figures of the same
+rollout are stored beside it (kind ``backend_outcome``); where they disagree by more than the agreement of
 the two physics (1e-9, tests/test_jax_physics.py), a RuntimeWarning names the seed, the outcome
 and both figures, and the seed is still stored: what it is judged by is the numba figure, and a
 batch of seeds (an hour's training at 750,000 steps) is not thrown away for a mirror's last
@@ -22,6 +25,7 @@ seconds); the worker never touches the database.
 
 from __future__ import annotations
 
+import contextlib
 import time
 import warnings
 
@@ -47,6 +51,19 @@ def train_seeds(spec, seeds) -> list:
     # JAX (with its compiler) only when seeds train, in the worker: the parent never loads it.
     import jax
 
+    with on_physics_device(jax, spec.agent.physics):
+        return _train_seeds(jax, spec, seeds)
+
+
+def on_physics_device(jax, physics: str):
+    """A context that runs JAX where agent.physics ``physics`` can step: on the CPU for the numba
+    core (its FFI handlers are the CPU's), on JAX's default device (a GPU where present) for its mirror."""
+    if physics == "numba":
+        return jax.default_device(jax.devices("cpu")[0])
+    return contextlib.nullcontext()
+
+
+def _train_seeds(jax, spec, seeds) -> list:
     # The JAX modules import jax at their import: in the worker only, as above.
     from pogo_cli.learners import jax_ppo
     from pogo_cli.tasks.control.jax_env import ControlJaxEnv
@@ -61,7 +78,7 @@ def train_seeds(spec, seeds) -> list:
     # resumes to the same result.
     seeds = wanted * 2 if len(wanted) == 1 else wanted
     design_obs = np.zeros(2, np.float32) if task.settings.observe_design else None
-    env = ControlJaxEnv(task, training=True, design_obs=design_obs)
+    env = ControlJaxEnv(task, training=True, design_obs=design_obs, physics=spec.agent.physics)
     hyper = jax_ppo.PPOHyper.from_config(spec.agent, task.settings.n_envs)
     init, update, network = jax_ppo.make(env, hyper)
     runner = init_seeds(init, seeds)
@@ -85,11 +102,15 @@ def train_seeds(spec, seeds) -> list:
                 if log.full:
                     final[s] = jax.tree_util.tree_map(lambda x, s=s: x[s], before)
                     break
-    evaluate = jax.jit(_evaluation(task, network))
+    evaluate = jax.jit(_evaluation(task, network, spec.agent.physics))
     results = []
     for seed, log, params in zip(seeds, logs, final):
         commands, n_steps, jax_outcomes, jax_return = (np.asarray(x) for x in evaluate(params))
         rollout = task.rollout(commands[:int(n_steps)])
+        if env.physics_name == "numba":
+            # The env stepped the core itself: its figures are the rollout's, with nothing to compare.
+            results.append(seed_result(seed, task, log, rollout, time.perf_counter() - t0))
+            continue
         mirror = dict(zip(NAMES, jax_outcomes.tolist()))
         for disagreement in disagreements(rollout, mirror, float(jax_return)):
             warnings.warn(f"seed {seed}: {disagreement} (the numba figure is the one stored and judged; "
@@ -128,20 +149,21 @@ def _use_compilation_cache(jax) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
-def _evaluation(task, network):
-    """params -> (commands m/s^2 (steps,), the episode's length, its JAX outcomes, its JAX return): the
-    policy's mean action from the evaluation start, as SB3's predict(deterministic=True)."""
+def _evaluation(task, network, physics: str):
+    """params -> (commands m/s^2 (steps,), the episode's length, its outcomes and return on the env's
+    ``physics``): the policy's mean action from the evaluation start, as SB3's
+    predict(deterministic=True)."""
     # JAX only in the worker, as train_seeds.
     import jax
     import jax.numpy as jnp
 
     # The JAX modules import jax at their import: in the worker only, as above.
     from pogo_cli.learners.jax_ppo import deterministic_actions
-    from pogo_cli.physics import jax_rollout as physics
     from pogo_cli.tasks.control.jax_env import ControlJaxEnv
 
     design_obs = np.zeros(2, np.float32) if task.settings.observe_design else None
-    env = ControlJaxEnv(task, training=False, design_obs=design_obs)
+    env = ControlJaxEnv(task, training=False, design_obs=design_obs, physics=physics)
+    physics = env.physics
 
     def run(params):
         state = physics.reset(env.params, task.settings.actuator_start, env.steps)

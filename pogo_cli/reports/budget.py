@@ -148,9 +148,9 @@ def _first_reach(curves: pd.DataFrame, steps: str, target: float) -> np.ndarray:
     return np.array(out)
 
 
-def _label(agent: str, backend: str | None, method: str | None = None) -> str:
-    name = agent if method is None else f"{method}, {agent}"
-    return name if backend in (None, "sb3", "torch", "fused") else f"{name} ({backend})"
+def _label(agent: dict, method: str | None = None) -> str:
+    name = control.learner_label(agent)
+    return name if method is None else f"{method}, {name}"
 
 
 def control_point(exp: control.ControllerExperiment, runs: pd.DataFrame) -> BudgetPoint:
@@ -193,11 +193,11 @@ def group_series(problem_experiments: list, runs: pd.DataFrame) -> list[BudgetSe
         key = series_key(config, budget_key)
         if is_codesign:
             point = codesign_point(exp, runs)
-            label = _label(agent["name"], agent.get("backend"), exp.label)
+            label = _label(agent, exp.label)
             unit = control.return_unit(exp.problem.base)
         else:
             point = control_point(exp, runs)
-            label = _label(agent["name"], agent.get("backend"))
+            label = _label(agent)
             unit = control.return_unit(exp.task)
         if point.budget in budgets.get(key, set()):
             key = f"{key}#{exp.experiment_id}"

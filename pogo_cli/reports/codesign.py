@@ -34,7 +34,7 @@ import pandas as pd
 
 from pogo_cli.config import stored_configs
 from pogo_cli.errors import RuntimeFault
-from pogo_cli.reports.control import BeatenOptimum, replays
+from pogo_cli.reports.control import BeatenOptimum, learner_label, replays
 from pogo_cli.store import variable_order
 
 TIE = 1e-12
@@ -105,8 +105,7 @@ def load_codesign(store, experiments: pd.DataFrame) -> list[CodesignExperiment]:
         wide = values.pivot_table(index=["run_id", "seed", "episode"], columns="column", values="value").reset_index()
         wide = wide.sort_values(["run_id", "episode"]).rename(columns={"budget_spent": "spent"})
         # The controller learner, and its backend where that is not SB3's ("ppo (jax)"), as the budget table.
-        backend = (config.get("agent") or {}).get("backend")
-        agent = str(exp.agent) if backend in (None, "sb3", "fused") else f"{exp.agent} ({backend})"
+        agent = learner_label({"name": str(exp.agent), **(config.get("agent") or {})})
         out.append(CodesignExperiment(
             int(exp.id), str(exp["name"]), problem.method, agent, problem, config, mine.seed.to_numpy(),
             designs, mine.recommended_reward.to_numpy(float), mine.recommended_height.to_numpy(float),

@@ -71,6 +71,18 @@ class ControllerExperiment:
         return float(last.mean()) if len(last) else float("nan")
 
 
+def learner_label(agent: dict) -> str:
+    """A controller learner (its stored agent config) as the reports name it: its name, with its
+    backend where that is not the reference one ("ppo (jax)", the JAX learner on the XLA mirror;
+    "ppo (jax+numba)", on the numba core itself: agent.physics=numba)."""
+    name, backend = agent["name"], agent.get("backend")
+    if backend in (None, "sb3", "torch", "fused"):
+        return name
+    if backend == "jax" and agent.get("physics") == "numba":
+        return f"{name} (jax+numba)"
+    return f"{name} ({backend})"
+
+
 def control_task_of(config: dict):
     """The ControlTask and stutter command of a stored control experiment's config."""
     cfg = stored_configs.validated(config)

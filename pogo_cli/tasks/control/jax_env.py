@@ -1,5 +1,6 @@
 """The control task's env in JAX (agent.backend=jax): ControlEnv's observation, action and
-auto-reset over the JAX mirror of the rollout core (physics.jax_rollout), as pure functions.
+auto-reset over the rollout core, as pure functions: the core itself through XLA's FFI (physics.jax_numba) or its JAX
+mirror (physics.jax_rollout).
 
 Implements pogo_cli.learners.jax_ppo.JaxEnv: ``reset(key)`` and ``step(key, state, action)``,
 jittable and vmappable. The observation is ControlEnv's, computed from the same state entries
@@ -19,8 +20,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pogo_cli.physics import jax_rollout as physics
+from pogo_cli.physics import jax_rollout
 from pogo_cli.tasks.control.task import ControlTask
+
+#: agent.physics: what the env steps. ``numba``: the rollout core itself, called from the jitted
+#: code through XLA's FFI (CPU only; the numba env's transitions bit for bit); ``jax``: its XLA
+#: mirror, jitted with the learner (any device; agrees with the core to rounding).
+PHYSICS = ("numba", "jax")
+
+
+def physics_module(name: str):
+    """The module of reset/step/outcomes that agent.physics ``name`` steps (see PHYSICS)."""
+    if name == "jax":
+        return jax_rollout
+    if name == "numba":
+        # numba and the FFI handlers only where the env steps them (a process on the mirror never compiles them).
+        from pogo_cli.physics import jax_numba
+
+        return jax_numba
+    raise ValueError(f"agent.physics must be one of {', '.join(PHYSICS)}, got {name!r}")
 
 
 class Episode(NamedTuple):
@@ -35,11 +53,13 @@ class Episode(NamedTuple):
 class ControlJaxEnv:
     """``task``'s episodes (a ControlTask) as a JAX env; ``training`` draws the actuator's start as
     ``control.actuator_start_training`` says; ``design_obs`` (d,) in [-1, 1] is appended to every
-    observation (control.observe_design)."""
+    observation (control.observe_design); ``physics`` what it steps (PHYSICS)."""
 
-    def __init__(self, task: ControlTask, *, training: bool = False, design_obs=None):
+    def __init__(self, task: ControlTask, *, training: bool = False, design_obs=None, physics: str):
         s = task.settings
         self.task = task
+        self.physics_name = physics
+        self.physics = physics_module(physics)
         self.params = jnp.asarray(task.rollout_params)
         self.steps = int(task.steps)
         self._height_scale = float(s.height_scale)
@@ -70,7 +90,7 @@ class ControlJaxEnv:
     def reset(self, key):
         start = jax.random.uniform(key, (), jnp.float64, self._travel_low, 0.0) if self._uniform_start \
             else jnp.asarray(self._start, jnp.float64)
-        state = physics.reset(self.params, start, self.steps)
+        state = self.physics.reset(self.params, start, self.steps)
         return state, self.observation(state)
 
     def step(self, key, state, action):
@@ -85,8 +105,8 @@ class ControlJaxEnv:
         a = jnp.asarray(action, jnp.float32)[0].astype(jnp.float64)
         # jnp.clip keeps NaN, as ControlEnv's comparison chain does.
         command = jnp.clip(a, -1.0, 1.0) * self._accel_max
-        after, reward, done = physics.step(state, self.params, command)
-        episode = Episode(physics.outcomes(after, self.params), after.episode_return, after.period)
+        after, reward, done = self.physics.step(state, self.params, command)
+        episode = Episode(self.physics.outcomes(after, self.params), after.episode_return, after.period)
         return after, reward, done, episode
 
     def continue_or_restart(self, done, after, fresh, fresh_obs):
@@ -96,10 +116,14 @@ class ControlJaxEnv:
 
     def observation(self, state) -> jax.Array:
         """ControlEnv._observation of ``state`` (float32, (observation_size,))."""
-        travel = self._travel
+        # Behind a barrier, XLA cannot fold the constants into the products (2 (x + T) / T - 1 became
+        # (x + T) * 40 - 1, an ulp off ControlEnv's value, and a float32 ulp in 1 of 3,000 observations).
+        travel, velocity_max, horizon, height_scale, velocity_scale = jax.lax.optimization_barrier(
+            tuple(jnp.asarray(c, jnp.float64) for c in (self._travel, self._velocity_max, self._horizon,
+                                                         self._height_scale, self._velocity_scale)))
         position = jnp.clip(2.0 * (state.act_x + travel) / travel - 1.0, -1.0, 1.0)
-        velocity = jnp.clip(state.act_v / self._velocity_max, -1.0, 1.0)
-        time = jnp.clip((state.period * self._spp) * self._sample_interval / self._horizon, 0.0, 1.0)
-        rod = jnp.stack([state.x_end / self._height_scale, state.v_end / self._velocity_scale, position, velocity,
+        velocity = jnp.clip(state.act_v / velocity_max, -1.0, 1.0)
+        time = jnp.clip((state.period * self._spp) * self._sample_interval / horizon, 0.0, 1.0)
+        rod = jnp.stack([state.x_end / height_scale, state.v_end / velocity_scale, position, velocity,
                          time]).astype(jnp.float32)
         return jnp.concatenate([rod, self._design_obs])
