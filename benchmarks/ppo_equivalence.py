@@ -7,14 +7,20 @@ states the wall times measured here):
     pogo run task=control agent=ppo seeds.count=20 episodes=1000 name=ppo-sb3 --db results/equivalence.db
     pogo run task=control agent=ppo agent.backend=jax seeds.count=20 episodes=1000 name=ppo-jax \\
         --db results/equivalence.db
-    python -m benchmarks.ppo_equivalence results/equivalence.db
+    pogo run task=control agent=ppo agent.backend=jax agent.physics=jax seeds.count=20 episodes=1000 \\
+        name=ppo-jax-mirror --db results/equivalence.db
+    python -m benchmarks.ppo_equivalence results/equivalence.db                       # ppo-sb3 against ppo-jax
+    python -m benchmarks.ppo_equivalence results/equivalence.db ppo-sb3 ppo-jax-mirror
+
+(``ppo-jax``: the JAX learner on the numba core, agent.physics's default; ``ppo-jax-mirror``: on
+its XLA mirror.)
 
 It prints, per backend, the final height (the evaluation rollout of each seed's final policy,
 the numba core's) as median and interquartile range, the two-sample Kolmogorov-Smirnov test of
 the two sets of final heights (scipy.stats.ks_2samp; "indistinguishable" at p >= 0.05), and the
 learning curve (the median and IQR over seeds of each seed's training height, a moving mean over
 10 episodes) at a few budgets with a KS test at each; and draws the curves to
-results/figures/ppo-equivalence.png.
+results/figures/<second name>-equivalence.png.
 """
 
 from __future__ import annotations
@@ -54,7 +60,7 @@ def _smoothed(heights: np.ndarray) -> np.ndarray:
     return np.array([np.convolve(row, kernel, mode="valid") for row in heights])
 
 
-def compare(db: str, names=("ppo-sb3", "ppo-jax"), figure: str | None = "results/figures/ppo-equivalence.png"):
+def compare(db: str, names=("ppo-sb3", "ppo-jax"), figure: str | None = "results/figures/ppo-jax-equivalence.png"):
     from scipy.stats import ks_2samp
 
     conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
@@ -62,10 +68,10 @@ def compare(db: str, names=("ppo-sb3", "ppo-jax"), figure: str | None = "results
         data = {name: _experiment(conn, name) for name in names}
     finally:
         conn.close()
-    print(f"{'backend':<10} {'seeds':>5} {'final height median (m)':>24} {'IQR (m)':>22}")
+    print(f"{'backend':<16} {'seeds':>5} {'final height median (m)':>24} {'IQR (m)':>22}")
     for name, (_, final) in data.items():
         q1, med, q3 = np.percentile(final, [25, 50, 75])
-        print(f"{name:<10} {len(final):>5} {med:>24.4f} {f'{q1:.4f} - {q3:.4f}':>22}")
+        print(f"{name:<16} {len(final):>5} {med:>24.4f} {f'{q1:.4f} - {q3:.4f}':>22}")
     (_, a), (_, b) = data.values()
     test = ks_2samp(a, b)
     print(f"final heights: KS statistic {test.statistic:.3f}, p = {test.pvalue:.3f} "
@@ -100,7 +106,7 @@ def compare(db: str, names=("ppo-sb3", "ppo-jax"), figure: str | None = "results
             ax.plot(steps, med, label=f"{name} (median of {curve.shape[0]} seeds)")
             ax.fill_between(steps, q1, q3, alpha=0.25)
         ax.set(xlabel="env steps", ylabel=f"training height (m, mean of {WINDOW} episodes)",
-               title="PPO on SB3 and on JAX, control=pogo")
+               title=f"{names[0]} and {names[1]}, control=pogo")
         ax.legend()
         Path(figure).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(figure, dpi=120, bbox_inches="tight")
@@ -109,4 +115,6 @@ def compare(db: str, names=("ppo-sb3", "ppo-jax"), figure: str | None = "results
 
 
 if __name__ == "__main__":
-    compare(sys.argv[1] if len(sys.argv) > 1 else "results/equivalence.db")
+    pair = tuple(sys.argv[2:4]) if len(sys.argv) > 3 else ("ppo-sb3", "ppo-jax")
+    compare(sys.argv[1] if len(sys.argv) > 1 else "results/equivalence.db", pair,
+            figure=f"results/figures/{pair[1]}-equivalence.png")

@@ -91,6 +91,14 @@ def test_every_period_gives_the_cores_bits(overrides):
 
 
 @pytest.mark.parametrize("overrides", PRESETS, ids=lambda o: o[0])
+def test_1000_random_sequences_per_preset_give_the_cores_bits(overrides):
+    # Issue 27's agreement test, asked to 1e-9: on the core itself it holds bit for bit.
+    task = _task(*overrides)
+    commands = _sequences(task, 1000, seed=27)
+    _assert_the_cores_bits(task, commands, _designs(task, 1000, seed=28))
+
+
+@pytest.mark.parametrize("overrides", PRESETS, ids=lambda o: o[0])
 def test_a_flight_under_way_at_the_horizons_end_gives_the_cores_bits(overrides):
     task, commands = _flying_at_the_end(overrides)
     rows = _assert_the_cores_bits(task, commands[None, :], np.asarray(task.rollout_params)[None, :])
