@@ -116,18 +116,22 @@ def test_sb3_on_the_mirror_is_refused(capsys):
 def test_an_old_jax_command_rerun_names_the_experiment_on_the_mirror(capsys, tmp_path):
     from pogo_cli.store import Store
 
-    db = tmp_path / "old.db"
     old = build_run_spec([*SMALL, "agent.physics=jax", "seeds.count=1"])
-    store = Store.open(str(db))
-    try:
-        store.open_experiment(old)  # as 0.9 stored it: agent.backend=jax then stepped the mirror
-    finally:
-        store.close()
-    code, _, err = run_cli(capsys, "run", *SMALL, "seeds.count=1", "--quiet", "--db", str(db))
-    assert code == 0
-    assert err.splitlines()[0] == (
-        f"pogo: note: starting a new experiment {old.name}; the stored experiment 1 ({old.name}, 0 finished "
-        "seeds) is the same but for agent.physics, jax by default before 0.10: add agent.physics=jax to resume it")
+    for db, explicit in ((tmp_path / "old.db", []), (tmp_path / "set.db", ["agent.physics=numba"])):
+        store = Store.open(str(db))
+        try:
+            store.open_experiment(old)  # as 0.9 stored it: agent.backend=jax then stepped the mirror
+        finally:
+            store.close()
+        code, _, err = run_cli(capsys, "run", *SMALL, *explicit, "seeds.count=1", "--quiet", "--db", str(db))
+        assert code == 0
+        if explicit:  # the user chose the core: nothing to say
+            assert "note" not in err
+            continue
+        assert err.splitlines()[0] == (
+            f"pogo: note: starting a new experiment {old.name}; the stored experiment 1 ({old.name}, 0 finished "
+            "seeds) is the same but for agent.physics, jax by default before 0.10: add agent.physics=jax to resume "
+            "it")
 
 
 def test_the_gae_of_a_hand_made_rollout():

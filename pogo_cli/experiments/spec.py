@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -97,11 +98,13 @@ CHANGED_AGENT_DEFAULTS = (("backend", "sb3", "0.6", {}),
 
 def former_default_hashes(spec) -> list[tuple[str, str, str]]:
     """(override, config hash, release) of the experiment ``spec`` was before a default changed:
-    the identity with that key at its former value, for each changed default ``spec`` differs in."""
+    the identity with that key at its former value, for each changed default ``spec`` differs in
+    and its command line did not set."""
     found = []
     agent = spec.identity.get("agent")
     for key, before, release, applies in CHANGED_AGENT_DEFAULTS:
-        if not isinstance(agent, dict) or any(agent.get(k) != v for k, v in applies.items()):
+        if not isinstance(agent, dict) or any(agent.get(k) != v for k, v in applies.items()) \
+                or f"agent.{key}" in spec.explicit:
             continue
         if key in agent and agent[key] != before:
             old = {**spec.identity, "agent": {**agent, key: before}}
@@ -165,6 +168,9 @@ class RunSpec:
     n_jobs: int
     launcher: LauncherConfig = field(repr=False)
     config_json: str = field(repr=False)  # the normalised config, canonical JSON, name filled in
+    #: The keys the command line set (``agent.backend`` of ``agent.backend=jax``): a changed default
+    #: the user set explicitly is not worth a note (former_default_hashes).
+    explicit: frozenset = field(default=frozenset(), repr=False, compare=False)
 
     @classmethod
     def from_config(cls, cfg) -> "RunSpec":
@@ -274,4 +280,5 @@ def build_run_spec(overrides: Sequence[str] = ()) -> "RunSpec":
     """compose + validate (the learner built once): the one call `pogo run` makes before any work starts."""
     cfg = load(overrides)
     check_learner(cfg)
-    return RunSpec.from_config(cfg)
+    keys = frozenset(o.split("=", 1)[0].lstrip("+~") for o in overrides if "=" in o)
+    return dataclasses.replace(RunSpec.from_config(cfg), explicit=keys)
