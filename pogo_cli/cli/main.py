@@ -105,7 +105,7 @@ def simulate(
                                                          "through the actuator's limits on one design.")] = None,
     physics: Annotated[str, typer.Option("--physics", metavar="[numba|jax]",
                                          help="Which rollout core replays --actions: numba (the reference) or "
-                                              "jax (its JAX mirror, agent.backend=jax's physics), to compare "
+                                              "jax (its XLA mirror, agent.physics=jax's physics), to compare "
                                               "the two.")] = "numba",
     fmt: Annotated[str, _format_option(("text", "json", "csv"))] = "text",
     overrides: OverridesArg = None,
