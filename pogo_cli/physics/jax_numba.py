@@ -69,33 +69,13 @@ class NumbaState(NamedTuple):
     row: jax.Array
 
     # What the env reads, in the units and dtypes of physics.jax_rollout.EnvState's fields.
-    @property
-    def act_x(self):
-        return self.values[..., _core.ACT_X]
-
-    @property
-    def act_v(self):
-        return self.values[..., _core.ACT_V]
-
-    @property
-    def period(self):
-        return self.values[..., _core.PERIOD].astype(jnp.int64)
-
-    @property
-    def x_end(self):
-        return self.values[..., _core.X_END]
-
-    @property
-    def v_end(self):
-        return self.values[..., _core.V_END]
-
-    @property
-    def episode_return(self):
-        return self.values[..., _core.RETURN]
-
-    @property
-    def done(self):
-        return self.values[..., _core.DONE] != 0.0
+    act_x = property(lambda self: self.values[..., _core.ACT_X])
+    act_v = property(lambda self: self.values[..., _core.ACT_V])
+    period = property(lambda self: self.values[..., _core.PERIOD].astype(jnp.int64))
+    x_end = property(lambda self: self.values[..., _core.X_END])
+    v_end = property(lambda self: self.values[..., _core.V_END])
+    episode_return = property(lambda self: self.values[..., _core.RETURN])
+    done = property(lambda self: self.values[..., _core.DONE] != 0.0)
 
 
 # -- the kernels (numba, over flat lanes) ----------------------------------------------------
