@@ -210,3 +210,16 @@ def test_disagreements_name_each_outcome_beyond_the_agreement():
     assert disagreements(rollout, off, rollout.episode_return + 1.0) == [
         f"the JAX physics gives energy {off['energy']!r} where the numba core gives {exact['energy']!r}",
         f"the JAX return {rollout.episode_return + 1.0!r} is not the numba core's {rollout.episode_return!r}"]
+
+
+def test_a_stored_ppo_config_from_before_the_key_reads_as_what_its_backend_stepped():
+    from pogo_cli.config.stored_configs import upgrade_stored_config
+
+    def physics(agent):
+        return upgrade_stored_config({"task": "control", "agent": agent})["agent"].get("physics")
+
+    assert physics({"name": "ppo", "backend": "jax"}) == "jax"
+    assert physics({"name": "ppo", "backend": "sb3"}) == "numba"
+    assert physics({"name": "ppo"}) == "numba"  # before 0.6: SB3's
+    assert physics({"name": "ppo", "backend": "jax", "physics": "numba"}) == "numba"
+    assert physics({"name": "td3", "backend": "fused"}) is None

@@ -93,7 +93,7 @@ def identity_of(config: dict[str, Any]) -> dict[str, Any]:
 #: ran, the release that changed it, the agent settings it applies under): a rerun of an old
 #: command starts a new experiment.
 CHANGED_AGENT_DEFAULTS = (("backend", "sb3", "0.6", {}),
-                          ("physics", "jax", "0.10", {"name": "ppo", "backend": "jax"}))
+                          ("physics", "jax", "0.10", {"backend": "jax"}))
 
 
 def former_default_hashes(spec) -> list[tuple[str, str, str]]:

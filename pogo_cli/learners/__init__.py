@@ -67,6 +67,13 @@ def learner(name: str) -> Learner:
         raise KeyError(f"unknown learner {name!r} (registered: {', '.join(LEARNERS)})") from None
 
 
+def steps_physics(name: str) -> bool:
+    """Whether learner ``name`` has ``agent.physics`` (what its env steps): the learners with a JAX
+    backend, whose env may step the numba core or its XLA mirror."""
+    found = LEARNERS.get(name)
+    return found is not None and "jax" in found.backends
+
+
 def reference_backend(name: str) -> str | None:
     """The reference ``agent.backend`` of learner ``name`` (None: it has no backends)."""
     found = LEARNERS.get(name)
