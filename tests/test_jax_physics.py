@@ -29,6 +29,7 @@ from pogo_cli.physics import jax_rollout, jit  # noqa: E402
 from pogo_cli.physics import rollout as core  # noqa: E402
 from pogo_cli.physics.outcomes import NAMES  # noqa: E402
 from pogo_cli.tasks.control.task import ControlTask  # noqa: E402
+from tests.test_rollout_core import _sequences as rollout_core_sequences  # noqa: E402
 
 #: Lanes of every vmapped batch (1,000 sequences are 8 batches).
 LANES = 125
@@ -115,22 +116,7 @@ def _assert_agree(task: ControlTask, commands: np.ndarray):
 
 def _sequences(task: ControlTask, n: int, seed: int) -> np.ndarray:
     """tests/test_rollout_core.py's four kinds of random sequences (m/s^2), clipped to [-A, A]."""
-    rng = np.random.default_rng(seed)
-    steps, a = task.steps, task.accel_max
-    out = np.empty((n, steps))
-    for i in range(n):
-        kind = i % 4
-        if kind == 0:
-            out[i] = rng.uniform(-1.2, 1.2, steps) * a
-        elif kind == 1:
-            out[i] = rng.choice([-a, a], steps)
-        elif kind == 2:
-            half = int(rng.integers(2, 9))
-            phase = int(rng.integers(0, 2 * half))
-            out[i] = np.where(((np.arange(steps) + phase) // half) % 2 == 0, -a, a) * rng.uniform(0.5, 1.0)
-        else:
-            out[i] = rng.normal(0.0, 0.05, steps) * a
-    return np.clip(out, -a, a)
+    return np.clip(rollout_core_sequences(task, n, seed), -task.accel_max, task.accel_max)
 
 
 def _pumping(task: ControlTask, half: int, scale: float = 1.0) -> np.ndarray:
