@@ -17,7 +17,7 @@ from pogo_cli.config.errors import validate_reward, validate_section
 from pogo_cli.core.rewards import Reward
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.space_config import SpaceConfig
-from pogo_cli.learners import reference_backend, steps_physics
+from pogo_cli.learners import PHYSICS_BEFORE_THE_KEY, reference_backend, steps_physics
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.config import CommandConfig, ModelConfig
 from pogo_cli.physics.params import ROD_DESIGN, ROD_DESIGN_UNITS, ROD_TARGETS, ModelParams
@@ -82,7 +82,7 @@ def upgrade_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
         if backend is not None:  # before 0.6 every learner with backends ran its reference one
             agent.setdefault("backend", backend)
         if steps_physics(agent["name"]):  # before 0.10 SB3 stepped the numba core, the JAX backend its XLA mirror
-            agent.setdefault("physics", "jax" if agent.get("backend") == "jax" else "numba")
+            agent.setdefault("physics", PHYSICS_BEFORE_THE_KEY[agent.get("backend", "sb3")])
     return config
 
 

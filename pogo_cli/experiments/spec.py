@@ -19,7 +19,7 @@ from pogo_cli.core.rewards import Reward, identity_spelling
 from pogo_cli.core.space import DesignSpace
 from pogo_cli.core.task import TaskKind
 from pogo_cli.errors import UsageError
-from pogo_cli.learners import reference_backend
+from pogo_cli.learners import PHYSICS_BEFORE_THE_KEY, reference_backend
 from pogo_cli.learners.config import AgentConfig
 from pogo_cli.physics.command import CommandParams
 from pogo_cli.physics.params import ModelParams
@@ -139,13 +139,10 @@ def experiment_hash(identity: dict[str, Any]) -> str:
         identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "backend"}}
     agent = identity.get("agent")
     if isinstance(agent, dict) and "physics" in agent \
-            and agent["physics"] == _PHYSICS_BEFORE_THE_KEY.get(agent.get("backend", "sb3")):
+            and agent["physics"] == PHYSICS_BEFORE_THE_KEY.get(agent.get("backend", "sb3")):
         identity = {**identity, "agent": {k: v for k, v in agent.items() if k != "physics"}}
     return identity_hash(identity, EXPERIMENT)
 
-
-#: What each PPO backend's env stepped before agent.physics existed (0.10).
-_PHYSICS_BEFORE_THE_KEY = {"sb3": "numba", "jax": "jax"}
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,11 @@ def learner(name: str) -> Learner:
         raise KeyError(f"unknown learner {name!r} (registered: {', '.join(LEARNERS)})") from None
 
 
+#: What each PPO backend's env stepped before agent.physics existed (0.10): the identity leaves the key
+#: out at these values, and a stored config from before reads as them.
+PHYSICS_BEFORE_THE_KEY = {"sb3": "numba", "jax": "jax"}
+
+
 def steps_physics(name: str) -> bool:
     """Whether learner ``name`` has ``agent.physics`` (what its env steps): the learners with a JAX
     backend, whose env may step the numba core or its XLA mirror."""
