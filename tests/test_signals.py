@@ -191,3 +191,25 @@ def test_a_library_log_record_about_a_stop_prints_nothing_others_print_as_before
     assert "<x>" not in err and "Stop" not in err
     assert err.startswith("Exception closing connection <y>\nTraceback (most recent call last):")
     assert err.rstrip().endswith("ValueError: disk full")
+
+
+@pytest.mark.parametrize("fault", [RuntimeError("SchemaError: ... Stop: SIGINT"), None])
+def test_a_stop_a_library_turned_into_another_error_is_still_an_interrupt(capsys, monkeypatch, fault):
+    # pydantic-core catches the Stop raised while it builds a model's validator and raises a
+    # SchemaError that only names it (CI, stop 35): once a signal has come, pogo says it was stopped.
+    from pogo_cli import errors, signals
+    from pogo_cli.cli import main as cli_main
+
+    def wrapped(_app):
+        signals._received = "SIGINT"  # what the handler records before it raises its Stop
+        raise fault if fault is not None else errors.UsageError("a usage error raised on the way out")
+
+    monkeypatch.setattr(cli_main.typer.main, "get_command", wrapped)
+    monkeypatch.setattr(signals, "ignore", lambda: None)  # keep pytest's own handlers
+    try:
+        with pytest.raises(SystemExit) as leaving:
+            cli_main.main(["list"])
+    finally:
+        signals.reset()
+    assert leaving.value.code == 130
+    assert capsys.readouterr().err == "pogo: interrupted (SIGINT)\n"

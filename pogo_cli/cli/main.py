@@ -1007,11 +1007,34 @@ def main(argv: Optional[list[str]] = None) -> None:
     sys.exit(code)
 
 
+def _interrupted(name: str) -> int:
+    """Report an interrupt in one line and return its exit code."""
+    signals.ignore()
+    sys.stderr.write(f"pogo: interrupted ({name})\n")
+    return signals.EXIT_CODES[name]
+
+
 def _dispatch(argv) -> int:
+    try:
+        return _dispatch_unguarded(argv)
+    except Exception:
+        # Once a signal has come, whatever failed after it failed because of it: a library may
+        # catch the Stop raised inside its own code and raise something else instead (pydantic
+        # wraps it in a SchemaError when the Ctrl-C lands while it builds a model's validator).
+        # The user stopped pogo, so that is what is said, with the signal's exit code.
+        name = signals.received()
+        if name is None:
+            raise
+        return _interrupted(name)
+
+
+def _dispatch_unguarded(argv) -> int:
     try:
         command = typer.main.get_command(app)
         code = command.main(args=argv, prog_name="pogo", standalone_mode=False)
     except typer.TyperException as exc:  # typer's (vendored click's) parse errors
+        if signals.received() is not None:
+            raise
         if type(exc).__name__ == "NoArgsIsHelpError":
             # A bare `pogo` or `pogo db`: the help is what a user expects to see.
             sys.stdout.write(exc.format_message() + "\n")
@@ -1019,19 +1042,18 @@ def _dispatch(argv) -> int:
         sys.stderr.write(f"pogo: error: {' '.join(exc.format_message().split())}\n")
         return exc.exit_code
     except PogoError as exc:
+        if signals.received() is not None:
+            raise
         sys.stderr.write(f"pogo: error: {' '.join(str(exc).split())}\n")
         return exc.exit_code
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except (typer.Abort, KeyboardInterrupt) as exc:
-        signals.ignore()
-        name = getattr(exc, "signal_name", None) or signals.received() or "SIGINT"
-        sys.stderr.write(f"pogo: interrupted ({name})\n")
-        return signals.EXIT_CODES[name]
+        return _interrupted(getattr(exc, "signal_name", None) or signals.received() or "SIGINT")
     except BrokenPipeError:
         return 0
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
-        if os.environ.get("POGO_DEBUG"):
+        if signals.received() is not None or os.environ.get("POGO_DEBUG"):
             raise
         # SQLAlchemy only to tell a database lock from a bug, once a command has failed: `pogo --help`
         # imports this module.
@@ -1047,9 +1069,7 @@ def _dispatch(argv) -> int:
     if name is not None:
         # typer turns a KeyboardInterrupt inside a command into a silent
         # `return 130`; the recorded signal says what happened.
-        signals.ignore()
-        sys.stderr.write(f"pogo: interrupted ({name})\n")
-        return signals.EXIT_CODES[name]
+        return _interrupted(name)
     return code if isinstance(code, int) else 0
 
 if __name__ == "__main__":  # pragma: no cover
