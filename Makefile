@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-slow test-all bench docs clean postgres chromium
+.PHONY: run test test-slow test-all bench docs clean postgres chromium results-budget
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -41,6 +41,10 @@ test-all: test test-slow
 ## Benchmarks: one command, ratios against baselines measured in the same run.
 bench: $(STAMP)
 	$(PY) -m benchmarks
+
+## The runs of docs/results/budget.md into results/budget.db (about 2.5 hours; rerun to resume).
+results-budget: $(STAMP)
+	sh scripts/results-budget
 
 ## The documentation site (mkdocs-material) into site/; --strict fails on any broken link or API page.
 docs: $(STAMP)
