@@ -60,6 +60,9 @@ def test_multirun_expands_the_cartesian_product():
     (["reward=speed"], "reward=speed: unknown reward (valid: efficiency, height, height-energy, power, target)"),
     (["agent=dqn"], "agent=dqn: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, ppo, random, sac, sobol, "
                     "td3, tpe)"),
+    # An optional default of config.yaml: Hydra would skip a preset it does not find (a typo ran the defaults).
+    (["task=control", "agent=ppo", "agent_task=ppo-contrl-tuned"],
+     "agent_task=ppo-contrl-tuned: unknown agent_task (valid: "),
     (["foo=1"], "foo: unknown config key"),
     (["+foo=1"], "foo: unknown config key"),
     (["agent.lr=1"], "agent.lr: unknown config key"),

@@ -50,7 +50,10 @@ from pogo_cli.resources import cache_dir, config_dir
 from pogo_cli.tasks import task_kind
 
 #: Config groups and the directory they live in under conf/.
-GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign")
+#: Config groups (conf/<group>/<option>.yaml). agent_task is an optional default of config.yaml (a
+#: learner's settings for a task, where some exist), so Hydra would skip an option it does not find:
+#: named on the command line, it is checked as every group is.
+GROUPS = ("model", "command", "space", "reward", "agent", "launcher", "control", "task", "codesign", "agent_task")
 
 
 def group_options(group: str) -> list[str]:
