@@ -56,7 +56,7 @@ def test_multirun_expands_the_cartesian_product():
 
 
 @pytest.mark.parametrize("overrides,contains", [
-    (["space=wide"], "space=wide: unknown space (valid: broad, codesign, narrow, spring)"),
+    (["space=wide"], "space=wide: unknown space (valid: broad, codesign, crawlab, narrow, spring)"),
     (["reward=speed"], "reward=speed: unknown reward (valid: efficiency, height, height-energy, power, target)"),
     (["agent=dqn"], "agent=dqn: unknown agent (valid: cmaes, gp, grid, motpe, nsga2, ppo, random, sac, sobol, "
                     "td3, tpe)"),

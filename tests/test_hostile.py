@@ -93,7 +93,7 @@ def test_a_failed_insert_is_never_taken_for_a_duplicate(tmp_path):
     ([f"{LONG}=1"], "aaaaaaaaaa... (300 characters): unknown config key (too long to be one)"),
     ([f"model.{LONG}=1"], "(306 characters): unknown config key (too long to be one)"),
     ([f"+{LONG}=1"], "(300 characters): unknown config key (too long to be one)"),
-    ([f"space={LONG}"], "(300 characters): unknown space (valid: broad, codesign, narrow, spring)"),
+    ([f"space={LONG}"], "(300 characters): unknown space (valid: broad, codesign, crawlab, narrow, spring)"),
     (["space=glob(*)"], "space=glob(*): a sweep; use -m/--multirun"),
 ])
 def test_bad_values_exit_2_and_create_nothing(capsys, tmp_path, monkeypatch, overrides, contains):
@@ -181,16 +181,16 @@ def test_an_unwritable_out_exits_2_and_draws_nothing(capsys, tmp_path, make_out,
 
 def test_glob_sweeps_choose_group_options():
     assert expand_multirun(["space=glob(*)", "reward=glob(*,exclude=[target,efficiency,height-energy,power])"]) == [
-        ["space=broad", "reward=height"], ["space=codesign", "reward=height"],
+        ["space=broad", "reward=height"], ["space=codesign", "reward=height"], ["space=crawlab", "reward=height"],
         ["space=narrow", "reward=height"], ["space=spring", "reward=height"]]
     assert expand_multirun(["space=glob(n*)", "episodes=range(1,3)"]) == [
         ["space=narrow", "episodes=1"], ["space=narrow", "episodes=2"]]
     with pytest.raises(UsageError, match=r"^episodes=glob\(\*\): glob\(\) chooses options of a config "
                                          r"group \(model, command, space, reward, agent, launcher, control, task, "
-                                         r"codesign\), and episodes is not one$"):
+                                         r"codesign, agent_task\), and episodes is not one$"):
         expand_multirun(["episodes=glob(*)"])
     with pytest.raises(UsageError, match=r"^space=glob\(z\*\): matches no space "
-                                         r"\(valid: broad, codesign, narrow, spring\)$"):
+                                         r"\(valid: broad, codesign, crawlab, narrow, spring\)$"):
         expand_multirun(["space=glob(z*)"])
 
 

@@ -181,7 +181,7 @@ def test_optimum_multirun_validates_every_problem_before_any_work(capsys, tmp_pa
     monkeypatch.setattr(truth, "find_optimum", fail)
     db = tmp_path / "o.db"
     assert_usage_error(capsys, "optimum", "-m", "space=narrow,nope", "--db", str(db),
-                       contains="space=nope: unknown space (valid: broad, codesign, narrow, spring)")
+                       contains="space=nope: unknown space (valid: broad, codesign, crawlab, narrow, spring)")
     assert_usage_error(capsys, "optimum", "-m", "space=narrow,broad", "model.gravity=0", "--db", str(db),
                        contains="model.gravity: must be > 0.0, got 0")
     assert_usage_error(capsys, "optimum", "-m", "space=narrow", "episodes=range(1,1002)", "--db", str(db),
