@@ -11,7 +11,7 @@ import sys
 
 BENCHMARKS = ["bench_simulator", "bench_designs", "bench_kernel", "bench_td3", "bench_training", "bench_reports",
               "bench_html", "bench_samplers", "bench_launchers", "bench_storage", "bench_startup", "bench_control",
-              "bench_codesign", "bench_jax_env", "bench_vector", "bench_jax_codesign"]
+              "bench_codesign", "bench_jax_env", "bench_vector", "bench_jax_codesign", "bench_authors"]
 
 
 def main(argv: list[str]) -> None:
