@@ -42,7 +42,7 @@ test-all: test test-slow
 bench: $(STAMP)
 	$(PY) -m benchmarks
 
-## The runs of docs/results/budget.md into results/budget.db (about 2.5 hours; rerun to resume).
+## The runs of docs/results/budget.md into results/budget.db (about 3 hours; rerun to resume).
 results-budget: $(STAMP)
 	sh scripts/results-budget
 

@@ -65,5 +65,5 @@ def test_a_failed_command_is_named_and_the_script_goes_on_and_fails(tmp_path):
     env = {**os.environ, "POGO": str(stub), "DB": str(tmp_path / "b.db"), "TUNE_DB": str(tmp_path / "t.db")}
     done = subprocess.run(["sh", str(SCRIPT)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
-    assert done.stdout.count("!! failed (exit 1): pogo optimum") == 5, done.stdout
+    assert done.stdout.count("!! failed (exit 1): pogo optimum") == 11, done.stdout
     assert done.stdout.count("== run ") == 41, done.stdout
