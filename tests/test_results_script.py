@@ -46,7 +46,7 @@ def test_every_command_of_the_results_script_validates(tmp_path, capsys):
     commands = [c[0] for c in calls]
     # The ground truths first, the tuning before the runs that name its preset, the reports last.
     assert commands[:3] == ["optimum", "optimum", "tune"] and commands[-2:] == ["report", "report"]
-    assert commands.count("run") == 4 + 20 + 12 + 3 + 2 and commands.count("tune") == 2
+    assert commands.count("run") == 4 + 20 + 2 + 12 + 3 + 2 and commands.count("tune") == 2
     for call in calls:
         assert "--db" in call and call[call.index("--db") + 1].startswith(str(tmp_path)), call
         if call[0] in ("run", "tune", "optimum"):
@@ -66,4 +66,4 @@ def test_a_failed_command_is_named_and_the_script_goes_on_and_fails(tmp_path):
     done = subprocess.run(["sh", str(SCRIPT)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
     assert done.returncode == 1
     assert done.stdout.count("!! failed (exit 1): pogo optimum") == 11, done.stdout
-    assert done.stdout.count("== run ") == 41, done.stdout
+    assert done.stdout.count("== run ") == 43, done.stdout
