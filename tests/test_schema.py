@@ -10,6 +10,7 @@ import yaml
 from pogo_cli.config import schema
 from pogo_cli.config.loader import GROUPS, compose, group_options, validate
 from pogo_cli.experiments.spec import build_run_spec
+from pogo_cli.resources import config_dir
 
 from clihelp import assert_usage_error, run_cli
 
@@ -43,7 +44,21 @@ def test_every_preset_validates(group):
              # Concurrent design learns a controller too.
              **{("codesign", m): ["task=control"] for m in ("alternating", "distribution", "nested", "as-action")}}
     for option in group_options(group):
-        validate(compose([f"{group}={option}", *needs.get((group, option), [])]))
+        validate(compose([f"{group}={option}", *needs.get((group, option), _agent_task_needs(group, option))]))
+
+
+def _agent_task_needs(group: str, option: str) -> list[str]:
+    """What a conf/agent_task preset is for: the command its header names (one `pogo tune`
+    wrote), else its <agent>-<task> name's learner and task."""
+    if group != "agent_task":
+        return []
+    text = (config_dir() / "agent_task" / f"{option}.yaml").read_text()
+    for line in text.splitlines():
+        if line.startswith("# Name it as: pogo run "):
+            return [item for item in line.removeprefix("# Name it as: pogo run ").split()
+                    if not item.startswith("agent_task=")]
+    agent, _, task = option.partition("-")
+    return [f"agent={agent}", f"task={task}"]
 
 
 def test_a_learner_of_the_other_task_is_refused_in_one_line():
@@ -118,7 +133,9 @@ def _complete(words: str, cword: int) -> list[str]:
 def test_shell_completion_of_commands_options_and_config_groups():
     assert _complete("pogo r", 1) == ["run", "report"]
     assert _complete("pogo run --m", 2) == ["--multirun"]
-    assert _complete("pogo run space=", 2) == ["space=broad", "space=codesign", "space=narrow", "space=spring"]
+    assert _complete("pogo run space=", 2) == ["space=broad", "space=codesign", "space=crawlab", "space=narrow",
+                                               "space=spring"]
+    assert _complete("pogo run agent_task=", 2) == [f"agent_task={name}" for name in group_options("agent_task")]
     assert _complete("pogo simulate model=p", 2) == ["model=paper_table"]
     assert _complete("pogo run agent.learning_", 2) == ["agent.learning_rate=", "agent.learning_starts="]
     assert _complete("pogo run seeds.", 2) == ["seeds.base=", "seeds.count="]
