@@ -28,6 +28,8 @@ CONTROLLER_STEPS = 750_000
 DESIGN_EVERY = 1_000
 DESIGNER_EVALUATIONS = 1_000
 SEEDS = 5
+#: The controller's random start (5 % of its steps): env steps without a gradient step.
+AUTHORS_RANDOM_START = 37_500
 #: Controller steps measured here (after the random start), and the random start before them.
 MEASURED_STEPS = 1_000
 RANDOM_START = 500
@@ -35,7 +37,8 @@ RANDOM_START = 500
 COMMAND = ["task=control", "control=crawlab", "space=crawlab", "codesign=alternating", "agent=td3",
            "agent@codesign.designer=td3", "codesign.designer.learning_starts=100",
            f"codesign.designer_evaluations={DESIGNER_EVALUATIONS}", f"codesign.design_every={DESIGN_EVERY}",
-           "codesign.designer_budget=apart", f"codesign.steps={CONTROLLER_STEPS}", "agent.learning_starts=37500"]
+           "codesign.designer_budget=apart", f"codesign.steps={CONTROLLER_STEPS}",
+           f"agent.learning_starts={AUTHORS_RANDOM_START}"]
 
 
 def run() -> dict:
@@ -93,7 +96,8 @@ def run() -> dict:
     designer_s = max(update_s - rollout_steps * rollout_step_s, 0.0)
 
     updates = CONTROLLER_STEPS // DESIGN_EVERY
-    controller_h = CONTROLLER_STEPS * controller_step_s / 3600
+    controller_h = ((CONTROLLER_STEPS - AUTHORS_RANDOM_START) * controller_step_s
+                    + AUTHORS_RANDOM_START * env_step_s) / 3600
     # At the horizon's length: the step-height reward is summed over the episode, so a controller
     # that jumps well keeps its rollouts going to the horizon (the trajectory optimum uses all of it).
     per_update_s = designer_s + DESIGNER_EVALUATIONS * problem.base.steps * rollout_step_s

@@ -193,7 +193,7 @@ def test_a_library_log_record_about_a_stop_prints_nothing_others_print_as_before
     assert err.rstrip().endswith("ValueError: disk full")
 
 
-@pytest.mark.parametrize("fault", [RuntimeError("SchemaError: ... Stop: SIGINT"), None])
+@pytest.mark.parametrize("fault", [RuntimeError("SchemaError: ... Stop: SIGINT"), BrokenPipeError(), None])
 def test_a_stop_a_library_turned_into_another_error_is_still_an_interrupt(capsys, monkeypatch, fault):
     # pydantic-core catches the Stop raised while it builds a model's validator and raises a
     # SchemaError that only names it (CI, stop 35): once a signal has come, pogo says it was stopped.
@@ -213,3 +213,30 @@ def test_a_stop_a_library_turned_into_another_error_is_still_an_interrupt(capsys
         signals.reset()
     assert leaving.value.code == 130
     assert capsys.readouterr().err == "pogo: interrupted (SIGINT)\n"
+
+
+def test_a_stop_while_another_error_is_reported_is_the_interrupt(capsys, monkeypatch):
+    # The first Ctrl-C lands in the handler that reports an internal error (it imports SQLAlchemy to
+    # tell a lock from a bug): the Stop leaves that handler, and pogo says it was stopped.
+    from pogo_cli import signals
+    from pogo_cli.cli import main as cli_main
+    from pogo_cli.store import db
+
+    def fails(_app):
+        raise RuntimeError("a bug")
+
+    def stopped(_exc):
+        signals._received = "SIGTERM"
+        raise signals.Stop("SIGTERM")
+
+    monkeypatch.setattr(cli_main.typer.main, "get_command", fails)
+    monkeypatch.setattr(db, "is_locked", stopped)
+    monkeypatch.setattr(signals, "ignore", lambda: None)
+    monkeypatch.delenv("POGO_DEBUG", raising=False)
+    try:
+        with pytest.raises(SystemExit) as leaving:
+            cli_main.main(["list"])
+    finally:
+        signals.reset()
+    assert leaving.value.code == 143
+    assert capsys.readouterr().err == "pogo: interrupted (SIGTERM)\n"

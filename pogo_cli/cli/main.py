@@ -1017,12 +1017,13 @@ def _interrupted(name: str) -> int:
 def _dispatch(argv) -> int:
     try:
         return _dispatch_unguarded(argv)
-    except Exception:
+    except (Exception, KeyboardInterrupt) as exc:
         # Once a signal has come, whatever failed after it failed because of it: a library may
         # catch the Stop raised inside its own code and raise something else instead (pydantic
         # wraps it in a SchemaError when the Ctrl-C lands while it builds a model's validator).
-        # The user stopped pogo, so that is what is said, with the signal's exit code.
-        name = signals.received()
+        # The user stopped pogo, so that is what is said, with the signal's exit code. A first
+        # Stop can also land while one of the handlers below reports another error.
+        name = getattr(exc, "signal_name", None) or signals.received()
         if name is None:
             raise
         return _interrupted(name)
@@ -1050,7 +1051,9 @@ def _dispatch_unguarded(argv) -> int:
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except (typer.Abort, KeyboardInterrupt) as exc:
         return _interrupted(getattr(exc, "signal_name", None) or signals.received() or "SIGINT")
-    except BrokenPipeError:
+    except BrokenPipeError:  # the reader went away (| head): nothing more to say, unless stopped
+        if signals.received() is not None:
+            raise
         return 0
     except Exception as exc:  # a bug or an environment fault: one line, unless asked for more
         if signals.received() is not None or os.environ.get("POGO_DEBUG"):
