@@ -205,14 +205,7 @@ def test_a_stop_a_library_turned_into_another_error_is_still_an_interrupt(capsys
         raise fault if fault is not None else errors.UsageError("a usage error raised on the way out")
 
     monkeypatch.setattr(cli_main.typer.main, "get_command", wrapped)
-    monkeypatch.setattr(signals, "ignore", lambda: None)  # keep pytest's own handlers
-    try:
-        with pytest.raises(SystemExit) as leaving:
-            cli_main.main(["list"])
-    finally:
-        signals.reset()
-    assert leaving.value.code == 130
-    assert capsys.readouterr().err == "pogo: interrupted (SIGINT)\n"
+    assert _main_in_process(capsys, monkeypatch) == (130, "pogo: interrupted (SIGINT)\n")
 
 
 def test_a_stop_while_another_error_is_reported_is_the_interrupt(capsys, monkeypatch):
@@ -231,12 +224,20 @@ def test_a_stop_while_another_error_is_reported_is_the_interrupt(capsys, monkeyp
 
     monkeypatch.setattr(cli_main.typer.main, "get_command", fails)
     monkeypatch.setattr(db, "is_locked", stopped)
-    monkeypatch.setattr(signals, "ignore", lambda: None)
     monkeypatch.delenv("POGO_DEBUG", raising=False)
+    assert _main_in_process(capsys, monkeypatch) == (143, "pogo: interrupted (SIGTERM)\n")
+
+
+def _main_in_process(capsys, monkeypatch) -> tuple[int, str]:
+    """(exit code, stderr) of pogo's console entry point run in this process, pytest's own signal
+    handlers kept, the recorded signal forgotten afterwards."""
+    from pogo_cli import signals
+    from pogo_cli.cli import main as cli_main
+
+    monkeypatch.setattr(signals, "ignore", lambda: None)
     try:
         with pytest.raises(SystemExit) as leaving:
             cli_main.main(["list"])
     finally:
         signals.reset()
-    assert leaving.value.code == 143
-    assert capsys.readouterr().err == "pogo: interrupted (SIGTERM)\n"
+    return leaving.value.code, capsys.readouterr().err
